@@ -1,0 +1,54 @@
+"""One error tree for raptar_twin.
+
+Every error the tool raises on purpose derives from :class:`RaptarError`; the CLI maps
+:class:`ScenarioError` to exit code 2 and :class:`RobotFault` / :class:`InstrumentError` to 3.
+Messages are one line and, where a choice was wrong, list the valid choices.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+
+class RaptarError(Exception):
+    """Base class of every error raptar_twin raises deliberately."""
+
+
+class ScenarioError(RaptarError):
+    """A scenario (or other input file) is invalid: names the file, the field path and the problem."""
+
+    def __init__(self, file: str, field: str, problem: str) -> None:
+        self.file = str(file)
+        self.field = field
+        self.problem = problem
+        super().__init__(f"{self.file}: {field}: {problem}")
+
+
+class IKFailure(RaptarError):
+    """No admissible joint configuration for a probe pose; ``reasons`` lists why candidates failed."""
+
+    def __init__(self, message: str, reasons: Iterable[str] = ()) -> None:
+        self.reasons = tuple(reasons)
+        super().__init__(message)
+
+
+class PlanningFailure(RaptarError):
+    """No collision-free joint path was found (after the fallback via home)."""
+
+
+class InstrumentError(RaptarError):
+    """The spectrum analyzer did not answer, answered malformed data, or reported an error."""
+
+
+class RobotFault(RaptarError):
+    """The robot (real or twin) stopped: reflex, contact in the as-built world, lost connection."""
+
+
+class SafetyViolation(RobotFault):
+    """The live safety shadow stopped a motion that came closer than the minimum clearance."""
+
+
+def unknown_choice(what: str, value: object, choices: Iterable[str]) -> str:
+    """Return a one-line message for a value that is not one of the valid choices."""
+    valid = ", ".join(sorted(choices))
+    return f"unknown {what} {value!r}; valid choices: {valid}"
