@@ -1,0 +1,470 @@
+"""journal.py: record schema, atomic append + resume, completeness, CSV export/reference import."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from raptar_twin import journal as jr
+from raptar_twin.errors import ScenarioError
+from raptar_twin.journal import (Journal, PointRecord, check_completeness, done_indices,
+                                 export_scan_csv, latest_by_index, load_reference_csv,
+                                 point_key, read_journal, scenario_hash, write_json_atomic)
+
+SCENARIO_TEXT = '[scan]\nname = "unit"\nradius_m = 0.05\n'
+SHA256_OF_EMPTY = "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855"
+
+
+def measured(index: int, phi: float = 0.0, theta: float = 10.0, radius: float = 0.05,
+             power: float = -30.0, **kw) -> PointRecord:
+    return PointRecord(index=index, phi_deg=phi, theta_deg=theta, radius_m=radius,
+                       status="measured", power_dbm=power, valid=True, **kw)
+
+
+def failed(index: int, status: str, phi: float = 0.0, theta: float = 10.0,
+           reason: str = "why") -> PointRecord:
+    return PointRecord(index=index, phi_deg=phi, theta_deg=theta, radius_m=0.05,
+                       status=status, reason=reason)
+
+
+def full_record(index: int) -> PointRecord:
+    return PointRecord(
+        index=index, phi_deg=10.0 * index, theta_deg=20.0, radius_m=0.05, status="measured",
+        power_dbm=-31.25, reason=None, valid=True, lab_time_s=22.5 * index,
+        wall_time_utc="2026-01-01T00:00:00.000+00:00", motion_s=1.5, settle_s=0.25,
+        dwell_s=20.0, acquire_s=0.75, planning_ms=12.5, planner="RRTConnect",
+        path_length_rad=0.5, home_fallback=False, q_rad=[0.1, -0.2, 0.3, -2.0, 0.1, 2.2, 0.6],
+        probe_position_true_m=[0.44, 0.17, 0.175], noise_floor_dbm=-70.0)
+
+
+# -- record schema -------------------------------------------------------------------------
+
+
+def test_record_json_round_trip_is_exact_and_one_line():
+    rec = full_record(3)
+    line = rec.to_json()
+    assert "\n" not in line
+    assert PointRecord.from_json(line) == rec
+    assert json.loads(line)["q_rad"] == [0.1, -0.2, 0.3, -2.0, 0.1, 2.2, 0.6]
+    assert isinstance(rec.q_rad, tuple)  # frozen record is hashable
+    assert hash(rec) == hash(PointRecord.from_json(line))
+
+
+def test_record_coerces_numpy_scalars_to_canonical_json():
+    rec = measured(np.int64(2), phi=np.float32(30.0), power=np.float64(-40.5),
+                   q_rad=np.zeros(7), home_fallback=np.bool_(True))
+    assert rec.to_json() == measured(2, phi=30.0, power=-40.5, q_rad=[0.0] * 7,
+                                     home_fallback=True).to_json()
+    assert type(rec.index) is int and type(rec.phi_deg) is float
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    (dict(status="done"), "status"),
+    (dict(status="measured", valid=True, power_dbm=None), "power_dbm"),
+    (dict(status="measured", valid=False, power_dbm=-30.0), "valid"),
+    (dict(status="invalid", valid=True, power_dbm=-30.0, reason="x"), "valid"),
+    (dict(status="unreachable"), "reason"),
+    (dict(status="measured", valid=True, power_dbm=float("nan")), "power_dbm"),
+    (dict(status="measured", valid=True, power_dbm=-30.0, q_rad=[0.0] * 6), "q_rad"),
+    (dict(status="measured", valid=True, power_dbm=-30.0, dwell_s=-1.0), "dwell_s"),
+])
+def test_record_rejects_inconsistent_fields(kwargs, field):
+    base = dict(index=0, phi_deg=0.0, theta_deg=10.0, radius_m=0.05)
+    with pytest.raises(ValueError, match=rf"^{field}"):
+        PointRecord(**base, **kwargs)
+
+
+def test_record_rejects_bad_coordinates():
+    with pytest.raises(ValueError, match="theta_deg"):
+        measured(0, theta=181.0)
+    with pytest.raises(ValueError, match="radius_m"):
+        measured(0, radius=0.0)
+    with pytest.raises(ValueError, match="index"):
+        measured(-1)
+    with pytest.raises(ValueError, match="index"):
+        measured(True)
+
+
+def test_from_json_errors_name_source_and_field():
+    with pytest.raises(ScenarioError) as exc:
+        PointRecord.from_json('{"index": 0}', source="j.jsonl")
+    assert exc.value.file == "j.jsonl" and exc.value.field == "phi_deg"
+    data = measured(0).to_dict() | {"power_dBm": -3.0}
+    with pytest.raises(ScenarioError) as exc:
+        PointRecord.from_dict(data, source="j.jsonl")
+    assert exc.value.field == "power_dBm" and "valid fields" in exc.value.problem
+    data = measured(0).to_dict() | {"status": "weird"}
+    with pytest.raises(ScenarioError) as exc:
+        PointRecord.from_dict(data)
+    assert exc.value.field == "status" and "unreachable" in exc.value.problem
+    with pytest.raises(ScenarioError, match="invalid JSON"):
+        PointRecord.from_json("{not json")
+
+
+def test_deterministic_dict_drops_only_wall_clock():
+    rec = full_record(1)
+    d = rec.deterministic_dict()
+    assert set(rec.to_dict()) - set(d) == set(jr.WALL_CLOCK_FIELDS) == {"wall_time_utc"}
+
+
+record_strategy = st.builds(
+    PointRecord,
+    index=st.integers(0, 10_000),
+    phi_deg=st.floats(0, 359.9),
+    theta_deg=st.floats(0, 180),
+    radius_m=st.floats(0.01, 1.0),
+    status=st.just("measured"),
+    power_dbm=st.floats(-150, 30),
+    valid=st.just(True),
+    lab_time_s=st.floats(0, 1e6),
+    planning_ms=st.floats(0, 1e5),
+    q_rad=st.none() | st.lists(st.floats(-3, 3), min_size=7, max_size=7),
+    probe_position_true_m=st.none() | st.lists(st.floats(-2, 2), min_size=3, max_size=3),
+    reason=st.none() | st.text(max_size=20),
+    planner=st.text(max_size=10),
+)
+
+
+@settings(max_examples=60, deadline=None)
+@given(record_strategy)
+def test_round_trip_property(rec):
+    line = rec.to_json()
+    assert "\n" not in line
+    assert PointRecord.from_json(line) == rec
+    assert PointRecord.from_json(line).to_json() == line
+
+
+def test_point_key_wraps_and_canonicalizes():
+    assert point_key(360.0, 10.0, 0.05) == point_key(0.0, 10.0, 0.05) == (0.0, 10.0, 0.05)
+    assert point_key(-10.0, 10.0, 0.05)[0] == 350.0
+    assert point_key(-1e-12, 10.0, 0.05)[0] == 0.0
+    assert str(point_key(-0.0, -0.0, 0.05)) == "(0.0, 0.0, 0.05)"
+    assert point_key(10.0000001, 20.0000001, 0.0500000001) == (10.0, 20.0, 0.05)
+    assert point_key(0.0, 0.0, 0.05) != point_key(90.0, 0.0, 0.05)  # pole not collapsed
+
+
+def test_scenario_hash_is_sha256_of_text():
+    assert scenario_hash("") == SHA256_OF_EMPTY
+    assert scenario_hash("a\r\n") != scenario_hash("a\n")  # exact text, no normalization
+
+
+# -- create / append / resume --------------------------------------------------------------
+
+
+def make_run(tmp_path: Path, records=(), name="run") -> Path:
+    run_dir = tmp_path / name
+    with Journal.create(run_dir, SCENARIO_TEXT, scenario_hash(SCENARIO_TEXT),
+                        {"seed": 7, "versions": {"numpy": np.__version__}}) as j:
+        for r in records:
+            j.append(r)
+    return run_dir
+
+
+def test_create_writes_scenario_copy_meta_and_empty_journal(tmp_path):
+    run_dir = make_run(tmp_path)
+    assert (run_dir / "scenario.toml").read_bytes() == SCENARIO_TEXT.encode()
+    meta = json.loads((run_dir / "meta.json").read_text())
+    assert meta["scenario_hash"] == scenario_hash(SCENARIO_TEXT)
+    assert meta["seed"] == 7 and meta["journal_schema_version"] == jr.JOURNAL_SCHEMA_VERSION
+    assert (run_dir / "journal.jsonl").read_bytes() == b""
+    assert not [p for p in run_dir.iterdir() if p.name.endswith(".tmp")]
+
+
+def test_create_refuses_existing_run_and_wrong_hash(tmp_path):
+    run_dir = make_run(tmp_path)
+    with pytest.raises(ScenarioError, match="already holds a run"):
+        Journal.create(run_dir, SCENARIO_TEXT, scenario_hash(SCENARIO_TEXT), {})
+    with pytest.raises(ScenarioError, match="scenario_hash"):
+        Journal.create(tmp_path / "other", SCENARIO_TEXT, scenario_hash("x"), {})
+
+
+def test_append_writes_one_fsynced_line_per_record(tmp_path, monkeypatch):
+    synced: list[int] = []
+    real_fsync = os.fsync
+
+    def spy(fd):
+        synced.append(fd)
+        real_fsync(fd)
+
+    with Journal.create(tmp_path / "run", SCENARIO_TEXT, scenario_hash(SCENARIO_TEXT),
+                        {}) as j:
+        monkeypatch.setattr(jr.os, "fsync", spy)
+        for i in range(5):
+            before = len(synced)
+            j.append(measured(i, phi=10.0 * i))
+            assert len(synced) == before + 1  # durable before append returns
+            assert j.path.read_bytes().count(b"\n") == i + 1
+    lines = (tmp_path / "run" / "journal.jsonl").read_text().splitlines()
+    assert [PointRecord.from_json(line).index for line in lines] == [0, 1, 2, 3, 4]
+
+
+def test_second_writer_is_refused_while_journal_open(tmp_path):
+    run_dir = make_run(tmp_path)
+    h = scenario_hash(SCENARIO_TEXT)
+    state = Journal.resume(run_dir, h)
+    try:
+        with pytest.raises(ScenarioError, match="in use"):
+            Journal.resume(run_dir, h)
+    finally:
+        state.journal.close()
+    Journal.resume(run_dir, h).journal.close()  # lock released on close
+
+
+@pytest.mark.parametrize("tail", [b'{"index": 3, "phi_d', b'{"index": 3, garbage\n',
+                                  b"\x00\x00\x00"])
+def test_resume_drops_torn_last_line_and_truncates(tmp_path, tail):
+    records = [measured(i, phi=10.0 * i) for i in range(3)]
+    run_dir = make_run(tmp_path, records)
+    good = (run_dir / "journal.jsonl").read_bytes()
+    with open(run_dir / "journal.jsonl", "ab") as fh:
+        fh.write(tail)
+    state = Journal.resume(run_dir, scenario_hash(SCENARIO_TEXT))
+    with state.journal as j:
+        assert state.dropped_bytes == len(tail)
+        assert state.torn_tail is not None and state.torn_tail.startswith(tail[:3].decode(
+            "utf-8", "replace"))
+        assert state.records == tuple(records)
+        assert state.done_indices == {0, 1, 2}
+        assert j.path.read_bytes() == good
+        j.append(measured(3, phi=30.0))
+    contents = read_journal(run_dir / "journal.jsonl")
+    assert contents.torn_tail is None
+    assert [r.index for r in contents.records] == [0, 1, 2, 3]
+
+
+def test_resume_of_clean_journal_changes_nothing(tmp_path):
+    run_dir = make_run(tmp_path, [measured(0)])
+    before = (run_dir / "journal.jsonl").read_bytes()
+    state = Journal.resume(run_dir, scenario_hash(SCENARIO_TEXT))
+    state.journal.close()
+    assert state.torn_tail is None and state.dropped_bytes == 0
+    assert (run_dir / "journal.jsonl").read_bytes() == before
+
+
+def test_resume_refuses_other_scenario(tmp_path):
+    run_dir = make_run(tmp_path)
+    with pytest.raises(ScenarioError) as exc:
+        Journal.resume(run_dir, scenario_hash(SCENARIO_TEXT + "# edited\n"))
+    assert exc.value.file == str(run_dir / "meta.json")
+    assert exc.value.field == "scenario_hash"
+    assert "\n" not in str(exc.value)
+
+
+def test_resume_refuses_tampered_scenario_copy_and_missing_meta(tmp_path):
+    run_dir = make_run(tmp_path)
+    (run_dir / "scenario.toml").write_text(SCENARIO_TEXT + "x = 1\n")
+    with pytest.raises(ScenarioError, match="scenario copy"):
+        Journal.resume(run_dir, scenario_hash(SCENARIO_TEXT))
+    with pytest.raises(ScenarioError, match="not a raptar-twin run directory"):
+        Journal.resume(tmp_path / "nothing", scenario_hash(SCENARIO_TEXT))
+
+
+def test_corrupt_middle_line_is_an_error_not_silently_dropped(tmp_path):
+    run_dir = make_run(tmp_path, [measured(0), measured(1, phi=10.0)])
+    path = run_dir / "journal.jsonl"
+    lines = path.read_bytes().split(b"\n")
+    lines[0] = b'{"index": 0, broken'
+    path.write_bytes(b"\n".join(lines))
+    with pytest.raises(ScenarioError) as exc:
+        Journal.resume(run_dir, scenario_hash(SCENARIO_TEXT))
+    assert exc.value.field == "line 1"
+    # A well-formed JSON line with a bad field names the line and the field.
+    lines[0] = measured(0).to_json().replace('"status":"measured"', '"status":"meh"').encode()
+    path.write_bytes(b"\n".join(lines))
+    with pytest.raises(ScenarioError) as exc:
+        read_journal(path)
+    assert exc.value.field == "line 1.status"
+
+
+def test_fault_points_are_retried_on_resume(tmp_path):
+    run_dir = make_run(tmp_path, [measured(0), failed(1, "fault"), failed(2, "unreachable"),
+                                  failed(3, "invalid")])
+    state = Journal.resume(run_dir, scenario_hash(SCENARIO_TEXT))
+    state.journal.close()
+    assert state.done_indices == {0, 2, 3}
+
+
+def test_update_meta_merges_and_protects_hash(tmp_path):
+    run_dir = make_run(tmp_path)
+    with Journal.resume(run_dir, scenario_hash(SCENARIO_TEXT)).journal as j:
+        j.update_meta({"as_built": {"dx_m": 0.001}})
+        with pytest.raises(ScenarioError, match="cannot be changed"):
+            j.update_meta({"scenario_hash": "0" * 64})
+    meta = json.loads((run_dir / "meta.json").read_text())
+    assert meta["as_built"] == {"dx_m": 0.001} and meta["seed"] == 7
+
+
+WRITER_SCRIPT = textwrap.dedent("""
+    import sys
+    from raptar_twin.journal import Journal, PointRecord, scenario_hash
+    text = sys.argv[2]
+    j = Journal.create(sys.argv[1], text, scenario_hash(text), {})
+    i = 0
+    while True:
+        j.append(PointRecord(index=i, phi_deg=float(i % 360), theta_deg=10.0, radius_m=0.05,
+                             status="measured", power_dbm=-30.0 - i * 1e-3, valid=True,
+                             reason="x" * 200))
+        i += 1
+        if i == 20:
+            print("ready", flush=True)
+""")
+KILL_AFTER_S = 0.2
+
+
+def test_sigkilled_writer_leaves_a_resumable_journal(tmp_path):
+    run_dir = tmp_path / "killed"
+    proc = subprocess.Popen([sys.executable, "-c", WRITER_SCRIPT, str(run_dir), SCENARIO_TEXT],
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "ready"
+        time.sleep(KILL_AFTER_S)
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    state = Journal.resume(run_dir, scenario_hash(SCENARIO_TEXT))
+    with state.journal as j:
+        n = len(state.records)
+        assert n >= 20
+        assert [r.index for r in state.records] == list(range(n))
+        assert state.done_indices == set(range(n))
+        j.append(measured(n, phi=1.0))
+    data = (run_dir / "journal.jsonl").read_bytes()
+    assert data.endswith(b"\n")
+    assert len(read_journal(run_dir / "journal.jsonl").records) == n + 1
+
+
+# -- duplicates and completeness -----------------------------------------------------------
+
+
+def test_last_record_per_index_wins():
+    first, second = measured(0, power=-30.0), measured(0, power=-31.0)
+    assert latest_by_index([first, measured(1), second])[0] == second
+
+
+def test_completeness_complete():
+    records = [measured(i, phi=10.0 * i) for i in range(4)]
+    c = check_completeness(records, range(4))
+    assert c.complete and c.accounted and c.expected == 4
+    assert c.summary().startswith("complete")
+
+
+def test_completeness_flags_every_kind_of_problem():
+    records = [measured(0), failed(1, "invalid"), failed(2, "unreachable"),
+               failed(3, "fault"), measured(4), measured(4), measured(9)]
+    c = check_completeness(records, range(6))
+    assert c.missing == (3, 5)
+    assert c.duplicated == (4,)
+    assert c.invalid == (1,)
+    assert c.unreachable == (2,)
+    assert c.unexpected == (9,)
+    assert not c.complete and not c.accounted
+    for word in ("missing", "duplicated", "invalid", "unreachable", "unexpected"):
+        assert word in c.summary()
+    assert json.loads(json.dumps(c.to_json_dict()))["missing"] == [3, 5]
+
+
+def test_fault_then_retry_is_not_a_duplicate():
+    records = [measured(0), failed(1, "fault"), measured(1, phi=10.0)]
+    c = check_completeness(records, range(2))
+    assert c.complete and c.duplicated == ()
+    assert done_indices(records) == {0, 1}
+
+
+def test_unreachable_point_is_accounted_but_not_complete():
+    c = check_completeness([measured(0), failed(1, "unreachable")], range(2))
+    assert c.accounted and not c.complete
+
+
+# -- exports and reference files -----------------------------------------------------------
+
+
+def test_export_scan_csv_last_wins_sorted_and_reloadable(tmp_path):
+    records = [measured(2, phi=20.0, power=-32.0), measured(0, power=-30.5),
+               full_record(1), measured(0, power=-30.0)]
+    path = export_scan_csv(records, tmp_path / "scan.csv")
+    lines = path.read_text().splitlines()
+    assert lines[0].split(",") == list(jr.SCAN_CSV_COLUMNS)
+    assert [line.split(",")[0] for line in lines[1:]] == ["0", "1", "2"]
+    assert lines[1].split(",")[4] == "-30.0"
+    assert "0.1,-0.2,0.3,-2.0,0.1,2.2,0.6" in lines[2]
+    ref = load_reference_csv(path)
+    assert ref == {(0.0, 10.0, 0.05): -30.0, (10.0, 20.0, 0.05): -31.25,
+                   (20.0, 10.0, 0.05): -32.0}
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
+
+
+def write(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "ref.csv"
+    path.write_text(text)
+    return path
+
+
+def test_load_reference_csv_accepts_any_column_order_and_extra_columns(tmp_path):
+    path = write(tmp_path, "power_dbm,note,radius_m,theta_deg,phi_deg\n"
+                           "-30.5,a,0.05,10,360\n-31,b,0.05,20,15\n\n")
+    assert load_reference_csv(path) == {(0.0, 10.0, 0.05): -30.5, (15.0, 20.0, 0.05): -31.0}
+
+
+@pytest.mark.parametrize("text, field, words", [
+    ("phi_deg,theta_deg,radius_m\n0,0,0.05\n", "header", "power_dbm"),
+    ("", "header", "empty"),
+    ("phi_deg,theta_deg,radius_m,power_dbm\n", "row 1", "no data"),
+    ("phi_deg,theta_deg,radius_m,power_dbm\n0,0,0.05,-30\n15,0,0.05,abc\n",
+     "row 2.power_dbm", "'abc'"),
+    ("phi_deg,theta_deg,radius_m,power_dbm\n0,0,0.05,nan\n", "row 1.power_dbm", "finite"),
+    ("phi_deg,theta_deg,radius_m,power_dbm\n0,190,0.05,-30\n", "row 1.theta_deg", "180"),
+    ("phi_deg,theta_deg,radius_m,power_dbm\n0,10,0,-30\n", "row 1.radius_m", "> 0"),
+    ("phi_deg,theta_deg,radius_m,power_dbm\n0,10,0.05\n", "row 1", "3 fields"),
+    ("phi_deg,theta_deg,radius_m,power_dbm\n0,10,0.05,-30\n360,10,0.05,-31\n", "row 2",
+     "duplicate"),
+    ("phi_deg,phi_deg,theta_deg,radius_m,power_dbm\n", "header", "twice"),
+])
+def test_load_reference_csv_errors_name_file_row_and_column(tmp_path, text, field, words):
+    path = write(tmp_path, text)
+    with pytest.raises(ScenarioError) as exc:
+        load_reference_csv(path)
+    assert exc.value.file == str(path)
+    assert exc.value.field == field
+    assert words in exc.value.problem
+    assert "\n" not in str(exc.value)
+
+
+def test_load_reference_csv_missing_file(tmp_path):
+    with pytest.raises(ScenarioError, match="file not found"):
+        load_reference_csv(tmp_path / "absent.csv")
+
+
+def test_write_json_atomic_replaces_and_keeps_old_on_failure(tmp_path):
+    path = tmp_path / "m.json"
+    write_json_atomic(path, {"b": 1, "a": [1.5]})
+    assert json.loads(path.read_text()) == {"a": [1.5], "b": 1}
+    with pytest.raises(ValueError):
+        write_json_atomic(path, {"bad": math.nan})
+    assert json.loads(path.read_text()) == {"a": [1.5], "b": 1}
+    assert [p.name for p in tmp_path.iterdir()] == ["m.json"]
+
+
+def test_same_inputs_give_identical_journals_apart_from_wall_time(tmp_path):
+    def run(name: str, stamp: str) -> list[str]:
+        recs = [PointRecord(**(full_record(i).to_dict() | {"wall_time_utc": stamp}))
+                for i in range(3)]
+        run_dir = make_run(tmp_path, recs, name=name)
+        return (run_dir / "journal.jsonl").read_text().splitlines()
+
+    a = run("a", "2026-01-01T00:00:00.000+00:00")
+    b = run("b", "2026-01-02T11:11:11.111+00:00")
+    assert a != b
+    strip = [PointRecord.from_json(x).deterministic_dict() for x in a]
+    assert strip == [PointRecord.from_json(x).deterministic_dict() for x in b]
