@@ -1,0 +1,147 @@
+"""Collision and clearance of a joint configuration in the cell.
+
+Two speeds:
+
+* :meth:`CollisionChecker.is_free` — the planner's validity check. Every collidable geom gets a
+  margin equal to the minimum clearance, so MuJoCo's own broad/narrow phase reports any pair
+  closer than the clearance as a contact; a configuration is free when no contact is generated.
+* :meth:`CollisionChecker.check` — the same query, but names the geoms in contact and, with
+  ``clearance=True``, the exact minimum distance over all checked pairs (``mj_geomDistance``).
+
+Allowed pairs (never checked): adjacent links (MJCF excludes in ``scene.py``), geoms welded to
+the same body (the bracket, mixer and horn ride on the flange, welded to link7), and static
+fixtures among themselves. ``extra_allowed`` adds more by geom name.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from raptar_twin.scene import Scene
+
+
+@dataclass(frozen=True)
+class Contact:
+    geom_a: str
+    geom_b: str
+    distance_m: float  # negative: penetration
+
+
+@dataclass(frozen=True)
+class CollisionReport:
+    free: bool  # no pair closer than the minimum clearance
+    penetrating: bool  # some pair actually overlaps (distance < 0)
+    contacts: tuple[Contact, ...]
+    min_distance_m: float | None = None  # over all checked pairs (only with clearance=True)
+    closest_pair: tuple[str, str] | None = None
+
+    def describe(self) -> str:
+        if not self.contacts:
+            return "collision-free"
+        worst = min(self.contacts, key=lambda c: c.distance_m)
+        return f"{worst.geom_a} <-> {worst.geom_b} at {worst.distance_m * 1000:.1f} mm"
+
+
+class CollisionChecker:
+    """Collision queries on a private copy of a scene's model (margins are set per checker)."""
+
+    def __init__(self, scene: Scene, min_clearance_m: float = 0.0,
+                 extra_allowed: Iterable[tuple[str, str]] = ()) -> None:
+        self.scene = scene
+        self.min_clearance_m = float(min_clearance_m)
+        self.model = copy.copy(scene.model)
+        m = self.model
+        collidable = (m.geom_contype != 0) | (m.geom_conaffinity != 0)
+        m.geom_margin[collidable] = self.min_clearance_m
+        m.geom_gap[:] = 0.0
+        self.data = mujoco.MjData(m)
+        self._qadr = scene.qpos_adr
+        # MuJoCo excludes body pairs only; extra geom pairs are filtered from the contacts.
+        self._extra_allowed = {frozenset((m.geom(a).id, m.geom(b).id)) for a, b in extra_allowed}
+        self.pairs = self._checked_pairs()
+        self._fromto = np.zeros(6)
+
+    def _checked_pairs(self) -> tuple[tuple[int, int], ...]:
+        """Geom pairs MuJoCo's filters let through (mirrors mj_collision's rules)."""
+        m = self.model
+        excluded = {frozenset((int(b1), int(b2))) for b1, b2 in
+                    ((m.exclude_signature[i] >> 16, m.exclude_signature[i] & 0xFFFF)
+                     for i in range(m.nexclude))}
+        weld = m.body_weldid
+        pairs = []
+        for a in range(m.ngeom):
+            for b in range(a + 1, m.ngeom):
+                ba, bb = m.geom_bodyid[a], m.geom_bodyid[b]
+                if weld[ba] == weld[bb]:
+                    continue  # same rigid body (includes static vs static: both welded to world)
+                if not ((m.geom_contype[a] & m.geom_conaffinity[b]) or
+                        (m.geom_contype[b] & m.geom_conaffinity[a])):
+                    continue
+                if frozenset((int(weld[ba]), int(weld[bb]))) in excluded:
+                    continue
+                if frozenset((a, b)) in self._extra_allowed:
+                    continue
+                pairs.append((a, b))
+        return tuple(pairs)
+
+    def _collide(self, q_rad) -> None:
+        d = self.data
+        d.qpos[self._qadr] = q_rad
+        mujoco.mj_kinematics(self.model, d)
+        mujoco.mj_collision(self.model, d)
+
+    def _contacts(self) -> list[tuple[int, int, float]]:
+        d = self.data
+        out = []
+        for i in range(d.ncon):
+            c = d.contact[i]
+            g1, g2 = int(c.geom1), int(c.geom2)
+            if self._extra_allowed and frozenset((g1, g2)) in self._extra_allowed:
+                continue
+            if c.dist < self.min_clearance_m:
+                out.append((g1, g2, float(c.dist)))
+        return out
+
+    def is_free(self, q_rad) -> bool:
+        """True when every checked pair is at least ``min_clearance_m`` apart."""
+        self._collide(q_rad)
+        if self.data.ncon == 0:
+            return True
+        return not self._contacts()
+
+    def check(self, q_rad, clearance: bool = False, distmax_m: float = 0.2) -> CollisionReport:
+        self._collide(q_rad)
+        names = self.scene.geom_names
+        contacts = tuple(sorted((Contact(names[a], names[b], dist)
+                                 for a, b, dist in self._contacts()),
+                                key=lambda c: c.distance_m))
+        min_dist, pair = None, None
+        if clearance:
+            min_dist, pair = self.min_distance(distmax_m)
+        return CollisionReport(
+            free=not contacts,
+            penetrating=any(c.distance_m < 0 for c in contacts),
+            contacts=contacts,
+            min_distance_m=min_dist,
+            closest_pair=pair,
+        )
+
+    def min_distance(self, distmax_m: float = 0.2) -> tuple[float, tuple[str, str] | None]:
+        """Exact smallest distance over checked pairs at the current state (capped at distmax)."""
+        m, d = self.model, self.data
+        best, best_pair = distmax_m, None
+        for a, b in self.pairs:
+            dist = mujoco.mj_geomDistance(m, d, a, b, best, self._fromto)
+            if dist < best:
+                best, best_pair = dist, (a, b)
+        names = self.scene.geom_names
+        return best, (None if best_pair is None else (names[best_pair[0]], names[best_pair[1]]))
+
+    def clearance_m(self, q_rad, distmax_m: float = 0.2) -> float:
+        self._collide(q_rad)
+        return self.min_distance(distmax_m)[0]
