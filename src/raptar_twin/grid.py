@@ -32,8 +32,9 @@ def scan_points(grid: GridSpec) -> tuple[ScanPoint, ...]:
         phis = [round((grid.phi_start_deg + k * shell.dphi_deg) % 360.0, 9) for k in range(n_phi)]
         for theta in shell.theta_deg:
             ordered = phis[::-1] if grid.order == "serpentine" and ring % 2 == 1 else phis
-            points.extend(ScanPoint(len(points) + i, phi, theta, shell.radius_m)
-                          for i, phi in enumerate(ordered))
+            start = len(points)
+            points.extend([ScanPoint(start + i, phi, theta, shell.radius_m)
+                           for i, phi in enumerate(ordered)])
             ring += 1
     return tuple(points)
 

@@ -337,6 +337,8 @@ def _acquisition(t: _Table) -> AcquisitionSpec:
 
 
 def _rf(t: _Table) -> tuple[tuple[str, Any], ...]:
+    if not t.data:
+        return ()
     from raptar_twin.rf import RfConfig
 
     valid = {f.name: f for f in fields(RfConfig)}
