@@ -1,0 +1,5 @@
+import sys
+
+from raptar_twin.cli import main
+
+sys.exit(main())

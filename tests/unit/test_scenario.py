@@ -1,0 +1,90 @@
+"""Scenario validation: good files load into frozen dataclasses; bad ones fail in one line."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from raptar_twin.errors import ScenarioError
+from raptar_twin.scenario import load_scenario, parse_scenario
+
+from ..cli_helpers import run_cli
+from ..conftest import shipped_scenarios
+
+GOOD = """
+name = "ok"
+[grid]
+[[grid.shells]]
+radius_m = 0.05
+dphi_deg = 10
+theta_deg = [10, 20]
+[rig]
+riser = true
+[planning]
+planner = "RRTConnect"
+"""
+
+
+@pytest.mark.parametrize("path", shipped_scenarios(), ids=lambda p: p.stem)
+def test_shipped_scenarios_validate(path):
+    result = run_cli("validate", path)
+    assert result.returncode == 0, result.stderr
+    assert "ok" in result.stdout
+
+
+def test_scenario_is_frozen_and_complete():
+    s = parse_scenario(GOOD, "good.toml")
+    assert s.rig.riser and s.rig.sphere_centre_m[2] == pytest.approx(0.225)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        s.name = "x"  # type: ignore[misc]
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        s.grid.shells[0].radius_m = 1.0  # type: ignore[misc]
+
+
+BAD_CASES = {
+    "missing_field": (GOOD.replace("radius_m = 0.05\n", ""), "grid.shells[0].radius_m",
+                      "missing"),
+    "negative_radius": (GOOD.replace("radius_m = 0.05", "radius_m = -0.04"),
+                        "grid.shells[0].radius_m", "> 0"),
+    "theta_above_90": (GOOD.replace("theta_deg = [10, 20]", "theta_max_deg = 95\ndtheta_deg = 5"),
+                       "grid.shells[0].theta_max_deg", "<= 90"),
+    "unknown_planner": (GOOD.replace('"RRTConnect"', '"RRTFast"'), "planning.planner",
+                        "RRTConnect"),
+    "wrong_type": (GOOD.replace("riser = true", 'riser = "yes"'), "rig.riser", "true or false"),
+    "unknown_key": (GOOD.replace("riser = true", "risr = true"), "rig.risr", "unknown field"),
+    "bad_toml": ("name = [", "<toml>", "not valid TOML"),
+    "dphi_not_dividing": (GOOD.replace("dphi_deg = 10", "dphi_deg = 7"),
+                          "grid.shells[0].dphi_deg", "divide 360"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_CASES))
+def test_bad_scenario_exits_2_with_one_line_naming_the_field(case, tmp_path):
+    text, field, problem = BAD_CASES[case]
+    path = tmp_path / f"{case}.toml"
+    path.write_text(text)
+    result = run_cli("validate", path)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert lines[0].startswith(f"error: {path}: {field}: ")
+    assert problem in lines[0]
+    assert "Traceback" not in result.stderr and result.stdout == ""
+
+
+def test_missing_file_is_bad_input(tmp_path):
+    result = run_cli("validate", tmp_path / "nope.toml")
+    assert result.returncode == 2 and "no such file" in result.stderr
+
+
+def test_error_object_carries_file_field_problem():
+    with pytest.raises(ScenarioError) as info:
+        parse_scenario(BAD_CASES["negative_radius"][0], "x.toml")
+    assert (info.value.file, info.value.field) == ("x.toml", "grid.shells[0].radius_m")
+
+
+def test_load_scenario_reads_file(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(GOOD)
+    assert load_scenario(path).source == str(path)
