@@ -1,0 +1,273 @@
+"""metrics.py: hand-computed examples and properties of the Table V-VII metrics."""
+
+from __future__ import annotations
+
+import json
+import math
+import random
+
+import numpy as np
+import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+from scipy import stats
+
+from raptar_twin.errors import ScenarioError
+from raptar_twin.journal import PointRecord
+from raptar_twin.metrics import (ScanMetrics, compute_scan_metrics, coverage, error_stats,
+                                 errors_by_index, pearson_rho, peak_direction,
+                                 per_point_snr_db, repeat_scan_mae, resolve_reference,
+                                 ring_breakdown, timing_metrics)
+
+EXACT_DB = 1e-12  # dB: arithmetic on a handful of values is exact to float noise
+RUN_JSON_KEYS = {"coverage", "mae_db", "rmse_db", "std_db", "pearson", "snr_db",
+                 "max_prx_dbm", "peak_theta_deg", "peak_phi_deg", "min_abs_db",
+                 "median_abs_db", "max_abs_db", "planning_median_ms", "planning_p95_ms",
+                 "estimated_lab_s", "points", "measured"}
+
+
+def rec(index: int, power: float | None, phi: float = 0.0, theta: float = 10.0,
+        radius: float = 0.05, status: str | None = None, **kw) -> PointRecord:
+    status = status or ("measured" if power is not None else "unreachable")
+    return PointRecord(index=index, phi_deg=phi, theta_deg=theta, radius_m=radius,
+                       status=status, power_dbm=power, valid=status == "measured",
+                       reason=None if status == "measured" else "test", **kw)
+
+
+def pattern_dbm(theta_deg: float) -> float:
+    return -30.0 - 0.01 * theta_deg ** 2
+
+
+def synthetic_scan(noise_db: float, seed: int, dphi: float = 10.0,
+                   thetas=(0, 10, 20, 30, 40, 50, 60)) -> list[PointRecord]:
+    rng = np.random.default_rng(seed)
+    out = []
+    for theta in thetas:
+        for phi in np.arange(0.0, 360.0, dphi):
+            power = pattern_dbm(theta) + noise_db * rng.standard_normal()
+            out.append(rec(len(out), float(power), phi=float(phi), theta=float(theta),
+                           dwell_s=20.0, motion_s=2.0, settle_s=0.5, acquire_s=0.1,
+                           planner="RRTConnect", planning_ms=float(len(out) % 10),
+                           path_length_rad=0.25, noise_floor_dbm=-70.0))
+    return out
+
+
+def ideal_reference(records) -> dict[tuple[float, float, float], float]:
+    return {(r.phi_deg, r.theta_deg, r.radius_m): pattern_dbm(r.theta_deg) for r in records}
+
+
+# -- hand-computed ---------------------------------------------------------------------------
+
+
+def test_error_stats_hand_example():
+    # errors 0, -1, -2, -3 dB
+    s = error_stats([-30.0, -31.0, -32.0, -33.0], [-30.0] * 4)
+    assert s.n == 4
+    assert s.mae_db == pytest.approx(1.5, abs=EXACT_DB)
+    assert s.rmse_db == pytest.approx(math.sqrt(14.0 / 4.0), abs=EXACT_DB)
+    assert s.bias_db == pytest.approx(-1.5, abs=EXACT_DB)
+    assert s.std_db == pytest.approx(math.sqrt(1.25), abs=EXACT_DB)
+    assert (s.min_abs_db, s.median_abs_db, s.max_abs_db) == (0.0, 1.5, 3.0)
+    assert s.std_abs_db == pytest.approx(math.sqrt(1.25), abs=EXACT_DB)
+    assert s.pearson is None  # constant reference: rho undefined, not NaN
+
+
+def test_pearson_hand_example_and_scipy_agree():
+    # dx = (-1, 0, 1), dy = (-7/3, -1/3, 8/3): rho = 5 / sqrt(2 * 114/9)
+    expected = 5.0 / math.sqrt(2.0 * 114.0 / 9.0)
+    assert pearson_rho([1, 2, 3], [2, 4, 7]) == pytest.approx(expected, abs=EXACT_DB)
+    x = np.random.default_rng(1).normal(size=50)
+    y = x + np.random.default_rng(2).normal(size=50)
+    assert pearson_rho(x, y) == pytest.approx(stats.pearsonr(x, y)[0], abs=1e-12)
+    assert pearson_rho([1.0], [2.0]) is None
+    with pytest.raises(ValueError):
+        pearson_rho([1, 2], [1, 2, 3])
+
+
+def test_empty_error_stats_are_none():
+    s = error_stats([], [])
+    assert s.n == 0 and s.mae_db is None and s.rmse_db is None and s.pearson is None
+
+
+def test_coverage_counts_only_valid_expected_points():
+    records = [rec(0, -30.0), rec(1, -31.0, status="invalid"), rec(2, None),
+               rec(3, -33.0), rec(7, -30.0)]
+    assert coverage(records, 5) == pytest.approx(2 / 5)
+    assert coverage(records, [0, 3]) == 1.0
+    assert coverage(records, 0) == 0.0
+
+
+def test_snr_from_argument_from_records_or_none():
+    records = [rec(0, -30.0, noise_floor_dbm=-70.0), rec(1, -40.0, phi=10.0,
+                                                         noise_floor_dbm=-72.0)]
+    assert compute_scan_metrics(records, noise_floor_dbm=-65.0).snr_db == pytest.approx(35.0)
+    m = compute_scan_metrics(records)  # median of -70, -72 = -71
+    assert m.noise_floor_dbm == pytest.approx(-71.0) and m.snr_db == pytest.approx(41.0)
+    assert compute_scan_metrics([rec(0, -30.0)]).snr_db is None
+    assert per_point_snr_db(records) == {0: 40.0, 1: 32.0}
+    assert per_point_snr_db(records, -80.0) == {0: 50.0, 1: 40.0}
+
+
+def test_peak_direction_ties_go_to_lowest_index_regardless_of_order():
+    records = [rec(5, -30.0, phi=50.0, theta=20.0), rec(2, -30.0, phi=20.0, theta=10.0),
+               rec(1, -35.0), rec(3, -20.0, status="invalid")]
+    assert peak_direction(records) == (-30.0, 20.0, 10.0)
+    assert peak_direction(list(reversed(records))) == (-30.0, 20.0, 10.0)
+    assert peak_direction([rec(0, None)]) is None
+
+
+def test_reference_by_index_and_by_key_agree_and_keys_are_normalized():
+    records = [rec(0, -30.0, phi=0.0), rec(1, -31.0, phi=350.0), rec(2, -32.0, phi=20.0)]
+    by_index = {0: -30.5, 1: -30.0}
+    by_key = {(360.0, 10.0000001, 0.05): -30.5, (-10.0, 10.0, 0.05): -30.0}
+    assert resolve_reference(records, by_index) == resolve_reference(records, by_key) == \
+        {0: -30.5, 1: -30.0}
+    m = compute_scan_metrics(records, by_key)
+    assert m.compared == 2 and m.reference_missing == 1
+    assert m.mae_db == pytest.approx(0.75, abs=EXACT_DB)
+    assert errors_by_index(records, by_index) == {0: 0.5, 1: -1.0}
+    with pytest.raises(TypeError):
+        resolve_reference(records, {"a": 1.0})
+
+
+def test_synthetic_scan_against_ideal_reference():
+    noise_db = 0.5
+    records = synthetic_scan(noise_db, seed=3)
+    m = compute_scan_metrics(records, ideal_reference(records), expected=len(records))
+    n = len(records)
+    assert (m.points, m.measured, m.coverage, m.compared) == (n, n, 1.0, n)
+    # Gaussian noise: E|e| = sigma*sqrt(2/pi), E e^2 = sigma^2; 252 samples -> ~8 % spread
+    assert m.mae_db == pytest.approx(noise_db * math.sqrt(2 / math.pi), rel=0.15)
+    assert m.rmse_db == pytest.approx(noise_db, rel=0.15)
+    assert m.pearson > 0.99
+    assert m.peak_theta_deg == 0.0 and m.reference_peak_theta_deg == 0.0
+    assert m.snr_db == pytest.approx(m.max_prx_dbm + 70.0)
+    assert m.rmse_db ** 2 == pytest.approx(m.errors.bias_db ** 2 + m.std_db ** 2, rel=1e-9)
+
+
+def test_ring_breakdown_counts_and_errors():
+    records = [rec(0, -30.0, phi=0.0, theta=0.0), rec(1, -31.0, phi=90.0, theta=0.0),
+               rec(2, None, phi=0.0, theta=20.0), rec(3, -40.0, phi=90.0, theta=20.0),
+               rec(4, -50.0, phi=0.0, theta=20.0, radius=0.08)]
+    ref = {0: -30.0, 1: -30.0, 3: -42.0, 4: -50.0}
+    rings = ring_breakdown(records, ref)
+    assert [(r.radius_m, r.theta_deg, r.points, r.measured) for r in rings] == [
+        (0.05, 0.0, 2, 2), (0.05, 20.0, 2, 1), (0.08, 20.0, 1, 1)]
+    assert rings[0].errors.mae_db == pytest.approx(0.5)
+    assert rings[0].max_prx_dbm == -30.0 and rings[0].mean_prx_dbm == pytest.approx(-30.5)
+    assert rings[1].coverage == 0.5 and rings[1].errors.mae_db == pytest.approx(2.0)
+    assert rings[2].errors.mae_db == 0.0
+
+
+def test_timing_metrics():
+    records = [rec(i, -30.0, phi=10.0 * i, motion_s=2.0, settle_s=0.5, dwell_s=20.0,
+                   acquire_s=0.5, planner="RRTConnect", planning_ms=float(i),
+                   lab_time_s=23.0 * (i + 1), home_fallback=(i == 3)) for i in range(5)]
+    records.append(rec(5, None, planner="RRTConnect", planning_ms=100.0))
+    t = timing_metrics(records)
+    assert t.estimated_lab_s == pytest.approx(5 * 23.0)
+    assert t.lab_timeline_s == 115.0
+    assert t.dwell_s_per_point == 20.0  # over acquired points only
+    assert t.planning_median_ms == pytest.approx(2.5)
+    assert t.planning_p95_ms == pytest.approx(np.percentile([0, 1, 2, 3, 4, 100], 95))
+    assert t.home_fallbacks == 1
+
+
+def test_repeat_scan_mae_hand_example():
+    a = [rec(0, -30.0), rec(1, -31.0, phi=10.0), rec(2, -32.0, phi=20.0),
+         rec(3, None, phi=30.0)]
+    b = [rec(0, -30.2), rec(1, -30.6, phi=10.0), rec(2, -32.0, phi=20.0, status="invalid"),
+         rec(3, -33.0, phi=30.0)]
+    cmp = repeat_scan_mae(a, b)
+    assert cmp.points_compared == 2
+    assert cmp.mae_db == pytest.approx(0.3, abs=EXACT_DB)
+    assert cmp.max_abs_db == pytest.approx(0.4, abs=EXACT_DB)
+    assert set(cmp.to_json_dict()) >= {"mae_db", "points_compared"}
+
+
+def test_repeat_scan_of_different_grids_is_refused():
+    with pytest.raises(ScenarioError) as exc:
+        repeat_scan_mae([rec(0, -30.0)], [rec(0, -30.0, phi=15.0)], label_b="runs/b")
+    assert exc.value.file == "runs/b" and exc.value.field == "index 0"
+
+
+def test_two_noise_seeds_repeat_mae_matches_noise_level():
+    noise_db = 0.2
+    a, b = synthetic_scan(noise_db, seed=1), synthetic_scan(noise_db, seed=2)
+    cmp = repeat_scan_mae(a, b)
+    # difference of two N(0, s^2) -> N(0, 2 s^2): E|d| = 2 s / sqrt(pi)
+    assert cmp.points_compared == len(a)
+    assert cmp.mae_db == pytest.approx(2 * noise_db / math.sqrt(math.pi), rel=0.15)
+
+
+def test_to_json_dict_has_run_keys_and_is_strict_json_without_reference():
+    m = compute_scan_metrics([rec(0, -30.0), rec(1, None, phi=10.0)])
+    d = m.to_json_dict()
+    assert RUN_JSON_KEYS <= set(d)
+    assert d["mae_db"] is None and d["pearson"] is None and d["coverage"] == 0.5
+    json.dumps(d, allow_nan=False)
+    m = compute_scan_metrics(synthetic_scan(0.3, 0), ideal_reference(synthetic_scan(0.3, 0)))
+    d = json.loads(json.dumps(m.to_json_dict(), allow_nan=False))
+    assert d["mae_db"] == m.mae_db and len(d["rings"]) == 7
+    assert isinstance(m, ScanMetrics)
+
+
+def test_duplicate_index_last_record_wins_in_metrics():
+    records = [rec(0, -10.0), rec(0, -30.0)]
+    m = compute_scan_metrics(records, {0: -30.0})
+    assert m.measured == 1 and m.mae_db == 0.0 and m.max_prx_dbm == -30.0
+
+
+# -- properties ------------------------------------------------------------------------------
+
+powers = st.floats(-120.0, 10.0, allow_nan=False)
+pairs = st.lists(st.tuples(powers, powers), min_size=1, max_size=40)
+
+
+@settings(max_examples=80, deadline=None)
+@given(pairs)
+def test_mae_le_rmse_le_max_and_rmse_decomposes(data):
+    m, r = zip(*data)
+    s = error_stats(m, r)
+    tol = 1e-9 * (1 + s.max_abs_db)
+    assert s.min_abs_db <= s.median_abs_db + tol
+    assert s.mae_db <= s.rmse_db + tol
+    assert s.rmse_db <= s.max_abs_db + tol
+    assert s.rmse_db ** 2 == pytest.approx(s.bias_db ** 2 + s.std_db ** 2, rel=1e-6,
+                                           abs=1e-9)
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.lists(powers, min_size=1, max_size=40))
+def test_identical_sets_have_zero_error_and_unit_rho(values):
+    s = error_stats(values, values)
+    assert s.mae_db == 0.0 and s.rmse_db == 0.0 and s.max_abs_db == 0.0
+    if len(set(values)) > 1:
+        assert s.pearson == pytest.approx(1.0, abs=1e-9)
+    records = [rec(i, v, phi=float(i)) for i, v in enumerate(values)]
+    assert repeat_scan_mae(records, records).mae_db == 0.0
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(powers, min_size=2, max_size=40), st.floats(0.1, 10.0),
+       st.floats(-50.0, 50.0), st.booleans())
+def test_rho_of_linear_transform_is_plus_minus_one(values, scale, offset, negate):
+    x = np.asarray(values)
+    assume(np.ptp(x) > 1e-3)  # a numerically constant series has no correlation
+    a = -scale if negate else scale
+    assert pearson_rho(x, a * x + offset) == pytest.approx(-1.0 if negate else 1.0, abs=1e-9)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(powers, min_size=1, max_size=30), st.integers(0, 2 ** 32 - 1))
+def test_metrics_are_invariant_to_record_order(values, seed):
+    records = [rec(i, v, phi=float(10 * (i % 36)), theta=float(10 * (i // 36)),
+                   noise_floor_dbm=-70.0, planner="p", planning_ms=float(i))
+               for i, v in enumerate(values)]
+    records.append(rec(len(values), None, phi=5.0))
+    ref = {i: v + 0.5 * math.sin(i) for i, v in enumerate(values)}
+    shuffled = records[:]
+    random.Random(seed).shuffle(shuffled)
+    a = compute_scan_metrics(records, ref).to_json_dict()
+    b = compute_scan_metrics(shuffled, ref).to_json_dict()
+    assert a == b
