@@ -46,8 +46,8 @@ from raptar_twin.errors import ScenarioError
 STATUSES: tuple[str, ...] = ("measured", "invalid", "unreachable", "fault")
 #: Statuses that settle a point for good; a "fault" point is retried on resume.
 TERMINAL_STATUSES: frozenset[str] = frozenset({"measured", "invalid", "unreachable"})
-#: Fields that may differ between two runs with the same seed.
-WALL_CLOCK_FIELDS: tuple[str, ...] = ("wall_time_utc",)
+#: Fields that may differ between two runs with the same seed (planning_ms is compute time).
+WALL_CLOCK_FIELDS: tuple[str, ...] = ("wall_time_utc", "planning_ms")
 
 JOURNAL_NAME = "journal.jsonl"
 META_NAME = "meta.json"

@@ -97,10 +97,11 @@ class PlanningSpec:
 class AcquisitionSpec:
     dwell_s: float = 20.0
     center_freq_hz: float = 60.5e9
-    span_hz: float = 10e6
-    rbw_hz: float = 100e3
-    vbw_hz: float = 100e3
+    span_hz: float = 20e6
+    rbw_hz: float = 1e6
+    vbw_hz: float = 1e6
     sweep_points: int = 1001
+    reference_level_dbm: float = -10.0
     power_min_dbm: float = -90.0  # link-budget bounds for the validity check
     power_max_dbm: float = -10.0
     timeout_s: float = 10.0
@@ -326,6 +327,8 @@ def _acquisition(t: _Table) -> AcquisitionSpec:
         rbw_hz=t.number("rbw_hz", d.rbw_hz, gt=0.0),
         vbw_hz=t.number("vbw_hz", d.vbw_hz, gt=0.0),
         sweep_points=t.number("sweep_points", d.sweep_points, integer=True, ge=1, le=100001),
+        reference_level_dbm=t.number("reference_level_dbm", d.reference_level_dbm,
+                                     ge=-170.0, le=30.0),
         power_min_dbm=t.number("power_min_dbm", d.power_min_dbm),
         power_max_dbm=t.number("power_max_dbm", d.power_max_dbm),
         timeout_s=t.number("timeout_s", d.timeout_s, gt=0.0, le=600.0),

@@ -154,6 +154,9 @@ class Scene:
         self.config = config
         self.model = mujoco.MjModel.from_xml_string(root.to_xml_string(), root.get_assets())
         m = self.model
+        # Franka's controller compensates gravity including the configured tool payload; the
+        # twin's position actuators get the same help (static bodies are unaffected).
+        m.body_gravcomp[:] = 1.0
         self.T_offset = np.array(config.T_offset)
         self.joint_ids = np.array([m.joint(f"panda/joint{i + 1}").id for i in range(N_JOINTS)])
         self.qpos_adr = m.jnt_qposadr[self.joint_ids].copy()

@@ -116,7 +116,7 @@ def test_from_json_errors_name_source_and_field():
 def test_deterministic_dict_drops_only_wall_clock():
     rec = full_record(1)
     d = rec.deterministic_dict()
-    assert set(rec.to_dict()) - set(d) == set(jr.WALL_CLOCK_FIELDS) == {"wall_time_utc"}
+    assert set(rec.to_dict()) - set(d) == set(jr.WALL_CLOCK_FIELDS) == {"wall_time_utc", "planning_ms"}
 
 
 record_strategy = st.builds(

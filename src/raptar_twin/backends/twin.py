@@ -1,0 +1,197 @@
+"""The twin backends: the as-built MuJoCo world and a robot that moves under physics.
+
+:class:`TwinWorld` is the rig as it was *built*: the scenario's nominal rig plus a calibration
+error drawn (seeded, fixed for a "day") within the declared tolerances. :class:`TwinRobot`
+executes timed trajectories through the position actuators under MuJoCo physics, never by
+writing qpos, waits until the arm has settled, and is the safety monitor franky-sim lacks: any
+contact in the as-built world stops the motion with :class:`~raptar_twin.errors.RobotFault`
+naming the geoms.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from raptar_twin.errors import RobotFault
+from raptar_twin.geometry import euler_zyx_angles, offset_transform
+from raptar_twin.scenario import Scenario
+from raptar_twin.scene import Obstacle, Scene, nominal_offset, scene_config
+from raptar_twin.trajectory import TimedTrajectory
+
+SETTLE_SPEED_RAD_S = 2e-4  # every joint slower than this ...
+SETTLE_HOLD_S = 0.1  # ... for this long counts as settled
+MAX_SETTLE_S = 5.0
+# Panda pose repeatability is +-0.1 mm (ISO 9283, ~3 sigma); spread over the joints through a
+# ~0.6 m lever arm this is a per-joint sigma of about 0.1e-3 / 3 / 0.6 rad.
+_REPEATABILITY_LEVER_M = 0.6
+
+
+@dataclass(frozen=True)
+class CalibrationError:
+    """As-built minus nominal bracket: translation (m, flange frame) and Z-Y-X Euler (deg)."""
+
+    translation_m: tuple[float, float, float]
+    euler_deg: tuple[float, float, float]
+
+
+class TwinWorld:
+    """As-built cell for one simulated day (calibration error fixed by ``day_seed``)."""
+
+    def __init__(self, scenario: Scenario, day_seed: int | None = 0, *,
+                 calibration_error: CalibrationError | None = None,
+                 obstacles: tuple[Obstacle, ...] = ()) -> None:
+        self.scenario = scenario
+        rig = scenario.rig
+        if calibration_error is None:
+            calibration_error = draw_calibration_error(rig.bracket_tolerance_m,
+                                                       rig.bracket_tolerance_deg, day_seed)
+        self.calibration_error = calibration_error
+        gamma, beta, alpha = (n + e for n, e in zip(rig.bracket_euler_deg,
+                                                     calibration_error.euler_deg))
+        translation = np.add(rig.bracket_translation_m, calibration_error.translation_m)
+        self.T_offset_nominal = nominal_offset(rig)
+        self.T_offset = offset_transform(gamma, beta, alpha, translation)
+        self.scene = Scene(scene_config(rig, T_offset=self.T_offset, obstacles=obstacles))
+
+    def describe(self) -> dict:
+        """Nominal and as-built rig, for meta.json."""
+        rig = self.scenario.rig
+        angles = np.degrees(euler_zyx_angles(self.T_offset[:3, :3]))
+        return {
+            "nominal": {"bracket_euler_deg": list(rig.bracket_euler_deg),
+                        "bracket_translation_m": list(rig.bracket_translation_m),
+                        "sphere_centre_m": list(rig.sphere_centre_m), "riser": rig.riser},
+            "as_built": {"bracket_euler_deg": [float(a) for a in angles],
+                         "bracket_translation_m": self.T_offset[:3, 3].tolist(),
+                         "calibration_error": {
+                             "translation_m": list(self.calibration_error.translation_m),
+                             "euler_deg": list(self.calibration_error.euler_deg)}},
+        }
+
+
+def draw_calibration_error(tolerance_m: float, tolerance_deg: float,
+                           seed: int | None) -> CalibrationError:
+    """Uniform within +-tolerance per axis: a bracket that passed its +-2 mm / +-1 deg check."""
+    if seed is None:
+        return CalibrationError((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    rng = np.random.default_rng([seed, 0xB4AC])
+    t = rng.uniform(-tolerance_m, tolerance_m, 3)
+    e = rng.uniform(-tolerance_deg, tolerance_deg, 3)
+    return CalibrationError(tuple(map(float, t)), tuple(map(float, e)))
+
+
+@dataclass(frozen=True)
+class ExecutionResult:
+    duration_s: float  # simulated motion time
+    steps: int
+
+
+class TwinRobot:
+    """RobotBackend over the as-built MuJoCo world (physics, position actuators)."""
+
+    def __init__(self, world: TwinWorld, clock, rng: np.random.Generator | None = None, *,
+                 q_init_rad=None, repeatability_m: float | None = None) -> None:
+        self.world = world
+        self.scene: Scene = world.scene
+        self.model = self.scene.model
+        self.data = mujoco.MjData(self.model)
+        self.clock = clock
+        self.rng = rng
+        self.repeatability_m = (world.scenario.robot.repeatability_m
+                                if repeatability_m is None else repeatability_m)
+        self.dt_s = float(self.model.opt.timestep)
+        q0 = np.array(world.scenario.robot.home_q_rad if q_init_rad is None else q_init_rad)
+        self._qadr, self._dadr = self.scene.qpos_adr, self.scene.dof_adr
+        self.data.qpos[self._qadr] = q0
+        self.data.ctrl[:] = q0
+        mujoco.mj_forward(self.model, self.data)
+        self._fault: str | None = None
+
+    # --- state ---------------------------------------------------------------------------
+    def joint_positions(self) -> np.ndarray:
+        return self.data.qpos[self._qadr].copy()
+
+    def joint_velocities(self) -> np.ndarray:
+        return self.data.qvel[self._dadr].copy()
+
+    def flange_pose(self) -> np.ndarray:
+        return self.scene.site_pose(self.data, self.scene.flange_site)
+
+    def true_poses(self) -> tuple[np.ndarray, np.ndarray]:
+        """(T_world_probe, T_world_dut) read from the physics state (the PXA emulator's input)."""
+        return self.scene.site_pose(self.data, self.scene.probe_site), self.scene.dut_pose()
+
+    # --- motion --------------------------------------------------------------------------
+    def execute(self, trajectory: TimedTrajectory) -> ExecutionResult:
+        if self._fault:
+            raise RobotFault(f"robot is in fault state ({self._fault}); call recover() first")
+        q_now = self.joint_positions()
+        if np.max(np.abs(trajectory.q_rad[0] - q_now)) > 1e-3:
+            raise RobotFault("trajectory does not start at the current joint state "
+                             f"(max deviation {np.max(np.abs(trajectory.q_rad[0] - q_now)):.4f} rad)")
+        n = int(math.ceil(trajectory.duration_s / self.dt_s))
+        ref = trajectory.sample(np.arange(1, n + 1) * self.dt_s)
+        ref[-1] = ref[-1] + self._repeatability_offset()
+        m, d = self.model, self.data
+        for k in range(n):
+            d.ctrl[:] = ref[k]
+            mujoco.mj_step(m, d)
+            if d.ncon:
+                self._on_contact(k * self.dt_s)
+        self.clock.sleep(n * self.dt_s)
+        return ExecutionResult(n * self.dt_s, n)
+
+    def _repeatability_offset(self) -> np.ndarray:
+        if self.rng is None or self.repeatability_m <= 0:
+            return np.zeros(len(self._qadr))
+        sigma = self.repeatability_m / 3.0 / _REPEATABILITY_LEVER_M
+        return self.rng.normal(0.0, sigma, len(self._qadr))
+
+    def _on_contact(self, t_s: float) -> None:
+        d, names = self.data, self.scene.geom_names
+        worst = min(range(d.ncon), key=lambda i: d.contact[i].dist)
+        c = d.contact[worst]
+        a, b = names[c.geom1], names[c.geom2]
+        self._fault = f"contact {a} <-> {b}"
+        self._hold_here()
+        raise RobotFault(f"contact in the as-built world: {a} <-> {b} "
+                         f"(depth {-c.dist * 1000:.2f} mm) at t = {t_s:.3f} s into the motion")
+
+    def _hold_here(self) -> None:
+        self.data.ctrl[:] = self.joint_positions()
+
+    def wait_settled(self, speed_rad_s: float = SETTLE_SPEED_RAD_S, hold_s: float = SETTLE_HOLD_S,
+                     timeout_s: float = MAX_SETTLE_S) -> float:
+        """Step with the final command held until every joint is slower than ``speed_rad_s`` for
+        ``hold_s``; returns the settling time (s, simulated) and advances the clock by it."""
+        m, d = self.model, self.data
+        hold_steps = max(1, int(round(hold_s / self.dt_s)))
+        quiet, steps = 0, 0
+        max_steps = int(timeout_s / self.dt_s)
+        while quiet < hold_steps:
+            if steps >= max_steps:
+                raise RobotFault(f"arm did not settle within {timeout_s} s (max joint speed "
+                                 f"{np.max(np.abs(self.joint_velocities())):.2e} rad/s)")
+            mujoco.mj_step(m, d)
+            steps += 1
+            if d.ncon:
+                self._on_contact(steps * self.dt_s)
+            quiet = quiet + 1 if np.max(np.abs(d.qvel[self._dadr])) < speed_rad_s else 0
+        settle_s = steps * self.dt_s
+        self.clock.sleep(settle_s)
+        return settle_s
+
+    def stop(self) -> None:
+        self._hold_here()
+
+    def recover(self) -> None:
+        """Clear a fault (the twin's analogue of franky's automatic error recovery)."""
+        self._fault = None
+        self._hold_here()
+
+    def close(self) -> None:
+        pass
