@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import math
 import time
+import traceback
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -200,7 +201,6 @@ class JointSpacePlanner:
         self.timeout_s = float(timeout_s)
         self.seed = seed
         self.optimize = optimize
-        self._callback_error: BaseException | None = None
 
     # ---- configuration and edge checks -------------------------------------------------
 
@@ -306,25 +306,38 @@ class JointSpacePlanner:
         return PlanResult(w, self.planner_name, time.perf_counter() - t0,
                           path_length_rad(w), straight_line=False, home_fallback=False)
 
-    def _guard(self, fn):
-        """Wrap a callback so a Python exception cannot unwind through OMPL's C++ (or threads)."""
-        def wrapped(*args):
-            if self._callback_error is not None:
-                return False
-            try:
-                return bool(fn(*args))
-            except BaseException as exc:  # re-raised after solve
-                self._callback_error = exc
-                return False
-        return wrapped
-
     def _solve(self, qs: np.ndarray, qg: np.ndarray) -> np.ndarray:
-        """Run the OMPL planner + OMPL simplification; return the waypoints (N, 7)."""
-        self._callback_error = None
-        is_valid = self._guard(lambda st: self.is_valid(np.array([st[i] for i in range(N_JOINTS)])))
-        edge_ok = self._guard(
-            lambda s1, s2: self.is_edge_valid(np.array([s1[i] for i in range(N_JOINTS)]),
-                                              np.array([s2[i] for i in range(N_JOINTS)])))
+        """OMPL planner + vertex reduction; the waypoints (N, 7) or PlanningFailure.
+
+        Errors are raised here, outside :meth:`_run_ompl`, so no exception traceback holds a
+        frame that still references OMPL objects (such a frame, kept alive by a caller, would
+        survive to interpreter exit and trigger nanobind's leak report).
+        """
+        errors: list[BaseException] = []
+        w, status = self._run_ompl(qs, qg, errors)
+        if errors:
+            raise errors[0]
+        if w is None:
+            raise PlanningFailure(
+                f"{self.planner_name} found no path within {self.timeout_s:g} s ({status})")
+        # OMPL ends exactly at the given states, but pin them against float round-trips.
+        w[0], w[-1] = qs, qg
+        return w
+
+    def _run_ompl(self, qs: np.ndarray, qg: np.ndarray,
+                  errors: list[BaseException]) -> tuple[np.ndarray | None, str]:
+        # holder: the termination condition, so a failing callback can stop the solve. It is
+        # emptied in ``finally``: holder -> ptc -> pdef -> si -> callbacks -> holder would be a
+        # reference cycle through C++ that Python's GC cannot see.
+        holder: list = []
+        try:
+            return self._run_ompl_inner(qs, qg, errors, holder)
+        finally:
+            holder.clear()
+
+    def _run_ompl_inner(self, qs, qg, errors, holder) -> tuple[np.ndarray | None, str]:
+        is_valid = _guarded(lambda st: self.is_valid(_to_q(st)), errors, holder)
+        edge_ok = _guarded(lambda s1, s2: self.is_edge_valid(_to_q(s1), _to_q(s2)), errors, holder)
         with _ompl_quiet():
             if self.seed is not None:
                 ou.RNG.setSeed(_ompl_seed(self.seed))
@@ -354,25 +367,17 @@ class JointSpacePlanner:
                 # AORRTC ignores the satisfied cost threshold; stop it at the first exact solution.
                 ptc = ob.plannerOrTerminationCondition(
                     ptc, ob.exactSolnPlannerTerminationCondition(setup.getProblemDefinition()))
-            status = setup.solve(ptc)
-            if self._callback_error is not None:
-                raise self._callback_error
-            if not setup.haveExactSolutionPath():
-                kind = status.asString() if hasattr(status, "asString") else str(status)
-                raise PlanningFailure(
-                    f"{self.planner_name} found no path within {self.timeout_s:g} s ({kind})")
+            holder.append(ptc)
+            status = setup.solve(ptc).asString()
+            if errors or not setup.haveExactSolutionPath():
+                return None, status
             path = setup.getSolutionPath()
             # Only vertex reduction: it validates through our motion validator. OMPL 2.0.1's
             # partialShortcutPath / ropeShortcutPath returned edges that cut obstacle corners
             # (not validated by the motion validator), so shortcutting is done in _shortcut.
             og.PathSimplifier(si).reduceVertices(path)
-            if self._callback_error is not None:
-                raise self._callback_error
-            w = np.array([[path.getState(i)[j] for j in range(N_JOINTS)]
-                          for i in range(path.getStateCount())])
-        # OMPL ends exactly at the given states, but pin them against float round-trips.
-        w[0], w[-1] = qs, qg
-        return w
+            w = np.array([_to_q(path.getState(i)) for i in range(path.getStateCount())])
+        return w, status
 
     def _shortcut(self, waypoints: np.ndarray) -> np.ndarray:
         """Shorten a valid path: greedy vertex pruning, then seeded random full and partial
@@ -446,6 +451,35 @@ def _insert_at(w: np.ndarray, cum: np.ndarray, s: float) -> tuple[np.ndarray, in
     frac = (s - cum[i]) / (cum[i + 1] - cum[i])
     q = w[i] + frac * (w[i + 1] - w[i])
     return np.vstack([w[:i + 1], q, w[i + 1:]]), i + 1
+
+
+def _to_q(state) -> np.ndarray:
+    return np.array([state[i] for i in range(N_JOINTS)])
+
+
+def _guarded(fn: Callable[..., bool], errors: list[BaseException],
+             holder: list) -> Callable[..., bool]:
+    """Wrap a callback so a Python exception cannot unwind through OMPL's C++ (or its threads):
+    the first one is recorded in ``errors`` (re-raised after solve), the state is rejected and
+    the termination condition in ``holder`` (if any) is triggered."""
+
+    def wrapped(*args) -> bool:
+        if errors:
+            return False
+        try:
+            return bool(fn(*args))
+        except BaseException as exc:
+            # Keep the traceback as text only: its frames' f_back chain leads to the frame
+            # that called solve and would keep every OMPL object of this plan alive.
+            tb = exc.__traceback__.tb_next if exc.__traceback__ is not None else None
+            exc.add_note("raised inside an OMPL callback:\n" + "".join(traceback.format_tb(tb)))
+            errors.append(exc.with_traceback(None))
+            del exc, tb
+            if holder:
+                holder[0].terminate()  # stop the planner now instead of at its timeout
+            return False
+
+    return wrapped
 
 
 class _CallbackMotionValidator(ob.MotionValidator):
