@@ -2,9 +2,13 @@
 
 Two speeds:
 
-* :meth:`CollisionChecker.is_free` — the planner's validity check. Every collidable geom gets a
-  margin equal to the minimum clearance, so MuJoCo's own broad/narrow phase reports any pair
-  closer than the clearance as a contact; a configuration is free when no contact is generated.
+* :meth:`CollisionChecker.is_free` — the planner's validity check. Every environment geom (the
+  static fixtures: table, DUT, riser, absorbers) gets a margin equal to the minimum clearance, so
+  MuJoCo's own broad/narrow phase reports any robot/tool geom closer than that to the
+  environment as a contact; a configuration is free when no contact is generated. Robot-robot
+  and tool-robot pairs are checked for contact without the clearance margin: the lab's bracket
+  sits 0.9 mm above link6 by design, and self-distances are fixed by the kinematics, not by
+  placement uncertainty.
 * :meth:`CollisionChecker.check` — the same query, but names the geoms in contact and, with
   ``clearance=True``, the exact minimum distance over all checked pairs (``mj_geomDistance``).
 
@@ -34,7 +38,7 @@ class Contact:
 
 @dataclass(frozen=True)
 class CollisionReport:
-    free: bool  # no pair closer than the minimum clearance
+    free: bool  # no contact, and nothing closer than the minimum clearance to the environment
     penetrating: bool  # some pair actually overlaps (distance < 0)
     contacts: tuple[Contact, ...]
     min_distance_m: float | None = None  # over all checked pairs (only with clearance=True)
@@ -57,7 +61,11 @@ class CollisionChecker:
         self.model = copy.copy(scene.model)
         m = self.model
         collidable = (m.geom_contype != 0) | (m.geom_conaffinity != 0)
-        m.geom_margin[collidable] = self.min_clearance_m
+        static = m.body_weldid[m.geom_bodyid] == 0
+        robot = np.array([n.startswith("panda/") for n in scene.geom_names])
+        self.environment = collidable & static & ~robot
+        m.geom_margin[:] = 0.0
+        m.geom_margin[self.environment] = self.min_clearance_m
         m.geom_gap[:] = 0.0
         self.data = mujoco.MjData(m)
         self._qadr = scene.qpos_adr
@@ -82,7 +90,7 @@ class CollisionChecker:
                 if not ((m.geom_contype[a] & m.geom_conaffinity[b]) or
                         (m.geom_contype[b] & m.geom_conaffinity[a])):
                     continue
-                if frozenset((int(weld[ba]), int(weld[bb]))) in excluded:
+                if frozenset((int(ba), int(bb))) in excluded:  # MJCF excludes name bodies
                     continue
                 if frozenset((a, b)) in self._extra_allowed:
                     continue
@@ -103,8 +111,7 @@ class CollisionChecker:
             g1, g2 = int(c.geom1), int(c.geom2)
             if self._extra_allowed and frozenset((g1, g2)) in self._extra_allowed:
                 continue
-            if c.dist < self.min_clearance_m:
-                out.append((g1, g2, float(c.dist)))
+            out.append((g1, g2, float(c.dist)))  # generated => closer than the pair's margin
         return out
 
     def is_free(self, q_rad) -> bool:

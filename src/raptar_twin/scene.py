@@ -5,10 +5,11 @@ dm_control's ``mjcf`` attachment. The rig parameters (bracket Euler offsets and 
 DUT position) come from the scenario's :class:`~raptar_twin.scenario.RigSpec`; the twin builds the
 *as-built* variant by passing the perturbed ``T_offset`` / DUT shift explicitly.
 
-Names in the compiled model: robot geoms ``panda/<geom>``, tool geoms ``bracket/plate``,
-``bracket/arm``, ``mixer/body``, ``horn/flare``; static geoms ``table/top``, ``dut/fixture``,
-``riser/block``, ``absorbers/table_sheet``, ``absorbers/overhead_sheet``; sites ``panda/flange``,
-``horn/aperture`` (the probe frame), ``dut_antenna`` (the sphere centre / DUT antenna frame).
+Names in the compiled model follow the attachment tree: robot geoms ``panda/<geom>``, tool geoms
+``panda/bracket/plate``, ``panda/bracket/arm``, ``panda/mixer/body``, ``panda/horn/flare``;
+static geoms ``table/top``, ``dut/fixture``, ``riser/block``, ``absorbers/table_sheet``,
+``absorbers/overhead_sheet``; sites ``panda/flange``, ``panda/horn/aperture`` (the probe frame),
+``dut_antenna`` (the sphere centre / DUT antenna frame).
 
 MuJoCo's parent filter is disabled because it would also hide tool-vs-link6 contacts (the tool
 is welded to link7, whose parent is link6); the allowed pairs are listed explicitly instead.
@@ -42,7 +43,7 @@ TABLE_TOP_Z_M = 0.02
 # Adjacent links touch by construction at their joints: never a collision.
 ADJACENT_LINK_PAIRS = tuple((f"link{i}", f"link{i + 1}") for i in range(7))
 STATIC_BODIES = ("table/", "dut/", "riser/", "absorbers/", "corner_reflector/")
-TOOL_GEOMS = ("bracket/plate", "bracket/arm", "mixer/body", "horn/flare")
+TOOL_GEOMS = ("panda/bracket/plate", "panda/bracket/arm", "panda/mixer/body", "panda/horn/flare")
 
 
 @dataclass(frozen=True)
@@ -162,7 +163,7 @@ class Scene:
         self.qpos_adr = m.jnt_qposadr[self.joint_ids].copy()
         self.dof_adr = m.jnt_dofadr[self.joint_ids].copy()
         self.flange_site = m.site("panda/flange").id
-        self.probe_site = m.site("horn/aperture").id
+        self.probe_site = m.site("panda/horn/aperture").id
         self.dut_site = m.site("dut_antenna").id
         self.q_min_rad = m.jnt_range[self.joint_ids, 0].copy()
         self.q_max_rad = m.jnt_range[self.joint_ids, 1].copy()

@@ -57,8 +57,8 @@ def test_horn_pushed_into_dut_is_reported_naming_both_geoms(table_scenario, chec
     report = checker.check(q)
     assert not report.free and report.penetrating
     pairs = {frozenset((c.geom_a, c.geom_b)) for c in report.contacts}
-    assert frozenset(("horn/flare", "dut/fixture")) in pairs
-    assert "horn/flare" in report.describe() and "dut/fixture" in report.describe()
+    assert frozenset(("panda/horn/flare", "dut/fixture")) in pairs
+    assert "panda/horn/flare" in report.describe() and "dut/fixture" in report.describe()
     assert not checker.is_free(q)
 
 
@@ -77,7 +77,7 @@ def test_clearance_margin_flags_near_misses(table_scenario):
     report = tight.check(HOME, clearance=True)
     assert not report.free and not report.penetrating
     assert report.contacts[0].distance_m == pytest.approx(gap_m, abs=2e-4)
-    assert {report.contacts[0].geom_a, report.contacts[0].geom_b} == {"horn/flare", "probe_target"}
+    assert {report.contacts[0].geom_a, report.contacts[0].geom_b} == {"panda/horn/flare", "probe_target"}
     assert report.min_distance_m == pytest.approx(gap_m, abs=2e-4)
 
 
@@ -86,10 +86,10 @@ def test_allowed_pairs_are_explicit(checker):
     checked = {frozenset((names[a], names[b])) for a, b in checker.pairs}
     # Tool vs link6 is checked (MuJoCo's parent filter would have hidden it) ...
     link6 = [n for n in names if n.startswith("panda/link6")]
-    assert any(frozenset(("bracket/arm", g)) in checked for g in link6)
+    assert any(frozenset(("panda/bracket/arm", g)) in checked for g in link6)
     # ... adjacent links, tool vs link7 (welded) and static-static pairs are not.
     link7 = [n for n in names if n.startswith("panda/link7")]
-    assert not any(frozenset(("horn/flare", g)) in checked for g in link7)
+    assert not any(frozenset(("panda/horn/flare", g)) in checked for g in link7)
     assert frozenset(("table/top", "dut/fixture")) not in checked
     link3 = [n for n in names if n.startswith("panda/link3")]
     link4 = [n for n in names if n.startswith("panda/link4")]
