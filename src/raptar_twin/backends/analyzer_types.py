@@ -1,0 +1,281 @@
+"""Spectrum-analyzer value types and validators shared by the PXA driver and the virtual PXA.
+
+Importable without pyvisa: the scenario layer validates ``AnalyzerSettings`` at load time, the
+driver uses the same validators in its declarative settings, and trace analysis is a pure
+function so it can be tested on its own.
+
+Enumerated values use the SCPI short forms the X-series returns from queries ("POS", "MAXH"), so
+a setting read back from the instrument compares equal to the one that was written.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+# --- instrument limits (Keysight X-series PXA N9030B / N9040B; swept SA mode) -------------------
+CENTER_RANGE_HZ = (10.0, 1.1e12)  # external mixing reaches 1.1 THz
+SPAN_RANGE_HZ = (10.0, 1.1e12)  # zero span is excluded: the acquisition needs a swept trace
+RBW_RANGE_HZ = (1.0, 8e6)
+VBW_RANGE_HZ = (1.0, 50e6)
+SWEEP_POINTS_RANGE = (1, 100001)
+REFERENCE_LEVEL_RANGE_DBM = (-170.0, 30.0)
+HOLD_COUNT_RANGE = (1, 10000)  # "average/hold number"; averaging and MAX HOLD share it
+DETECTORS = ("AVER", "EAV", "NEG", "NORM", "POS", "QPE", "RAV", "SAMP")
+TRACE_TYPES = ("AVER", "MAXH", "MINH", "WRIT")
+DATA_FORMATS = ("ASC", "REAL,32")
+BYTE_ORDERS = ("NORM", "SWAP")  # NORM = big-endian (the X-series default)
+INPUT_PORTS = ("EMIX", "RF")  # EMIX = external (harmonic) mixer input, option EXM
+# Waveguide bands of Keysight's external mixers (Hz); the WR-15 M1971V covers V band.
+MIXER_BANDS_HZ: dict[str, tuple[float, float]] = {
+    "A": (26.5e9, 40e9),
+    "Q": (33e9, 50e9),
+    "U": (40e9, 60e9),
+    "V": (50e9, 75e9),
+    "E": (60e9, 90e9),
+    "W": (75e9, 110e9),
+    "F": (90e9, 140e9),
+    "D": (110e9, 170e9),
+    "G": (140e9, 220e9),
+    "Y": (170e9, 260e9),
+    "J": (220e9, 325e9),
+}
+# A SCPI instrument answers 9.91E37 for "not a number".
+SCPI_NAN = 9.91e37
+# Any trace value outside this window is not a power an analyzer can display: malformed data.
+PLAUSIBLE_TRACE_DBM = (-250.0, 60.0)
+POWER_EXTRACTIONS = ("peak", "center")
+
+
+# --- validators (pymeasure spirit: each returns the cleaned value or raises ValueError) ---------
+Validator = Callable[[object], object]
+
+
+def strict_range(low: float, high: float, unit: str = "") -> Validator:
+    """Accept a real number in [low, high]; bools and non-finite values are rejected."""
+
+    suffix = f" {unit}" if unit else ""
+
+    def check(value: object) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+            raise ValueError(f"must be a number in [{low:g}, {high:g}]{suffix}, got {value!r}")
+        v = float(value)
+        if not math.isfinite(v) or not low <= v <= high:
+            raise ValueError(f"must be in [{low:g}, {high:g}]{suffix}, got {v:g}")
+        return v
+
+    return check
+
+
+def strict_int_range(low: int, high: int) -> Validator:
+    """Accept an integer (or integral float) in [low, high]."""
+
+    def check(value: object) -> int:
+        if isinstance(value, bool):
+            raise ValueError(f"must be an integer in [{low}, {high}], got {value!r}")
+        if isinstance(value, (float, np.floating)) and float(value).is_integer():
+            value = int(value)
+        if not isinstance(value, (int, np.integer)) or not low <= int(value) <= high:
+            raise ValueError(f"must be an integer in [{low}, {high}], got {value!r}")
+        return int(value)
+
+    return check
+
+
+def strict_discrete_set(values: Sequence[str]) -> Validator:
+    """Accept one of ``values`` (case-insensitive, returned in canonical spelling)."""
+    canonical = {v.upper(): v for v in values}
+
+    def check(value: object) -> str:
+        if isinstance(value, str) and value.strip().upper() in canonical:
+            return canonical[value.strip().upper()]
+        raise ValueError(f"must be one of {', '.join(values)}, got {value!r}")
+
+    return check
+
+
+def strict_bool(value: object) -> bool:
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    raise ValueError(f"must be true or false, got {value!r}")
+
+
+# --- response parsers (raise ValueError on anything that is not a clean value) ----------------
+def parse_number(text: str) -> float:
+    """Parse an NR1/NR2/NR3 response ("+6.05000000E+010"); reject NaN, inf and SCPI's 9.91E37."""
+    try:
+        v = float(text.strip())
+    except ValueError:
+        raise ValueError(f"not a number: {text!r}") from None
+    if not math.isfinite(v) or abs(v) >= SCPI_NAN * 0.999:
+        raise ValueError(f"not a finite number: {text!r}")
+    return v
+
+
+def parse_int(text: str) -> int:
+    v = parse_number(text)
+    if not v.is_integer():
+        raise ValueError(f"not an integer: {text!r}")
+    return int(v)
+
+
+def parse_bool(text: str) -> bool:
+    t = text.strip().upper()
+    if t in ("1", "ON"):
+        return True
+    if t in ("0", "OFF"):
+        return False
+    raise ValueError(f"not a boolean: {text!r}")
+
+
+def parse_token(text: str) -> str:
+    t = text.strip().strip('"').upper()
+    if not t:
+        raise ValueError("empty response")
+    return t
+
+
+def parse_data_format(text: str) -> str:
+    """``:FORM:DATA?`` answers "ASC,8" on the X-series (and "REAL,32"); normalize to DATA_FORMATS."""
+    t = parse_token(text).replace(" ", "")
+    if t.startswith("ASC"):
+        return "ASC"
+    if t in ("REAL,32",):
+        return "REAL,32"
+    raise ValueError(f"unsupported data format {text!r}; supported: {', '.join(DATA_FORMATS)}")
+
+
+def format_number(value: float | int) -> str:
+    """Numbers as the driver sends them: integers as NR1, reals as NR2 with a decimal point
+    ("60500000000.0", "-10.0"; NR3 only outside %.12g's fixed range), no unit suffix."""
+    if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+        return str(int(value))
+    text = f"{float(value):.12g}"
+    if "e" in text:
+        return f"{float(value):.12E}"
+    return text if "." in text else text + ".0"
+
+
+# --- value types ------------------------------------------------------------------------------
+_CHECKS: dict[str, Validator] = {
+    "center_hz": strict_range(*CENTER_RANGE_HZ, unit="Hz"),
+    "span_hz": strict_range(*SPAN_RANGE_HZ, unit="Hz"),
+    "rbw_hz": strict_range(*RBW_RANGE_HZ, unit="Hz"),
+    "vbw_hz": strict_range(*VBW_RANGE_HZ, unit="Hz"),
+    "detector": strict_discrete_set(DETECTORS),
+    "trace_type": strict_discrete_set(TRACE_TYPES),
+    "sweep_points": strict_int_range(*SWEEP_POINTS_RANGE),
+    "reference_level_dbm": strict_range(*REFERENCE_LEVEL_RANGE_DBM, unit="dBm"),
+    "data_format": strict_discrete_set(DATA_FORMATS),
+    "input_port": strict_discrete_set(INPUT_PORTS),
+    "mixer_band": strict_discrete_set(tuple(MIXER_BANDS_HZ)),
+}
+
+
+@dataclass(frozen=True)
+class AnalyzerSettings:
+    """What ``SpectrumAnalyzer.configure`` sets once per campaign (and ``read_settings`` returns).
+
+    Defaults: a CW tone of the DUT at 60.5 GHz seen through the WR-15 harmonic mixer (V band);
+    20 MHz span and 1 MHz RBW keep the tone well inside the trace even with a few MHz of DUT
+    frequency error; positive-peak detector + MAX HOLD as in the published method.
+    """
+
+    center_hz: float = 60.5e9
+    span_hz: float = 20e6
+    rbw_hz: float = 1e6
+    vbw_hz: float = 1e6
+    detector: str = "POS"
+    trace_type: str = "MAXH"
+    sweep_points: int = 1001
+    reference_level_dbm: float = -10.0
+    data_format: str = "ASC"
+    input_port: str = "EMIX"  # RF = the analyzer's own RF input; then mixer_band is not sent
+    mixer_band: str = "V"
+
+    def __post_init__(self) -> None:
+        for name, check in _CHECKS.items():
+            try:
+                object.__setattr__(self, name, check(getattr(self, name)))
+            except ValueError as exc:
+                raise ValueError(f"{name}: {exc}") from None
+        if self.input_port == "EMIX":
+            low, high = MIXER_BANDS_HZ[self.mixer_band]
+            start, stop = self.center_hz - self.span_hz / 2, self.center_hz + self.span_hz / 2
+            if start < low or stop > high:
+                raise ValueError(
+                    f"center_hz/span_hz: sweep {start:g}..{stop:g} Hz leaves mixer band "
+                    f"{self.mixer_band} ({low:g}..{high:g} Hz)"
+                )
+
+
+@dataclass(frozen=True)
+class Acquisition:
+    """One MAX-HOLD acquisition: the extracted received power and the trace it came from.
+
+    ``started_s``/``finished_s`` are on the clock passed to ``acquire`` (sim or wall time).
+    ``noise_floor_dbm`` is the median of the trace away from the peak (see ``analyze_trace``).
+    """
+
+    power_dbm: float
+    freq_hz: float
+    trace_dbm: tuple[float, ...]
+    sweep_time_s: float
+    hold_count: int
+    center_hz: float
+    span_hz: float
+    rbw_hz: float
+    noise_floor_dbm: float
+    started_s: float
+    finished_s: float
+
+    @property
+    def snr_db(self) -> float:
+        return self.power_dbm - self.noise_floor_dbm
+
+    def trace_frequencies_hz(self) -> np.ndarray:
+        return trace_frequencies_hz(self.center_hz, self.span_hz, len(self.trace_dbm))
+
+
+def trace_frequencies_hz(center_hz: float, span_hz: float, points: int) -> np.ndarray:
+    """Frequency of each trace point: ``points`` evenly spaced from start to stop (inclusive)."""
+    if points == 1:
+        return np.array([float(center_hz)])
+    return center_hz - span_hz / 2 + span_hz * np.arange(points) / (points - 1)
+
+
+# Bins within this many RBWs of the peak belong to the tone, not the floor.
+FLOOR_EXCLUSION_RBW = 3.0
+
+
+def analyze_trace(
+    trace_dbm: Sequence[float],
+    center_hz: float,
+    span_hz: float,
+    rbw_hz: float,
+    extraction: str = "peak",
+) -> tuple[float, float, float]:
+    """Return (power_dbm, freq_hz, noise_floor_dbm) of a trace.
+
+    ``extraction``: "peak" = the largest trace point (a MAX-HOLD tone's level, robust to a small
+    DUT frequency offset); "center" = the point nearest the centre frequency (a marker at fc).
+    Raises ValueError for a trace that is empty, non-finite or outside any displayable level.
+    """
+    if extraction not in POWER_EXTRACTIONS:
+        raise ValueError(f"extraction must be one of {', '.join(POWER_EXTRACTIONS)}, got {extraction!r}")
+    t = np.asarray(trace_dbm, dtype=float)
+    if t.ndim != 1 or t.size == 0:
+        raise ValueError("trace is empty")
+    if not np.all(np.isfinite(t)):
+        raise ValueError("trace contains non-finite values")
+    low, high = PLAUSIBLE_TRACE_DBM
+    if t.min() < low or t.max() > high:
+        raise ValueError(f"trace values outside [{low:g}, {high:g}] dBm")
+    f = trace_frequencies_hz(center_hz, span_hz, t.size)
+    i = int(np.argmax(t)) if extraction == "peak" else int(np.argmin(np.abs(f - center_hz)))
+    away = np.abs(f - f[i]) > FLOOR_EXCLUSION_RBW * rbw_hz
+    floor = float(np.median(t[away])) if np.any(away) else float("nan")
+    return float(t[i]), float(f[i]), floor

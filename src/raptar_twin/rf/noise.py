@@ -1,0 +1,114 @@
+"""Receiver noise, MAX-HOLD statistics and DUT drift; every draw from an injected Generator.
+
+Per sweep, each trace point shows the power of the (RBW-filtered) tone plus complex Gaussian
+receiver noise: ``X = |sqrt(s) + sqrt(n) z|^2`` with ``z ~ CN(0, 1)``, so ``X / (n/2)`` is
+non-central chi-square with 2 degrees of freedom and non-centrality ``2 s / n``. A MAX HOLD over
+N sweeps is the maximum of N such draws; it is sampled exactly by inverse transform
+(``F^{-1}(U^{1/N})``), so a 20 s hold of thousands of sweeps costs one draw per point. This keeps
+the real positive bias of MAX HOLD on a tone in noise (+0.3 dB at 40 dB SNR for 10^4 sweeps).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.stats import ncx2, norm
+
+# Above this non-centrality the tone dominates: use the Gaussian limit of the in-phase noise
+# (the quadrature part contributes its mean n/2); relative error < 1e-4 in power.
+GAUSSIAN_LIMIT_NC = 1000.0
+# AVERAGE trace type: simulate at most this many sweeps (the average converges long before).
+AVERAGE_SIM_SWEEPS_MAX = 32
+TRACE_TYPES = ("WRIT", "MAXH", "MINH", "AVER")
+
+
+def noise_floor_dbm(danl_dbm_per_hz: float, rbw_hz: float) -> float:
+    """Mean noise power in one resolution bandwidth."""
+    return danl_dbm_per_hz + 10.0 * math.log10(rbw_hz)
+
+
+def dbm_to_mw(p_dbm):
+    return 10.0 ** (np.asarray(p_dbm, dtype=float) / 10.0)
+
+
+def mw_to_dbm(p_mw):
+    return 10.0 * np.log10(p_mw)
+
+
+def tone_plus_noise_isf(q: np.ndarray, signal_mw: np.ndarray, noise_mw: float) -> np.ndarray:
+    """Power x with P(X > x) = q for X = |sqrt(s) + sqrt(n) z|^2 (vectorized over points)."""
+    q = np.asarray(q, dtype=float)
+    s = np.broadcast_to(np.asarray(signal_mw, dtype=float), q.shape)
+    nc = 2.0 * s / noise_mw
+    out = np.empty_like(q)
+    zero = nc < 1e-12
+    out[zero] = -noise_mw * np.log(q[zero])
+    mid = ~zero & (nc <= GAUSSIAN_LIMIT_NC)
+    out[mid] = noise_mw / 2.0 * ncx2.isf(q[mid], 2, nc[mid])
+    big = nc > GAUSSIAN_LIMIT_NC
+    g = norm.isf(q[big])
+    out[big] = (np.sqrt(s[big]) + math.sqrt(noise_mw / 2.0) * g) ** 2 + noise_mw / 2.0
+    return np.maximum(out, 0.0)
+
+
+def held_trace_mw(signal_mw: np.ndarray, noise_mw: float, sweeps: int, trace_type: str,
+                  rng: np.random.Generator | None) -> np.ndarray:
+    """Trace after ``sweeps`` sweeps with trace type WRIT/MAXH/MINH/AVER; rng None = mean values."""
+    s = np.asarray(signal_mw, dtype=float)
+    if trace_type not in TRACE_TYPES:
+        raise ValueError(f"trace_type must be one of {', '.join(TRACE_TYPES)}, got {trace_type!r}")
+    if sweeps < 1:
+        raise ValueError(f"sweeps must be >= 1, got {sweeps}")
+    if rng is None:
+        return s + noise_mw
+    if trace_type == "AVER":  # log-power average, as the X-series "Log-Pwr Avg" default
+        k = min(sweeps, AVERAGE_SIM_SWEEPS_MAX)
+        z = (rng.standard_normal((k,) + s.shape) + 1j * rng.standard_normal((k,) + s.shape)) / math.sqrt(2)
+        x = np.abs(np.sqrt(s) + math.sqrt(noise_mw) * z) ** 2
+        return dbm_to_mw(np.mean(mw_to_dbm(np.maximum(x, 1e-300)), axis=0))
+    u = rng.random(s.shape)
+    u = np.where(u > 0.0, u, np.finfo(float).tiny)
+    if trace_type == "WRIT":
+        q = u
+    elif trace_type == "MAXH":
+        q = -np.expm1(np.log(u) / sweeps)  # survival prob. of the max: 1 - U^(1/N)
+    else:  # MINH
+        q = np.exp(np.log(u) / sweeps)
+    q = np.clip(q, np.finfo(float).tiny, 1.0 - np.finfo(float).eps)
+    return tone_plus_noise_isf(q, s, noise_mw)
+
+
+def single_reading_dbm(signal_dbm: float, noise_mw: float, jitter_sigma_db: float,
+                       rng: np.random.Generator) -> float:
+    """One noisy power reading: tone + one noise draw, then analyzer amplitude jitter."""
+    x = held_trace_mw(np.array([dbm_to_mw(signal_dbm)]), noise_mw, 1, "WRIT", rng)[0]
+    jitter_db = float(rng.normal(0.0, jitter_sigma_db)) if jitter_sigma_db > 0 else 0.0
+    return float(mw_to_dbm(x)) + jitter_db
+
+
+class OuDrift:
+    """DUT output drift (dB) as a stationary Ornstein-Uhlenbeck process sampled exactly in time.
+
+    ``offset_db(t)`` must be called with non-decreasing times (the lab timeline); an earlier time
+    returns the last value. The initial state is drawn from the stationary N(0, sigma^2).
+    """
+
+    def __init__(self, sigma_db: float, tau_s: float, rng: np.random.Generator) -> None:
+        if sigma_db < 0 or not tau_s > 0:
+            raise ValueError("sigma_db must be >= 0 and tau_s > 0")
+        self.sigma_db, self.tau_s, self._rng = float(sigma_db), float(tau_s), rng
+        self._t_s: float | None = None
+        self._x_db = 0.0
+
+    def offset_db(self, t_s: float) -> float:
+        if self.sigma_db == 0.0:
+            return 0.0
+        if self._t_s is None:
+            self._x_db = float(self._rng.normal(0.0, self.sigma_db))
+            self._t_s = t_s
+        elif t_s > self._t_s:
+            a = math.exp(-(t_s - self._t_s) / self.tau_s)
+            self._x_db = a * self._x_db + self.sigma_db * math.sqrt(1.0 - a * a) * float(self._rng.normal())
+            self._t_s = t_s
+        return self._x_db
