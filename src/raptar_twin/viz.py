@@ -338,13 +338,29 @@ class RerunRecorder:
         if data.qpos.shape != self._data.qpos.shape:
             raise ValueError(f"data has {data.qpos.shape[0]} qpos but the recorder's model has "
                              f"{self._data.qpos.shape[0]}: pass the model the data belongs to")
-        if len(self.moving_bodies) == 0:
-            return
         d = self._data
         d.qpos[:] = data.qpos
         if self.model.nmocap:
             d.mocap_pos[:] = data.mocap_pos
             d.mocap_quat[:] = data.mocap_quat
+        self._log_kinematics(t_s)
+
+    def log_joint_positions(self, t_s: float, q_rad, qpos_adr) -> None:
+        """:meth:`log_state` from measured joint angles alone (hardware runs have no MjData):
+        ``q_rad[i]`` goes to ``qpos[qpos_adr[i]]``, the other coordinates keep their last value
+        (initially the model's qpos0)."""
+        self._check_open()
+        q = np.asarray(q_rad, dtype=float)
+        adr = np.asarray(qpos_adr, dtype=int)
+        if q.shape != adr.shape:
+            raise ValueError(f"q_rad has {q.size} values but qpos_adr {adr.size} addresses")
+        self._data.qpos[adr] = q
+        self._log_kinematics(t_s)
+
+    def _log_kinematics(self, t_s: float) -> None:
+        if len(self.moving_bodies) == 0:
+            return
+        d = self._data
         mujoco.mj_kinematics(self.model, d)
         b, p = self.moving_bodies, self._moving_parents
         R_p = d.xmat[p].reshape(-1, 3, 3)
@@ -460,5 +476,5 @@ def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
                      aw * bz + ax * by - ay * bx + az * bw], axis=1)
 
 
-# Re-exported so callers can type the callback without importing this module's class.
+# What the twin robot accepts as its state callback (a DecimatedStateLogger is one).
 StateCallback = Callable[[float, mujoco.MjData], None]

@@ -339,6 +339,24 @@ def test_force_logs_between_decimation_ticks(model, tmp_path):
     assert np.allclose(times, [0.0, 0.01, 0.03])
 
 
+def test_joint_positions_alone_give_the_same_poses(model, tmp_path):
+    """Hardware runs log measured joint angles (no MjData): same result as a full state."""
+    rrd = tmp_path / "run.rrd"
+    qpos_adr = [model.jnt_qposadr[model.joint(name).id] for name in ("j1", "j2", "j3")]
+    q = _q(37)
+    with RerunRecorder(model, rrd) as rec:
+        rec.log_joint_positions(1.5, q, qpos_adr)
+        with pytest.raises(ValueError, match="addresses"):
+            rec.log_joint_positions(1.6, q[:2], qpos_adr)
+    data = mujoco.MjData(model)
+    data.qpos[qpos_adr] = q
+    mujoco.mj_kinematics(model, data)
+    g = model.geom("panda/mesh3").id
+    T = _world_pose(_read(rrd), f"{LINK3}/geoms/panda_mesh3", 1.5)
+    assert np.allclose(T[:3, 3], data.geom_xpos[g], atol=POS_TOL_M)
+    assert np.allclose(T[:3, :3], data.geom_xmat[g].reshape(3, 3), atol=ROT_TOL)
+
+
 def test_state_from_another_model_is_refused(model, tmp_path):
     other = mujoco.MjModel.from_xml_string(
         "<mujoco><worldbody><body><joint type='hinge'/><geom size='0.1'/></body></worldbody>"
