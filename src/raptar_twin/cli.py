@@ -32,6 +32,82 @@ def cmd_validate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+class _Stack:
+    """The backends of one run and how to tear them down."""
+
+    def __init__(self) -> None:
+        self.robot = self.analyzer = self.clock = None
+        self.probe_position = None
+        self.model = None
+        self.observers: list = []
+        self.describe: dict = {}
+        self.rig: dict = {}
+        self._closers: list = []
+
+    def make_recorder(self, path, view: bool):
+        if self.model is None:
+            return None
+        from raptar_twin.viz import RerunRecorder
+
+        recorder = RerunRecorder(self.model, path, spawn_viewer=view)
+        if hasattr(self.robot, "state_listener"):
+            self.robot.state_listener = recorder.state_callback()
+        return recorder
+
+    def close(self) -> None:
+        for close in reversed(self._closers):
+            close()
+        self._closers.clear()
+
+
+def _build_backends(scenario, robot: str, analyzer: str, seed: int, day: int, q_init,
+                    lab_start_s: float) -> _Stack:
+    """Construct the run's backends (this is the only place that does)."""
+    import numpy as np
+
+    from raptar_twin.backends.pxa import PxaAnalyzer
+    from raptar_twin.backends.twin import TwinRobot, TwinWorld
+    from raptar_twin.campaign import rf_config
+    from raptar_twin.clock import SimClock, WallClock
+    from raptar_twin.rf import build_rf_model
+
+    stack = _Stack()
+    if robot != "twin":
+        raise ScenarioError("<command line>", "--robot",
+                            f"unknown robot backend {robot!r}; valid choices: twin")
+    stack.clock = SimClock(lab_start_s) if analyzer == "twin" else WallClock()
+    world = TwinWorld(scenario, day_seed=day)
+    stack.robot = TwinRobot(world, stack.clock, np.random.default_rng([seed, 1]),
+                            q_init_rad=q_init)
+    stack.model = world.scene.model
+    stack.probe_position = lambda: stack.robot.true_poses()[0][:3, 3]
+    stack.rig = world.describe()
+    emulator = None
+    if analyzer == "twin":
+        from raptar_twin.backends.pxa_emulator import VirtualPXA, serve_analyzer
+
+        rf_model = build_rf_model(rf_config(scenario), base_dir=_scenario_dir(scenario))
+        emulator = VirtualPXA(rf_model, stack.robot, stack.clock, np.random.default_rng([seed, 2]))
+        server = serve_analyzer(emulator)
+        stack._closers.append(server.close)
+        resource = server.resource_string
+    else:
+        resource = analyzer
+    stack.analyzer = PxaAnalyzer(resource, timeout_s=scenario.acquisition.timeout_s)
+    stack._closers.append(stack.analyzer.close)
+    stack.observers.append(_TwinSeeding(seed, stack.robot, emulator))
+    stack.describe = {"robot": "twin (MuJoCo physics, as-built rig)",
+                      "analyzer": "virtual PXA over TCP" if emulator else resource,
+                      "analyzer_resource": resource, "clock": type(stack.clock).__name__}
+    return stack
+
+
+def _scenario_dir(scenario):
+    from pathlib import Path
+
+    return Path(scenario.source).parent
+
+
 def cmd_plan(args: argparse.Namespace) -> int:
     from raptar_twin.plan_summary import plan_scenario
     from raptar_twin.scenario import load_scenario
@@ -72,6 +148,148 @@ def _progress(done: int, total: int, started_s: float) -> None:
     sys.stderr.flush()
 
 
+# --- run -------------------------------------------------------------------------------------
+
+class _Progress:
+    """Points done, ETA in wall time and in lab time (stderr; stdout stays for results)."""
+
+    def __init__(self, total: int, done: int, clock, quiet: bool) -> None:
+        self.total, self.done, self.clock, self.quiet = total, done, clock, quiet
+        self.started = time.perf_counter()
+        self.lab_started = clock.now_s()
+        self.session_done = 0
+
+    def on_point_start(self, point) -> None:
+        pass
+
+    def on_point(self, record, motion) -> None:
+        self.done += 1
+        self.session_done += 1
+        if self.quiet:
+            return
+        wall = time.perf_counter() - self.started
+        lab = self.clock.now_s() - self.lab_started
+        left = self.total - self.done
+        eta_wall = wall / self.session_done * left
+        eta_lab = lab / self.session_done * left
+        width = 28
+        filled = int(width * self.done / self.total)
+        sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} "
+                         f"{record.status:<11} eta {eta_wall:6.1f} s wall, "
+                         f"{eta_lab / 60:6.1f} min lab ")
+        if self.done == self.total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+class _TwinSeeding:
+    """Seeds every simulated random draw of a point from (seed, point index), so a resumed run
+    draws exactly what the uninterrupted run would have drawn."""
+
+    def __init__(self, seed: int, robot, emulator) -> None:
+        self.seed, self.robot, self.emulator = seed, robot, emulator
+
+    def on_point_start(self, point) -> None:
+        import numpy as np
+
+        self.robot.rng = np.random.default_rng([self.seed, 1, point.index])
+        if self.emulator is not None:
+            self.emulator.rng = np.random.default_rng([self.seed, 2, point.index])
+
+    def on_point(self, record, motion) -> None:
+        pass
+
+
+def _default_run_dir(scenario_name: str) -> str:
+    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+    return f"runs/{scenario_name}-{stamp}"
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    import numpy as np
+
+    from raptar_twin import campaign
+    from raptar_twin.controller import ScanController
+    from raptar_twin.grid import scan_points
+    from raptar_twin.journal import load_meta, read_journal, JOURNAL_NAME, utc_now_iso
+    from raptar_twin.motion import MotionPlanner
+    from raptar_twin.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    points = scan_points(scenario.grid)
+    resume = args.resume is not None
+    run_dir = Path(args.resume if resume else (args.out or _default_run_dir(scenario.name)))
+    seed, day = args.seed, args.day
+    q_init, lab_start_s = None, 0.0
+    if resume:
+        meta = load_meta(run_dir)
+        seed, day = meta.get("seed", seed), meta.get("day", day)
+        previous = read_journal(run_dir / JOURNAL_NAME).records
+        measured = [r for r in previous if r.q_rad is not None]
+        if measured:  # the arm is still where the last measurement left it
+            q_init = measured[-1].q_rad
+        if previous:
+            lab_start_s = max(r.lab_time_s for r in previous)
+    stack = _build_backends(scenario, args.robot, args.analyzer, seed, day, q_init, lab_start_s)
+    try:
+        meta = {"scenario": scenario.name, "points": len(points), "seed": seed, "day": day,
+                "backends": stack.describe, "rig": stack.rig, "versions": campaign.versions(),
+                "started_utc": utc_now_iso()}
+        opened = campaign.open_run(scenario, run_dir, meta, resume)
+        if opened.note:
+            print(f"note: {run_dir}: {opened.note}", file=sys.stderr)
+        observers = [_Progress(len(points), len(opened.done), stack.clock, args.json),
+                     *stack.observers]
+        recorder = None
+        if not args.no_rrd:
+            recorder = stack.make_recorder(run_dir / "run.rrd", args.view)
+            if recorder is not None:
+                observers.append(recorder)
+        planner = MotionPlanner(scenario, seed=seed)
+        controller = ScanController(scenario, points, planner, stack.robot, stack.analyzer,
+                                    stack.clock, opened.journal, observers,
+                                    probe_position=stack.probe_position)
+        try:
+            outcome = controller.run(skip=opened.done)
+        except (RaptarError) as exc:
+            opened.journal.close()
+            raise type(exc)(f"{exc}; the journal is intact: resume with "
+                            f"raptar-twin run {args.scenario} --resume {run_dir}") from exc
+        finally:
+            if recorder is not None:
+                recorder.close()
+        opened.journal.close()
+        result = campaign.finish_run(run_dir, scenario)
+    finally:
+        stack.close()
+    summary = {k: result.get(k) for k in (
+        "points", "measured", "coverage", "mae_db", "rmse_db", "std_db", "pearson", "snr_db",
+        "max_prx_dbm", "peak_theta_deg", "peak_phi_deg", "min_abs_db", "median_abs_db",
+        "max_abs_db", "planning_median_ms", "planning_p95_ms")}
+    summary = {"scenario": scenario.name, **summary, "wall_s": outcome.wall_s,
+               "estimated_lab_s": outcome.lab_time_s, "run_dir": str(run_dir)}
+    if args.json:
+        _emit_json(summary)
+    else:
+        _print_summary(summary, outcome.completeness_summary)
+    return EXIT_OK
+
+
+def _fmt(value) -> str:
+    if isinstance(value, float):
+        return f"{value:.3f}"
+    return "-" if value is None else str(value)
+
+
+def _print_summary(summary: dict, completeness: str) -> None:
+    print(f"run {summary['scenario']}: {completeness}")
+    for key, value in summary.items():
+        if key != "scenario":
+            print(f"  {key:>20}  {_fmt(value)}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="raptar-twin", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -85,6 +303,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--planner", default=None)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_plan)
+
+    p = sub.add_parser("run", help="run a measurement campaign (twin by default)")
+    p.add_argument("scenario")
+    p.add_argument("--out", default=None, help="run directory (default runs/<scenario>-<UTC>)")
+    p.add_argument("--seed", type=int, default=0, help="noise seed (repeat scans: change it)")
+    p.add_argument("--day", type=int, default=0,
+                   help="twin calibration draw: same day = same as-built rig")
+    p.add_argument("--resume", default=None, metavar="RUN_DIR")
+    p.add_argument("--robot", default="twin", help="twin | franka://HOST")
+    p.add_argument("--analyzer", default="twin", help="twin | VISA resource string")
+    p.add_argument("--view", action="store_true", help="open the rerun viewer live")
+    p.add_argument("--no-rrd", action="store_true", help="skip the rerun recording")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_run)
     return parser
 
 

@@ -29,7 +29,10 @@ from raptar_twin.scenario import Scenario
 
 
 class ScanObserver(Protocol):
-    """Observers only watch (progress bar, rerun recording); they never steer the scan."""
+    """Observers only watch (progress bar, rerun recording, per-point seeding of simulated
+    devices); they never steer the scan."""
+
+    def on_point_start(self, point: ScanPoint) -> None: ...
 
     def on_point(self, record: PointRecord, motion: PointMotion | None) -> None: ...
 
@@ -72,6 +75,8 @@ class ScanController:
         for point in self.points:
             if point.index in skip:
                 continue
+            for obs in self.observers:
+                obs.on_point_start(point)
             record, motion = self._measure(point)
             self.journal.append(record)
             for obs in self.observers:

@@ -83,12 +83,17 @@ class IKSolver:
         self._mink = None
 
     # --- candidate generation ---------------------------------------------------------------
-    def analytic_candidates(self, T_flange: np.ndarray, q_start: np.ndarray):
+    def flange_targets(self, T_world_probe: np.ndarray) -> dict[float, np.ndarray]:
+        """Flange target per tool-roll variant; the roll is about the probe boresight (the probe
+        sits off the flange axis, so rolling the flange itself would move the aperture)."""
+        return {roll: self.scene.flange_from_probe(roll_about_z(T_world_probe, roll))
+                for roll in ROLL_VARIANTS_RAD}
+
+    def analytic_candidates(self, targets: dict[float, np.ndarray], q_start: np.ndarray):
         """All frankik branches over the q7 sweep, for both roll variants: (q (N,7), roll (N,))."""
         qs, rolls = [], []
         q7_values = np.append(self.q7_sweep, np.clip(q_start[6], self.q_min[6], self.q_max[6]))
-        for roll in ROLL_VARIANTS_RAD:
-            T = roll_about_z(T_flange, roll) if roll else T_flange
+        for roll, T in targets.items():
             for q7 in q7_values:
                 sols = frankik.ik_full(T, q_start, float(q7), False)
                 qs.append(sols)
@@ -132,8 +137,8 @@ class IKSolver:
     def solve(self, T_world_probe: np.ndarray, q_start) -> IKResult:
         t0 = time.perf_counter()
         q_start = np.asarray(q_start, dtype=float)
-        T_flange = self.scene.flange_from_probe(T_world_probe)
-        q_all, roll_all = self.analytic_candidates(T_flange, q_start)
+        targets = self.flange_targets(T_world_probe)
+        q_all, roll_all = self.analytic_candidates(targets, q_start)
         rejections: list[Rejection] = []
         in_limits = []
         for q, roll in zip(q_all, roll_all):
@@ -153,7 +158,7 @@ class IKSolver:
                 break
             q, roll = in_limits[i]
             evaluated += 1
-            q = self._polish(q, T_flange, roll)
+            q = self._polish(q, targets[float(roll)])
             reason, sigma = self._admissibility(q)
             if reason:
                 rejections.append(Rejection(tuple(q), reason))
@@ -165,7 +170,7 @@ class IKSolver:
             # Reachable but every analytic branch blocked: a continuation may find a
             # configuration between the q7 samples. With no analytic solution at all the pose is
             # outside the workspace and mink cannot do better.
-            admissible.extend(self._mink_fallback(T_flange, q_start, rejections))
+            admissible.extend(self._mink_fallback(targets, q_start, rejections))
         if clearance_mode:
             admissible.sort(key=lambda a: -(a.clearance_m or 0.0))
         admissible = admissible[: self.max_admissible]
@@ -175,20 +180,18 @@ class IKSolver:
         return IKResult(tuple(admissible), tuple(rejections), len(q_all),
                         time.perf_counter() - t0, reason, len(in_limits) - evaluated)
 
-    def _polish(self, q: np.ndarray, T_flange: np.ndarray, roll: float) -> np.ndarray:
-        T_target = roll_about_z(T_flange, roll) if roll else T_flange
+    def _polish(self, q: np.ndarray, T_target: np.ndarray) -> np.ndarray:
         T_reached, _ = self.scene.fk(q)
         dp, dr = pose_error(T_reached, T_target)
         if dp <= POSE_TOLERANCE_M and dr <= POSE_TOLERANCE_RAD:
             return q
         return self._mink_solver().solve(T_target, q)[0]
 
-    def _mink_fallback(self, T_flange, q_start, rejections) -> list[Admissible]:
+    def _mink_fallback(self, targets, q_start, rejections) -> list[Admissible]:
         seeds = [q_start] + ([self.home_q] if self.home_q is not None else [])
         found = []
         for seed in seeds:
-            for roll in ROLL_VARIANTS_RAD:
-                T_target = roll_about_z(T_flange, roll) if roll else T_flange
+            for roll, T_target in targets.items():
                 q, converged = self._mink_solver().solve(T_target, seed)
                 if not converged:
                     rejections.append(Rejection(tuple(q), "mink continuation did not converge"))

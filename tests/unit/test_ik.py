@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from raptar_twin.collision import CollisionChecker
-from raptar_twin.geometry import pose_error
+from raptar_twin.geometry import pose_error, roll_about_z
 from raptar_twin.grid import nominal_probe_poses, scan_points
 from raptar_twin.ik import IKSolver
 from raptar_twin.plan_summary import plan_motions
@@ -39,16 +39,14 @@ def test_every_table_iv_point_has_an_admissible_configuration(name):
         assert result.best is not None, f"{point}: {result.reason}"
         q = np.array(result.best.q_rad)
         T_flange, T_probe_reached = solver.scene.fk(q)
-        dp, dr = pose_error(T_flange, solver.scene.flange_from_probe(T_probe))
-        # Either roll variant is a valid goal: compare the boresight-invariant part too.
-        if result.best.roll_rad:
-            from raptar_twin.geometry import roll_about_z
-
-            dp, dr = pose_error(T_flange, roll_about_z(
-                solver.scene.flange_from_probe(T_probe), result.best.roll_rad))
+        # The goal is the probe target, or it rolled 180 deg about the boresight.
+        T_goal = roll_about_z(T_probe, result.best.roll_rad)
+        dp, dr = pose_error(T_flange, solver.scene.flange_from_probe(T_goal))
         assert dp < FLANGE_TOL_M and dr < FLANGE_TOL_RAD, (point, dp, dr)
         assert np.linalg.norm(T_probe_reached[:3, 3] - T_probe[:3, 3]) < FLANGE_TOL_M
         assert np.allclose(T_probe_reached[:3, 2], T_probe[:3, 2], atol=FLANGE_TOL_RAD)
+        # The polarization axis is the same line either way.
+        assert abs(abs(float(T_probe_reached[:3, 0] @ T_probe[:3, 0])) - 1.0) < FLANGE_TOL_RAD
         assert profile.contains(q)
         assert independent.check(q).free
 
@@ -66,7 +64,7 @@ theta_deg = [0, 30, 60]
     assert len(motions) == 36
     assert not any(m.reachable for m in motions)
     for m in motions:
-        assert m.reason and "unreachable" in m.reason or "no admissible" in m.reason
+        assert m.reason and ("unreachable" in m.reason or "no admissible" in m.reason)
 
 
 def test_rejections_carry_reasons_and_max_clearance_selection_differs():

@@ -25,6 +25,7 @@ from raptar_twin.trajectory import TimedTrajectory
 SETTLE_SPEED_RAD_S = 2e-4  # every joint slower than this ...
 SETTLE_HOLD_S = 0.1  # ... for this long counts as settled
 MAX_SETTLE_S = 5.0
+LISTENER_EVERY_STEPS = 25  # state_listener cadence (50 ms of sim time at 2 ms steps)
 # Panda pose repeatability is +-0.1 mm (ISO 9283, ~3 sigma); spread over the joints through a
 # ~0.6 m lever arm this is a per-joint sigma of about 0.1e-3 / 3 / 0.6 rad.
 _REPEATABILITY_LEVER_M = 0.6
@@ -110,6 +111,8 @@ class TwinRobot:
         self.data.ctrl[:] = q0
         mujoco.mj_forward(self.model, self.data)
         self._fault: str | None = None
+        # Optional observer of the physics state (the rerun recorder): (sim time s, MjData).
+        self.state_listener = None
 
     # --- state ---------------------------------------------------------------------------
     def joint_positions(self) -> np.ndarray:
@@ -137,11 +140,15 @@ class TwinRobot:
         ref = trajectory.sample(np.arange(1, n + 1) * self.dt_s)
         ref[-1] = ref[-1] + self._repeatability_offset()
         m, d = self.model, self.data
+        t0 = self.clock.now_s()
+        listener = self.state_listener
         for k in range(n):
             d.ctrl[:] = ref[k]
             mujoco.mj_step(m, d)
             if d.ncon:
                 self._on_contact(k * self.dt_s)
+            if listener is not None and k % LISTENER_EVERY_STEPS == 0:
+                listener(t0 + (k + 1) * self.dt_s, d)
         self.clock.sleep(n * self.dt_s)
         return ExecutionResult(n * self.dt_s, n)
 
