@@ -290,6 +290,78 @@ def _print_summary(summary: dict, completeness: str) -> None:
             print(f"  {key:>20}  {_fmt(value)}")
 
 
+def cmd_bench_planners(args: argparse.Namespace) -> int:
+    from raptar_twin.planner_bench import bench_planners
+    from raptar_twin.planning import DEFAULT_PLANNER
+    from raptar_twin.scenario import load_scenario
+
+    scenarios = [load_scenario(p) for p in args.scenarios]
+    names = [_checked_planner(n.strip()) for n in args.planners.split(",") if n.strip()] \
+        if args.planners else [DEFAULT_PLANNER, "BITstar", "PRMstar"]
+    rows = bench_planners(scenarios, names, timeout_s=args.timeout_s, max_points=args.max_points)
+    if args.json:
+        _emit_json({"rows": [r.to_json_dict() for r in rows]})
+    else:
+        print(f"{'planner':<14}{'mean s':>10}{'median s':>10}{'success':>9}{'path rad':>10}")
+        for r in rows:
+            print(f"{r.planner:<14}{_fmt(r.time_mean_s):>10}{_fmt(r.time_median_s):>10}"
+                  f"{r.success_rate:>9.1%}{_fmt(r.path_length_rad_mean):>10}")
+    return EXIT_OK
+
+
+def _scenario_of_run(run_dir):
+    from pathlib import Path
+
+    from raptar_twin.journal import SCENARIO_NAME
+    from raptar_twin.scenario import load_scenario
+
+    return load_scenario(Path(run_dir) / SCENARIO_NAME)
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from raptar_twin import campaign
+    from raptar_twin.journal import load_reference_csv
+
+    run_dir = Path(args.run_dir)
+    scenario = _scenario_of_run(run_dir)
+    reference = None
+    if args.reference:
+        reference = load_reference_csv(args.reference)
+    result = campaign.finish_run(run_dir, scenario, reference=reference)
+    print(f"{run_dir / 'report.md'}: mae {_fmt(result.get('mae_db'))} dB, "
+          f"rho {_fmt(result.get('pearson'))}, coverage {_fmt(result.get('coverage'))}")
+    return EXIT_OK
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from raptar_twin.journal import JOURNAL_NAME, read_journal
+    from raptar_twin.metrics import repeat_scan_mae
+
+    a, b = Path(args.run_a), Path(args.run_b)
+    for run in (a, b):
+        if not (run / JOURNAL_NAME).exists():
+            raise ScenarioError(str(run), JOURNAL_NAME, "missing; not a raptar-twin run directory")
+    comparison = repeat_scan_mae(read_journal(a / JOURNAL_NAME).records,
+                                 read_journal(b / JOURNAL_NAME).records,
+                                 label_a=str(a), label_b=str(b))
+    out = comparison.to_json_dict()
+    if args.json:
+        _emit_json(out)
+    else:
+        print(f"repeat-scan MAE {_fmt(out['mae_db'])} dB over {out['points_compared']} points")
+    return EXIT_OK
+
+
+def cmd_serve_analyzer(args: argparse.Namespace) -> int:
+    from raptar_twin.backends.pxa_emulator import main_serve
+
+    return main_serve(args.host, args.port, seed=args.seed)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="raptar-twin", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -317,6 +389,31 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-rrd", action="store_true", help="skip the rerun recording")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("bench-planners", help="Table III analogue over scenarios' targets")
+    p.add_argument("scenarios", nargs="+")
+    p.add_argument("--planners", default=None, help="comma-separated (default RRTConnect,BITstar,PRMstar)")
+    p.add_argument("--timeout-s", type=float, default=2.0)
+    p.add_argument("--max-points", type=int, default=None, help="first N points per scenario")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_bench_planners)
+
+    p = sub.add_parser("report", help="metrics, plots and report.md of a run directory")
+    p.add_argument("run_dir")
+    p.add_argument("--reference", default=None, help="CSV phi_deg,theta_deg,radius_m,power_dbm")
+    p.set_defaults(func=cmd_report)
+
+    p = sub.add_parser("compare", help="repeat-scan MAE between two runs")
+    p.add_argument("run_a")
+    p.add_argument("run_b")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_compare)
+
+    p = sub.add_parser("serve-analyzer", help="serve a virtual PXA over raw SCPI/TCP")
+    p.add_argument("--host", default="127.0.0.1")
+    p.add_argument("--port", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=cmd_serve_analyzer)
     return parser
 
 

@@ -60,13 +60,13 @@ class MotionPlanner:
         self.planner = JointSpacePlanner(
             self.profile,
             self.checker.is_free,
-            probe_position=self._probe_position,
+            probe_position=self.probe_position,
             planner=planner or scenario.planning.planner,
             timeout_s=scenario.planning.timeout_s,
             seed=seed,
         )
 
-    def _probe_position(self, q: np.ndarray) -> np.ndarray:
+    def probe_position(self, q: np.ndarray) -> np.ndarray:
         return self.scene.fk(q)[1][:3, 3]
 
     def target(self, point: ScanPoint) -> np.ndarray:
