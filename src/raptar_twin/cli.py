@@ -205,23 +205,22 @@ def _default_run_dir(scenario_name: str) -> str:
     return f"runs/{scenario_name}-{stamp}"
 
 
-def cmd_run(args: argparse.Namespace) -> int:
-    from pathlib import Path
+def run_campaign(scenario, run_dir, *, seed: int = 0, day: int = 0, resume: bool = False,
+                 robot: str = "twin", analyzer: str = "twin", rrd: bool = True,
+                 view: bool = False, quiet: bool = True, rerun_hint: str = "SCENARIO"):
+    """One campaign into ``run_dir`` (new or resumed); returns (summary dict, completeness).
 
-    import numpy as np
+    Library entry point for ``run`` and for tools that run many campaigns (sweeps)."""
+    from pathlib import Path
 
     from raptar_twin import campaign
     from raptar_twin.controller import ScanController
     from raptar_twin.grid import scan_points
-    from raptar_twin.journal import load_meta, read_journal, JOURNAL_NAME, utc_now_iso
+    from raptar_twin.journal import JOURNAL_NAME, load_meta, read_journal, utc_now_iso
     from raptar_twin.motion import MotionPlanner
-    from raptar_twin.scenario import load_scenario
 
-    scenario = load_scenario(args.scenario)
     points = scan_points(scenario.grid)
-    resume = args.resume is not None
-    run_dir = Path(args.resume if resume else (args.out or _default_run_dir(scenario.name)))
-    seed, day = args.seed, args.day
+    run_dir = Path(run_dir)
     q_init, lab_start_s = None, 0.0
     if resume:
         meta = load_meta(run_dir)
@@ -232,7 +231,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             q_init = measured[-1].q_rad
         if previous:
             lab_start_s = max(r.lab_time_s for r in previous)
-    stack = _build_backends(scenario, args.robot, args.analyzer, seed, day, q_init, lab_start_s)
+    stack = _build_backends(scenario, robot, analyzer, seed, day, q_init, lab_start_s)
     try:
         meta = {"scenario": scenario.name, "points": len(points), "seed": seed, "day": day,
                 "backends": stack.describe, "rig": stack.rig, "versions": campaign.versions(),
@@ -240,27 +239,23 @@ def cmd_run(args: argparse.Namespace) -> int:
         opened = campaign.open_run(scenario, run_dir, meta, resume)
         if opened.note:
             print(f"note: {run_dir}: {opened.note}", file=sys.stderr)
-        observers = [_Progress(len(points), len(opened.done), stack.clock, args.json),
+        observers = [_Progress(len(points), len(opened.done), stack.clock, quiet),
                      *stack.observers]
-        recorder = None
-        if not args.no_rrd:
-            recorder = stack.make_recorder(run_dir / "run.rrd", args.view)
-            if recorder is not None:
-                observers.append(recorder)
-        planner = MotionPlanner(scenario, seed=seed)
-        controller = ScanController(scenario, points, planner, stack.robot, stack.analyzer,
-                                    stack.clock, opened.journal, observers,
-                                    probe_position=stack.probe_position)
+        recorder = stack.make_recorder(run_dir / "run.rrd", view) if rrd else None
+        if recorder is not None:
+            observers.append(recorder)
+        controller = ScanController(scenario, points, MotionPlanner(scenario, seed=seed),
+                                    stack.robot, stack.analyzer, stack.clock, opened.journal,
+                                    observers, probe_position=stack.probe_position)
         try:
             outcome = controller.run(skip=opened.done)
-        except (RaptarError) as exc:
-            opened.journal.close()
-            raise type(exc)(f"{exc}; the journal is intact: resume with "
-                            f"raptar-twin run {args.scenario} --resume {run_dir}") from exc
+        except (RobotFault, InstrumentError) as exc:
+            raise type(exc)(f"{exc}; the journal is intact: resume with raptar-twin run "
+                            f"{rerun_hint} --resume {run_dir}") from exc
         finally:
+            opened.journal.close()
             if recorder is not None:
                 recorder.close()
-        opened.journal.close()
         result = campaign.finish_run(run_dir, scenario)
     finally:
         stack.close()
@@ -270,10 +265,23 @@ def cmd_run(args: argparse.Namespace) -> int:
         "max_abs_db", "planning_median_ms", "planning_p95_ms")}
     summary = {"scenario": scenario.name, **summary, "wall_s": outcome.wall_s,
                "estimated_lab_s": outcome.lab_time_s, "run_dir": str(run_dir)}
+    return summary, outcome.completeness_summary
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from raptar_twin.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    resume = args.resume is not None
+    run_dir = args.resume if resume else (args.out or _default_run_dir(scenario.name))
+    summary, completeness = run_campaign(
+        scenario, run_dir, seed=args.seed, day=args.day, resume=resume, robot=args.robot,
+        analyzer=args.analyzer, rrd=not args.no_rrd, view=args.view, quiet=args.json,
+        rerun_hint=args.scenario)
     if args.json:
         _emit_json(summary)
     else:
-        _print_summary(summary, outcome.completeness_summary)
+        _print_summary(summary, completeness)
     return EXIT_OK
 
 

@@ -29,10 +29,10 @@ from raptar_twin.scenario import Scenario
 
 
 class ScanObserver(Protocol):
-    """Observers only watch (progress bar, rerun recording, per-point seeding of simulated
-    devices); they never steer the scan."""
+    """Observers only watch (progress bar, rerun recording); they never steer the scan.
 
-    def on_point_start(self, point: ScanPoint) -> None: ...
+    An observer may also define ``on_point_start(point)``, called before a point is planned
+    (the twin uses it to seed its simulated devices per point)."""
 
     def on_point(self, record: PointRecord, motion: PointMotion | None) -> None: ...
 
@@ -72,11 +72,12 @@ class ScanController:
         t_wall = time.perf_counter()
         if configure:
             self.analyzer.configure(analyzer_settings(self.scenario))
+        starts = [obs.on_point_start for obs in self.observers if hasattr(obs, "on_point_start")]
         for point in self.points:
             if point.index in skip:
                 continue
-            for obs in self.observers:
-                obs.on_point_start(point)
+            for start in starts:
+                start(point)
             record, motion = self._measure(point)
             self.journal.append(record)
             for obs in self.observers:
