@@ -12,9 +12,10 @@ traces (never a wrong number). After a timeout the link is out of step (a late a
 as the next one), so the driver refuses further I/O until it is reopened.
 
 Acquisition (Algorithm 2, single-sweep mode): ``:TRAC:CLE TRACE1`` (restart MAX HOLD),
-``:INIT:IMM`` (a sequence of ``:AVER:COUN`` sweeps covering the dwell, at most 10000), dwell on the
-caller's clock, ``*OPC?`` (sequence done), ``:TRAC:DATA? TRACE1``, then P_rx = trace peak (or the
-point at fc) — see :func:`analyzer_types.analyze_trace`.
+``:INIT:IMM`` (a sequence of ``:AVER:COUN`` sweeps covering the dwell, at most 10000),
+``:SYST:ERR?`` (sync point: the trigger was processed and accepted), dwell on the caller's clock,
+``*OPC?`` (sequence done), ``:TRAC:DATA? TRACE1``, then P_rx = trace peak (or the point at fc) —
+see :func:`analyzer_types.analyze_trace`.
 """
 
 from __future__ import annotations
@@ -304,6 +305,12 @@ class PxaAnalyzer:
             self._hold_count = count
         self._write(":TRAC:CLE TRACE1")
         self._write(":INIT:IMM")
+        # Writes are not acknowledged: a query makes sure the trigger has been processed before the
+        # dwell starts (with a simulated clock the dwell would otherwise pass before the sweep
+        # starts) and that the instrument accepted it.
+        errors = self.pop_errors()
+        if errors:
+            raise InstrumentError(f"analyzer {self.resource!r} rejected the trigger: {'; '.join(errors)}")
         started_s = clock.now_s()
         clock.sleep(dwell_s)
         remaining_s = max(0.0, count * self._sweep_time - (clock.now_s() - started_s))

@@ -107,6 +107,11 @@ class TablePattern:
                 grid[i, j] = v
             elif abs(old - v) > DUPLICATE_TOLERANCE_DB:
                 raise ValueError(f"conflicting gains {old:g} and {v:g} dBi at theta={ut[i]:g}, phi={up[j]:g} deg")
+        # A pole is one direction: exports that list it at only some phi (CST's theta -180..180
+        # layout) are completed with the mean of the pole samples present.
+        for i in (0, ut.size - 1):
+            if ut[i] in (0.0, 180.0) and np.any(np.isnan(grid[i])) and not np.all(np.isnan(grid[i])):
+                grid[i] = np.where(np.isnan(grid[i]), np.nanmean(grid[i]), grid[i])
         missing = int(np.isnan(grid).sum())
         if missing:
             i, j = np.argwhere(np.isnan(grid))[0]
@@ -128,7 +133,7 @@ class TablePattern:
         else:
             # Map phi into [phi0, phi0 + 360] so the periodic extension covers every query.
             p = self.phi_deg[0] + np.mod(p - self.phi_deg[0], 360.0)
-            out = self._interp(np.stack([t, p], axis=-1))
+            out = self._interp(np.stack([t, p], axis=-1).reshape(-1, 2)).reshape(t.shape)
         outside = (t < self.theta_deg[0]) | (t > self.theta_deg[-1])
         return np.where(outside, self._floor_dbi, out)
 

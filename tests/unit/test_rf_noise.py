@@ -1,0 +1,88 @@
+"""Noise floor, exact MAX/MIN-HOLD sampling against brute-force sweeps, OU drift."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from raptar_twin.rf.noise import OuDrift, held_trace_mw, noise_floor_dbm
+
+SAMPLES = 4000
+
+
+def brute_force(signal_mw: float, noise_mw: float, sweeps: int, reduce, rng) -> np.ndarray:
+    z = (rng.standard_normal((sweeps, SAMPLES)) + 1j * rng.standard_normal((sweeps, SAMPLES))) / math.sqrt(2)
+    return reduce(np.abs(math.sqrt(signal_mw) + math.sqrt(noise_mw) * z) ** 2, axis=0)
+
+
+def quantiles_db(x: np.ndarray) -> np.ndarray:
+    return 10 * np.log10(np.quantile(x, [0.1, 0.5, 0.9]))
+
+
+def test_noise_floor_from_danl_and_rbw():
+    assert noise_floor_dbm(-130.0, 1e6) == pytest.approx(-70.0)
+    assert noise_floor_dbm(-150.0, 10e3) == pytest.approx(-110.0)
+
+
+@pytest.mark.parametrize("snr_db,sweeps,tol_db", [
+    (None, 1, 0.15),     # pure noise, one sweep: exponential power
+    (None, 300, 0.1),    # noise-only bins under MAX HOLD
+    (7.0, 300, 0.1),     # tone near the floor: non-central chi-square branch
+    (43.0, 300, 0.01),   # strong tone: Gaussian-limit branch, the MAX-HOLD positive bias
+])
+def test_max_hold_matches_brute_force_sweeps(snr_db, sweeps, tol_db):
+    s = 0.0 if snr_db is None else 10 ** (snr_db / 10)
+    exact = held_trace_mw(np.full(SAMPLES, s), 1.0, sweeps, "MAXH", np.random.default_rng(1))
+    brute = brute_force(s, 1.0, sweeps, np.max, np.random.default_rng(2))
+    np.testing.assert_allclose(quantiles_db(exact), quantiles_db(brute), atol=tol_db)
+
+
+def test_min_hold_matches_brute_force_sweeps():
+    exact = held_trace_mw(np.full(SAMPLES, 10.0), 1.0, 50, "MINH", np.random.default_rng(3))
+    brute = brute_force(10.0, 1.0, 50, np.min, np.random.default_rng(4))
+    np.testing.assert_allclose(quantiles_db(exact), quantiles_db(brute), atol=0.1)
+
+
+def test_max_hold_bias_at_40_db_snr_over_10000_sweeps():
+    """The held tone reads high: (1 + sqrt(2 / SNR) * g_max)^2 with g_max ~ 3.8 -> ~ +0.23 dB."""
+    s = 1e4
+    held = held_trace_mw(np.full(SAMPLES, s), 1.0, 10000, "MAXH", np.random.default_rng(5))
+    bias_db = 10 * np.log10(np.median(held) / s)
+    g = 3.8  # median of the max of 1e4 standard normals
+    assert bias_db == pytest.approx(20 * math.log10(1 + g / math.sqrt(2 * s)), abs=0.02)
+
+
+def test_noise_free_trace_is_the_mean_power_and_write_average_types():
+    s = np.array([0.0, 1.0, 100.0])
+    np.testing.assert_array_equal(held_trace_mw(s, 0.5, 1000, "MAXH", None), s + 0.5)
+    rng = np.random.default_rng(6)
+    write = held_trace_mw(np.full(SAMPLES, 100.0), 1.0, 5, "WRIT", rng)
+    aver = held_trace_mw(np.full(SAMPLES, 100.0), 1.0, 32, "AVER", rng)
+    assert np.std(10 * np.log10(aver)) < np.std(10 * np.log10(write)) / 3  # averaging smooths
+    with pytest.raises(ValueError, match="trace_type"):
+        held_trace_mw(s, 1.0, 1, "PEAK", rng)
+    with pytest.raises(ValueError, match="sweeps"):
+        held_trace_mw(s, 1.0, 0, "MAXH", rng)
+
+
+def test_same_seed_same_trace():
+    s = np.linspace(0.0, 50.0, 101)
+    a = held_trace_mw(s, 1.0, 77, "MAXH", np.random.default_rng(9))
+    b = held_trace_mw(s, 1.0, 77, "MAXH", np.random.default_rng(9))
+    np.testing.assert_array_equal(a, b)
+
+
+def test_ou_drift_is_stationary_with_the_configured_sigma_and_correlation():
+    sigma, tau = 0.2, 100.0
+    drift = OuDrift(sigma, tau, np.random.default_rng(11))
+    x = np.array([drift.offset_db(t) for t in np.arange(0.0, 20000 * tau / 10, tau / 10)])
+    assert np.std(x) == pytest.approx(sigma, rel=0.1)
+    lag = 10  # one tau
+    rho = np.corrcoef(x[:-lag], x[lag:])[0, 1]
+    assert rho == pytest.approx(math.exp(-1.0), abs=0.05)
+    # time never runs backwards on the lab timeline: an earlier time repeats the last value
+    last = drift.offset_db(1e9)
+    assert drift.offset_db(5.0) == last
+    assert OuDrift(0.0, tau, np.random.default_rng(0)).offset_db(3.0) == 0.0
