@@ -223,6 +223,14 @@ class PxaAnalyzer:
         except ValueError as exc:
             raise InstrumentError(f"analyzer {self.resource!r}: bad answer to {command!r} ({what}): {exc}") from None
 
+    def write(self, command: str) -> None:
+        """Raw SCPI write (diagnostics escape hatch; errors land in SYST:ERR?)."""
+        self._write(command)
+
+    def query(self, command: str) -> str:
+        """Raw SCPI query (diagnostics escape hatch)."""
+        return self._query(command)
+
     # --- SpectrumAnalyzer ------------------------------------------------------------------
     def identify(self) -> str:
         idn = self._query("*IDN?").strip()

@@ -1,0 +1,232 @@
+"""The virtual PXA's own SCPI behaviour: parsing, error queue, MAX-HOLD semantics, sweep time."""
+
+from __future__ import annotations
+
+import math
+import struct
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from raptar_twin.backends.pxa import PxaAnalyzer
+from raptar_twin.backends.pxa_emulator import (SCREEN_DEPTH_DB, StaticPoseSource, VirtualPXA,
+                                               auto_sweep_time_s, main_serve)
+from raptar_twin.clock import SimClock
+from raptar_twin.rf import RfConfig, build_rf_model
+
+from .conftest import probe_on_boresight
+
+SETUP = [":INIT:CONT 0", ":SENS:FEED EMIX", ":SENS:MIX:BAND V", ":SENS:FREQ:CENT 60.5 GHz",
+         ":SENS:FREQ:SPAN 20 MHz", ":SENS:BAND:RES 1 MHz", ":SENS:BAND:VID 1 MHz", ":SENS:DET:TRAC1 POS",
+         ":TRAC1:TYPE MAXH", ":SENS:SWE:POIN 1001", ":DISP:WIND:TRAC:Y:RLEV -10"]
+FLOOR_DBM = -70.0  # default DANL -130 dBm/Hz in 1 MHz
+NOISE_BINS = slice(0, 300)  # > 4 MHz below the 60.5 GHz tone: noise only
+
+
+def emulator(noise: bool = True, seed: int = 5, **rf) -> VirtualPXA:
+    model = build_rf_model(RfConfig(**rf))
+    e = VirtualPXA(model, StaticPoseSource(*probe_on_boresight(0.05)), SimClock(), np.random.default_rng(seed), noise)
+    for command in SETUP:
+        assert e.handle(command) is None
+    assert e.handle(":SYST:ERR?") == b'+0,"No error"'
+    return e
+
+
+def ask(e: VirtualPXA, command: str) -> str:
+    reply = e.handle(command)
+    assert reply is not None, command
+    return reply.decode()
+
+
+def trace(e: VirtualPXA) -> np.ndarray:
+    return np.array([float(v) for v in ask(e, ":TRAC:DATA? TRACE1").split(",")])
+
+
+def sweep(e: VirtualPXA, count: int) -> np.ndarray:
+    e.handle(f":SENS:AVER:COUN {count}")
+    e.handle(":INIT:IMM")
+    assert ask(e, "*OPC?") == "1"
+    return trace(e)
+
+
+def test_long_short_and_optional_forms_with_units():
+    e = emulator()
+    assert float(ask(e, "SENSe:FREQuency:CENTer?")) == 60.5e9
+    assert float(ask(e, ":FREQ:CENT?")) == 60.5e9  # [:SENSe] is optional
+    e.handle("bandwidth:resolution 300 kHz")
+    assert float(ask(e, ":SENS:BWID:RES?")) == 3e5
+    assert ask(e, ":FORM:DATA?") == "ASC,8"
+    assert ask(e, ":SENS:DET:TRACE1?") == "POS"
+    e.handle(":SENS:DET:TRAC1 SAMPle")
+    assert ask(e, ":SENS:DET:TRAC?") == "SAMP"
+    assert ask(e, "*IDN?").split(",")[1] == "N9030B"
+
+
+@pytest.mark.parametrize("command,error", [
+    (":FOO:BAR 1", '-113,"Undefined header"'),
+    (":SENS:FREQU:CENT 1e9", '-113,"Undefined header"'),  # neither short nor long form
+    (":TRAC1:TYPE HOLD", '-224,"Illegal parameter value"'),
+    (":SENS:BAND:RES fast", '-104,"Data type error"'),
+    (":SENS:BAND:RES", '-109,"Missing parameter"'),
+    (":SENS:BAND:RES 1e9", '-222,"Data out of range"'),
+    (":SENS:FREQ:CENT 40 GHz", '-222,"Data out of range"'),  # outside the V-band mixer
+])
+def test_errors_are_queued_in_order(command, error):
+    e = emulator()
+    assert e.handle(command) is None
+    assert e.handle("*IDN") is None  # a query header used as a command is undefined too
+    assert ask(e, ":SYST:ERR?") == error
+    assert ask(e, ":SYST:ERR?") == '-113,"Undefined header"'
+    assert ask(e, ":SYST:ERR?") == '+0,"No error"'
+
+
+def test_out_of_range_values_are_clipped():
+    e = emulator()
+    e.handle(":SENS:BAND:RES 1e9")
+    assert float(ask(e, ":SENS:BAND:RES?")) == 8e6
+    e.handle(":SENS:FREQ:CENT 80 GHz")
+    assert float(ask(e, ":SENS:FREQ:CENT?")) == 75e9
+
+
+def test_rst_restores_preset_and_cls_clears_errors():
+    e = emulator()
+    e.handle(":FOO")
+    e.handle("*RST")
+    assert float(ask(e, ":SENS:FREQ:CENT?")) == 13.255e9
+    assert ask(e, ":INIT:CONT?") == "1" and ask(e, ":TRAC1:TYPE?") == "WRIT"
+    e.handle("*CLS")
+    assert ask(e, ":SYST:ERR?") == '+0,"No error"'
+
+
+def test_sweep_time_formula_and_opc_advances_the_clock():
+    assert auto_sweep_time_s(20e6, 10e3, 10e3, 1001) == pytest.approx(0.4)  # 2 * span / RBW^2
+    assert auto_sweep_time_s(20e6, 10e3, 1e3, 1001) == pytest.approx(4.0)  # VBW < RBW slows it
+    assert auto_sweep_time_s(20e6, 1e6, 1e6, 1001) == pytest.approx(1.001e-3)  # 1 us per point
+    e = emulator()
+    e.handle(":SENS:BAND:RES 10 kHz")
+    e.handle(":SENS:BAND:VID 10 kHz")
+    assert float(ask(e, ":SENS:SWE:TIME?")) == pytest.approx(0.4)
+    e.handle(":SENS:AVER:COUN 50")
+    t0 = e.clock.now_s()
+    e.handle(":INIT:IMM")
+    assert ask(e, "*OPC?") == "1"
+    assert e.clock.now_s() == pytest.approx(t0 + 50 * 0.4)  # the instrument "took" 50 sweeps
+    e.clock.sleep(100.0)  # sequence done: *OPC? returns at once
+    assert ask(e, "*OPC?") == "1" and e.clock.now_s() == pytest.approx(t0 + 120.0)
+
+
+def test_max_hold_floor_matches_order_statistics():
+    """Noise-only points of an N-sweep MAX HOLD: median = floor + 10 log10(-ln(1 - 0.5^(1/N)))."""
+    e = emulator()
+    for n in (1, 1000):
+        held = sweep(e, n)
+        expected = FLOOR_DBM + 10 * math.log10(-math.log(1 - 0.5 ** (1 / n)))
+        assert np.median(held[NOISE_BINS]) == pytest.approx(expected, abs=0.5)
+
+
+def test_settings_change_restarts_the_hold_without_clearing_the_trace():
+    e = emulator()
+    held = sweep(e, 1000)
+    e.handle(":DISP:WIND:TRAC:Y:RLEV -5")  # a settings change
+    np.testing.assert_array_equal(trace(e), held)  # trace kept ...
+    fresh = sweep(e, 1)  # ... but the hold restarted: the next sweep overwrites it
+    assert np.median(fresh[NOISE_BINS]) < np.median(held[NOISE_BINS]) - 5.0
+
+
+def test_max_hold_keeps_the_pointwise_maximum_within_one_hold():
+    e = emulator()
+    e.handle(":SENS:AVER:COUN 10")
+    e.handle(":INIT:IMM")
+    e.clock.sleep(3 * e.sweep_time_s)
+    early = trace(e)  # partial hold: 3 sweeps materialized
+    assert ask(e, "*OPC?") == "1"
+    late = trace(e)
+    assert np.all(late >= early)
+    assert np.any(late > early)
+
+
+def test_trace_clear_goes_to_the_bottom_of_the_screen():
+    e = emulator()
+    sweep(e, 10)
+    e.handle(":TRAC:CLE TRACE1")
+    np.testing.assert_allclose(trace(e), -10.0 - SCREEN_DEPTH_DB)
+
+
+def test_noise_free_trace_is_tone_plus_mean_floor_and_needs_the_mixer():
+    e = emulator(noise=False)
+    t = sweep(e, 100)
+    p = e.model.received_power_dbm(*e.pose_source.true_poses(), None)
+    assert t.max() == pytest.approx(10 * math.log10(10 ** (p / 10) + 10 ** (FLOOR_DBM / 10)), abs=1e-6)
+    assert int(np.argmax(t)) == 500 and np.median(t[NOISE_BINS]) == pytest.approx(FLOOR_DBM, abs=1e-6)
+    np.testing.assert_array_equal(sweep(e, 100), t)  # deterministic
+    e.handle(":SENS:FEED RF")  # the analyzer's own input does not reach 60 GHz
+    e.handle(":SENS:FREQ:CENT 45 GHz")
+    assert sweep(e, 1).max() == pytest.approx(FLOOR_DBM, abs=1e-6)
+
+
+def test_trace_types_write_min_hold_average():
+    e = emulator()
+    e.handle(":TRAC1:TYPE MINH")
+    minh = sweep(e, 1000)
+    e.handle(":TRAC1:TYPE WRIT")
+    writ = sweep(e, 1000)
+    e.handle(":TRAC1:TYPE AVER")
+    aver = sweep(e, 1000)
+    assert np.median(minh[NOISE_BINS]) < np.median(writ[NOISE_BINS]) - 10.0
+    assert np.std(aver[NOISE_BINS]) < np.std(writ[NOISE_BINS]) / 3
+
+
+def test_real32_block_framing_and_byte_order():
+    e = emulator(noise=False)
+    e.handle(":FORM:DATA REAL,32")
+    e.handle(":SENS:SWE:POIN 11")
+    first = None
+    for order, fmt in (("NORM", ">"), ("SWAP", "<")):
+        e.handle(f":FORM:BORD {order}")
+        e.handle(":INIT:IMM")
+        e.handle("*OPC?")
+        block = e.handle(":TRAC:DATA? TRACE1")
+        assert block[:4] == b"#244"  # 2 digits of length, 44 bytes = 11 floats
+        values = struct.unpack(f"{fmt}11f", block[4:])
+        first = values if first is None else first
+        assert values == first  # same trace, either byte order
+
+
+def test_silent_mode_and_fault_validation():
+    e = emulator()
+    e.stop_answering()
+    assert not e.answering
+    e.resume_answering()
+    with pytest.raises(ValueError, match="garbage"):
+        e.inject_trace_fault("slow")
+
+
+def test_main_serve_prints_one_resource_line_and_stops(capsys):
+    stop = threading.Event()
+    result = {}
+    t = threading.Thread(target=lambda: result.setdefault("rc", main_serve("127.0.0.1", 0, stop)))
+    t.start()
+    deadline = time.monotonic() + 10.0
+    out = ""
+    while "\n" not in out and time.monotonic() < deadline:
+        out += capsys.readouterr().out
+        time.sleep(0.02)
+    lines = out.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("TCPIP0::127.0.0.1::") and lines[0].endswith("::SOCKET")
+    with PxaAnalyzer(lines[0], timeout_s=2.0) as pxa:
+        assert "N9030B" in pxa.identify()
+    stop.set()
+    t.join(timeout=5.0)
+    assert not t.is_alive() and result["rc"] == 0
+    assert capsys.readouterr().out == ""
+
+
+def test_main_serve_exits_cleanly_on_ctrl_c(capsys):
+    class CtrlC:
+        def wait(self, timeout):
+            raise KeyboardInterrupt
+
+    assert main_serve("127.0.0.1", 0, CtrlC()) == 0
+    assert len(capsys.readouterr().out.splitlines()) == 1
