@@ -131,9 +131,14 @@ def _port_open(port: int) -> bool:
 
 class DecimatedStateLogger:
     """``callback(t_s, data)`` that forwards to :meth:`RerunRecorder.log_state` at most once per
-    ``decimation_s`` of sim time (the first call always logs; time running backwards, e.g. a
-    re-initialized twin, restarts the decimation). ``force=True`` logs regardless, e.g. the
-    settled end state of a motion."""
+    ``decimation_s`` of sim time.
+
+    The first call always logs; time running backwards (a re-initialized twin) restarts the
+    decimation. The last *skipped* state is kept and logged at its own time when the next call
+    comes after a gap longer than ``decimation_s`` and whenever the recorder flushes (every
+    point, close), so the end pose of a motion is in the recording even when it falls between
+    two ticks. ``force=True`` logs immediately.
+    """
 
     def __init__(self, recorder: RerunRecorder, decimation_s: float) -> None:
         if not decimation_s >= 0.0:
@@ -141,15 +146,35 @@ class DecimatedStateLogger:
         self.recorder = recorder
         self.decimation_s = float(decimation_s)
         self._last_t_s: float | None = None
+        self._pending: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None
         # Tolerates float drift of accumulated k*dt so a 50 ms grid is hit at 50 ms, not 51.
         self._eps_s = 1e-9 + 1e-6 * self.decimation_s
 
     def __call__(self, t_s: float, data: mujoco.MjData, force: bool = False) -> None:
+        t_s = float(t_s)
         last = self._last_t_s
         if (force or last is None or t_s < last
                 or t_s - last >= self.decimation_s - self._eps_s):
+            pending = self._pending
+            if pending is not None and not 0.0 <= t_s - pending[0] <= self.decimation_s:
+                # A gap (the motion ended, the clock moved on): the pending state was the end
+                # pose. Without a gap this tick supersedes it; backwards, it is abandoned.
+                if t_s > pending[0]:
+                    self.flush_pending()
+            self._pending = None
             self.recorder.log_state(t_s, data)
-            self._last_t_s = float(t_s)
+            self._last_t_s = t_s
+        else:
+            self._pending = (t_s, data.qpos.copy(), data.mocap_pos.copy(),
+                             data.mocap_quat.copy())
+
+    def flush_pending(self) -> None:
+        """Log the last skipped state, if any (called by the recorder before each point)."""
+        if self._pending is not None:
+            t_s, qpos, mocap_pos, mocap_quat = self._pending
+            self._pending = None
+            self.recorder._log_qpos(t_s, qpos, mocap_pos, mocap_quat)
+            self._last_t_s = t_s
 
 
 class RerunRecorder:
@@ -186,6 +211,7 @@ class RerunRecorder:
             [b for b in range(1, model.nbody)
              if model.body_jntnum[b] > 0 or model.body_mocapid[b] >= 0], dtype=int)
         self._moving_parents = model.body_parentid[self.moving_bodies]
+        self._state_loggers: list[DecimatedStateLogger] = []
         self._state_t: list[float] = []
         self._state_pos: list[np.ndarray] = []
         self._state_quat: list[np.ndarray] = []
@@ -338,11 +364,15 @@ class RerunRecorder:
         if data.qpos.shape != self._data.qpos.shape:
             raise ValueError(f"data has {data.qpos.shape[0]} qpos but the recorder's model has "
                              f"{self._data.qpos.shape[0]}: pass the model the data belongs to")
+        self._log_qpos(t_s, data.qpos, data.mocap_pos, data.mocap_quat)
+
+    def _log_qpos(self, t_s: float, qpos: np.ndarray, mocap_pos: np.ndarray,
+                  mocap_quat: np.ndarray) -> None:
         d = self._data
-        d.qpos[:] = data.qpos
+        d.qpos[:] = qpos
         if self.model.nmocap:
-            d.mocap_pos[:] = data.mocap_pos
-            d.mocap_quat[:] = data.mocap_quat
+            d.mocap_pos[:] = mocap_pos
+            d.mocap_quat[:] = mocap_quat
         self._log_kinematics(t_s)
 
     def log_joint_positions(self, t_s: float, q_rad, qpos_adr) -> None:
@@ -375,9 +405,13 @@ class RerunRecorder:
     def state_callback(self, decimation_s: float = 0.05) -> DecimatedStateLogger:
         """A ``callback(t_s, data)`` for the twin robot that logs at most every ``decimation_s``
         of sim time; call it after every physics step (it is cheap when it skips)."""
-        return DecimatedStateLogger(self, decimation_s)
+        logger = DecimatedStateLogger(self, decimation_s)
+        self._state_loggers.append(logger)
+        return logger
 
     def _flush_states(self) -> None:
+        for logger in self._state_loggers:
+            logger.flush_pending()  # may itself flush a full buffer: harmless, pending is cleared
         if not self._state_t:
             return
         times = rr.TimeColumn(SIM_TIME, duration=np.array(self._state_t))

@@ -326,17 +326,47 @@ def test_invalid_point_gets_status_colour_and_no_p_rx_sample(model, tmp_path):
     assert "P_rx -95.00 dBm" in lines[0][0] and "invalid" in lines[0][0]
 
 
-def test_force_logs_between_decimation_ticks(model, tmp_path):
+def _state_times(rrd: Path) -> np.ndarray:
+    return _temporal(_read(rrd), LINK1, "Transform3D:translation")[0]
+
+
+def test_end_pose_between_ticks_is_logged_at_its_own_time(model, tmp_path):
+    """The twin stops a motion between two 50 ms ticks: its end pose must still be recorded."""
     rrd = tmp_path / "run.rrd"
     data = mujoco.MjData(model)
     with RerunRecorder(model, rrd) as rec:
         callback = rec.state_callback(decimation_s=0.05)
-        for t_s in (0.0, 0.01, 0.02):
-            callback(t_s, data)
-        callback(0.03, data, force=True)
-        callback(0.01, data)  # time went backwards (twin re-initialized): logs again
-    times, _ = _temporal(_read(rrd), LINK1, "Transform3D:translation")
-    assert np.allclose(times, [0.0, 0.01, 0.03])
+        for k in range(40):  # 0 .. 0.078 s: ticks at 0 and 0.05, motion ends at 0.078
+            data.qpos[:] = _q(k)
+            callback(k * DT_S, data)
+        rec.on_point(_record(0, "measured", power_dbm=-30.0, lab_time_s=20.0,
+                             position=(0.0, 0.0, 0.0)), None)
+    assert np.allclose(_state_times(rrd), [0.0, 0.05, 0.078], atol=TIME_TOL_S)
+    data.qpos[:] = _q(39)
+    mujoco.mj_kinematics(model, data)
+    g = model.geom("panda/mesh3").id
+    T = _world_pose(_read(rrd), f"{LINK3}/geoms/panda_mesh3", 20.0)  # held through the dwell
+    assert np.allclose(T[:3, 3], data.geom_xpos[g], atol=POS_TOL_M)
+
+
+def test_force_and_time_running_backwards(model, tmp_path):
+    data = mujoco.MjData(model)
+    rrd = tmp_path / "force.rrd"
+    with RerunRecorder(model, rrd) as rec:
+        callback = rec.state_callback(decimation_s=0.05)
+        callback(0.0, data)
+        callback(0.01, data)  # skipped, pending ...
+        callback(0.015, data, force=True)  # ... superseded: no gap, the arm kept moving
+        callback(0.02, data)  # skipped, pending ...
+        callback(0.5, data)  # ... logged: the motion ended at 0.02, the clock moved on
+    assert np.allclose(_state_times(rrd), [0.0, 0.015, 0.02, 0.5])
+    rrd = tmp_path / "backwards.rrd"
+    with RerunRecorder(model, rrd) as rec:
+        callback = rec.state_callback(decimation_s=0.05)
+        callback(1.0, data)
+        callback(1.01, data)  # pending on the old timeline ...
+        callback(0.5, data)  # ... dropped: the twin was re-initialized
+    assert np.allclose(_state_times(rrd), [0.5, 1.0])
 
 
 def test_joint_positions_alone_give_the_same_poses(model, tmp_path):
