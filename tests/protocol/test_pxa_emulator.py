@@ -230,3 +230,17 @@ def test_main_serve_exits_cleanly_on_ctrl_c(capsys):
 
     assert main_serve("127.0.0.1", 0, CtrlC()) == 0
     assert len(capsys.readouterr().out.splitlines()) == 1
+
+
+def test_random_draws_per_acquisition_do_not_depend_on_resent_settings():
+    """A resumed run re-sends :SENS:AVER:COUN before its first point; with the per-point generator
+    replaced (as the CLI does) the acquisition must draw exactly what the uninterrupted run drew."""
+    first, resumed = emulator(seed=1), emulator(seed=1)
+    for e in (first, resumed):
+        e.handle(":SENS:AVER:COUN 100")
+        sweep(e, 100)
+    for e in (first, resumed):
+        e.rng = np.random.default_rng([1, 2, 42])  # per-point reseeding, before the acquisition
+    resumed.handle(":SENS:AVER:COUN 7")  # settings changes restart the hold: no draw may happen
+    resumed.handle(":SENS:AVER:COUN 100")
+    np.testing.assert_array_equal(sweep(first, 100), sweep(resumed, 100))

@@ -74,15 +74,24 @@ def test_same_seed_same_trace():
     np.testing.assert_array_equal(a, b)
 
 
-def test_ou_drift_is_stationary_with_the_configured_sigma_and_correlation():
+def test_ou_drift_has_the_configured_sigma_and_ou_correlation():
     sigma, tau = 0.2, 100.0
-    drift = OuDrift(sigma, tau, np.random.default_rng(11))
-    x = np.array([drift.offset_db(t) for t in np.arange(0.0, 20000 * tau / 10, tau / 10)])
-    assert np.std(x) == pytest.approx(sigma, rel=0.1)
-    lag = 10  # one tau
-    rho = np.corrcoef(x[:-lag], x[lag:])[0, 1]
-    assert rho == pytest.approx(math.exp(-1.0), abs=0.05)
-    # time never runs backwards on the lab timeline: an earlier time repeats the last value
-    last = drift.offset_db(1e9)
-    assert drift.offset_db(5.0) == last
-    assert OuDrift(0.0, tau, np.random.default_rng(0)).offset_db(3.0) == 0.0
+    t = np.arange(0.0, 2000 * tau, tau / 10)
+    stds, rhos = [], []
+    for seed in range(8):
+        drift = OuDrift(sigma, tau, np.random.default_rng(seed))
+        x = np.array([drift.offset_db(v) for v in t])
+        stds.append(np.std(x))
+        rhos.append(np.corrcoef(x[:-10], x[10:])[0, 1])  # lag = one tau
+    assert np.mean(stds) == pytest.approx(sigma, rel=0.05)
+    assert np.mean(rhos) == pytest.approx(math.exp(-1.0), abs=0.03)
+
+
+def test_ou_drift_is_a_pure_function_of_lab_time():
+    """Resume-safe: the same seed gives the same drift at a time, whatever was asked before."""
+    a = OuDrift(0.1, 600.0, np.random.default_rng(3))
+    b = OuDrift(0.1, 600.0, np.random.default_rng(3))
+    forward = [a.offset_db(t) for t in (0.0, 50.0, 3000.0)]
+    assert [b.offset_db(t) for t in (3000.0, 0.0, 50.0)] == [forward[2], forward[0], forward[1]]
+    assert forward[0] != forward[2]
+    assert OuDrift(0.0, 600.0, np.random.default_rng(0)).offset_db(3.0) == 0.0

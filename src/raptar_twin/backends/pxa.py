@@ -31,11 +31,11 @@ from pyvisa import constants
 from pyvisa.errors import VisaIOError
 
 from raptar_twin.backends.analyzer_types import (
-    BYTE_ORDERS, DATA_FORMATS, DETECTORS, HOLD_COUNT_RANGE, INPUT_PORTS, MIXER_BANDS_HZ,
-    POWER_EXTRACTIONS, TRACE_TYPES, Acquisition, AnalyzerSettings, analyze_trace, format_number,
-    parse_bool, parse_data_format, parse_int, parse_number, parse_token, strict_bool,
-    strict_discrete_set, strict_int_range, strict_range, CENTER_RANGE_HZ, SPAN_RANGE_HZ,
-    RBW_RANGE_HZ, VBW_RANGE_HZ, SWEEP_POINTS_RANGE, REFERENCE_LEVEL_RANGE_DBM,
+    BYTE_ORDERS, CENTER_RANGE_HZ, DATA_FORMATS, DETECTORS, HOLD_COUNT_RANGE, INPUT_PORTS,
+    MIXER_BANDS_HZ, POWER_EXTRACTIONS, RBW_RANGE_HZ, REFERENCE_LEVEL_RANGE_DBM, SPAN_RANGE_HZ,
+    SWEEP_POINTS_RANGE, TRACE_TYPES, VBW_RANGE_HZ, Acquisition, AnalyzerSettings, analyze_trace,
+    format_number, parse_bool, parse_data_format, parse_int, parse_number, parse_token, strict_bool,
+    strict_discrete_set, strict_int_range, strict_range,
 )
 from raptar_twin.backends.protocols import Clock
 from raptar_twin.errors import InstrumentError
@@ -281,7 +281,7 @@ class PxaAnalyzer:
         self._settings, self._sweep_time, self._hold_count = s, float(sweep_time), None
 
     def read_settings(self) -> AnalyzerSettings:
-        port = self.input_port
+        port = self.input_port  # on the RF input the mixer band is irrelevant and not queried
         values = dict(
             input_port=port,
             mixer_band=self.mixer_band if port == "EMIX" else AnalyzerSettings().mixer_band,

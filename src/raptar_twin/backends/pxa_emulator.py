@@ -21,9 +21,10 @@ modeled, and how:
   and hold share ``:AVER:COUN``. Changing center/span/points re-grids and clears the trace.
 * **Trace level.** A CW tone at ``RfConfig.freq_hz`` whose power is ``RfModel`` at the pose
   source's *current true* poses (sampled when sweeps are materialized; the twin holds still during
-  a dwell) + DUT drift (OU process, at the sequence start) + analyzer jitter (one draw per hold
-  restart), shaped by a Gaussian RBW filter, on a noise floor DANL + 10 log RBW. Noise and the
-  MAX-HOLD statistics come from ``rf.noise``. The tone is only visible through the external mixer
+  a dwell) + DUT drift (OU-covariance process of the lab time, at the sequence start) + analyzer
+  jitter (one draw per hold), shaped by a Gaussian RBW filter, on a noise floor DANL + 10 log RBW.
+  Noise and the MAX-HOLD statistics come from ``rf.noise``. Random draws use ``self.rng`` (callers
+  may replace it per scan point for resume-exact runs); the drift is fixed at construction. The tone is only visible through the external mixer
   (``:FEED EMIX``) in a band that contains it. Detector and VBW only affect the sweep time.
 * **Faults** for tests: ``stop_answering()`` (reads, never replies) and ``inject_trace_fault()``.
 """
@@ -270,7 +271,7 @@ class VirtualPXA:
         self._seq_total: float = 0
         self._seq_done = 0
         self._hold_done = 0
-        self._jitter_db = 0.0
+        self._jitter_db: float | None = None
         self._trace_mw = self._bottom_trace()
         if self.state.continuous:
             self._start_sequence()
@@ -291,9 +292,10 @@ class VirtualPXA:
         self.errors.append(f'{code},"{message}"')
 
     def _restart_hold(self) -> None:
+        # The jitter of the new hold is drawn when its first sweep materializes, so only sweeps
+        # consume random draws (a resumed run re-sending a setting draws the same numbers).
         self._hold_done = 0
-        self._jitter_db = (float(self.rng.normal(0.0, self.model.config.analyzer_jitter_sigma_db))
-                           if self.noise and self.model.config.analyzer_jitter_sigma_db > 0 else 0.0)
+        self._jitter_db = None
 
     def _start_sequence(self) -> None:
         s = self.state
@@ -313,6 +315,9 @@ class VirtualPXA:
         low, high = MIXER_BANDS_HZ[s.mixer_band]
         if not low <= cfg.freq_hz <= high:
             return np.zeros_like(freqs_hz)
+        if self._jitter_db is None:
+            sigma = self.model.config.analyzer_jitter_sigma_db
+            self._jitter_db = float(self.rng.normal(0.0, sigma)) if self.noise and sigma > 0 else 0.0
         T_probe, T_dut = self.pose_source.true_poses()
         p_dbm = self.model.received_power_dbm(T_probe, T_dut, None) + self._jitter_db
         if self.noise:
@@ -525,10 +530,16 @@ class _Handler(socketserver.BaseRequestHandler):
     def handle(self) -> None:
         server: _Server = self.server  # type: ignore[assignment]
         sock: socket.socket = self.request
+        # Small, latency-bound messages: a client's Nagle waiting for our delayed ACK after
+        # unanswered writes stalls ~40 ms per acquisition, so ACK at once (Linux re-arms per recv).
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        quickack = getattr(socket, "TCP_QUICKACK", None)
         server.track(sock, add=True)
         buf = b""
         try:
             while True:
+                if quickack is not None:
+                    sock.setsockopt(socket.IPPROTO_TCP, quickack, 1)
                 chunk = sock.recv(65536)
                 if not chunk:
                     return

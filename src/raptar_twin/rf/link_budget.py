@@ -15,8 +15,8 @@ DUT), +x its E-field. Poses are 4x4 homogeneous transforms in the world (robot b
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 

@@ -88,27 +88,28 @@ def single_reading_dbm(signal_dbm: float, noise_mw: float, jitter_sigma_db: floa
 
 
 class OuDrift:
-    """DUT output drift (dB) as a stationary Ornstein-Uhlenbeck process sampled exactly in time.
+    """DUT output drift (dB): a stationary process with the Ornstein-Uhlenbeck covariance
+    ``sigma^2 exp(-|dt| / tau)``, evaluable at any time in any order.
 
-    ``offset_db(t)`` must be called with non-decreasing times (the lab timeline); an earlier time
-    returns the last value. The initial state is drawn from the stationary N(0, sigma^2).
+    Spectral construction: ``x(t) = sigma sqrt(2/K) sum_k cos(w_k t + p_k)`` with ``w_k`` drawn from
+    the OU (Lorentzian = Cauchy, scale 1/tau) spectrum and uniform phases; E[cos(w dt)] is exactly
+    exp(-|dt|/tau), the time-averaged variance is exactly sigma^2, and K = 256 makes it Gaussian
+    to a good approximation. All randomness is drawn at construction, so the drift is a pure
+    function of the lab time: a resumed run (same seed, clock restarted at the last lab time)
+    sees the same drift as the uninterrupted one.
     """
+
+    COMPONENTS = 256
 
     def __init__(self, sigma_db: float, tau_s: float, rng: np.random.Generator) -> None:
         if sigma_db < 0 or not tau_s > 0:
             raise ValueError("sigma_db must be >= 0 and tau_s > 0")
-        self.sigma_db, self.tau_s, self._rng = float(sigma_db), float(tau_s), rng
-        self._t_s: float | None = None
-        self._x_db = 0.0
+        self.sigma_db, self.tau_s = float(sigma_db), float(tau_s)
+        self._omega = rng.standard_cauchy(self.COMPONENTS) / self.tau_s
+        self._phase = rng.uniform(0.0, 2.0 * math.pi, self.COMPONENTS)
+        self._scale = self.sigma_db * math.sqrt(2.0 / self.COMPONENTS)
 
     def offset_db(self, t_s: float) -> float:
         if self.sigma_db == 0.0:
             return 0.0
-        if self._t_s is None:
-            self._x_db = float(self._rng.normal(0.0, self.sigma_db))
-            self._t_s = t_s
-        elif t_s > self._t_s:
-            a = math.exp(-(t_s - self._t_s) / self.tau_s)
-            self._x_db = a * self._x_db + self.sigma_db * math.sqrt(1.0 - a * a) * float(self._rng.normal())
-            self._t_s = t_s
-        return self._x_db
+        return self._scale * float(np.sum(np.cos(self._omega * t_s + self._phase)))
