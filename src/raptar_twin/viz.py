@@ -4,9 +4,10 @@
 through its *own* :class:`rerun.RecordingStream`, never the process-global one, so two recorders
 (or a test and a run) can never mix data.
 
-Entity layout (every MuJoCo name sanitized: "/" and other characters rerun treats specially
-become "_", e.g. body ``panda/link1`` -> ``panda_link1``; unnamed bodies/geoms are ``body<id>`` /
-``geom<id>``):
+Entity layout (every MuJoCo name sanitized: leading/trailing "/" dropped, other "/" and
+characters rerun treats specially become "_", e.g. body ``panda/link1`` -> ``panda_link1``,
+attachment body ``panda/`` -> ``panda``; unnamed bodies/geoms are ``body<id>`` / ``geom<id>``;
+in the cell: ``world/panda/panda_link0/panda_link1/.../panda_link7/panda_flange/panda_horn``):
 
 - ``world/<body>/<child body>/...`` mirrors the MuJoCo body tree. Each body entity holds its
   pose relative to its parent body: static for bodies without joints, on the ``sim_time``
@@ -78,8 +79,9 @@ _DEFAULT_GEOM_RGBA = np.array([0.5, 0.5, 0.5, 1.0], dtype=np.float32)
 
 
 def sanitize(name: str) -> str:
-    """One entity-path part from a MuJoCo name ("panda/link1" -> "panda_link1")."""
-    return _UNSAFE.sub("_", name)
+    """One entity-path part from a MuJoCo name: "panda/link1" -> "panda_link1"; the trailing
+    "/" of an attachment prefix goes ("panda/" -> "panda", "table/" -> "table")."""
+    return _UNSAFE.sub("_", name.strip("/"))
 
 
 def power_color(power_dbm: float, power_range_dbm: tuple[float, float] = POWER_RANGE_DBM

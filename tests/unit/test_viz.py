@@ -192,7 +192,7 @@ def test_static_geometry_once_per_geom_under_the_body_tree(run, model):
     rrd, _ = run
     store = _read(rrd)
     expected = {
-        "world/geoms/floor", "world/table_/geoms/table_top", f"{LINK1}/geoms/panda_cap1",
+        "world/geoms/floor", "world/table/geoms/table_top", f"{LINK1}/geoms/panda_cap1",
         f"{LINK2}/geoms/panda_cyl2", f"{LINK2}/geoms/panda_sph2", f"{LINK2}/geoms/panda_ell2",
         f"{LINK3}/geoms/panda_mesh3"}
     assert {p for p in store if "/geoms/" in p} == expected
@@ -215,10 +215,10 @@ def test_static_geometry_once_per_geom_under_the_body_tree(run, model):
                        [[0.02, 0.03, 0.04]])
     assert np.allclose(_static(store, f"{LINK2}/geoms/panda_sph2", "Ellipsoids3D:half_sizes"),
                        [[0.03, 0.03, 0.03]])
-    assert np.allclose(_static(store, "world/table_/geoms/table_top", "Boxes3D:half_sizes"),
+    assert np.allclose(_static(store, "world/table/geoms/table_top", "Boxes3D:half_sizes"),
                        [[0.5, 0.5, 0.01]])
     # Material colour applies when the geom keeps MuJoCo's default rgba (0.9,0.1,0.1 -> 230,26,26).
-    color = _static(store, "world/table_/geoms/table_top", "Boxes3D:colors")[0]
+    color = _static(store, "world/table/geoms/table_top", "Boxes3D:colors")[0]
     assert color >> 24 == 230 and (color >> 16) & 0xFF == 26
     mesh_id = model.geom_dataid[model.geom("panda/mesh3").id]
     vertices = _static(store, f"{LINK3}/geoms/panda_mesh3", "Mesh3D:vertex_positions")
@@ -239,9 +239,9 @@ def test_moving_bodies_are_decimated_on_sim_time_and_static_bodies_are_static(ru
         assert np.allclose(times, [0.0, 0.05, 0.1, 0.15, 0.2], atol=TIME_TOL_S), link
         assert not any(static for static, _ in store[link])
     # The table body has no joint: one static transform, nothing on the timeline.
-    assert _static(store, "world/table_", "Transform3D:translation") == [
+    assert _static(store, "world/table", "Transform3D:translation") == [
         pytest.approx([0.6, 0.2, 0.01])]
-    assert all(static for static, _ in store["world/table_"])
+    assert all(static for static, _ in store["world/table"])
 
 
 def test_logged_transforms_put_every_geom_where_mujoco_has_it(run, model):
@@ -253,7 +253,7 @@ def test_logged_transforms_put_every_geom_where_mujoco_has_it(run, model):
         mujoco.mj_kinematics(model, data)
         for g in range(model.ngeom):
             body = model.body(model.geom_bodyid[g]).name
-            prefix = {"world": "world", "table/": "world/table_", "panda/link1": LINK1,
+            prefix = {"world": "world", "table/": "world/table", "panda/link1": LINK1,
                       "panda/link2": LINK2, "panda/link3": LINK3}[body]
             entity = f"{prefix}/geoms/{sanitize(model.geom(g).name)}"
             T = _world_pose(store, entity, t_s)
@@ -444,9 +444,22 @@ def test_nominal_scene_geoms_all_recorded(tmp_path):
     store = _read(rrd)
     assert len(geom_paths) + len(skipped) == scene.model.ngeom
     assert set(geom_paths.values()) <= set(store)
-    probe_body = scene.model.site_bodyid[scene.probe_site]
-    site_entity = next(p for p in store if p.endswith("/sites/horn_aperture"))
+    # The body tree as the scene names it: attachment "panda/" -> "panda", links below it.
+    link7 = "world/panda/panda_link0/panda_link1/panda_link2/panda_link3/panda_link4/" \
+            "panda_link5/panda_link6/panda_link7"
+    assert link7 in store and not any(static for static, _ in store[link7])
+    horn = scene.model.geom("panda/horn/flare").id
+    assert geom_paths[horn].startswith(f"{link7}/panda_flange/panda_horn/geoms/")
+    # The probe aperture frame lands where MuJoCo has it (home pose, i.e. moved joints).
+    home_q = (0.15, -0.16, 0.22, -2.41, 0.10, 2.25, 0.6)
+    data.qpos[scene.qpos_adr] = home_q
+    rrd_home = tmp_path / "home.rrd"
+    with RerunRecorder(scene.model, rrd_home) as rec:
+        rec.log_state(3.0, data)
+    store = _read(rrd_home)
+    site = sanitize(scene.model.site(scene.probe_site).name)
+    site_entity = next(p for p in store if p.endswith(f"/sites/{site}"))
     mujoco.mj_kinematics(scene.model, data)
-    assert np.allclose(_world_pose(store, site_entity, 0.0)[:3, 3],
-                       data.site_xpos[scene.probe_site], atol=POS_TOL_M)
-    assert probe_body > 0
+    T = _world_pose(store, site_entity, 3.0)
+    assert np.allclose(T[:3, 3], data.site_xpos[scene.probe_site], atol=POS_TOL_M)
+    assert np.allclose(T[:3, :3], data.site_xmat[scene.probe_site].reshape(3, 3), atol=ROT_TOL)
