@@ -7,7 +7,10 @@ along each entity path - that the recording puts every geom where MuJoCo has it.
 
 from __future__ import annotations
 
+import shutil
 import socket
+import subprocess
+import sys
 from collections import defaultdict
 from pathlib import Path
 
@@ -186,6 +189,16 @@ def test_recording_file_is_written_and_non_trivial(run):
     rrd, _ = run
     assert rrd.is_file()
     assert rrd.stat().st_size > 2_000  # holds geometry, not just a header
+
+
+def test_rerun_verifies_the_recording(run):
+    """rerun's own verifier decodes every archetype in the file (catches malformed batches)."""
+    rrd, _ = run
+    exe = shutil.which("rerun") or str(Path(sys.executable).parent / "rerun")
+    result = subprocess.run([exe, "rrd", "verify", str(rrd)], capture_output=True, text=True,
+                            timeout=60)
+    assert result.returncode == 0, result.stderr
+    assert "verified without error" in result.stderr + result.stdout
 
 
 def test_static_geometry_once_per_geom_under_the_body_tree(run, model):
