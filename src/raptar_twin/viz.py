@@ -148,7 +148,8 @@ class DecimatedStateLogger:
         self.recorder = recorder
         self.decimation_s = float(decimation_s)
         self._last_t_s: float | None = None
-        self._pending: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._pending: tuple[float, np.ndarray, Any, Any] | None = None
+        self._has_mocap = recorder.model.nmocap > 0
         # Tolerates float drift of accumulated k*dt so a 50 ms grid is hit at 50 ms, not 51.
         self._eps_s = 1e-9 + 1e-6 * self.decimation_s
 
@@ -167,8 +168,9 @@ class DecimatedStateLogger:
             self.recorder.log_state(t_s, data)
             self._last_t_s = t_s
         else:
-            self._pending = (t_s, data.qpos.copy(), data.mocap_pos.copy(),
-                             data.mocap_quat.copy())
+            mocap = self._has_mocap
+            self._pending = (t_s, data.qpos.copy(), data.mocap_pos.copy() if mocap else None,
+                             data.mocap_quat.copy() if mocap else None)
 
     def flush_pending(self) -> None:
         """Log the last skipped state, if any (called by the recorder before each point)."""

@@ -400,6 +400,29 @@ def test_joint_positions_alone_give_the_same_poses(model, tmp_path):
     assert np.allclose(T[:3, :3], data.geom_xmat[g].reshape(3, 3), atol=ROT_TOL)
 
 
+def test_mocap_bodies_are_moving_bodies(tmp_path):
+    """A mocap body (e.g. a target marker) moves without joints: it is on the timeline too,
+    also through the callback's held-back end state."""
+    model = mujoco.MjModel.from_xml_string(
+        "<mujoco><worldbody><body name='target' mocap='true'>"
+        "<geom name='marker' type='box' size='0.01 0.01 0.01'/></body></worldbody></mujoco>")
+    data = mujoco.MjData(model)
+    rrd = tmp_path / "run.rrd"
+    with RerunRecorder(model, rrd) as rec:
+        callback = rec.state_callback(decimation_s=0.05)
+        data.mocap_pos[0] = (0.1, 0.2, 0.3)
+        callback(0.0, data)
+        data.mocap_pos[0] = (0.4, 0.5, 0.6)
+        callback(0.01, data)  # held back, logged at close
+    store = _read(rrd)
+    assert np.allclose(_temporal(store, "world/target", "Transform3D:translation")[0],
+                       [0.0, 0.01])
+    assert np.allclose(_world_pose(store, "world/target/geoms/marker", 0.005)[:3, 3],
+                       (0.1, 0.2, 0.3), atol=POS_TOL_M)
+    assert np.allclose(_world_pose(store, "world/target/geoms/marker", 0.01)[:3, 3],
+                       (0.4, 0.5, 0.6), atol=POS_TOL_M)
+
+
 def test_state_from_another_model_is_refused(model, tmp_path):
     other = mujoco.MjModel.from_xml_string(
         "<mujoco><worldbody><body><joint type='hinge'/><geom size='0.1'/></body></worldbody>"
