@@ -37,7 +37,7 @@ import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
@@ -45,6 +45,9 @@ import rerun as rr
 
 from raptar_twin.errors import RaptarError
 from raptar_twin.journal import PointRecord
+
+if TYPE_CHECKING:  # motion pulls in planning (OMPL); the recorder only reads T_world_probe
+    from raptar_twin.motion import PointMotion
 
 #: Fixed P_rx colour scale (dBm): covers the paper's maxima (-26 .. -30 dBm) down to ~40 dB SNR,
 #: fixed so a point's colour never changes as the run proceeds. Values outside are clipped.
@@ -430,7 +433,7 @@ class RerunRecorder:
         self._state_quat.clear()
 
     # --- scan points ---------------------------------------------------------------------
-    def on_point(self, record: PointRecord, motion: Any | None) -> None:
+    def on_point(self, record: PointRecord, motion: PointMotion | None) -> None:
         """Observer hook (controller): log one journaled point at ``record.lab_time_s``.
 
         ``motion`` (a PointMotion or None) supplies the nominal target position for points
