@@ -86,7 +86,7 @@ COMMAND_REST_DQ_RAD_S = 1e-3
 COMMAND_REST_DDQ_RAD_S2 = 0.1
 COMMAND_REST_WAIT_S = 0.5
 
-SETTLE_SPEED_RAD_S = 2e-3  # every joint slower than this ...
+SETTLE_SPEED_RAD_S = 1e-3  # every joint slower than this ...
 SETTLE_HOLD_S = 0.1  # ... for this long counts as settled
 MAX_SETTLE_S = 5.0
 POLL_PERIOD_S = 0.005  # one safety-shadow check per poll (a 200 Hz shadow on 1 kHz control)
@@ -214,7 +214,8 @@ def remaining_rest_points(rest_points: np.ndarray, q_now: np.ndarray,
     """The rest points still ahead of an arm that stopped at ``q_now`` on the planned polyline.
 
     The arm is located on the segment closest to it (ties: the earlier one) and continues with
-    that segment's end; raises RobotFault if it is farther than ``off_path_max_rad`` from the path.
+    that segment's end (rest points it already stands at are dropped; empty when it arrived);
+    raises RobotFault if it is farther than ``off_path_max_rad`` from the path.
     """
     w = np.asarray(rest_points, dtype=float)
     q = np.asarray(q_now, dtype=float)
@@ -229,7 +230,52 @@ def remaining_rest_points(rest_points: np.ndarray, q_now: np.ndarray,
     if dist > off_path_max_rad:
         raise RobotFault(f"arm stopped {dist:.4f} rad off the planned path (more than "
                          f"{off_path_max_rad:g} rad); not resuming the motion automatically")
-    return w[k + 1:] if len(w) > 1 else w
+    ahead = w[k + 1:] if len(w) > 1 else w
+    while len(ahead) and np.max(np.abs(ahead[0] - q)) <= START_MATCH_TOL_RAD:
+        ahead = ahead[1:]  # already there
+    return ahead
+
+
+def check_joint_limits(profile: RobotProfile, trajectory: TimedTrajectory) -> None:
+    """RobotFault naming the first joint whose planned position leaves the profile's range."""
+    q = np.asarray(trajectory.q_rad, dtype=float)
+    lo = np.asarray(profile.q_min_rad)
+    hi = np.asarray(profile.q_max_rad)
+    bad = ~np.isfinite(q) | (q < lo) | (q > hi)
+    if bad.any():
+        k, j = (int(v) for v in np.argwhere(bad)[0])
+        raise RobotFault(
+            f"refusing to send the trajectory: joint{j + 1} = {q[k, j]:.4f} rad at "
+            f"t = {trajectory.t_s[k]:.3f} s is outside the {profile.name} range "
+            f"[{lo[j]:.4f}, {hi[j]:.4f}] rad")
+
+
+def segment_limits(profile: RobotProfile, caps: tuple[np.ndarray, np.ndarray, np.ndarray],
+                   start, target) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Joint (velocity, acceleration, jerk) limits that keep a rest-to-rest move on the straight
+    joint-space edge ``start`` -> ``target`` (franky multiplies them by the dynamics factor).
+
+    franky time-synchronizes the joints' jerk-limited profiles, which by itself bends a
+    multi-joint move off the line (measured up to 1.2e-2 rad on franky-sim). With every joint's
+    limits proportional to its displacement, all joints share one time-optimal profile shape, so
+    q(t) = start + s(t) (target - start), with the twin's path-parameter limits
+    (``trajectory.time_parameterize``). ``caps`` (franky's maxima) scale all joints alike. A
+    nearly still joint keeps at least SEGMENT_LIMIT_FLOOR of its limit, so residual commanded
+    motion is absorbed quickly; its deviation from the line stays below its own tiny displacement.
+    """
+    d = np.abs(np.asarray(target, dtype=float) - np.asarray(start, dtype=float))
+    moving = d > 0.0
+    out = []
+    for values, cap in zip((profile.dq_max_rad_s, profile.ddq_max_rad_s2, profile.dddq_max_rad_s3),
+                           caps):
+        full = np.minimum(np.asarray(values, dtype=float), np.asarray(cap, dtype=float))
+        if not moving.any():
+            out.append(full)
+            continue
+        per_unit = float(np.min(full[moving] / d[moving]))  # path-parameter limit
+        limit = np.maximum(per_unit * d, SEGMENT_LIMIT_FLOOR * full)
+        out.append(np.minimum(limit, full))  # rounding must never exceed franky's maximum
+    return tuple(out)
 
 
 class FrankaRobot:
@@ -261,6 +307,7 @@ class FrankaRobot:
         self._errors = _franky_errors()
         self._lock = threading.RLock()  # the virtual PXA's thread reads the state too
         self._last_target: np.ndarray | None = None
+        self._stop_requested = False
         self.last_execution: FrankaExecution | None = None
         self._robot = self._connect(connect_timeout_s)
         self._configure_dynamics()
@@ -323,6 +370,11 @@ class FrankaRobot:
         with self._call("read the joint state"):
             return np.array(self._robot.current_joint_velocities, dtype=float)
 
+    @property
+    def franky_robot(self):
+        """The underlying ``franky.Robot`` (diagnostics; bypasses the safety shadow)."""
+        return self._robot
+
     def robot_state(self):
         """franky's full RobotState (mode, errors, ...), for preflight and diagnostics."""
         with self._call("read the robot state"):
@@ -343,17 +395,7 @@ class FrankaRobot:
 
     # --- motion ----------------------------------------------------------------------------
     def check_limits(self, trajectory: TimedTrajectory) -> None:
-        """RobotFault naming the first joint whose planned position leaves the profile's range."""
-        q = np.asarray(trajectory.q_rad, dtype=float)
-        lo = np.asarray(self.profile.q_min_rad)
-        hi = np.asarray(self.profile.q_max_rad)
-        bad = ~np.isfinite(q) | (q < lo) | (q > hi)
-        if bad.any():
-            k, j = (int(v) for v in np.argwhere(bad)[0])
-            raise RobotFault(
-                f"refusing to send the trajectory: joint{j + 1} = {q[k, j]:.4f} rad at "
-                f"t = {trajectory.t_s[k]:.3f} s is outside the {self.profile.name} range "
-                f"[{lo[j]:.4f}, {hi[j]:.4f}] rad")
+        check_joint_limits(self.profile, trajectory)
 
     def execute(self, trajectory: TimedTrajectory) -> FrankaExecution:
         self.check_limits(trajectory)
@@ -364,6 +406,7 @@ class FrankaRobot:
                              f"(max deviation {start_dev:.4f} rad)")
         rest = planned_rest_points(trajectory)
         self._last_target = rest[-1].copy()
+        self._stop_requested = False
         timeout_s = MOTION_TIMEOUT_FACTOR * trajectory.duration_s + MOTION_TIMEOUT_MARGIN_S
         t0 = time.monotonic()
         checks0 = self._shadow_cycles()
@@ -371,6 +414,8 @@ class FrankaRobot:
         try:
             sent = self._follow(rest, q_now, timeout_s)
         except _MotionFailure as first:
+            if self._stop_requested:  # an operator's stop is final, never retried
+                raise RobotFault(f"franka {self.host}: motion stopped on request") from first
             retried = True
             sent = self._recover_and_retry(rest, first, timeout_s)
         elapsed = time.monotonic() - t0
@@ -411,39 +456,11 @@ class FrankaRobot:
             start = target
         return sent
 
-    def segment_limits(self, start: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, ...]:
-        """franky joint limits (before the relative dynamics factor) that keep a rest-to-rest
-        move on the straight joint-space edge ``start`` -> ``target``.
-
-        franky time-synchronizes the joints' jerk-limited profiles, which by itself bends a
-        multi-joint move off the line (measured up to 1.2e-2 rad on franky-sim). With every
-        joint's velocity, acceleration and jerk limit proportional to its displacement, all joints
-        have the same time-optimal profile shape, so q(t) = start + s(t) (target - start) exactly,
-        with the twin's path-parameter limits (``trajectory.time_parameterize``); capping at
-        franky's maxima scales all joints alike.
-        """
-        d = np.abs(np.asarray(target, float) - np.asarray(start, float))
-        moving = d > 0.0
-        out = []
-        for values, cap in ((self.profile.dq_max_rad_s, self._max_dq),
-                            (self.profile.ddq_max_rad_s2, self._max_ddq),
-                            (self.profile.dddq_max_rad_s3, self._max_dddq)):
-            full = np.minimum(np.asarray(values, dtype=float), cap)
-            if not moving.any():
-                out.append(full)
-                continue
-            per_unit = float(np.min(full[moving] / d[moving]))  # path-parameter limit
-            # Floor: a nearly still joint with a near-zero limit would take ages to absorb any
-            # residual commanded velocity; its deviation from the line stays below its own
-            # (floor-sized) displacement.
-            limit = np.maximum(per_unit * d, SEGMENT_LIMIT_FLOOR * full)
-            out.append(np.minimum(limit, full))  # rounding must never exceed franky's maximum
-        return tuple(out)
-
     def _move_segment(self, start: np.ndarray, target: np.ndarray, deadline: float,
                       timeout_s: float) -> None:
         f, r = _franky, self._robot
-        v, a, j = self.segment_limits(start, target)
+        v, a, j = segment_limits(self.profile, (self._max_dq, self._max_ddq, self._max_dddq),
+                                 start, target)
         self._wait_command_at_rest()
         with self._call("set the segment limits"):
             r.joint_velocity_limit.set(v)
@@ -547,6 +564,8 @@ class FrankaRobot:
             self.clock.sleep(elapsed_s)
 
     def stop(self) -> None:
+        """Stop any motion (from any thread); a motion stopped this way is not retried."""
+        self._stop_requested = True
         with self._call("stop"):
             self._robot.stop()
 
