@@ -156,6 +156,14 @@ class FrankaExecution:
 
 
 @dataclass(frozen=True)
+class RobotStatus:
+    """The arm's mode and active errors, in plain names (no franky types leak out)."""
+
+    mode: str  # libfranka RobotMode: "Idle", "Move", "Guiding", "Reflex", "UserStopped", ...
+    errors: tuple[str, ...]  # active libfranka error flags, e.g. ("joint_reflex",)
+
+
+@dataclass(frozen=True)
 class RobotModelInfo:
     """What the robot says it is (from the URDF libfranka downloads)."""
 
@@ -379,6 +387,14 @@ class FrankaRobot:
         """franky's full RobotState (mode, errors, ...), for preflight and diagnostics."""
         with self._call("read the robot state"):
             return self._robot.state
+
+    def status(self) -> RobotStatus:
+        state = self.robot_state()
+        errors = state.current_errors
+        flags = tuple(name for name in dir(type(errors))
+                      if isinstance(getattr(type(errors), name), property)
+                      and getattr(errors, name) is True)
+        return RobotStatus(str(state.robot_mode).split(".")[-1], flags)
 
     def model_info(self) -> RobotModelInfo:
         with self._call("read the robot model"):
