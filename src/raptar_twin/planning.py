@@ -12,9 +12,16 @@ checked states differ by at most ``max_joint_step_rad`` in every joint AND, when
 agree to well under a percent). Whichever criterion is finer wins; the joint grid is refined
 adaptively only where the probe moves too far.
 
+The check is discrete: a state between two checked ones lies within half a step of one of them
+(0.5 deg per joint, 1 mm of probe travel), so continuous safety comes from the validity
+checker's clearance margin (the collision checker's ``min_clearance_m``, 2 mm by default), which
+must cover that half step.
+
 ``JointSpacePlanner.plan``: straight-line edge first (no planner call when it is free), else the
-chosen OMPL planner, then simplification (OMPL vertex reduction + partial shortcuts, then a
-deterministic greedy shortcut) and a final re-validation of every edge.
+chosen OMPL planner, then simplification (OMPL vertex reduction, then seeded full and partial
+shortcuts and greedy vertex pruning done here, every new edge through the same edge check) and
+a final re-validation of every edge. OMPL 2.0.1's ``partialShortcutPath`` and
+``ropeShortcutPath`` were not used: they returned edges that cut obstacle corners.
 
 Determinism: with ``seed`` set, every ``plan`` call reseeds OMPL's global seed generator
 (``ompl.util.RNG.setSeed``) before any OMPL object of that call exists, so a call's result depends
@@ -24,7 +31,8 @@ the message is silenced. Exceptions: PRM / PRMstar grow the roadmap while a seco
 for a solution, so how far the roadmap grows before the stop is timing-dependent; and with
 ``optimize=True`` anytime planners run until the timeout, which is also timing-dependent. Every
 other planner in :data:`PLANNERS` stops at its first exact solution (the objective's cost
-threshold is set to infinity) and is reproducible.
+threshold is infinity, plus an exact-solution termination condition because AORRTC ignores the
+threshold) and is reproducible.
 
 OMPL 2.0.1 binding notes: states come from ``space.allocState()`` and index like lists; a plain
 Python callable is accepted as validity checker; a Python subclass of ``ob.MotionValidator`` may
@@ -32,6 +40,9 @@ override only ``checkMotion(s1, s2)`` (the ``lastValid`` overload forwards to it
 ``lastValid``, so KPIECE-family planners just lose partial extensions). nanobind reports "leaked"
 instances at interpreter exit for OMPL objects still alive then; no OMPL object outlives a
 ``plan`` call here, so nothing is reported (nanobind's ``set_leak_warnings`` is not exposed).
+That includes exceptions: one raised inside a callback would, through its frames' ``f_back``,
+keep the frame that called ``solve`` (and all its OMPL objects) alive, so callback errors are
+stored without frames (traceback kept as a note) and re-raised after OMPL is torn down.
 """
 
 from __future__ import annotations
