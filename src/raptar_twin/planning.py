@@ -297,12 +297,15 @@ class JointSpacePlanner:
 
     # ---- planning ----------------------------------------------------------------------
 
-    def plan(self, q_start: np.ndarray, q_goal: np.ndarray) -> PlanResult:
-        """Collision-free path from q_start to q_goal, or PlanningFailure with the reason."""
+    def plan(self, q_start: np.ndarray, q_goal: np.ndarray, *,
+             straight_line_first: bool = True) -> PlanResult:
+        """Collision-free path from q_start to q_goal, or PlanningFailure with the reason.
+
+        ``straight_line_first=False`` always calls the planner (planner benchmarks)."""
         t0 = time.perf_counter()
         qs = self.check_configuration(q_start, "start")
         qg = self.check_configuration(q_goal, "goal")
-        if self.is_edge_valid(qs, qg):
+        if straight_line_first and self.is_edge_valid(qs, qg):
             w = np.vstack([qs, qg])
             return PlanResult(w, self.planner_name, time.perf_counter() - t0,
                               path_length_rad(w), straight_line=True, home_fallback=False)
