@@ -45,21 +45,21 @@
   <worldbody>
     <body name="link0" childclass="panda" gravcomp="1">
       <inertial pos="-0.041018 -0.00014 0.049974" mass="0.629769" fullinertia="0.00315 0.00388 0.004285 8.2904e-07 0.00015 8.2299e-06"/>
-      <geom name="link0_c0" class="panda_collision" type="cylinder" fromto="0 0 0 0 0 0.14" size="0.0578"/>
-      <geom name="link0_c1" class="panda_collision" type="cylinder" fromto="-0.01 0 0 -0.01 0 0.089" size="0.08"/>
-      <geom name="link0_c2" class="panda_collision" type="cylinder" fromto="-0.01 0 0.085 -0.01 0 0.1242" size="0.0671"/>
+      <geom name="link0_c0" class="panda_collision" type="cylinder" fromto="0 0 0 0 0 0.14" size="0.0579"/>
+      <geom name="link0_c1" class="panda_collision" type="cylinder" fromto="-0.01 0 0 -0.01 0 0.0874" size="0.08"/>
+      <geom name="link0_c2" class="panda_collision" type="cylinder" fromto="-0.01 0 0.085 -0.01 0 0.124" size="0.069"/>
       <geom name="link0_c3" class="panda_collision" type="box" pos="-0.097 0 0.0303" size="0.037 0.058 0.0303"/>
-      <geom name="link0_c4" class="panda_collision" type="box" pos="-0.0841 0 0.0735" quat="0.9385998 0 -0.3450077 0" size="0.0475 0.0579 0.0211"/>
+      <geom name="link0_c4" class="panda_collision" type="box" pos="-0.0798 0 0.0775" quat="0.9385998 0 -0.3450077 0" size="0.0534 0.0579 0.0214"/>
       <geom name="link0_c5" class="panda_collision" type="box" pos="-0.0692 -0.0642 0.0482" size="0.0159 0.0143 0.0146"/>
       <geom name="link0_c6" class="panda_collision" type="cylinder" fromto="-0.02 0 0 -0.02 0 0.0147" size="0.0971"/>
       <geom name="link0_c7" class="panda_collision" type="box" pos="-0.1445 0 0.006" size="0.0096 0.07 0.006"/>
       <geom name="link0_c8" class="panda_collision" type="box" pos="-0.115 0 0.006" size="0.02 0.0775 0.006"/>
       <geom name="link0_c9" class="panda_collision" type="box" pos="-0.0775 0 0.006" size="0.0175 0.083 0.006"/>
-      <geom name="link0_v0" class="panda_visual" type="cylinder" fromto="0 0 0 0 0 0.14" size="0.0578"/>
-      <geom name="link0_v1" class="panda_visual" type="cylinder" fromto="-0.01 0 0 -0.01 0 0.089" size="0.08"/>
-      <geom name="link0_v2" class="panda_visual" type="cylinder" fromto="-0.01 0 0.085 -0.01 0 0.1242" size="0.0671"/>
+      <geom name="link0_v0" class="panda_visual" type="cylinder" fromto="0 0 0 0 0 0.14" size="0.0579"/>
+      <geom name="link0_v1" class="panda_visual" type="cylinder" fromto="-0.01 0 0 -0.01 0 0.0874" size="0.08"/>
+      <geom name="link0_v2" class="panda_visual" type="cylinder" fromto="-0.01 0 0.085 -0.01 0 0.124" size="0.069"/>
       <geom name="link0_v3" class="panda_visual" type="box" pos="-0.097 0 0.0303" size="0.037 0.058 0.0303"/>
-      <geom name="link0_v4" class="panda_visual" type="box" pos="-0.0841 0 0.0735" quat="0.9385998 0 -0.3450077 0" size="0.0475 0.0579 0.0211"/>
+      <geom name="link0_v4" class="panda_visual" type="box" pos="-0.0798 0 0.0775" quat="0.9385998 0 -0.3450077 0" size="0.0534 0.0579 0.0214"/>
       <geom name="link0_v5" class="panda_visual" type="box" pos="-0.0692 -0.0642 0.0482" size="0.0159 0.0143 0.0146"/>
       <geom name="link0_v6" class="panda_visual" type="cylinder" fromto="-0.02 0 0 -0.02 0 0.0147" size="0.0971"/>
       <geom name="link0_v7" class="panda_visual" type="box" pos="-0.1445 0 0.006" size="0.0096 0.07 0.006"/>
@@ -94,41 +94,41 @@
             <inertial pos="0.027518 0.039252 -0.066502" mass="3.228604" fullinertia="0.037242 0.036155 0.01083 -0.004761 -0.011396 -0.012805"/>
             <joint name="joint3" class="panda_shoulder" range="-2.8973 2.8973"/>
             <geom name="link3_c0" class="panda_collision" type="cylinder" fromto="0 0 -0.121 0 0 -0.066" size="0.0551"/>
-            <geom name="link3_c1" class="panda_collision" type="sphere" pos="0 0 -0.066" size="0.0591"/>
+            <geom name="link3_c1" class="panda_collision" type="sphere" pos="0 0 -0.066" size="0.058"/>
             <geom name="link3_c2" class="panda_collision" type="cylinder" fromto="0.0825 0.0005 0 0.0825 0.085 0" size="0.0559"/>
             <geom name="link3_c3" class="panda_collision" type="sphere" pos="0.0825 0.062 0" size="0.0595"/>
-            <geom name="link3_c4" class="panda_collision" type="box" pos="0.03 0.0647 -0.025" size="0.016 0.0193 0.025"/>
-            <geom name="link3_c5" class="panda_collision" type="box" pos="0.0227 0.0273 -0.008" size="0.0124 0.0457 0.0208"/>
+            <geom name="link3_c4" class="panda_collision" type="box" pos="0.0289 0.056 -0.0252" size="0.0172 0.028 0.0252"/>
+            <geom name="link3_c5" class="panda_collision" type="box" pos="0.0227 0.0273 -0.007" size="0.0124 0.0457 0.0199"/>
             <geom name="link3_c6" class="panda_collision" type="box" pos="0.0443 0.0138 -0.082" size="0.0144 0.0322 0.0101"/>
-            <geom name="link3_c7" class="panda_collision" type="box" pos="0.0532 0.0323 -0.0586" size="0.0289 0.0507 0.0138"/>
+            <geom name="link3_c7" class="panda_collision" type="box" pos="0.0533 0.0323 -0.0587" size="0.0288 0.0507 0.0137"/>
             <geom name="link3_v0" class="panda_visual" type="cylinder" fromto="0 0 -0.121 0 0 -0.066" size="0.0551"/>
-            <geom name="link3_v1" class="panda_visual" type="sphere" pos="0 0 -0.066" size="0.0591"/>
+            <geom name="link3_v1" class="panda_visual" type="sphere" pos="0 0 -0.066" size="0.058"/>
             <geom name="link3_v2" class="panda_visual" type="cylinder" fromto="0.0825 0.0005 0 0.0825 0.085 0" size="0.0559"/>
             <geom name="link3_v3" class="panda_visual" type="sphere" pos="0.0825 0.062 0" size="0.0595"/>
-            <geom name="link3_v4" class="panda_visual" type="box" pos="0.03 0.0647 -0.025" size="0.016 0.0193 0.025"/>
-            <geom name="link3_v5" class="panda_visual" type="box" pos="0.0227 0.0273 -0.008" size="0.0124 0.0457 0.0208"/>
+            <geom name="link3_v4" class="panda_visual" type="box" pos="0.0289 0.056 -0.0252" size="0.0172 0.028 0.0252"/>
+            <geom name="link3_v5" class="panda_visual" type="box" pos="0.0227 0.0273 -0.007" size="0.0124 0.0457 0.0199"/>
             <geom name="link3_v6" class="panda_visual" type="box" pos="0.0443 0.0138 -0.082" size="0.0144 0.0322 0.0101"/>
-            <geom name="link3_v7" class="panda_visual" type="box" pos="0.0532 0.0323 -0.0586" size="0.0289 0.0507 0.0138"/>
+            <geom name="link3_v7" class="panda_visual" type="box" pos="0.0533 0.0323 -0.0587" size="0.0288 0.0507 0.0137"/>
             <!-- modified DH of joint4: a=0.0825, d=0, alpha=pi/2 -->
             <body name="link4" pos="0.0825 0 0" axisangle="1 0 0 1.5707963267948966" gravcomp="1">
               <inertial pos="-0.05317 0.104419 0.027454" mass="3.587895" fullinertia="0.025853 0.019552 0.028323 0.007796 -0.001332 0.008641"/>
               <joint name="joint4" class="panda_shoulder" range="-3.0718 -0.0698"/>
               <geom name="link4_c0" class="panda_collision" type="cylinder" fromto="-0.0825 0.124 0 -0.0825 0.066 0" size="0.0551"/>
-              <geom name="link4_c1" class="panda_collision" type="sphere" pos="-0.0825 0.066 0" size="0.0597"/>
+              <geom name="link4_c1" class="panda_collision" type="sphere" pos="-0.0825 0.066 0" size="0.0579"/>
               <geom name="link4_c2" class="panda_collision" type="cylinder" fromto="0 0 0.0005 0 0 0.085" size="0.0559"/>
               <geom name="link4_c3" class="panda_collision" type="sphere" pos="0 0 0.062" size="0.0598"/>
-              <geom name="link4_c4" class="panda_collision" type="box" pos="-0.0525 0.025 0.0652" size="0.016 0.025 0.0189"/>
-              <geom name="link4_c5" class="panda_collision" type="box" pos="-0.0599 0.0079 0.0273" size="0.0125 0.0206 0.0457"/>
+              <geom name="link4_c4" class="panda_collision" type="box" pos="-0.0535 0.0253 0.056" size="0.0171 0.0254 0.028"/>
+              <geom name="link4_c5" class="panda_collision" type="box" pos="-0.0599 0.0071 0.0273" size="0.0125 0.0198 0.0457"/>
               <geom name="link4_c6" class="panda_collision" type="box" pos="-0.0382 0.082 0.0138" size="0.0143 0.01 0.0322"/>
-              <geom name="link4_c7" class="panda_collision" type="box" pos="-0.0295 0.0585 0.0323" size="0.0291 0.0137 0.0507"/>
+              <geom name="link4_c7" class="panda_collision" type="box" pos="-0.029 0.0586 0.0323" size="0.0285 0.0136 0.0507"/>
               <geom name="link4_v0" class="panda_visual" type="cylinder" fromto="-0.0825 0.124 0 -0.0825 0.066 0" size="0.0551"/>
-              <geom name="link4_v1" class="panda_visual" type="sphere" pos="-0.0825 0.066 0" size="0.0597"/>
+              <geom name="link4_v1" class="panda_visual" type="sphere" pos="-0.0825 0.066 0" size="0.0579"/>
               <geom name="link4_v2" class="panda_visual" type="cylinder" fromto="0 0 0.0005 0 0 0.085" size="0.0559"/>
               <geom name="link4_v3" class="panda_visual" type="sphere" pos="0 0 0.062" size="0.0598"/>
-              <geom name="link4_v4" class="panda_visual" type="box" pos="-0.0525 0.025 0.0652" size="0.016 0.025 0.0189"/>
-              <geom name="link4_v5" class="panda_visual" type="box" pos="-0.0599 0.0079 0.0273" size="0.0125 0.0206 0.0457"/>
+              <geom name="link4_v4" class="panda_visual" type="box" pos="-0.0535 0.0253 0.056" size="0.0171 0.0254 0.028"/>
+              <geom name="link4_v5" class="panda_visual" type="box" pos="-0.0599 0.0071 0.0273" size="0.0125 0.0198 0.0457"/>
               <geom name="link4_v6" class="panda_visual" type="box" pos="-0.0382 0.082 0.0138" size="0.0143 0.01 0.0322"/>
-              <geom name="link4_v7" class="panda_visual" type="box" pos="-0.0295 0.0585 0.0323" size="0.0291 0.0137 0.0507"/>
+              <geom name="link4_v7" class="panda_visual" type="box" pos="-0.029 0.0586 0.0323" size="0.0285 0.0136 0.0507"/>
               <!-- modified DH of joint5: a=-0.0825, d=0.384, alpha=-pi/2 -->
               <body name="link5" pos="-0.0825 0.384 0" axisangle="1 0 0 -1.5707963267948966" gravcomp="1">
                 <inertial pos="-0.011953 0.041065 -0.038437" mass="1.225946" fullinertia="0.035549 0.029474 0.008627 -0.002117 -0.004037 0.000229"/>
@@ -137,40 +137,42 @@
                 <geom name="link5_c1" class="panda_collision" type="capsule" fromto="0 -0.0006 -0.2247 0 0.0384 -0.2032" size="0.056"/>
                 <geom name="link5_c2" class="panda_collision" type="capsule" fromto="0 0.0437 -0.1964 0 0.0674 -0.1621" size="0.0387"/>
                 <geom name="link5_c3" class="panda_collision" type="box" pos="0 0.0859 -0.1128" quat="0.9986664 -0.05162704 0 0" size="0.0323 0.0207 0.0446"/>
-                <geom name="link5_c4" class="panda_collision" type="box" pos="-0.0001 0.096 -0.0431" quat="0.9984796 -0.05512205 0 0" size="0.0405 0.0237 0.0262"/>
-                <geom name="link5_c5" class="panda_collision" type="cylinder" fromto="0 0.0158 0 0 0.1121 0" size="0.0523"/>
-                <geom name="link5_c6" class="panda_collision" type="sphere" pos="0 0.095 0" size="0.0469"/>
+                <geom name="link5_c4" class="panda_collision" type="box" pos="-0.0001 0.0959 -0.044" quat="0.9984796 -0.05512205 0 0" size="0.0405 0.0237 0.0252"/>
+                <geom name="link5_c5" class="panda_collision" type="cylinder" fromto="0 0.0158 0 0 0.113 0" size="0.0523"/>
+                <geom name="link5_c6" class="panda_collision" type="sphere" pos="0 0.095 0" size="0.0465"/>
                 <geom name="link5_v0" class="panda_visual" type="cylinder" fromto="0 0 -0.259 0 0 -0.21" size="0.0555"/>
                 <geom name="link5_v1" class="panda_visual" type="capsule" fromto="0 -0.0006 -0.2247 0 0.0384 -0.2032" size="0.056"/>
                 <geom name="link5_v2" class="panda_visual" type="capsule" fromto="0 0.0437 -0.1964 0 0.0674 -0.1621" size="0.0387"/>
                 <geom name="link5_v3" class="panda_visual" type="box" pos="0 0.0859 -0.1128" quat="0.9986664 -0.05162704 0 0" size="0.0323 0.0207 0.0446"/>
-                <geom name="link5_v4" class="panda_visual" type="box" pos="-0.0001 0.096 -0.0431" quat="0.9984796 -0.05512205 0 0" size="0.0405 0.0237 0.0262"/>
-                <geom name="link5_v5" class="panda_visual" type="cylinder" fromto="0 0.0158 0 0 0.1121 0" size="0.0523"/>
-                <geom name="link5_v6" class="panda_visual" type="sphere" pos="0 0.095 0" size="0.0469"/>
+                <geom name="link5_v4" class="panda_visual" type="box" pos="-0.0001 0.0959 -0.044" quat="0.9984796 -0.05512205 0 0" size="0.0405 0.0237 0.0252"/>
+                <geom name="link5_v5" class="panda_visual" type="cylinder" fromto="0 0.0158 0 0 0.113 0" size="0.0523"/>
+                <geom name="link5_v6" class="panda_visual" type="sphere" pos="0 0.095 0" size="0.0465"/>
                 <!-- modified DH of joint6: a=0, d=0, alpha=pi/2 -->
                 <body name="link6" pos="0 0 0" axisangle="1 0 0 1.5707963267948966" gravcomp="1">
                   <inertial pos="0.060149 -0.014117 -0.010517" mass="1.666555" fullinertia="0.001964 0.004354 0.005433 0.000109 -0.001158 0.000341"/>
                   <joint name="joint6" class="panda_wrist" range="-0.0175 3.7525"/>
-                  <geom name="link6_c0" class="panda_collision" type="cylinder" fromto="0 0 -0.0148 0 0 0.0435" size="0.0496"/>
-                  <geom name="link6_c1" class="panda_collision" type="cylinder" fromto="0.004 0 0.04 0.004 0 0.0565" size="0.0381"/>
+                  <geom name="link6_c0" class="panda_collision" type="cylinder" fromto="0 0 -0.0148 0 0 0.044" size="0.048"/>
+                  <geom name="link6_c1" class="panda_collision" type="cylinder" fromto="0.004 0 0.04 0.004 0 0.0565" size="0.0375"/>
                   <geom name="link6_c2" class="panda_collision" type="cylinder" fromto="0.0255 0 0.04 0.0255 0 0.0565" size="0.0358"/>
-                  <geom name="link6_c3" class="panda_collision" type="box" pos="0.0148 0 0.0482" size="0.0108 0.0367 0.0083"/>
-                  <geom name="link6_c4" class="panda_collision" type="cylinder" fromto="0.088 -0.0512 0 0.088 0.067 0" size="0.0467"/>
-                  <geom name="link6_c5" class="panda_collision" type="cylinder" fromto="0.08 0.064 0 0.08 0.08 0" size="0.041"/>
+                  <geom name="link6_c3" class="panda_collision" type="box" pos="0.0148 -0.0002 0.0482" size="0.0108 0.0354 0.0083"/>
+                  <geom name="link6_c4" class="panda_collision" type="cylinder" fromto="0.088 -0.0512 0 0.088 0.064 0" size="0.0441"/>
+                  <geom name="link6_c5" class="panda_collision" type="cylinder" fromto="0.08 0.064 0 0.08 0.08 0" size="0.0429"/>
                   <geom name="link6_c6" class="panda_collision" type="box" pos="0.068 0.083 0" size="0.016 0.006 0.0253"/>
-                  <geom name="link6_c7" class="panda_collision" type="box" pos="0.0235 0.0047 0.0075" size="0.0253 0.0494 0.0276"/>
-                  <geom name="link6_c8" class="panda_collision" type="box" pos="0.0385 0.0528 0.0081" quat="0.9800666 0 0 0.1986693" size="0.035 0.0161 0.0285"/>
-                  <geom name="link6_c9" class="panda_collision" type="box" pos="0.0523 0.0006 0.0336" size="0.0229 0.042 0.0137"/>
-                  <geom name="link6_v0" class="panda_visual" type="cylinder" fromto="0 0 -0.0148 0 0 0.0435" size="0.0496"/>
-                  <geom name="link6_v1" class="panda_visual" type="cylinder" fromto="0.004 0 0.04 0.004 0 0.0565" size="0.0381"/>
+                  <geom name="link6_c7" class="panda_collision" type="box" pos="0.0204 0.004 0.0052" size="0.0309 0.05 0.0298"/>
+                  <geom name="link6_c8" class="panda_collision" type="box" pos="0.0382 0.0534 0.0082" quat="0.9800666 0 0 0.1986693" size="0.035 0.0154 0.0287"/>
+                  <geom name="link6_c9" class="panda_collision" type="box" pos="0.0546 -0.0008 0.0336" size="0.0255 0.0433 0.0137"/>
+                  <geom name="link6_c10" class="panda_collision" type="box" pos="0.0665 0.056 0.031" size="0.0085 0.016 0.011"/>
+                  <geom name="link6_v0" class="panda_visual" type="cylinder" fromto="0 0 -0.0148 0 0 0.044" size="0.048"/>
+                  <geom name="link6_v1" class="panda_visual" type="cylinder" fromto="0.004 0 0.04 0.004 0 0.0565" size="0.0375"/>
                   <geom name="link6_v2" class="panda_visual" type="cylinder" fromto="0.0255 0 0.04 0.0255 0 0.0565" size="0.0358"/>
-                  <geom name="link6_v3" class="panda_visual" type="box" pos="0.0148 0 0.0482" size="0.0108 0.0367 0.0083"/>
-                  <geom name="link6_v4" class="panda_visual" type="cylinder" fromto="0.088 -0.0512 0 0.088 0.067 0" size="0.0467"/>
-                  <geom name="link6_v5" class="panda_visual" type="cylinder" fromto="0.08 0.064 0 0.08 0.08 0" size="0.041"/>
+                  <geom name="link6_v3" class="panda_visual" type="box" pos="0.0148 -0.0002 0.0482" size="0.0108 0.0354 0.0083"/>
+                  <geom name="link6_v4" class="panda_visual" type="cylinder" fromto="0.088 -0.0512 0 0.088 0.064 0" size="0.0441"/>
+                  <geom name="link6_v5" class="panda_visual" type="cylinder" fromto="0.08 0.064 0 0.08 0.08 0" size="0.0429"/>
                   <geom name="link6_v6" class="panda_visual" type="box" pos="0.068 0.083 0" size="0.016 0.006 0.0253"/>
-                  <geom name="link6_v7" class="panda_visual" type="box" pos="0.0235 0.0047 0.0075" size="0.0253 0.0494 0.0276"/>
-                  <geom name="link6_v8" class="panda_visual" type="box" pos="0.0385 0.0528 0.0081" quat="0.9800666 0 0 0.1986693" size="0.035 0.0161 0.0285"/>
-                  <geom name="link6_v9" class="panda_visual" type="box" pos="0.0523 0.0006 0.0336" size="0.0229 0.042 0.0137"/>
+                  <geom name="link6_v7" class="panda_visual" type="box" pos="0.0204 0.004 0.0052" size="0.0309 0.05 0.0298"/>
+                  <geom name="link6_v8" class="panda_visual" type="box" pos="0.0382 0.0534 0.0082" quat="0.9800666 0 0 0.1986693" size="0.035 0.0154 0.0287"/>
+                  <geom name="link6_v9" class="panda_visual" type="box" pos="0.0546 -0.0008 0.0336" size="0.0255 0.0433 0.0137"/>
+                  <geom name="link6_v10" class="panda_visual" type="box" pos="0.0665 0.056 0.031" size="0.0085 0.016 0.011"/>
                   <!-- modified DH of joint7: a=0.088, d=0, alpha=pi/2 -->
                   <body name="link7" pos="0.088 0 0" axisangle="1 0 0 1.5707963267948966" gravcomp="1">
                     <inertial pos="0.010517 -0.004252 0.061597" mass="0.735522" fullinertia="0.012516 0.010027 0.004815 -0.000428 -0.001196 -0.000741"/>
