@@ -72,6 +72,8 @@ class CollisionChecker:
         # MuJoCo excludes body pairs only; extra geom pairs are filtered from the contacts.
         self._extra_allowed = {frozenset((m.geom(a).id, m.geom(b).id)) for a, b in extra_allowed}
         self.pairs = self._checked_pairs()
+        self.environment_pairs = tuple((a, b) for a, b in self.pairs
+                                       if self.environment[a] or self.environment[b])
         self._fromto = np.zeros(6)
 
     def _checked_pairs(self) -> tuple[tuple[int, int], ...]:
@@ -138,11 +140,11 @@ class CollisionChecker:
             closest_pair=pair,
         )
 
-    def min_distance(self, distmax_m: float = 0.2) -> tuple[float, tuple[str, str] | None]:
+    def min_distance(self, distmax_m: float = 0.2, pairs=None) -> tuple[float, tuple[str, str] | None]:
         """Exact smallest distance over checked pairs at the current state (capped at distmax)."""
         m, d = self.model, self.data
         best, best_pair = distmax_m, None
-        for a, b in self.pairs:
+        for a, b in self.pairs if pairs is None else pairs:
             dist = mujoco.mj_geomDistance(m, d, a, b, best, self._fromto)
             if dist < best:
                 best, best_pair = dist, (a, b)
@@ -152,3 +154,8 @@ class CollisionChecker:
     def clearance_m(self, q_rad, distmax_m: float = 0.2) -> float:
         self._collide(q_rad)
         return self.min_distance(distmax_m)[0]
+
+    def environment_distance_m(self, q_rad, distmax_m: float = 0.2) -> float:
+        """Smallest distance of the robot and tool to the environment (what the clearance guards)."""
+        self._collide(q_rad)
+        return self.min_distance(distmax_m, self.environment_pairs)[0]

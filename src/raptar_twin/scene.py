@@ -53,6 +53,7 @@ class Obstacle:
     name: str
     half_size_m: tuple[float, float, float]
     pos_m: tuple[float, float, float]
+    quat_wxyz: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -140,7 +141,8 @@ def build_mjcf(config: SceneConfig):
                        group=2, rgba=[0, 1, 0, 1])
     for ob in config.obstacles:
         root.worldbody.add("geom", name=ob.name, type="box", size=list(ob.half_size_m),
-                           pos=list(ob.pos_m), contype=1, conaffinity=1, group=1,
+                           pos=list(ob.pos_m), quat=list(ob.quat_wxyz), contype=1,
+                           conaffinity=1, group=1,
                            rgba=[0.9, 0.1, 0.1, 0.6])
     for a, b in ADJACENT_LINK_PAIRS:
         root.contact.add("exclude", body1=panda.find("body", a), body2=panda.find("body", b))

@@ -7,7 +7,7 @@ import pytest
 
 from raptar_twin.collision import CollisionChecker
 from raptar_twin.grid import sphere_centre_transform
-from raptar_twin.geometry import make_transform, probe_pose
+from raptar_twin.geometry import make_transform, probe_pose, quat_wxyz_from_matrix
 from raptar_twin.ik import IKSolver
 from raptar_twin.robot_profile import get_profile
 from raptar_twin.scenario import HOME_Q_RAD, IKSpec, load_scenario
@@ -28,10 +28,16 @@ def checker(table_scenario):
     return CollisionChecker(nominal_scene(table_scenario.rig), min_clearance_m=0.002)
 
 
+BRACKET_LINK6_DESIGN_GAP_M = 0.00075  # bracket arm over the joint-7 housing at home
+
+
 def test_home_is_free_with_clearance(checker):
     report = checker.check(HOME, clearance=True)
     assert report.free and not report.contacts
-    assert report.min_distance_m is not None and report.min_distance_m > 0.05
+    # The closest pair at home is the bracket's design gap above link6, not the environment.
+    assert report.closest_pair == ("panda/link6_c4", "panda/bracket/arm")
+    assert report.min_distance_m == pytest.approx(BRACKET_LINK6_DESIGN_GAP_M, abs=2e-4)
+    assert checker.environment_distance_m(HOME) > 0.05
 
 
 def _horn_into_dut_q(scenario, checker):
@@ -70,15 +76,16 @@ def test_clearance_margin_flags_near_misses(table_scenario):
     half = 0.01
     centre = T_probe[:3, 3] + T_probe[:3, 2] * (half + gap_m)  # just ahead of the aperture
     assert abs(T_probe[2, 2] + 1.0) < 0.01, "home probe should look straight down"
-    ob = Obstacle("probe_target", (half, half, half), tuple(centre))
+    quat = tuple(quat_wxyz_from_matrix(T_probe[:3, :3]))  # square to the aperture plane
+    ob = Obstacle("probe_target", (half, half, half), tuple(centre), quat)
     scene = Scene(scene_config(table_scenario.rig, obstacles=(ob,)))
     assert CollisionChecker(scene, 0.0).is_free(HOME)
     tight = CollisionChecker(scene, 0.002)
-    report = tight.check(HOME, clearance=True)
+    report = tight.check(HOME)
     assert not report.free and not report.penetrating
     assert report.contacts[0].distance_m == pytest.approx(gap_m, abs=2e-4)
     assert {report.contacts[0].geom_a, report.contacts[0].geom_b} == {"panda/horn/flare", "probe_target"}
-    assert report.min_distance_m == pytest.approx(gap_m, abs=2e-4)
+    assert tight.environment_distance_m(HOME) == pytest.approx(gap_m, abs=2e-4)
 
 
 def test_allowed_pairs_are_explicit(checker):

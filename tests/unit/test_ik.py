@@ -52,16 +52,18 @@ def test_every_table_iv_point_has_an_admissible_configuration(name):
 
 
 def test_unreachable_radius_reports_zero_with_a_reason_per_point():
+    # The upper cap of a 0.9 m sphere is out of reach. (Lower rings pass over the robot's own
+    # base, e.g. theta 30 deg, phi 180 deg sits 0.9 m above it, and are reachable.)
     scenario = parse_scenario("""
 name = "too_far"
 [grid]
 [[grid.shells]]
 radius_m = 0.9
 dphi_deg = 30
-theta_deg = [0, 30, 60]
+theta_deg = [0, 15]
 """, "too_far.toml")
     motions = plan_motions(scenario)
-    assert len(motions) == 36
+    assert len(motions) == 24
     assert not any(m.reachable for m in motions)
     for m in motions:
         assert m.reason and ("unreachable" in m.reason or "no admissible" in m.reason)

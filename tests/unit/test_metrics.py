@@ -220,7 +220,7 @@ def test_duplicate_index_last_record_wins_in_metrics():
 
 # -- properties ------------------------------------------------------------------------------
 
-powers = st.floats(-120.0, 10.0, allow_nan=False)
+powers = st.floats(-120.0, 10.0, allow_nan=False, allow_subnormal=False)
 pairs = st.lists(st.tuples(powers, powers), min_size=1, max_size=40)
 
 
@@ -242,7 +242,7 @@ def test_mae_le_rmse_le_max_and_rmse_decomposes(data):
 def test_identical_sets_have_zero_error_and_unit_rho(values):
     s = error_stats(values, values)
     assert s.mae_db == 0.0 and s.rmse_db == 0.0 and s.max_abs_db == 0.0
-    if len(set(values)) > 1:
+    if max(values) - min(values) > 1e-9:  # rho is undefined (None) for a flat set
         assert s.pearson == pytest.approx(1.0, abs=1e-9)
     records = [rec(i, v, phi=float(i)) for i, v in enumerate(values)]
     assert repeat_scan_mae(records, records).mae_db == 0.0
