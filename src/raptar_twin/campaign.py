@@ -79,17 +79,19 @@ def open_run(scenario: Scenario, run_dir: Path, meta: dict, resume: bool) -> Ope
 
 
 def finish_run(run_dir: Path, scenario: Scenario, *, reference: dict | None = None,
-               write_plots: bool = True) -> dict:
+               external: bool = False, write_plots: bool = True) -> dict:
     """scan.csv, metrics.json and report.md from the journal; returns the metrics.
 
-    ``reference``: keyed by scan index or by (phi_deg, theta_deg, radius_m); default is the
-    twin's idealized free-space reference, which is also written to reference.csv.
+    ``reference``: keyed by scan index or by (phi_deg, theta_deg, radius_m). By default (and
+    whenever ``external`` is False) it is the twin's idealized free-space reference, which is
+    also written to reference.csv.
     """
     run_dir = Path(run_dir)
     records = read_journal(run_dir / JOURNAL_NAME).records
     points = scan_points(scenario.grid)
     if reference is None:
         reference = reference_powers(scenario)
+    if not external:
         write_reference_csv(run_dir / REFERENCE_NAME, points,
                             [reference[p.index] for p in points])
     export_scan_csv(records, run_dir / SCAN_CSV_NAME)

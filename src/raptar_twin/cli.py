@@ -44,12 +44,12 @@ class _Stack:
         self.rig: dict = {}
         self._closers: list = []
 
-    def make_recorder(self, path, view: bool):
+    def make_recorder(self, path, view: bool, reference=None):
         if self.model is None:
             return None
         from raptar_twin.viz import RerunRecorder
 
-        recorder = RerunRecorder(self.model, path, spawn_viewer=view)
+        recorder = RerunRecorder(self.model, path, spawn_viewer=view, reference=reference)
         if hasattr(self.robot, "state_listener"):
             self.robot.state_listener = recorder.state_callback()
         return recorder
@@ -236,13 +236,20 @@ def run_campaign(scenario, run_dir, *, seed: int = 0, day: int = 0, resume: bool
         meta = {"scenario": scenario.name, "points": len(points), "seed": seed, "day": day,
                 "backends": stack.describe, "rig": stack.rig, "versions": campaign.versions(),
                 "started_utc": utc_now_iso()}
+        reference = campaign.reference_powers(scenario)
+        # The recorder first: a viewer that cannot start must not leave a half-made run dir.
+        recorder = None
+        if rrd:
+            run_dir.mkdir(parents=True, exist_ok=True)
+            recorder = stack.make_recorder(run_dir / "run.rrd", view, reference)
         opened = campaign.open_run(scenario, run_dir, meta, resume)
         if opened.note:
             print(f"note: {run_dir}: {opened.note}", file=sys.stderr)
         observers = [_Progress(len(points), len(opened.done), stack.clock, quiet),
                      *stack.observers]
-        recorder = stack.make_recorder(run_dir / "run.rrd", view) if rrd else None
         if recorder is not None:
+            for record in opened.journal.records:  # a resumed run.rrd starts over: replay
+                recorder.on_point(record, None)
             observers.append(recorder)
         controller = ScanController(scenario, points, MotionPlanner(scenario, seed=seed),
                                     stack.robot, stack.analyzer, stack.clock, opened.journal,
@@ -256,7 +263,7 @@ def run_campaign(scenario, run_dir, *, seed: int = 0, day: int = 0, resume: bool
             opened.journal.close()
             if recorder is not None:
                 recorder.close()
-        result = campaign.finish_run(run_dir, scenario)
+        result = campaign.finish_run(run_dir, scenario, reference=reference)
     finally:
         stack.close()
     summary = {k: result.get(k) for k in (
@@ -337,7 +344,8 @@ def cmd_report(args: argparse.Namespace) -> int:
     reference = None
     if args.reference:
         reference = load_reference_csv(args.reference)
-    result = campaign.finish_run(run_dir, scenario, reference=reference)
+    result = campaign.finish_run(run_dir, scenario, reference=reference,
+                                 external=reference is not None)
     print(f"{run_dir / 'report.md'}: mae {_fmt(result.get('mae_db'))} dB, "
           f"rho {_fmt(result.get('pearson'))}, coverage {_fmt(result.get('coverage'))}")
     return EXIT_OK

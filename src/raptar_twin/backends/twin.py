@@ -147,7 +147,7 @@ class TwinRobot:
             mujoco.mj_step(m, d)
             if d.ncon:
                 self._on_contact(k * self.dt_s)
-            if listener is not None and k % LISTENER_EVERY_STEPS == 0:
+            if listener is not None and (k % LISTENER_EVERY_STEPS == 0 or k == n - 1):
                 listener(t0 + (k + 1) * self.dt_s, d)
         self.clock.sleep(n * self.dt_s)
         return ExecutionResult(n * self.dt_s, n)
@@ -190,6 +190,8 @@ class TwinRobot:
             quiet = quiet + 1 if np.max(np.abs(d.qvel[self._dadr])) < speed_rad_s else 0
         settle_s = steps * self.dt_s
         self.clock.sleep(settle_s)
+        if self.state_listener is not None:  # the settled pose the measurement is taken at
+            self.state_listener(self.clock.now_s(), d)
         return settle_s
 
     def stop(self) -> None:
