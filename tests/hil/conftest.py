@@ -4,7 +4,8 @@ Each server binds a random free loopback address 127.a.b.c (libfranka's port 133
 the address is what must be free) and is torn down after the test, whatever happened to it. A test
 may ``kill()`` it mid-motion to play a robot that vanished from the network.
 
-Tests skip (with the reason) only when franky-sim / franky cannot run on this machine at all.
+Tests skip (with the reason) only when franky-sim / franky cannot run on this machine at all
+(not importable, or no loopback address can be bound); a server that crashes fails the test.
 """
 
 from __future__ import annotations
@@ -102,9 +103,10 @@ def start_franky_sim(initial_q, *, kp=STABLE_KP, kv=STABLE_KV,
     last = ""
     for _ in range(BIND_ATTEMPTS):
         host = random_loopback_host(rng)
-        cmd = [sys.executable, str(SERVER_SCRIPT), "--host", host,
-               "--initial-q", ",".join(f"{q:.12g}" for q in initial_q),
-               "--kp", ",".join(f"{k:g}" for k in kp), "--kv", ",".join(f"{k:g}" for k in kv)]
+        # "--opt=value": a value starting with "-" (a negative angle) is not an option
+        cmd = [sys.executable, str(SERVER_SCRIPT), f"--host={host}",
+               "--initial-q=" + ",".join(f"{q:.12g}" for q in initial_q),
+               "--kp=" + ",".join(f"{k:g}" for k in kp), "--kv=" + ",".join(f"{k:g}" for k in kv)]
         # stderr goes to a file: a pipe nobody drains could fill up and stall the 1 kHz loop.
         err_file = tempfile.TemporaryFile(mode="w+")
         process = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=err_file, text=True)
@@ -120,8 +122,8 @@ def start_franky_sim(initial_q, *, kp=STABLE_KP, kv=STABLE_KV,
         last = f"{line or 'no READY line'}; {tail[-1] if tail else 'no stderr'}"
         if line and line.startswith("BIND_FAILED"):
             continue
-        break
-    pytest.skip(f"franky-sim did not start on loopback: {last.strip()}")
+        pytest.fail(f"franky-sim server crashed on start: {last}")  # our bug, not the machine's
+    pytest.skip(f"franky-sim could not bind a loopback address ({BIND_ATTEMPTS} tried): {last}")
 
 
 @pytest.fixture
