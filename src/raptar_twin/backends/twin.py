@@ -18,6 +18,7 @@ import numpy as np
 
 from raptar_twin.errors import RobotFault
 from raptar_twin.geometry import euler_zyx_angles, offset_transform
+from raptar_twin.robot_profile import get_profile
 from raptar_twin.scenario import Scenario
 from raptar_twin.scene import Obstacle, Scene, nominal_offset, scene_config
 from raptar_twin.trajectory import TimedTrajectory
@@ -89,6 +90,8 @@ def draw_calibration_error(tolerance_m: float, tolerance_deg: float,
 class ExecutionResult:
     duration_s: float  # simulated motion time
     steps: int
+    max_speed_ratio: float  # max over steps and joints of |dq| / dq_max of the MJCF profile
+    min_limit_margin_rad: float  # closest approach of any joint to its position limit
 
 
 class TwinRobot:
@@ -105,6 +108,7 @@ class TwinRobot:
         self.repeatability_m = (world.scenario.robot.repeatability_m
                                 if repeatability_m is None else repeatability_m)
         self.dt_s = float(self.model.opt.timestep)
+        self.dq_max_rad_s = np.array(get_profile(world.scenario.robot.profile).dq_max_rad_s)
         q0 = np.array(world.scenario.robot.home_q_rad if q_init_rad is None else q_init_rad)
         self._qadr, self._dadr = self.scene.qpos_adr, self.scene.dof_adr
         self.data.qpos[self._qadr] = q0
@@ -142,15 +146,23 @@ class TwinRobot:
         m, d = self.model, self.data
         t0 = self.clock.now_s()
         listener = self.state_listener
+        qadr, dadr = self._qadr, self._dadr
+        q_log = np.empty((n, len(qadr)))
+        dq_log = np.empty((n, len(dadr)))
         for k in range(n):
             d.ctrl[:] = ref[k]
             mujoco.mj_step(m, d)
+            q_log[k] = d.qpos[qadr]
+            dq_log[k] = d.qvel[dadr]
             if d.ncon:
                 self._on_contact(k * self.dt_s)
             if listener is not None and (k % LISTENER_EVERY_STEPS == 0 or k == n - 1):
                 listener(t0 + (k + 1) * self.dt_s, d)
         self.clock.sleep(n * self.dt_s)
-        return ExecutionResult(n * self.dt_s, n)
+        margin = np.minimum(q_log - self.scene.q_min_rad, self.scene.q_max_rad - q_log)
+        return ExecutionResult(n * self.dt_s, n,
+                               float(np.max(np.abs(dq_log) / self.dq_max_rad_s)) if n else 0.0,
+                               float(margin.min()) if n else math.inf)
 
     def _repeatability_offset(self) -> np.ndarray:
         if self.rng is None or self.repeatability_m <= 0:

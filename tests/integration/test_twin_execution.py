@@ -1,0 +1,128 @@
+"""Issue 3 on the real cell: every Table IV point planned, paths independently re-checked,
+trajectories executed under MuJoCo physics end on the planned flange pose, faults are physical."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from raptar_twin.backends.twin import CalibrationError, TwinRobot, TwinWorld
+from raptar_twin.clock import SimClock
+from raptar_twin.collision import CollisionChecker
+from raptar_twin.errors import RobotFault
+from raptar_twin.geometry import pose_error
+from raptar_twin.grid import scan_points
+from raptar_twin.motion import MotionPlanner
+from raptar_twin.planning import plan_with_fallback
+from raptar_twin.robot_profile import get_profile
+from raptar_twin.scenario import load_scenario
+from raptar_twin.scene import Obstacle
+
+from ..cli_helpers import run_cli
+from ..conftest import TABLE_IV, scenario_path
+
+DENSE_STEP_RAD = math.radians(0.25)
+SETTLED_POSITION_TOL_M = 0.5e-3
+SETTLED_ROTATION_TOL_RAD = math.radians(0.05)
+NO_ERROR = CalibrationError((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+
+
+def dense_path_is_free(checker: CollisionChecker, waypoints: np.ndarray) -> bool:
+    """Independent re-check: every 0.25 deg (max joint) along each straight edge."""
+    for a, b in zip(waypoints[:-1], waypoints[1:]):
+        n = max(1, int(math.ceil(np.max(np.abs(b - a)) / DENSE_STEP_RAD)))
+        for s in np.linspace(0.0, 1.0, n + 1):
+            if not checker.check(a + s * (b - a)).free:
+                return False
+    return True
+
+
+@pytest.mark.parametrize("name", sorted(TABLE_IV))
+def test_table_iv_planned_checked_and_executed_physically(name):
+    scenario = load_scenario(scenario_path(name))
+    planner = MotionPlanner(scenario, seed=0)
+    independent = CollisionChecker(planner.scene, 0.0)  # own model copy, no margin
+    world = TwinWorld(scenario, calibration_error=NO_ERROR)
+    robot = TwinRobot(world, SimClock(), rng=None)
+    profile = get_profile(scenario.robot.profile)
+    worst_p, worst_r, worst_speed = 0.0, 0.0, 0.0
+    for point in scan_points(scenario.grid):
+        motion = planner.plan_point(point, robot.joint_positions())
+        assert motion.reachable, (point, motion.reason)
+        assert dense_path_is_free(independent, np.asarray(motion.plan.waypoints_rad)), point
+        result = robot.execute(motion.trajectory)
+        robot.wait_settled()
+        T_planned, _ = planner.scene.fk(motion.q_goal_rad)
+        dp, dr = pose_error(robot.flange_pose(), T_planned)
+        worst_p, worst_r = max(worst_p, dp), max(worst_r, dr)
+        worst_speed = max(worst_speed, result.max_speed_ratio)
+        assert result.min_limit_margin_rad >= 0.0, point
+        assert profile.contains(robot.joint_positions())
+    assert worst_p < SETTLED_POSITION_TOL_M and worst_r < SETTLED_ROTATION_TOL_RAD, (worst_p, worst_r)
+    # 5 % scaling: the physical arm stays far below its velocity limits.
+    assert worst_speed < 0.1
+
+
+def test_fallback_via_home_in_the_cell():
+    """An obstacle blocks the straight route; with no time for the planner, only home helps."""
+    scenario = load_scenario(scenario_path("table4_8cm_20deg"))
+    base = MotionPlanner(scenario)
+    home = base.home_q
+    q_a = home + np.array([0.45, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    q_b = home + np.array([-0.45, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    # Start and goal sit lower than home (q2 + 0.25 rad), so a pillar at the probe position of
+    # the straight route's midpoint blocks that route but not home.
+    q_a[1] += 0.25
+    q_b[1] += 0.25
+    mid = 0.5 * (q_a + q_b)
+    probe_mid = base.scene.fk(mid)[1][:3, 3]
+    from raptar_twin.scene import Scene, scene_config
+
+    pillar = Obstacle("pillar", (0.02, 0.02, 0.02), tuple(probe_mid))
+    scene = Scene(scene_config(scenario.rig, obstacles=(pillar,)))
+    mp = MotionPlanner(scenario, scene=scene, seed=0)
+    mp.planner.timeout_s = 0.0  # the direct OMPL attempt gets no time
+    assert mp.checker.is_free(q_a) and mp.checker.is_free(q_b) and mp.checker.is_free(home)
+    assert not mp.planner.is_edge_valid(q_a, q_b)
+    result = plan_with_fallback(mp.planner, q_a, q_b, home)
+    assert result.home_fallback
+    assert np.allclose(result.waypoints_rad[0], q_a) and np.allclose(result.waypoints_rad[-1], q_b)
+    assert any(np.allclose(w, home) for w in result.waypoints_rad)
+    assert dense_path_is_free(CollisionChecker(scene, 0.0), np.asarray(result.waypoints_rad))
+
+
+def test_obstacle_only_in_the_as_built_world_stops_the_arm_naming_the_contact():
+    scenario = load_scenario(scenario_path("table4_8cm_20deg"))
+    planner = MotionPlanner(scenario, seed=0)
+    point = scan_points(scenario.grid)[5]
+    motion = planner.plan_point(point, planner.home_q)
+    assert motion.reachable
+    # Halfway along the planned motion, in the probe's way: the nominal world has no such box.
+    q_mid = motion.trajectory.sample(0.5 * motion.trajectory.duration_s)
+    probe_mid = planner.scene.fk(q_mid)[1][:3, 3]
+    box = Obstacle("stray_cable_tray", (0.015, 0.015, 0.015), tuple(probe_mid))
+    world = TwinWorld(scenario, calibration_error=NO_ERROR, obstacles=(box,))
+    robot = TwinRobot(world, SimClock(), rng=None)
+    with pytest.raises(RobotFault) as info:
+        robot.execute(motion.trajectory)
+    assert "stray_cable_tray" in str(info.value)
+    assert "panda/" in str(info.value)
+    with pytest.raises(RobotFault, match="fault state"):  # stays faulted until recovered
+        robot.execute(motion.trajectory)
+
+
+def test_bench_planners_rows_for_the_three_planners():
+    result = run_cli("bench-planners", scenario_path("table4_8cm_20deg"), "--planners",
+                     "RRTConnect,BITstar,PRMstar", "--max-points", "4", "--timeout-s", "1",
+                     "--json")
+    assert result.returncode == 0, result.stderr
+    import json
+
+    rows = json.loads(result.stdout.strip().splitlines()[-1])["rows"]
+    assert [r["planner"] for r in rows] == ["RRTConnect", "BITstar", "PRMstar"]
+    for r in rows:
+        assert r["success_rate"] == 1.0 and r["time_mean_s"] > 0
+        assert r["path_length_rad_mean"] > 0 and r["problems"] == 4
+    assert "nanobind" not in result.stderr and "leaked" not in result.stderr
