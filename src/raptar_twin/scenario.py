@@ -10,7 +10,7 @@ from __future__ import annotations
 import hashlib
 import math
 import tomllib
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -342,23 +342,10 @@ def _acquisition(t: _Table) -> AcquisitionSpec:
 def _rf(t: _Table) -> tuple[tuple[str, Any], ...]:
     if not t.data:
         return ()
-    from raptar_twin.rf import RfConfig
+    from raptar_twin.rf import rf_config_from_mapping
 
-    valid = {f.name: f for f in fields(RfConfig)}
-    out = []
-    for key, value in t.data.items():
-        if key not in valid:
-            raise t.error(key, unknown_choice("RF parameter", key, valid))
-        default = getattr(RfConfig(), key)
-        expected = type(default)
-        if isinstance(default, bool) or expected is str:
-            ok = isinstance(value, expected)
-        else:
-            ok = isinstance(value, (int, float)) and not isinstance(value, bool)
-        if not ok:
-            raise t.error(key, f"must be {_type(default)}, got {_type(value)} {value!r}")
-        out.append((key, float(value) if expected is float else value))
-    return tuple(out)
+    rf_config_from_mapping(t.data, t.file, t.path)  # validates names, types and ranges
+    return tuple(t.data.items())
 
 
 def _expect(t: _Table) -> ExpectSpec:
