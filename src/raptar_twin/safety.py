@@ -31,7 +31,8 @@ from raptar_twin.scene import Scene
 class ShadowStop:
     """What the shadow saw when it stopped a motion."""
 
-    q_rad: tuple[float, ...]
+    q_rad: tuple[float, ...]  # the state that violated the clearance
+    which: str  # "measured" or "commanded"
     contact: Contact
     cycle: int
 
@@ -52,26 +53,37 @@ class SafetyShadow:
         self.last_q_rad: np.ndarray | None = None
         self.stopped: ShadowStop | None = None
 
-    def check(self, q_rad) -> None:
-        """Mirror ``q_rad`` (measured, rad, 7) into the scene; SafetyViolation below clearance."""
+    def check(self, q_rad, q_commanded_rad=None) -> None:
+        """Mirror ``q_rad`` (measured, rad, 7) into the scene; SafetyViolation below clearance.
+
+        ``q_commanded_rad`` (the controller's current command, optional) is checked too: it
+        leads the measured state by the tracking lag, so a violation ahead is caught before the
+        arm itself gets there (and before a stop's hold-the-command brings it there).
+        """
         q = np.asarray(q_rad, dtype=float)
         self.cycles += 1
         self.last_q_rad = q.copy()
         if self.listener is not None:
             self.listener(q)
+        self._check_one(q, "measured")
+        if q_commanded_rad is not None:
+            self._check_one(np.asarray(q_commanded_rad, dtype=float), "commanded")
+
+    def _check_one(self, q: np.ndarray, which: str) -> None:
         report = self.checker.check(q)
         if report.free:
             return
         worst = report.contacts[0]  # sorted by distance, closest (or deepest) first
-        self.stopped = ShadowStop(tuple(map(float, q)), worst, self.cycles)
-        raise SafetyViolation(self.describe(worst))
+        self.stopped = ShadowStop(tuple(map(float, q)), which, worst, self.cycles)
+        raise SafetyViolation(self.describe(worst, which))
 
-    def describe(self, contact: Contact) -> str:
+    def describe(self, contact: Contact, which: str = "measured") -> str:
         d_mm = contact.distance_m * 1000.0
         what = (f"penetrating by {-d_mm:.1f} mm" if contact.distance_m < 0
                 else f"{d_mm:.1f} mm apart")
         return (f"safety shadow stopped the motion: {contact.geom_a} <-> {contact.geom_b} "
-                f"{what}, below the minimum clearance of {self.min_clearance_m * 1000:.1f} mm")
+                f"{what} ({which} state), below the minimum clearance of "
+                f"{self.min_clearance_m * 1000:.1f} mm")
 
     def clearance_m(self, q_rad, distmax_m: float = 0.2) -> float:
         """Exact smallest distance over all checked pairs (slow: for reports, not per cycle)."""

@@ -6,16 +6,20 @@
   ``connect_timeout_s``, then ``franky.Robot``; a robot that is off, unplugged or not in FCI mode
   is a one-line :class:`RobotFault` naming the host, within the timeout.
 * **Dynamics.** franky's relative dynamics factor = the scenario's scaling (velocity, acceleration
-  and jerk alike, as the twin's time parameterization scales them); franky's joint limits are set
-  to the profile's, capped at franky's own maxima.
+  and jerk alike, as the twin's time parameterization scales them); franky's joint limits come
+  from the profile, capped at franky's own maxima (franky 2.0 caps at the Panda's values, so an
+  FR3 runs at most at Panda speed), and are shaped per segment (below).
+* **Operator stop.** :meth:`FrankaRobot.stop` (any thread) ends the motion and is never retried.
 * **Execution.** The planner's trajectory stops at rest on every waypoint
-  (``TimedTrajectory.waypoint_times_s``); those rest points, minus the first when the arm already
-  stands there, become one ``JointWaypointMotion`` (franky stops at every waypoint too, so the arm
-  follows the same validated straight joint-space edges; franky re-times them with its own
-  jerk-limited profile). Before anything is sent, every sample is checked against the profile's
-  joint limits. The motion runs asynchronously and is polled every ``poll_period_s`` (5 ms):
-  each poll reads the measured joint state and hands it to the optional live
-  :class:`~raptar_twin.safety.SafetyShadow`, which stops the arm on a clearance violation.
+  (``TimedTrajectory.waypoint_times_s``); each straight edge between those rest points (minus a
+  first one the arm already stands at) runs as one rest-to-rest ``JointWaypointMotion`` whose
+  joint limits are proportional to the joints' displacements (:func:`segment_limits`), so franky's
+  jerk-limited profile stays on the planner's validated straight edge (plain franky bends a
+  multi-joint move off it by up to 1.2e-2 rad) with the twin's timing. Before anything is sent,
+  every sample is checked against the profile's joint limits. Each motion runs asynchronously and
+  is polled every ``poll_period_s`` (5 ms): each poll reads the measured and the commanded joint
+  state and hands them to the optional live :class:`~raptar_twin.safety.SafetyShadow`, which
+  stops the arm on a clearance violation.
 * **Settling.** From measured joint velocities: every joint slower than ``settle_speed_rad_s``
   for ``settle_hold_s``; the settled position must lie within :data:`SETTLED_POSITION_CHECK_RAD`
   of the last target (catches a motion that "ended" without getting there).
@@ -24,7 +28,7 @@
   stopped (only if it stopped on the planned path); a second failure, or a failed recovery,
   stops the arm and raises :class:`RobotFault`, so the scan controller ends with the journal
   intact and ``run --resume`` continues. A :class:`SafetyViolation` is never retried. A lost
-  connection surfaces within libfranka's 1 s UDP timeout.
+  connection surfaces within libfranka's 1 s UDP timeout (then recovery fails: RobotFault).
 
 Time: durations are measured on the monotonic wall clock (the arm moves in real time); when the
 run's clock is simulated (e.g. a virtual analyzer), it is advanced by the same amount so the
@@ -519,9 +523,11 @@ class FrankaRobot:
     def _check_shadow(self) -> None:
         if self.shadow is None:
             return
-        q = self.joint_positions()
+        with self._call("read the joint state"):
+            state = self._robot.state
+            q, q_d = np.array(state.q, dtype=float), np.array(state.q_d, dtype=float)
         try:
-            self.shadow.check(q)
+            self.shadow.check(q, q_d)
         except SafetyViolation:
             self._stop_quietly()
             raise
