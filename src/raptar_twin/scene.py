@@ -9,7 +9,7 @@ Names in the compiled model follow the attachment tree: robot geoms ``panda/<geo
 ``panda/bracket/plate``, ``panda/bracket/arm``, ``panda/mixer/body``, ``panda/horn/flare``;
 static geoms ``table/top``, ``dut/fixture``, ``riser/block``, ``absorbers/table_sheet``,
 ``absorbers/overhead_sheet``; sites ``panda/flange``, ``panda/horn/aperture`` (the probe frame),
-``dut_antenna`` (the sphere centre / DUT antenna frame).
+``dut/antenna`` (the sphere centre / DUT antenna frame).
 
 MuJoCo's parent filter is disabled because it would also hide tool-vs-link6 contacts (the tool
 is welded to link7, whose parent is link6); the allowed pairs are listed explicitly instead.
@@ -127,7 +127,9 @@ def build_mjcf(config: SceneConfig):
 
     root.worldbody.attach(_fixture("table"))
     dut_center = np.array(config.dut_fixture_center_m)
-    root.worldbody.add("site", name="dut_mount", pos=dut_center.tolist()).attach(_fixture("dut"))
+    dut = _fixture("dut")
+    dut.find("site", "antenna").pos = (np.array(config.sphere_centre_m) - dut_center).tolist()
+    root.worldbody.add("site", name="dut_mount", pos=dut_center.tolist()).attach(dut)
     if config.riser:
         base = [dut_center[0], dut_center[1], TABLE_TOP_Z_M]
         root.worldbody.add("site", name="riser_mount", pos=base).attach(_fixture("riser"))
@@ -137,8 +139,6 @@ def build_mjcf(config: SceneConfig):
         apex = np.array(config.sphere_centre_m)
         root.worldbody.add("site", name="reflector_mount", pos=apex.tolist()).attach(
             _fixture("corner_reflector"))
-    root.worldbody.add("site", name="dut_antenna", pos=list(config.sphere_centre_m), size=[0.003],
-                       group=2, rgba=[0, 1, 0, 1])
     for ob in config.obstacles:
         root.worldbody.add("geom", name=ob.name, type="box", size=list(ob.half_size_m),
                            pos=list(ob.pos_m), quat=list(ob.quat_wxyz), contype=1,
@@ -166,11 +166,13 @@ class Scene:
         self.dof_adr = m.jnt_dofadr[self.joint_ids].copy()
         self.flange_site = m.site("panda/flange").id
         self.probe_site = m.site("panda/horn/aperture").id
-        self.dut_site = m.site("dut_antenna").id
+        self.dut_site = m.site("dut/antenna").id
         self.q_min_rad = m.jnt_range[self.joint_ids, 0].copy()
         self.q_max_rad = m.jnt_range[self.joint_ids, 1].copy()
         self.geom_names = tuple(m.geom(i).name for i in range(m.ngeom))
         self._data = mujoco.MjData(m)
+        mujoco.mj_kinematics(m, self._data)
+        self._T_world_dut = self.site_pose(self._data, self.dut_site)  # static: compute once
 
     @property
     def sphere_centre_m(self) -> np.ndarray:
@@ -187,8 +189,8 @@ class Scene:
         return self.site_pose(d, self.flange_site), self.site_pose(d, self.probe_site)
 
     def dut_pose(self) -> np.ndarray:
-        """T_world_dut: antenna frame (axes parallel to the base frame) at the sphere centre."""
-        return make_transform(None, self.config.sphere_centre_m)
+        """T_world_dut: the DUT antenna site (axes parallel to the base frame; sphere centre)."""
+        return self._T_world_dut.copy()
 
     def flange_from_probe(self, T_world_probe: np.ndarray) -> np.ndarray:
         return T_world_probe @ invert(self.T_offset)
