@@ -6,6 +6,13 @@ executes timed trajectories through the position actuators under MuJoCo physics,
 writing qpos, waits until the arm has settled, and is the safety monitor franky-sim lacks: any
 contact in the as-built world stops the motion with :class:`~raptar_twin.errors.RobotFault`
 naming the geoms.
+
+Impairments beyond the bracket (:class:`TwinImpairments`, set by a fidelity profile through the
+scenario's ``[rf]`` table, all off by default): the bracket error fixed for the rig instead of
+redrawn daily, the horn's roll in its clamp and the DUT's re-seating on its fixture (both drawn
+per day), and a manual probe station's per-point placement errors (drawn per point from the
+robot's per-point generator). They act on the *true* poses only (``true_poses``); the controller
+and the reference keep the nominal rig.
 """
 
 from __future__ import annotations
@@ -17,7 +24,8 @@ import mujoco
 import numpy as np
 
 from raptar_twin.errors import RobotFault
-from raptar_twin.geometry import euler_zyx_angles, offset_transform
+from raptar_twin.geometry import euler_zyx_angles, euler_zyx_matrix, make_transform, offset_transform, rot_x, rot_y, rot_z
+from raptar_twin.rf.config import rf_config_from_mapping
 from raptar_twin.robot_profile import get_profile
 from raptar_twin.scenario import Scenario
 from raptar_twin.scene import Obstacle, Scene, nominal_offset, scene_config
@@ -30,6 +38,56 @@ LISTENER_EVERY_STEPS = 25  # state_listener cadence (50 ms of sim time at 2 ms s
 # Panda pose repeatability is +-0.1 mm (ISO 9283, ~3 sigma); spread over the joints through a
 # ~0.6 m lever arm this is a per-joint sigma of about 0.1e-3 / 3 / 0.6 rad.
 _REPEATABILITY_LEVER_M = 0.6
+# The rig has one bracket: when its error is not redrawn daily it is drawn once, from this seed.
+BRACKET_BUILD_SEED = 0
+
+
+@dataclass(frozen=True)
+class TwinImpairments:
+    """What the as-built twin perturbs (tolerances uniform +-, manual errors Gaussian 1 sigma)."""
+
+    bracket_tolerance_m: float = 0.0
+    bracket_tolerance_deg: float = 0.0
+    bracket_per_day: bool = True
+    probe_roll_tolerance_deg: float = 0.0
+    dut_position_tolerance_m: float = 0.0
+    dut_angle_tolerance_deg: float = 0.0
+    manual_position_sigma_m: float = 0.0
+    manual_pointing_sigma_deg: float = 0.0
+    manual_roll_sigma_deg: float = 0.0
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario) -> TwinImpairments:
+        rf = rf_config_from_mapping(dict(scenario.rf_overrides), scenario.source)
+        return cls(scenario.rig.bracket_tolerance_m, scenario.rig.bracket_tolerance_deg,
+                   rf.bracket_error_per_day_enabled, rf.probe_roll_tolerance_deg,
+                   rf.dut_position_tolerance_m, rf.dut_angle_tolerance_deg,
+                   rf.manual_position_sigma_m, rf.manual_pointing_sigma_deg, rf.manual_roll_sigma_deg)
+
+    @property
+    def manual(self) -> bool:
+        return (self.manual_position_sigma_m > 0 or self.manual_pointing_sigma_deg > 0
+                or self.manual_roll_sigma_deg > 0)
+
+
+@dataclass(frozen=True)
+class DayInstallation:
+    """Per-day re-installation: horn roll in its clamp, DUT shift (m) and Z-Y-X Euler (deg)."""
+
+    probe_roll_deg: float = 0.0
+    dut_shift_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    dut_euler_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+def draw_day_installation(impairments: TwinImpairments, seed: int | None) -> DayInstallation:
+    if seed is None:
+        return DayInstallation()
+    rng = np.random.default_rng([seed, 0xDA7])
+    roll, sx, sy, yaw, tilt_y, tilt_x = rng.uniform(-1.0, 1.0, 6)
+    p, a = impairments.dut_position_tolerance_m, impairments.dut_angle_tolerance_deg
+    return DayInstallation(float(roll * impairments.probe_roll_tolerance_deg),
+                           (float(sx * p), float(sy * p), 0.0),
+                           (float(yaw * a), float(tilt_y * a), float(tilt_x * a)))
 
 
 @dataclass(frozen=True)
@@ -45,19 +103,30 @@ class TwinWorld:
 
     def __init__(self, scenario: Scenario, day_seed: int | None = 0, *,
                  calibration_error: CalibrationError | None = None,
-                 obstacles: tuple[Obstacle, ...] = ()) -> None:
+                 obstacles: tuple[Obstacle, ...] = (),
+                 impairments: TwinImpairments | None = None) -> None:
         self.scenario = scenario
         rig = scenario.rig
+        self.impairments = impairments or TwinImpairments.from_scenario(scenario)
         if calibration_error is None:
+            seed = day_seed if self.impairments.bracket_per_day or day_seed is None \
+                else BRACKET_BUILD_SEED
             calibration_error = draw_calibration_error(rig.bracket_tolerance_m,
-                                                       rig.bracket_tolerance_deg, day_seed)
+                                                       rig.bracket_tolerance_deg, seed)
         self.calibration_error = calibration_error
+        self.day_installation = draw_day_installation(self.impairments, day_seed)
         gamma, beta, alpha = (n + e for n, e in zip(rig.bracket_euler_deg,
                                                      calibration_error.euler_deg))
         translation = np.add(rig.bracket_translation_m, calibration_error.translation_m)
         self.T_offset_nominal = nominal_offset(rig)
-        self.T_offset = offset_transform(gamma, beta, alpha, translation)
-        self.scene = Scene(scene_config(rig, T_offset=self.T_offset, obstacles=obstacles))
+        # The horn's roll in its clamp turns the aperture frame about its own boresight.
+        roll = make_transform(rot_z(math.radians(self.day_installation.probe_roll_deg)))
+        self.T_offset = offset_transform(gamma, beta, alpha, translation) @ roll
+        self.scene = Scene(scene_config(rig, T_offset=self.T_offset, obstacles=obstacles,
+                                        dut_shift_m=self.day_installation.dut_shift_m))
+        # As-built DUT antenna frame: the (shifted) scene site, tilted as re-seated.
+        R = euler_zyx_matrix(*np.radians(self.day_installation.dut_euler_deg))
+        self.T_world_dut = self.scene.dut_pose() @ make_transform(R)
 
     def describe(self) -> dict:
         """Nominal and as-built rig, for meta.json."""
@@ -71,7 +140,12 @@ class TwinWorld:
                          "bracket_translation_m": self.T_offset[:3, 3].tolist(),
                          "calibration_error": {
                              "translation_m": list(self.calibration_error.translation_m),
-                             "euler_deg": list(self.calibration_error.euler_deg)}},
+                             "euler_deg": list(self.calibration_error.euler_deg)},
+                         "day_installation": {
+                             "probe_roll_deg": self.day_installation.probe_roll_deg,
+                             "dut_shift_m": list(self.day_installation.dut_shift_m),
+                             "dut_euler_deg": list(self.day_installation.dut_euler_deg)}},
+            "impairments": dict(vars(self.impairments)),
         }
 
 
@@ -115,6 +189,8 @@ class TwinRobot:
         self.data.ctrl[:] = q0
         mujoco.mj_forward(self.model, self.data)
         self._fault: str | None = None
+        # Manual probe station: this point's placement error (probe frame), drawn per motion.
+        self._placement = np.eye(4)
         # Optional observer of the physics state (the rerun recorder): (sim time s, MjData).
         self.state_listener = None
 
@@ -129,8 +205,10 @@ class TwinRobot:
         return self.scene.site_pose(self.data, self.scene.flange_site)
 
     def true_poses(self) -> tuple[np.ndarray, np.ndarray]:
-        """(T_world_probe, T_world_dut) read from the physics state (the PXA emulator's input)."""
-        return self.scene.site_pose(self.data, self.scene.probe_site), self.scene.dut_pose()
+        """(T_world_probe, T_world_dut) read from the physics state (the PXA emulator's input),
+        with the point's manual placement error and the as-built DUT pose."""
+        T_probe = self.scene.site_pose(self.data, self.scene.probe_site) @ self._placement
+        return T_probe, self.world.T_world_dut.copy()
 
     # --- motion --------------------------------------------------------------------------
     def execute(self, trajectory: TimedTrajectory) -> ExecutionResult:

@@ -11,6 +11,8 @@ from pathlib import Path
 from raptar_twin.rf.config import RfConfig, rf_config_from_mapping
 from raptar_twin.rf.link_budget import LinkBudget, PathContribution, RfModel
 from raptar_twin.rf.multipath import TABLE_TOP_Z_M, PlaneReflector, rig_reflectors
+from raptar_twin.rf.installation import installation_sources
+from raptar_twin.rf.near_field import ApertureProbe
 from raptar_twin.rf.patterns import AntennaPattern, DutPattern, HornPattern, TablePattern
 
 __all__ = [
@@ -35,4 +37,11 @@ def build_rf_model(config: RfConfig | None = None, table_top_z_m: float = TABLE_
            if config.dut_pattern_file else DutPattern.from_config(config))
     probe = (load_pattern(resolve(config.probe_pattern_file), freq_hz=config.freq_hz)
              if config.probe_pattern_file else HornPattern.from_config(config))
-    return RfModel(config, dut, probe, rig_reflectors(config, table_top_z_m))
+    aperture = None
+    if config.near_field_enabled:
+        if config.probe_pattern_file:
+            raise ValueError("near_field_enabled needs the built-in aperture probe; "
+                             "probe_pattern_file only describes a far-field pattern")
+        aperture = ApertureProbe.from_config(config)
+    return RfModel(config, dut, probe, rig_reflectors(config, table_top_z_m), aperture=aperture,
+                   secondary_sources=installation_sources(config))

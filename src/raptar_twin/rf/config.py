@@ -54,6 +54,13 @@ class RfConfig:
     horn_aperture_e_m: float = 0.030
     horn_aperture_h_m: float = 0.040
     probe_pattern_file: str = ""
+    # Near-field coupling (rf.near_field): Kirchhoff integration over the aperture instead of Friis
+    # with the far-field pattern. Off by default (the far-field model above); the fidelity profiles
+    # turn it on. Flare slant lengths (aperture -> apex) set the horn's quadratic aperture phase
+    # error; 0 = phase-error free (then the far-field limit equals the built-in pattern).
+    near_field_enabled: bool = False
+    horn_flare_e_m: float = 0.0
+    horn_flare_h_m: float = 0.0
 
     # --- receive chain ---------------------------------------------------------------------------
     # Conversion loss of the M1971V harmonic mixer not corrected by the analyzer, assumed. (With
@@ -77,6 +84,51 @@ class RfConfig:
     # Absorber sheet overhead (parallel to the table) above the work volume.
     overhead_absorber_height_m: float = 0.5
     overhead_absorber_reflection_coefficient: float = -0.05
+
+    # --- installation effects (rf.installation): scatterers the free-space reference lacks -------
+    # Off by default. The DUT's ground plane is the fixture's top face (released lab geometry:
+    # 40 x 35 mm, centred 2.9 mm / -2.6 mm from the antenna reference point in x / y, 2.5 mm
+    # below it).
+    installation_effects_enabled: bool = False
+    dut_board_size_x_m: float = 0.040
+    dut_board_size_y_m: float = 0.035
+    dut_board_centre_x_m: float = 0.00288
+    dut_board_centre_y_m: float = -0.00257
+    dut_board_depth_m: float = 0.0025
+    # Scale of the UTD knife-edge diffraction of the board edges (1 = perfectly conducting).
+    edge_diffraction_coefficient: float = 1.0
+    # Horn re-scattering toward the DUT (aperture mismatch + flange/rim) and board reflection
+    # (ground plane with patches: mostly metal, Gamma ~ -0.8): the probe-DUT standing wave.
+    probe_reflection_coefficient: float = 0.0
+    dut_board_reflection_coefficient: float = -0.8
+    # Embedded-element effect: the module's three terminated Rx patches next to the Tx patch pick
+    # up and re-radiate part of its field (mutual coupling of neighbouring AiP patches at
+    # 0.5-1.2 lambda: -15 to -25 dB); the isolated-antenna reference lacks it. -inf-like values
+    # (<= -100 dB) switch it off.
+    dut_parasitic_coupling_db: float = -100.0
+
+    # --- as-built chain level (applied to the received power only, never to the reference) ---
+    # Absolute level error of the as-built chain relative to the nominal values the reference is
+    # computed with (DUT output power vs its datasheet value, harmonic-mixer conversion-loss
+    # table, waveguide/cable losses): one fixed offset of one physical lab.
+    chain_level_error_db: float = 0.0
+
+    # --- as-built placement (drawn and applied by the twin world/robot to the *true* poses the RF
+    # model is evaluated at; the reference always uses the nominal ones). Kept here because the
+    # scenario's [rf] table is the one place a profile can set them; all zero = the legacy twin. ---
+    # True: the bracket's calibration error is redrawn every simulated day (re-mounted bracket);
+    # False: drawn once for the rig (one bracket, bolted on for every campaign) and fixed.
+    bracket_error_per_day_enabled: bool = True
+    # Horn roll in its bracket clamp about the boresight (polarization alignment), per day, +-.
+    probe_roll_tolerance_deg: float = 0.0
+    # DUT re-seated on its fixture every day: x/y shift and yaw/tilt, uniform within +-.
+    dut_position_tolerance_m: float = 0.0
+    dut_angle_tolerance_deg: float = 0.0
+    # Manual probe station: the operator places the probe by hand at every point; per-point
+    # Gaussian errors (1 sigma) of position, pointing (tilt of the boresight) and roll.
+    manual_position_sigma_m: float = 0.0
+    manual_pointing_sigma_deg: float = 0.0
+    manual_roll_sigma_deg: float = 0.0
 
     # --- noise and drift -------------------------------------------------------------------------
     # Master switch for every random effect below (the virtual PXA also has its own switch).
@@ -115,17 +167,24 @@ def _problems(c: RfConfig):
         yield f"dut_beam_tilt_deg must be in [0, 90) deg, got {c.dut_beam_tilt_deg!r}"
     if c.dut_backlobe_db > 0:
         yield f"dut_backlobe_db must be <= 0 dB, got {c.dut_backlobe_db!r}"
-    for name in ("horn_aperture_e_m", "horn_aperture_h_m", "dut_drift_tau_s"):
+    for name in ("horn_aperture_e_m", "horn_aperture_h_m", "dut_drift_tau_s", "dut_board_size_x_m",
+                 "dut_board_size_y_m"):
         if not getattr(c, name) > 0:
             yield f"{name} must be > 0, got {getattr(c, name)!r}"
     for name in ("mixer_conversion_loss_db", "cable_loss_db", "table_absorber_thickness_m",
+                 "horn_flare_e_m", "horn_flare_h_m", "dut_board_depth_m", "probe_roll_tolerance_deg",
+                 "dut_position_tolerance_m", "dut_angle_tolerance_deg", "manual_position_sigma_m",
+                 "manual_pointing_sigma_deg", "manual_roll_sigma_deg",
                  "overhead_absorber_height_m", "dut_drift_sigma_db", "analyzer_jitter_sigma_db"):
         if getattr(c, name) < 0:
             yield f"{name} must be >= 0, got {getattr(c, name)!r}"
+    if not 0 <= c.edge_diffraction_coefficient <= 1:
+        yield f"edge_diffraction_coefficient must be in [0, 1], got {c.edge_diffraction_coefficient!r}"
     if not c.cross_pol_floor_db < 0:
         yield f"cross_pol_floor_db must be < 0 dB, got {c.cross_pol_floor_db!r}"
     for name in ("table_reflection_coefficient", "table_absorber_reflection_coefficient",
-                 "overhead_absorber_reflection_coefficient"):
+                 "overhead_absorber_reflection_coefficient", "probe_reflection_coefficient",
+                 "dut_board_reflection_coefficient"):
         if not -1 <= getattr(c, name) <= 1:
             yield f"{name} must be in [-1, 1], got {getattr(c, name)!r}"
 

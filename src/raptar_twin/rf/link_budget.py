@@ -1,12 +1,15 @@
 """RfModel: received power at the analyzer for a probe pose and a DUT pose.
 
-Direct path (Friis, far field):
+Direct path (Friis, far field; with ``near_field_enabled`` the aperture integral of
+``rf.near_field`` replaces ``G_probe / r`` and the probe gain reported is the effective one):
     P_rx = P_tx + G_dut(dir) + G_probe(dir) + 20 log10(lambda / (4 pi r))
            + 10 log10(c^2 + XPD (1 - c^2)) - L_mixer - L_cable
 with ``c = e_dut . e_probe`` the cosine between the two antennas' 3-D E-field vectors for that
 ray (each antenna's x axis projected onto the wavefront) and XPD the cross-pol floor. Reflected
 paths (``multipath``) add complex field amplitudes with phase ``-k L``; co- and cross-polar parts
-are summed separately and only |E|^2 is observed.
+are summed separately and only |E|^2 is observed. Installation scatterers (``rf.installation``:
+board-edge diffraction, probe-DUT multiple reflection) add further complex terms the same way;
+they are not part of the direct path, so the free-space reference never contains them.
 
 Frames (project conventions): DUT +z broadside, +x its E-field; probe +z boresight (toward the
 DUT), +x its E-field. Poses are 4x4 homogeneous transforms in the world (robot base) frame.
@@ -17,11 +20,13 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
 from raptar_twin.rf.config import RfConfig
 from raptar_twin.rf.multipath import PlaneReflector, image_path
+from raptar_twin.rf.near_field import ApertureProbe
 from raptar_twin.rf.noise import dbm_to_mw, noise_floor_dbm, single_reading_dbm
 from raptar_twin.rf.patterns import AntennaPattern, direction_angles
 
@@ -73,9 +78,22 @@ class LinkBudget:
     mixer_conversion_loss_db: float
     cable_loss_db: float
     direct_power_dbm: float
-    multipath_db: float  # total - direct
+    multipath_db: float  # (total - chain error) - direct: multipath and installation scatterers
     total_power_dbm: float
     paths: tuple[PathContribution, ...]
+    chain_error_db: float = 0.0  # as-built chain level error (RfConfig.chain_level_error_db)
+
+
+class SecondarySource(Protocol):
+    """A scatterer near the DUT that re-radiates part of the DUT's field (``rf.installation``).
+
+    ``contribution`` returns (complex amplitude on the same scale as the direct path's, co-pol
+    cosine with the probe, path length m), or None where it does not reach the probe."""
+
+    name: str
+
+    def contribution(self, model: RfModel, T_world_probe: np.ndarray,
+                     T_world_dut: np.ndarray) -> tuple[complex, float, float] | None: ...
 
 
 def _split(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -89,11 +107,15 @@ class RfModel:
     """Synthetic RF link between the DUT transmitter and the probe horn (see module docstring)."""
 
     def __init__(self, config: RfConfig, dut_pattern: AntennaPattern, probe_pattern: AntennaPattern,
-                 reflectors: Sequence[PlaneReflector] = ()) -> None:
+                 reflectors: Sequence[PlaneReflector] = (), *, aperture: ApertureProbe | None = None,
+                 secondary_sources: Sequence[SecondarySource] = ()) -> None:
         self.config = config
         self.dut_pattern = dut_pattern
         self.probe_pattern = probe_pattern
         self.reflectors = tuple(reflectors)
+        # Near-field probe (None: Friis with ``probe_pattern``) and installation scatterers.
+        self.aperture = aperture
+        self.secondary_sources = tuple(secondary_sources)
         self._k = 2.0 * math.pi / config.wavelength_m
         self._xpd = 10.0 ** (config.cross_pol_floor_db / 10.0)
 
@@ -122,15 +144,22 @@ class RfModel:
             raise ValueError("probe aperture and DUT reference point coincide")
         u = d / r
         angles, g_d, g_p, c = self._ray(R_d, R_p, u, u)
+        if self.aperture is not None:
+            # Near field: the aperture integral replaces G_probe / r (phase included); the probe
+            # gain reported is the effective one, so the breakdown still adds up.
+            c0 = self.aperture.coupling(T_world_probe, p_d, self._dut_amplitude(R_d))
+            g_p = 20.0 * math.log10(max(abs(c0), 1e-300) * r) - g_d
+        else:
+            c0 = 10.0 ** ((g_d + g_p) / 20.0) / r * np.exp(-1j * self._k * r)
         free_space_db = 20.0 * math.log10(cfg.wavelength_m / (4.0 * math.pi * r))
         pol_db = 10.0 * math.log10(c * c + self._xpd * (1.0 - c * c))
         losses_db = cfg.mixer_conversion_loss_db + cfg.cable_loss_db
         direct_dbm = cfg.tx_power_dbm + g_d + g_p + free_space_db + pol_db - losses_db
 
         # Complex field sums (amplitudes relative to sqrt(P_tx) and the loss-free chain).
-        a0 = 10.0 ** ((g_d + g_p) / 20.0) / r
-        co = a0 * c * np.exp(-1j * self._k * r)
-        cross = a0 * math.sqrt(max(0.0, 1.0 - c * c)) * np.exp(-1j * self._k * r)
+        a0 = abs(c0)
+        co = c0 * c
+        cross = c0 * math.sqrt(max(0.0, 1.0 - c * c))
         paths = [PathContribution("direct", r, 1.0, g_d, g_p, c, 0.0)]
         if cfg.multipath_enabled:
             for plane in self.reflectors:
@@ -139,13 +168,28 @@ class RfModel:
                 ip = image_path(plane, p_d, p_p)
                 if ip is None:
                     continue
-                _, gd_i, gp_i, c_i = self._ray(R_d, R_p, ip.departure_dir, ip.arrival_dir, plane.mirror_matrix())
-                a_i = plane.reflection_coefficient * 10.0 ** ((gd_i + gp_i) / 20.0) / ip.length_m
-                phase = np.exp(-1j * self._k * ip.length_m)
-                co += a_i * c_i * phase
-                cross += a_i * math.sqrt(max(0.0, 1.0 - c_i * c_i)) * phase
+                mirror = plane.mirror_matrix()
+                _, gd_i, gp_i, c_i = self._ray(R_d, R_p, ip.departure_dir, ip.arrival_dir, mirror)
+                if self.aperture is not None:
+                    image_m = p_d - 2.0 * plane.height_m(p_d) * plane.normal
+                    ci = self.aperture.coupling(T_world_probe, image_m, self._dut_amplitude(R_d, mirror))
+                    gp_i = 20.0 * math.log10(max(abs(ci), 1e-300) * ip.length_m) - gd_i
+                else:
+                    ci = 10.0 ** ((gd_i + gp_i) / 20.0) / ip.length_m * np.exp(-1j * self._k * ip.length_m)
+                a_i = plane.reflection_coefficient * ci
+                co += a_i * c_i
+                cross += a_i * math.sqrt(max(0.0, 1.0 - c_i * c_i))
                 paths.append(PathContribution(plane.name, ip.length_m, plane.reflection_coefficient,
-                                              gd_i, gp_i, c_i, 20.0 * math.log10(abs(a_i) / a0)))
+                                              gd_i, gp_i, c_i, 20.0 * math.log10(max(abs(a_i), 1e-300) / a0)))
+        for source in self.secondary_sources:
+            sc = source.contribution(self, T_world_probe, T_world_dut)
+            if sc is None:
+                continue
+            amp, c_s, length_m = sc
+            co += amp * c_s
+            cross += amp * math.sqrt(max(0.0, 1.0 - c_s * c_s))
+            paths.append(PathContribution(source.name, length_m, 1.0, math.nan, math.nan, c_s,
+                                          20.0 * math.log10(max(abs(amp), 1e-300) / a0)))
         if len(paths) == 1:
             total_dbm = direct_dbm
         else:
@@ -153,9 +197,24 @@ class RfModel:
             direct_rel = a0**2 * (c * c + self._xpd * (1.0 - c * c))
             total_dbm = direct_dbm + 10.0 * math.log10(power_rel / direct_rel)
         th_d, ph_d, th_p, ph_p = (math.degrees(a) for a in angles)
+        chain_db = cfg.chain_level_error_db
         return LinkBudget(cfg.tx_power_dbm, r, th_d, ph_d, th_p, ph_p, g_d, g_p, free_space_db, pol_db,
                           cfg.mixer_conversion_loss_db, cfg.cable_loss_db, direct_dbm,
-                          total_dbm - direct_dbm, total_dbm, tuple(paths))
+                          total_dbm - direct_dbm, total_dbm + chain_db, tuple(paths), chain_db)
+
+    def _dut_amplitude(self, R_dut: np.ndarray, mirror: np.ndarray | None = None):
+        """Field amplitude (sqrt of linear gain) of the DUT toward world unit directions (n, 3);
+        with ``mirror``, directions seen from an image source are mapped back to departures."""
+        pattern = self.dut_pattern
+
+        def amplitude(u_world: np.ndarray) -> np.ndarray:
+            u = u_world if mirror is None else u_world @ mirror.T
+            local = u @ R_dut  # rows: R_dut.T @ u
+            theta = np.arccos(np.clip(local[:, 2], -1.0, 1.0))
+            phi = np.arctan2(local[:, 1], local[:, 0])
+            return 10.0 ** (np.asarray(pattern.gain_dbi(theta, phi), float) / 20.0)
+
+        return amplitude
 
     def free_space_power_dbm(self, T_world_probe: np.ndarray, T_world_dut: np.ndarray) -> float:
         """Direct path only: the idealized free-space reference (no multipath, no noise)."""
