@@ -269,13 +269,12 @@ def run_preflight(scenario: Scenario, robot_url: str, analyzer_resource: str, *,
     robot = analyzer = None
     try:
         if robot_url != TWIN:
-            from raptar_twin.backends.franka import FrankaRobot, parse_franka_url
+            from raptar_twin.backends.franka import franka_from_url
 
-            address = parse_franka_url(robot_url)
-            robot = FrankaRobot(address.host, profile, scenario.robot.scaling,
-                                connect_timeout_s=timeout_s)
+            robot = franka_from_url(robot_url, scenario, shadow=False, connect_timeout_s=timeout_s)
             checks.append(PreflightCheck("robot link", "robot", True,
-                                         f"{address.url} connected in {robot.connect_s * 1e3:.0f} ms"))
+                                         f"franka://{robot.host} connected in "
+                                         f"{robot.connect_s * 1e3:.0f} ms"))
         if analyzer_resource != TWIN:
             t0 = time.perf_counter()
             analyzer = open_analyzer(analyzer_resource, timeout_s)

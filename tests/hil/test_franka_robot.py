@@ -12,6 +12,7 @@ import pytest
 from raptar_twin.backends.franka import (
     FRANKY_JOINT_TOLERANCE_RAD,
     FrankaRobot,
+    franka_from_url,
     remaining_rest_points,
 )
 from raptar_twin.backends.protocols import RobotBackend
@@ -19,6 +20,8 @@ from raptar_twin.clock import SimClock
 from raptar_twin.errors import RobotFault
 from raptar_twin.robot_profile import FR3, HOME_Q_RAD
 from raptar_twin.trajectory import time_parameterize
+from raptar_twin.scenario import load_scenario
+from tests.conftest import scenario_path
 from tests.hil.conftest import random_loopback_host
 
 SCALING = 0.2
@@ -100,6 +103,22 @@ def test_connects_and_reports_the_arm(robot):
     info = robot.model_info()
     assert info.name == "fr3" and info.q_min_rad is not None
     assert robot.franky_robot.relative_dynamics_factor.velocity == pytest.approx(SCALING)
+
+
+def test_cli_constructor_takes_profile_scaling_and_shadow_from_the_scenario(sim, tmp_path):
+    path = tmp_path / "fr3.toml"
+    path.write_text(scenario_path("table4_8cm_20deg").read_text()
+                    + '\n[robot]\nprofile = "fr3"\nscaling = 0.1\n')
+    scenario = load_scenario(path)
+    robot = franka_from_url(sim.url, scenario)
+    try:
+        assert robot.host == sim.host and robot.profile is FR3 and robot.scaling == 0.1
+        assert robot.shadow is not None
+        assert robot.shadow.min_clearance_m == scenario.ik.min_clearance_m
+        robot.wait_settled()  # the shadow checks the arm while it stands at home: clear
+        assert robot.shadow.cycles > 0
+    finally:
+        robot.close()
 
 
 def test_executes_the_planned_rest_points_on_straight_edges(robot):

@@ -69,10 +69,13 @@ URL_SCHEME = "franka"
 FCI_COMMAND_PORT = 1337  # libfranka's fixed command port (TCP); state/commands go over UDP
 CONNECT_TIMEOUT_S = 5.0
 
-# franky reaches its joint targets to this tolerance once settled: measured on franky-sim's FR3
-# after every HIL motion (worst joint 2e-5 rad; the real arm's joint controller is of the same
-# order). The HIL tests hold executed positions to it.
-FRANKY_JOINT_TOLERANCE_RAD = 2e-4
+# Joint-space tolerance franky reaches at the end of a motion, as ``wait_settled`` declares the arm
+# settled (every joint < SETTLE_SPEED_RAD_S for SETTLE_HOLD_S). Measured on franky-sim's FR3 over
+# the 12-point HIL scan: median 1.3e-4, worst 1.6e-4 rad (about settle speed x franky-sim's
+# position-loop lag kv/kp = 0.1 s; the arm keeps converging, 5e-5 rad a second later). 3e-4 rad
+# moves the probe by at most ~0.2 mm on a 0.6 m lever (Panda pose repeatability: +-0.1 mm). The
+# HIL tests hold executed positions to it.
+FRANKY_JOINT_TOLERANCE_RAD = 3e-4
 # A settled arm farther than this from its last target did not get there (blocked, or a motion
 # that ended without reaching the goal): a fault, not a measurement.
 SETTLED_POSITION_CHECK_RAD = 5e-3
@@ -145,6 +148,28 @@ def _franky_errors() -> tuple[type[BaseException], ...]:
     own = tuple(c for c in vars(_franky).values()
                 if isinstance(c, type) and issubclass(c, BaseException))
     return own + (RuntimeError,)
+
+
+def franka_from_url(url: str, scenario, *, clock=None, shadow: bool = True, scene=None,
+                    connect_timeout_s: float = CONNECT_TIMEOUT_S) -> FrankaRobot:
+    """The CLI's constructor for ``--robot franka://HOST``: profile and scaling from the
+    scenario's [robot] table; with ``shadow`` (default) the live safety shadow watches the arm in
+    ``scene`` (default: the scenario's nominal scene) at the scenario's minimum clearance.
+
+    Raises ScenarioError (bad URL, exit 2) or RobotFault (cannot connect, exit 3).
+    """
+    from raptar_twin.robot_profile import get_profile
+
+    address = parse_franka_url(url)
+    watcher = None
+    if shadow:
+        from raptar_twin.safety import SafetyShadow
+        from raptar_twin.scene import nominal_scene
+
+        watcher = SafetyShadow(scene if scene is not None else nominal_scene(scenario.rig),
+                               scenario.ik.min_clearance_m)
+    return FrankaRobot(address.host, get_profile(scenario.robot.profile), scenario.robot.scaling,
+                       clock=clock, shadow=watcher, connect_timeout_s=connect_timeout_s)
 
 
 class _MotionFailure(RobotFault):
