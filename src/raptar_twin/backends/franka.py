@@ -504,9 +504,14 @@ class FrankaRobot:
     def _move_segment(self, start: np.ndarray, target: np.ndarray, deadline: float,
                       timeout_s: float) -> None:
         f, r = _franky, self._robot
+        # franky starts from the commanded state: shape the limits for the edge it will really
+        # drive (it differs from ``start`` by at most the start-match tolerance, or the tracking
+        # lag after an abort).
+        q_cmd = self._wait_command_at_rest()
+        if np.max(np.abs(q_cmd - start)) > OFF_PATH_MAX_RAD:
+            q_cmd = start  # a stale or odd command: fall back to the planned edge's shape
         v, a, j = segment_limits(self.profile, (self._max_dq, self._max_ddq, self._max_dddq),
-                                 start, target)
-        self._wait_command_at_rest()
+                                 q_cmd, target)
         with self._call("set the segment limits"):
             r.joint_velocity_limit.set(v)
             r.joint_acceleration_limit.set(a)
@@ -528,18 +533,21 @@ class FrankaRobot:
                 raise RobotFault(f"franka {self.host}: motion did not finish within "
                                  f"{timeout_s:.1f} s; arm stopped")
 
-    def _wait_command_at_rest(self) -> None:
+    def _wait_command_at_rest(self) -> np.ndarray:
         """franky starts a motion from the commanded state (q_d, dq_d, ddq_d). The real arm's is
         exactly at rest after a motion; franky-sim's derivatives are smoothed finite differences
-        that decay over ~50 ms, and starting on them bends the next segment (up to 0.07 rad seen).
-        Wait (bounded) until the commanded state is at rest; past the bound, go anyway."""
+        that decay over ~0.3 s, and starting on them bends the next segment (up to 0.07 rad seen).
+        Wait (bounded) until the commanded state is at rest, past the bound go anyway; returns
+        the commanded joint positions q_d."""
         deadline = time.monotonic() + COMMAND_REST_WAIT_S
-        while time.monotonic() < deadline:
+        while True:
             with self._call("read the robot state"):
                 st = self._robot.state
-            if (float(np.max(np.abs(st.dq_d))) < COMMAND_REST_DQ_RAD_S
-                    and float(np.max(np.abs(st.ddq_d))) < COMMAND_REST_DDQ_RAD_S2):
-                return
+                q_d, dq_d, ddq_d = (np.array(x, dtype=float) for x in (st.q_d, st.dq_d, st.ddq_d))
+            if ((np.max(np.abs(dq_d)) < COMMAND_REST_DQ_RAD_S
+                 and np.max(np.abs(ddq_d)) < COMMAND_REST_DDQ_RAD_S2)
+                    or time.monotonic() > deadline):
+                return q_d
             time.sleep(self.poll_period_s)
 
     def _shadow_cycles(self) -> int:
