@@ -100,3 +100,37 @@ def test_limit_filter_uses_the_scenario_profile():
     for adm in res.admissible:
         assert get_profile("fr3").contains(np.array(adm.q_rad))
     assert any("joint limits" in r.reason for r in res.rejections + panda.solve(T, home).rejections)
+
+
+def test_mink_continuation_reaches_a_target_from_a_nearby_start():
+    scenario = load_scenario(scenario_path("table4_8cm_20deg"))
+    solver = _solver(scenario)
+    home = np.array(scenario.robot.home_q_rad)
+    q_true = home + np.array([0.05, -0.04, 0.03, 0.06, -0.05, 0.04, 0.1])
+    T_target, _ = solver.scene.fk(q_true)
+    q, converged = solver._mink_solver().solve(T_target, home)
+    assert converged
+    dp, dr = pose_error(solver.scene.fk(q)[0], T_target)
+    assert dp < FLANGE_TOL_M and dr < FLANGE_TOL_RAD
+
+
+def test_mink_fallback_finds_a_configuration_when_every_analytic_branch_is_blocked():
+    """With a q7 sweep of one sample far from any admissible q7, the analytic set is blocked
+    (bracket vs link6 outside q7's free band) and the continuation from q_start takes over."""
+    from dataclasses import replace
+
+    scenario = load_scenario(scenario_path("table4_8cm_20deg"))
+    spec = replace(scenario.ik, q7_samples=1)
+    base = _solver(scenario)
+    solver = IKSolver(base.checker, base.profile, spec, home_q_rad=scenario.robot.home_q_rad)
+    solver.q7_sweep = np.array([-1.5])  # the bracket arm hits link5/6 at this q7
+    home = np.array(scenario.robot.home_q_rad)
+    T_probe = nominal_probe_poses(scenario)[1]
+    result = solver.solve(T_probe, np.append(home[:6], -1.5))
+    assert result.best is not None and result.best.source == "mink"
+    assert any("collision" in r.reason for r in result.rejections)
+    T_goal = roll_about_z(T_probe, result.best.roll_rad)
+    dp, dr = pose_error(solver.scene.fk(np.array(result.best.q_rad))[0],
+                        solver.scene.flange_from_probe(T_goal))
+    assert dp < FLANGE_TOL_M and dr < FLANGE_TOL_RAD
+    assert solver.checker.check(np.array(result.best.q_rad)).free
