@@ -240,8 +240,14 @@ def run_campaign(scenario, run_dir, *, seed: int = 0, day: int = 0, resume: bool
         # The recorder first: a viewer that cannot start must not leave a half-made run dir.
         recorder = None
         if rrd:
+            created = not run_dir.exists()
             run_dir.mkdir(parents=True, exist_ok=True)
-            recorder = stack.make_recorder(run_dir / "run.rrd", view, reference)
+            try:
+                recorder = stack.make_recorder(run_dir / "run.rrd", view, reference)
+            except RaptarError:
+                if created and not any(run_dir.iterdir()):
+                    run_dir.rmdir()
+                raise
         opened = campaign.open_run(scenario, run_dir, meta, resume)
         if opened.note:
             print(f"note: {run_dir}: {opened.note}", file=sys.stderr)
