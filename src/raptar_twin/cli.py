@@ -62,32 +62,59 @@ class _Stack:
 
 def _build_backends(scenario, robot: str, analyzer: str, seed: int, day: int, q_init,
                     lab_start_s: float) -> _Stack:
-    """Construct the run's backends (this is the only place that does)."""
+    """Construct the run's backends (this is the only place that does).
+
+    ``--robot twin``: the as-built MuJoCo world under physics, simulated clock.
+    ``--robot franka://HOST``: the real arm through franky, wall clock, live safety shadow; its
+    measured joint state drives the virtual PXA through the twin's kinematics when
+    ``--analyzer twin`` (motion rehearsal). ``--analyzer VISA_RESOURCE``: the real instrument
+    (or any VISA resource), wall clock.
+    """
     import numpy as np
 
     from raptar_twin.backends.pxa import PxaAnalyzer
-    from raptar_twin.backends.twin import TwinRobot, TwinWorld
     from raptar_twin.campaign import rf_config
     from raptar_twin.clock import SimClock, WallClock
     from raptar_twin.rf import build_rf_model
 
     stack = _Stack()
-    if robot != "twin":
+    hardware_robot = robot != "twin"
+    if hardware_robot and not robot.startswith("franka://"):
         raise ScenarioError("<command line>", "--robot",
-                            f"unknown robot backend {robot!r}; valid choices: twin")
-    stack.clock = SimClock(lab_start_s) if analyzer == "twin" else WallClock()
-    world = TwinWorld(scenario, day_seed=day)
-    stack.robot = TwinRobot(world, stack.clock, np.random.default_rng([seed, 1]),
-                            q_init_rad=q_init)
-    stack.model = world.scene.model
-    stack.probe_position = lambda: stack.robot.true_poses()[0][:3, 3]
-    stack.rig = world.describe()
+                            f"unknown robot backend {robot!r}; valid choices: twin, franka://HOST")
+    stack.clock = SimClock(lab_start_s) if (analyzer == "twin" and not hardware_robot) \
+        else WallClock()
+    if hardware_robot:
+        from raptar_twin.backends.franka import franka_from_url
+        from raptar_twin.backends.measured_pose import MeasuredPoseSource
+        from raptar_twin.scene import nominal_scene
+
+        scene = nominal_scene(scenario.rig)
+        stack.robot = franka_from_url(robot, scenario, clock=stack.clock, scene=scene)
+        stack._closers.append(stack.robot.close)
+        pose_source = MeasuredPoseSource(stack.robot, scene)
+        stack.rig = {"nominal": {"bracket_euler_deg": list(scenario.rig.bracket_euler_deg),
+                                 "bracket_translation_m": list(scenario.rig.bracket_translation_m),
+                                 "sphere_centre_m": list(scenario.rig.sphere_centre_m)},
+                     "as_built": "the lab rig (measured, not simulated)"}
+        robot_desc = f"Franka via franky at {robot} (live safety shadow)"
+    else:
+        from raptar_twin.backends.twin import TwinRobot, TwinWorld
+
+        world = TwinWorld(scenario, day_seed=day)
+        stack.robot = TwinRobot(world, stack.clock, np.random.default_rng([seed, 1]),
+                                q_init_rad=q_init)
+        stack.model = world.scene.model
+        stack.rig = world.describe()
+        pose_source = stack.robot
+        robot_desc = "twin (MuJoCo physics, as-built rig)"
+    stack.probe_position = lambda: pose_source.true_poses()[0][:3, 3]
     emulator = None
     if analyzer == "twin":
         from raptar_twin.backends.pxa_emulator import VirtualPXA, serve_analyzer
 
         rf_model = build_rf_model(rf_config(scenario), base_dir=_scenario_dir(scenario))
-        emulator = VirtualPXA(rf_model, stack.robot, stack.clock, np.random.default_rng([seed, 2]))
+        emulator = VirtualPXA(rf_model, pose_source, stack.clock, np.random.default_rng([seed, 2]))
         server = serve_analyzer(emulator)
         stack._closers.append(server.close)
         resource = server.resource_string
@@ -95,8 +122,8 @@ def _build_backends(scenario, robot: str, analyzer: str, seed: int, day: int, q_
         resource = analyzer
     stack.analyzer = PxaAnalyzer(resource, timeout_s=scenario.acquisition.timeout_s)
     stack._closers.append(stack.analyzer.close)
-    stack.observers.append(_TwinSeeding(seed, stack.robot, emulator))
-    stack.describe = {"robot": "twin (MuJoCo physics, as-built rig)",
+    stack.observers.append(_TwinSeeding(seed, None if hardware_robot else stack.robot, emulator))
+    stack.describe = {"robot": robot_desc,
                       "analyzer": "virtual PXA over TCP" if emulator else resource,
                       "analyzer_resource": resource, "clock": type(stack.clock).__name__}
     return stack
@@ -192,7 +219,8 @@ class _TwinSeeding:
     def on_point_start(self, point) -> None:
         import numpy as np
 
-        self.robot.rng = np.random.default_rng([self.seed, 1, point.index])
+        if self.robot is not None:
+            self.robot.rng = np.random.default_rng([self.seed, 1, point.index])
         if self.emulator is not None:
             self.emulator.rng = np.random.default_rng([self.seed, 2, point.index])
 
@@ -384,6 +412,23 @@ def cmd_serve_analyzer(args: argparse.Namespace) -> int:
     return main_serve(args.host, args.port, seed=args.seed)
 
 
+def cmd_preflight(args: argparse.Namespace) -> int:
+    from raptar_twin.preflight import run_preflight
+    from raptar_twin.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    report = run_preflight(scenario, args.robot, args.analyzer, timeout_s=args.timeout)
+    if args.json:
+        _emit_json(report.to_json_dict())
+    else:
+        for line in report.lines():
+            print(line)
+    failed = report.failed
+    if any(c.category in ("robot", "analyzer") for c in failed):
+        return EXIT_FAULT
+    return EXIT_OTHER if failed else EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="raptar-twin", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -436,6 +481,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--port", type=int, default=0)
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=cmd_serve_analyzer)
+
+    p = sub.add_parser("preflight", help="lab-day checks before the first real motion")
+    p.add_argument("scenario")
+    p.add_argument("--robot", default="twin", help="twin | franka://HOST")
+    p.add_argument("--analyzer", default="twin", help="twin | VISA resource string")
+    p.add_argument("--timeout", type=float, default=5.0, help="connection timeout (s)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_preflight)
     return parser
 
 
