@@ -284,7 +284,7 @@ def run_preflight(scenario: Scenario, robot_url: str, analyzer_resource: str, *,
             checks += _analyzer_checks(scenario, analyzer)
         planner = MotionPlanner(scenario, profile=profile)
         if robot is not None:
-            shadow = SafetyShadow(planner.scene, scenario.ik.min_clearance_m)
+            shadow = SafetyShadow(planner.scene, scenario.robot.safety_clearance_m)
             checks.append(_check("robot model", "robot", lambda: _model_check(robot, profile)))
             try:
                 q = robot.joint_positions()

@@ -77,6 +77,10 @@ class RobotSpec:
     scaling: float = 0.05  # velocity/acceleration/jerk scaling (the lab runs at 5-10 %)
     home_q_rad: tuple[float, ...] = HOME_Q_RAD
     repeatability_m: float = 1e-4  # Panda ISO 9283 pose repeatability, +-0.1 mm
+    # The live safety shadow stops a hardware motion closer than this to the environment.
+    # Planning keeps ik.min_clearance_m; the difference absorbs tracking error between the plan
+    # and the measured arm, so a motion planned at the clearance boundary is not stopped.
+    safety_clearance_m: float = 1e-3
 
 
 @dataclass(frozen=True)
@@ -289,6 +293,7 @@ def _robot(t: _Table) -> RobotSpec:
         scaling=t.number("scaling", d.scaling, gt=0.0, le=1.0),
         home_q_rad=t.numbers("home_q_rad", d.home_q_rad, length=7),
         repeatability_m=t.number("repeatability_m", d.repeatability_m, ge=0.0, le=0.01),
+        safety_clearance_m=t.number("safety_clearance_m", d.safety_clearance_m, ge=0.0, le=0.1),
     )
     t.finish()
     return spec
@@ -369,13 +374,19 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
     name = root.string("name")
     if not name.strip():
         raise root.error("name", "must not be empty")
+    robot = _robot(root.table("robot"))
+    ik = _ik(root.table("ik"))
+    if robot.safety_clearance_m > ik.min_clearance_m:
+        raise ScenarioError(source, "robot.safety_clearance_m",
+                            f"must not exceed ik.min_clearance_m ({ik.min_clearance_m}): the "
+                            "shadow would stop motions the planner considers clear")
     scenario = Scenario(
         name=name,
         description=root.string("description", ""),
         grid=_grid(root.table("grid")),
         rig=_rig(root.table("rig")),
-        robot=_robot(root.table("robot")),
-        ik=_ik(root.table("ik")),
+        robot=robot,
+        ik=ik,
         planning=_planning(root.table("planning")),
         acquisition=_acquisition(root.table("acquisition")),
         rf_overrides=_rf(root.table("rf")),

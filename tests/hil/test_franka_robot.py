@@ -114,7 +114,7 @@ def test_cli_constructor_takes_profile_scaling_and_shadow_from_the_scenario(sim,
     try:
         assert robot.host == sim.host and robot.profile is FR3 and robot.scaling == 0.1
         assert robot.shadow is not None
-        assert robot.shadow.min_clearance_m == scenario.ik.min_clearance_m
+        assert robot.shadow.min_clearance_m == scenario.robot.safety_clearance_m
         robot.wait_settled()  # the shadow checks the arm while it stands at home: clear
         assert robot.shadow.cycles > 0
     finally:

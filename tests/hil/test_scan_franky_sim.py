@@ -76,7 +76,7 @@ class _Stack:
 
     def __init__(self, scenario, host: str, planner: MotionPlanner, listener=None) -> None:
         self.clock = WallClock()
-        self.shadow = SafetyShadow(planner.scene, scenario.ik.min_clearance_m, listener=listener)
+        self.shadow = SafetyShadow(planner.scene, scenario.robot.safety_clearance_m, listener=listener)
         self.robot = FrankaRobot(host, get_profile(scenario.robot.profile), scenario.robot.scaling,
                                  clock=self.clock, shadow=self.shadow)
         self.poses = MeasuredPoseSource(self.robot, planner.scene)

@@ -88,3 +88,11 @@ def test_load_scenario_reads_file(tmp_path):
     path = tmp_path / "s.toml"
     path.write_text(GOOD)
     assert load_scenario(path).source == str(path)
+
+
+def test_safety_clearance_may_not_exceed_the_planning_clearance(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(GOOD + "[robot]\nsafety_clearance_m = 0.005\n[ik]\nmin_clearance_m = 0.002\n")
+    result = run_cli("validate", path)
+    assert result.returncode == 2
+    assert f"{path}: robot.safety_clearance_m: must not exceed" in result.stderr

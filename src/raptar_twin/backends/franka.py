@@ -154,7 +154,7 @@ def franka_from_url(url: str, scenario, *, clock=None, shadow: bool = True, scen
                     connect_timeout_s: float = CONNECT_TIMEOUT_S) -> FrankaRobot:
     """The CLI's constructor for ``--robot franka://HOST``: profile and scaling from the
     scenario's [robot] table; with ``shadow`` (default) the live safety shadow watches the arm in
-    ``scene`` (default: the scenario's nominal scene) at the scenario's minimum clearance.
+    ``scene`` (default: the scenario's nominal scene) at the scenario's safety clearance (robot.safety_clearance_m).
 
     Raises ScenarioError (bad URL, exit 2) or RobotFault (cannot connect, exit 3).
     """
@@ -167,7 +167,7 @@ def franka_from_url(url: str, scenario, *, clock=None, shadow: bool = True, scen
         from raptar_twin.scene import nominal_scene
 
         watcher = SafetyShadow(scene if scene is not None else nominal_scene(scenario.rig),
-                               scenario.ik.min_clearance_m)
+                               scenario.robot.safety_clearance_m)
     return FrankaRobot(address.host, get_profile(scenario.robot.profile), scenario.robot.scaling,
                        clock=clock, shadow=watcher, connect_timeout_s=connect_timeout_s)
 
