@@ -489,6 +489,63 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--timeout", type=float, default=5.0, help="connection timeout (s)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_preflight)
+
+    # --- issue 7 (twin fidelity): reproduce, sweep, selftest --------------------------------
+    # Implementations live in fidelity.py, sweep.py and selftest.py; this block only parses.
+    def _cmd_reproduce(a: argparse.Namespace) -> int:
+        from raptar_twin.fidelity import reproduce_main
+
+        return reproduce_main(out=a.out, scenario_dir=a.scenario_dir, n_intra=a.intra,
+                              n_days=a.days, n_manual=a.manual, seed=a.seed, day=a.day,
+                              scheduler=a.scheduler, workers=a.workers, as_json=a.json)
+
+    def _cmd_sweep(a: argparse.Namespace) -> int:
+        from raptar_twin.sweep import sweep_main
+
+        return sweep_main(a.scenario, samples=a.samples, seed=a.seed, profile=a.profile,
+                          impairments=a.impairments, scheduler=a.scheduler, workers=a.workers,
+                          out=a.out, as_json=a.json)
+
+    def _cmd_selftest(a: argparse.Namespace) -> int:
+        from raptar_twin.selftest import selftest_main
+
+        return selftest_main(a.scenario, out=a.out, seed=a.seed, day=a.day, as_json=a.json)
+
+    p = sub.add_parser("reproduce", help="the paper's Tables V-VII on the twin, both profiles")
+    p.add_argument("--out", default=None, help="output directory (default runs/reproduce-<UTC>)")
+    p.add_argument("--scenario-dir", default="scenarios", help="where the table4_*.toml live")
+    p.add_argument("--intra", type=int, default=3, help="intra-day scans per configuration")
+    p.add_argument("--days", type=int, default=3, help="days per configuration (incl. the first)")
+    p.add_argument("--manual", type=int, default=2, help="manual-profile scans per configuration")
+    p.add_argument("--seed", type=int, default=0, help="first noise seed")
+    p.add_argument("--day", type=int, default=0, help="first day seed")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="Dask scheduler address")
+    p.add_argument("--workers", type=int, default=None, help="LocalCluster workers (default 2)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_reproduce)
+
+    p = sub.add_parser("sweep", help="Monte-Carlo uncertainty budget on Dask")
+    p.add_argument("scenario")
+    p.add_argument("--samples", type=int, required=True, help="campaigns per configuration")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--profile", default="semi_anechoic_lab",
+                   help="semi_anechoic_lab | manual_probe_station")
+    p.add_argument("--impairments", default=None,
+                   help="comma-separated impairment groups (default: all of the profile)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="Dask scheduler address")
+    p.add_argument("--workers", type=int, default=None, help="LocalCluster workers (default 2)")
+    p.add_argument("--out", default=None, help="output directory (default runs/sweep-...)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_sweep)
+
+    p = sub.add_parser("selftest", help="corner-reflector self-test: is the peak where expected?")
+    p.add_argument("scenario", nargs="?", default="scenarios/selftest_corner_reflector.toml")
+    p.add_argument("--out", default=None, help="run directory")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--day", type=int, default=0)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_selftest)
+    # --- end of the issue 7 block ---------------------------------------------------------------
     return parser
 
 
