@@ -237,10 +237,22 @@ class TwinRobot:
             if listener is not None and (k % LISTENER_EVERY_STEPS == 0 or k == n - 1):
                 listener(t0 + (k + 1) * self.dt_s, d)
         self.clock.sleep(n * self.dt_s)
+        self._placement = self._draw_placement()
         margin = np.minimum(q_log - self.scene.q_min_rad, self.scene.q_max_rad - q_log)
         return ExecutionResult(n * self.dt_s, n,
                                float(np.max(np.abs(dq_log) / self.dq_max_rad_s)) if n else 0.0,
                                float(margin.min()) if n else math.inf)
+
+    def _draw_placement(self) -> np.ndarray:
+        """Manual probe station: where the operator actually put the probe, relative to the
+        intended pose (probe frame); identity for a robot-held probe."""
+        imp = self.world.impairments
+        if self.rng is None or not imp.manual:
+            return np.eye(4)
+        t = self.rng.normal(0.0, imp.manual_position_sigma_m, 3)
+        tilt_x, tilt_y = np.radians(self.rng.normal(0.0, imp.manual_pointing_sigma_deg, 2))
+        roll = math.radians(float(self.rng.normal(0.0, imp.manual_roll_sigma_deg)))
+        return make_transform(rot_z(roll) @ rot_y(tilt_y) @ rot_x(tilt_x), t)
 
     def _repeatability_offset(self) -> np.ndarray:
         if self.rng is None or self.repeatability_m <= 0:
