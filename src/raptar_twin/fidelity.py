@@ -229,14 +229,17 @@ def manual_reduction_percent(automated_mae: float | None, manual_mae: float | No
 # Why a target can be missed: the twin's physics, stated once (used in the report).
 REASONS = {
     "manual_reduction": (
-        "In the twin a hand-placed horn loses most at 8-15 cm, where its coupling pattern narrows "
-        "toward the far-field beam (~17 deg) so pointing errors of a few degrees cost dB, and "
-        "least at 4 cm, where the aperture integrates the DUT field over +-26 deg and lateral "
-        "misplacement barely changes the coupling (it even raises it on average: the "
-        "phase-curved near field has an on-axis dip). Placement errors alone therefore cannot "
-        "make the manual penalty largest at 4 cm as published; the paper's 4 cm penalty needs a "
-        "short-range mechanism of manual operation the twin does not model (the operator's hand "
-        "and the hand-held cable inside the DUT's near field)."),
+        "The twin's hand-placement penalty is set by the horn's near field. At 4 cm the 30 mm "
+        "E-plane aperture is at Fresnel number ~1 from the DUT, where the on-axis coupling sits "
+        "near a Fresnel minimum: a horn displaced sideways or tilted by hand *gains* coupling on "
+        "average (aperture integral: about +0.5 dB for 2 mm, +0.25 dB for 2 deg), which, with "
+        "the chain's level below the reference, partly cancels the common offset instead of "
+        "adding to it. From 5 cm on, the coupling narrows toward the horn's beam and the same "
+        "placement errors cost what the paper reports (see the manual table). Larger hand "
+        "errors raise the 8-15 cm penalties long before the 4 cm one, so no single operator "
+        "model reaches the published 4 cm penalty; it needs a short-range mechanism of manual "
+        "operation the twin does not model (the operator's hand and the hand-held cable within "
+        "a few centimetres of the DUT)."),
     "mae": ("the twin's MAE is set by physics shared by all configurations (MAX-HOLD statistics, "
             "installation scatterers, pose errors, one chain level error); no per-configuration "
             "term exists to close the remaining difference"),
