@@ -402,6 +402,24 @@ def targets_markdown(targets: Sequence[Target]) -> str:
     return text
 
 
+NOTES = """## Notes on the columns without a target
+
+- **SNR**: the paper's noise floors (max P_rx - SNR) differ by 9 dB between the configurations
+  (-65.8 / -65.0 / -70.7 / -74.0 dBm), i.e. they were taken under different instrument conditions;
+  one PXA has one floor, and the twin uses their median (see the profile), so its SNR follows the
+  received level instead.
+- **max P_rx**: one absolute level for the lab (the median of the published maxima); the
+  differences between configurations are the near-field horn's: its coupling rises with range,
+  which almost cancels 1/r^2 between 4 and 15 cm, flatter than the published 3.7 dB drop.
+- **peak theta**: the installed DUT beam (tilted 15 deg, ~75 deg wide) is flat within ~0.5 dB
+  between broadside and 15-20 deg in the reference, so the installed-pattern ripple decides
+  whether the measured maximum lands on the theta = 0 ring or on the tilt.
+- **Table VII**: the twin's errors are a common level offset plus pattern ripple; a real
+  campaign adds occasional outliers the twin has no mechanism for, so compare medians and maxima
+  with that in mind.
+"""
+
+
 def profiles_markdown() -> str:
     out = []
     for prof in (SEMI_ANECHOIC_LAB, MANUAL_PROBE_STATION):
@@ -422,7 +440,7 @@ def write_reproduce_report(result: ReproduceResult, out: Path) -> None:
             f"over the intra-day scans; the chain level error of the lab is "
             f"{CHAIN_LEVEL_ERROR_DB:+.2f} dB (see the profile).\n")
     text = "\n\n".join([head, tables_markdown(result), targets_markdown(result.targets),
-                        profiles_markdown()]) + "\n"
+                        NOTES, profiles_markdown()]) + "\n"
     write_json_atomic(out / "reproduce.json", result.to_json_dict())
     tmp = out / ".reproduce.md.tmp"
     tmp.write_text(text)

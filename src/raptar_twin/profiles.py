@@ -79,7 +79,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any
 
 from raptar_twin.errors import ScenarioError, unknown_choice
@@ -324,11 +324,3 @@ def _dump_table(table: Mapping[str, Any], path: tuple[str, ...], lines: list[str
             for item in v:
                 lines += ["", f"[[{'.'.join(sub)}]]"]
                 _dump_table(item, sub, lines)
-
-
-def with_groups(profile: Profile, enabled: Iterable[str]) -> Profile:
-    """A copy of ``profile`` whose disabled groups are folded into their off values (for labels)."""
-    on = set(enabled)
-    settings = tuple(s if s.group is None or s.group in on else replace(s, value=s.off)
-                     for s in profile.settings)
-    return replace(profile, settings=settings)

@@ -206,7 +206,10 @@ def budget_rows(results: Sequence[dict[str, Any]]) -> list[BudgetRow]:
 
 
 def _f(v: float | None, digits: int = 3) -> str:
-    return "-" if v is None else f"{v:.{digits}f}"
+    if v is None:
+        return "-"
+    text = f"{v:.{digits}f}"
+    return text[1:] if text.startswith("-") and float(text) == 0.0 else text  # no "-0.000"
 
 
 def budget_table_markdown(rows: Sequence[BudgetRow]) -> str:
