@@ -148,7 +148,9 @@ _METRIC_KEYS = ("mae_db", "rmse_db", "pearson", "snr_db", "max_prx_dbm", "peak_t
 
 def summarize(scenario: str, profile: str, plans: Sequence[TrialPlan],
               results: Sequence[dict[str, Any]]) -> ConfigResult:
-    intra = [i for i, p in enumerate(plans) if p.label.startswith("intra")]
+    """Means over the finished intra-day scans; faulted scans (``error``) are left out."""
+    done = [i for i, r in enumerate(results) if not r.get("error")]
+    intra = [i for i in done if plans[i].label.startswith("intra")]
     metrics, spread = {}, {}
     for k in _METRIC_KEYS:
         vals = [results[i][k] for i in intra if results[i].get(k) is not None]
@@ -156,7 +158,7 @@ def summarize(scenario: str, profile: str, plans: Sequence[TrialPlan],
         spread[k] = float(np.std(vals)) if vals else None
     dirs = [p.run_dir for p in plans]
     repeat = mean_repeat_mae(dirs, list(itertools.combinations(intra, 2)))
-    days = [intra[0]] + [i for i, p in enumerate(plans) if p.label.startswith("day")]
+    days = intra[:1] + [i for i in done if plans[i].label.startswith("day")]
     day_pairs = [(a, b) for a, b in itertools.combinations(days, 2) if plans[a].day != plans[b].day]
     day_to_day = mean_repeat_mae(dirs, day_pairs)
     lab = [results[i]["estimated_lab_s"] for i in intra if results[i].get("estimated_lab_s")]
@@ -439,8 +441,13 @@ def write_reproduce_report(result: ReproduceResult, out: Path) -> None:
             f"{s['n_manual']} scans. Seeds from {s['seed']}, day {s['day']}. Metrics are the mean "
             f"over the intra-day scans; the chain level error of the lab is "
             f"{CHAIN_LEVEL_ERROR_DB:+.2f} dB (see the profile).\n")
-    text = "\n\n".join([head, tables_markdown(result), targets_markdown(result.targets),
-                        NOTES, profiles_markdown()]) + "\n"
+    faults = [(c.profile, c.scenario, r) for store in (result.automated, result.manual)
+              for c in store.values() for r in c.runs if r.get("error")]
+    fault_text = ("## Faulted campaigns (left out of the means)\n\n" + "".join(
+        f"- {p} / {n} / {r['label']} (seed {r['seed']}, day {r['day']}): {r['error']}\n"
+        for p, n, r in faults)) if faults else ""
+    text = "\n\n".join([x for x in (head, tables_markdown(result), targets_markdown(result.targets),
+                                      fault_text, NOTES, profiles_markdown()) if x]) + "\n"
     write_json_atomic(out / "reproduce.json", result.to_json_dict())
     tmp = out / ".reproduce.md.tmp"
     tmp.write_text(text)

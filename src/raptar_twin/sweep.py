@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from raptar_twin.errors import ScenarioError
+from raptar_twin.errors import RaptarError, ScenarioError
 from raptar_twin.profiles import SEMI_ANECHOIC_LAB, Profile, apply_profile, get_profile
 from raptar_twin.scenario import Scenario
 
@@ -41,6 +41,9 @@ IDEAL = "none"
 ALL = "all"
 METRICS = ("mae_db", "rmse_db", "pearson")
 DEFAULT_WORKERS = 2
+RESULT_KEYS = ("points", "measured", "coverage", "mae_db", "rmse_db", "std_db", "pearson", "snr_db",
+               "max_prx_dbm", "peak_theta_deg", "peak_phi_deg", "median_abs_db", "max_abs_db",
+               "estimated_lab_s")
 
 
 # --- executor ------------------------------------------------------------------------------------
@@ -68,18 +71,22 @@ def run_campaign_task(task: CampaignTask) -> dict[str, Any]:
     if run_dir is None:
         tmp = tempfile.mkdtemp(prefix="raptar-sweep-")
         run_dir = str(Path(tmp) / "run")
+    error = None
+    summary: dict[str, Any] = {}
+    completeness = None
     try:
         summary, completeness = run_campaign(scenario, run_dir, seed=task.seed, day=task.day,
                                              rrd=False, quiet=True)
+    except RaptarError as exc:
+        # A faulted campaign (e.g. a contact in this sample's as-built cell) is a result too:
+        # it is reported and left out of the statistics instead of killing the whole batch.
+        error = f"{type(exc).__name__}: {exc}"
     finally:
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
-    out = {k: summary.get(k) for k in (
-        "points", "measured", "coverage", "mae_db", "rmse_db", "std_db", "pearson", "snr_db",
-        "max_prx_dbm", "peak_theta_deg", "peak_phi_deg", "median_abs_db", "max_abs_db",
-        "estimated_lab_s")}
+    out = {k: summary.get(k) for k in RESULT_KEYS}
     out.update(key=list(task.key), seed=task.seed, day=task.day, completeness=completeness,
-               run_dir=task.run_dir)
+               run_dir=task.run_dir, error=error)
     return out
 
 
@@ -164,7 +171,7 @@ def sweep_tasks(scenario: Scenario, profile: Profile, samples: int, seed: int = 
 @dataclass(frozen=True)
 class BudgetRow:
     impairment: str
-    samples: int
+    samples: int  # campaigns that finished (faulted ones are counted in ``failed``)
     mae_db_mean: float | None
     mae_db_std: float | None
     rmse_db_mean: float | None
@@ -174,6 +181,7 @@ class BudgetRow:
     delta_mae_db: float | None  # mean MAE above the ideal twin
     delta_rmse_db: float | None
     delta_pearson: float | None  # ideal rho minus this rho (>= 0: the impairment costs correlation)
+    failed: int = 0
 
 
 def _stat(values: list[float | None]) -> tuple[float | None, float | None]:
@@ -188,7 +196,8 @@ def budget_rows(results: Sequence[dict[str, Any]]) -> list[BudgetRow]:
     by: dict[int, tuple[str, list[dict]]] = {}
     for r in sorted(results, key=lambda r: (r["key"][0], r["key"][2])):
         by.setdefault(r["key"][0], (r["key"][1], []))[1].append(r)
-    stats = {c: {m: _stat([r[m] for r in rs]) for m in METRICS} for c, (_, rs) in by.items()}
+    ok = {c: (label, [r for r in rs if not r.get("error")]) for c, (label, rs) in by.items()}
+    stats = {c: {m: _stat([r[m] for r in rs]) for m in METRICS} for c, (_, rs) in ok.items()}
     ideal = next((stats[c] for c, (label, _) in by.items() if label == IDEAL), None)
     rows = []
     for c in sorted(by):
@@ -200,8 +209,10 @@ def budget_rows(results: Sequence[dict[str, Any]]) -> list[BudgetRow]:
                 return None
             return sign * (s[metric][0] - ideal[metric][0])
 
-        rows.append(BudgetRow(label, len(rs), *s["mae_db"], *s["rmse_db"], *s["pearson"],
-                              delta("mae_db"), delta("rmse_db"), delta("pearson", -1.0)))
+        finished = len(ok[c][1])
+        rows.append(BudgetRow(label, finished, *s["mae_db"], *s["rmse_db"], *s["pearson"],
+                              delta("mae_db"), delta("rmse_db"), delta("pearson", -1.0),
+                              len(rs) - finished))
     return rows
 
 
@@ -216,7 +227,8 @@ def budget_table_markdown(rows: Sequence[BudgetRow]) -> str:
     lines = ["| impairment | samples | MAE dB (mean +- sd) | RMSE dB | rho | dMAE dB | dRMSE dB | "
              "d(1-rho) |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
-        lines.append(f"| {r.impairment} | {r.samples} | {_f(r.mae_db_mean)} +- {_f(r.mae_db_std)} | "
+        n = f"{r.samples}" + (f" ({r.failed} faulted)" if r.failed else "")
+        lines.append(f"| {r.impairment} | {n} | {_f(r.mae_db_mean)} +- {_f(r.mae_db_std)} | "
                      f"{_f(r.rmse_db_mean)} +- {_f(r.rmse_db_std)} | "
                      f"{_f(r.pearson_mean, 4)} +- {_f(r.pearson_std, 4)} | {_f(r.delta_mae_db)} | "
                      f"{_f(r.delta_rmse_db)} | {_f(r.delta_pearson, 4)} |")
@@ -295,10 +307,14 @@ def write_sweep_outputs(result: SweepResult, out: Path) -> None:
     write_json_atomic(out / "sweep.json", result.to_json_dict())
     title = f"{result.scenario}: {result.profile}, {result.samples} samples/config, seed {result.seed}"
     write_budget_plot(result.rows, out / "sweep.png", title)
+    faults = [r for r in result.results if r.get("error")]
+    fault_text = "".join(f"- {r['key'][1]} sample {r['key'][2]} (seed {r['seed']}, day {r['day']}): "
+                         f"{r['error']}\n" for r in faults)
     text = (f"# Uncertainty budget: {title}\n\n"
             "Each impairment alone and all together, on the twin (MAE/RMSE/rho against the "
             "idealized free-space reference); d* = difference to the impairment-free twin.\n\n"
-            f"{budget_table_markdown(result.rows)}\n\n![budget](sweep.png)\n")
+            f"{budget_table_markdown(result.rows)}\n\n![budget](sweep.png)\n"
+            + (f"\n## Faulted campaigns (left out of the statistics)\n\n{fault_text}" if faults else ""))
     tmp = out / ".sweep.md.tmp"
     tmp.write_text(text)
     tmp.replace(out / "sweep.md")

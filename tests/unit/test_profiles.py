@@ -196,3 +196,18 @@ def test_default_rf_config_is_unchanged_by_the_new_fields():
     cfg = RfConfig()
     assert not cfg.near_field_enabled and not cfg.installation_effects_enabled
     assert cfg.chain_level_error_db == 0.0 and cfg.bracket_error_per_day_enabled
+
+
+def test_faulted_campaigns_are_reported_and_left_out_of_the_statistics():
+    from raptar_twin.sweep import budget_rows
+
+    def res(c, label, i, mae, error=None):
+        return {"key": [c, label, i], "mae_db": mae, "rmse_db": mae, "pearson": 0.99, "error": error,
+                "seed": i, "day": i}
+
+    rows = budget_rows([res(0, "none", 0, 0.0), res(0, "none", 1, 0.0),
+                        res(1, "bracket", 1, None, "RobotFault: contact"), res(1, "bracket", 0, 0.5)])
+    bracket = rows[1]
+    assert (bracket.impairment, bracket.samples, bracket.failed) == ("bracket", 1, 1)
+    assert bracket.mae_db_mean == 0.5 and bracket.delta_mae_db == 0.5
+    assert rows[0].failed == 0 and rows[0].samples == 2
