@@ -2,13 +2,15 @@
 
 Two speeds:
 
-* :meth:`CollisionChecker.is_free` — the planner's validity check. Every environment geom (the
-  static fixtures: table, DUT, riser, absorbers) gets a margin equal to the minimum clearance, so
-  MuJoCo's own broad/narrow phase reports any robot/tool geom closer than that to the
-  environment as a contact; a configuration is free when no contact is generated. Robot-robot
-  and tool-robot pairs are checked for contact without the clearance margin: the lab's bracket
-  sits 0.9 mm above link6 by design, and self-distances are fixed by the kinematics, not by
-  placement uncertainty.
+* :meth:`CollisionChecker.is_free` — the planner's validity check. Geom margins make MuJoCo's
+  own broad/narrow phase report every pair closer than its class's threshold as a contact, and a
+  configuration is free when no contact is closer than its pair's threshold:
+  robot or tool vs the environment (table, DUT, riser, absorbers): ``min_clearance_m``;
+  link vs link, and tool vs links 0-5: ``self_clearance_m`` (1 mm by default) — the planner's
+  discrete edge check and the arm's tracking error need that margin, or a link can graze another
+  between two checked states (seen once in a physics run: link2 vs link5);
+  tool vs link6: contact only — the lab's bracket sits 0.75 mm above the joint-7 housing by
+  design, so any margin there would forbid the home configuration itself.
 * :meth:`CollisionChecker.check` — the same query, but names the geoms in contact and, with
   ``clearance=True``, the exact minimum distance over all checked pairs (``mj_geomDistance``).
 
@@ -28,6 +30,8 @@ import numpy as np
 
 from raptar_twin.scene import Scene
 
+SELF_CLEARANCE_M = 0.001  # link-link (and tool vs links 0-5) margin, see the module doc
+
 
 @dataclass(frozen=True)
 class Contact:
@@ -38,7 +42,7 @@ class Contact:
 
 @dataclass(frozen=True)
 class CollisionReport:
-    free: bool  # no contact, and nothing closer than the minimum clearance to the environment
+    free: bool  # no pair closer than its threshold (see the module doc)
     penetrating: bool  # some pair actually overlaps (distance < 0)
     contacts: tuple[Contact, ...]
     min_distance_m: float | None = None  # over all checked pairs (only with clearance=True)
@@ -55,18 +59,32 @@ class CollisionChecker:
     """Collision queries on a private copy of a scene's model (margins are set per checker)."""
 
     def __init__(self, scene: Scene, min_clearance_m: float = 0.0,
-                 extra_allowed: Iterable[tuple[str, str]] = ()) -> None:
+                 extra_allowed: Iterable[tuple[str, str]] = (),
+                 self_clearance_m: float | None = None) -> None:
         self.scene = scene
         self.min_clearance_m = float(min_clearance_m)
+        self.self_clearance_m = (min(SELF_CLEARANCE_M, self.min_clearance_m)
+                                 if self_clearance_m is None else float(self_clearance_m))
         self.model = copy.copy(scene.model)
         m = self.model
+        names = scene.geom_names
         collidable = (m.geom_contype != 0) | (m.geom_conaffinity != 0)
         static = m.body_weldid[m.geom_bodyid] == 0
-        robot = np.array([n.startswith("panda/") for n in scene.geom_names])
+        robot = np.array([n.startswith("panda/") for n in names])
+        tool = robot & ~np.array([n.startswith("panda/link") for n in names])
+        link6 = np.array([n.startswith("panda/link6") for n in names])
         self.environment = collidable & static & ~robot
         m.geom_margin[:] = 0.0
-        m.geom_margin[self.environment] = self.min_clearance_m
+        m.geom_margin[collidable & robot] = self.self_clearance_m
+        m.geom_margin[self.environment] = max(self.min_clearance_m, self.self_clearance_m)
         m.geom_gap[:] = 0.0
+        # Per-pair threshold: a generated contact counts when its distance is below this.
+        thr = np.full((m.ngeom, m.ngeom), self.self_clearance_m)
+        thr[self.environment, :] = self.min_clearance_m
+        thr[:, self.environment] = self.min_clearance_m
+        thr[np.ix_(tool, link6)] = 0.0
+        thr[np.ix_(link6, tool)] = 0.0
+        self._threshold = thr
         self.data = mujoco.MjData(m)
         self._qadr = scene.qpos_adr
         # MuJoCo excludes body pairs only; extra geom pairs are filtered from the contacts.
@@ -113,11 +131,12 @@ class CollisionChecker:
             g1, g2 = int(c.geom1), int(c.geom2)
             if self._extra_allowed and frozenset((g1, g2)) in self._extra_allowed:
                 continue
-            out.append((g1, g2, float(c.dist)))  # generated => closer than the pair's margin
+            if c.dist < self._threshold[g1, g2]:
+                out.append((g1, g2, float(c.dist)))
         return out
 
     def is_free(self, q_rad) -> bool:
-        """True when every checked pair is at least ``min_clearance_m`` apart."""
+        """True when every checked pair is farther apart than its threshold (module doc)."""
         self._collide(q_rad)
         if self.data.ncon == 0:
             return True

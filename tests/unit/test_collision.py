@@ -116,3 +116,48 @@ def test_random_configurations_report_consistently(checker):
             assert c.geom_a in checker.scene.geom_names and c.geom_b in checker.scene.geom_names
         n_colliding += not report.free
     assert 0 < n_colliding < 200
+
+
+def test_pair_thresholds_by_class(checker):
+    """Environment pairs keep the scenario clearance, links keep 1 mm from each other, and the
+    bracket's design gap to link6 is contact-only."""
+    from raptar_twin.collision import SELF_CLEARANCE_M
+
+    m = checker.model
+    thr = checker._threshold
+    g = lambda name: m.geom(name).id  # noqa: E731
+    assert thr[g("panda/bracket/arm"), g("panda/link6_c4")] == 0.0
+    assert thr[g("panda/link2_c2"), g("panda/link5_c4")] == SELF_CLEARANCE_M
+    assert thr[g("panda/horn/flare"), g("panda/link4_c0")] == SELF_CLEARANCE_M
+    assert thr[g("panda/horn/flare"), g("dut/fixture")] == checker.min_clearance_m
+    assert CollisionChecker(checker.scene, 0.0).self_clearance_m == 0.0  # pure contact check
+
+
+def test_links_closer_than_the_self_clearance_are_not_free(checker):
+    """Bisect from home towards a self-colliding configuration until two links are within the
+    1 mm self clearance without touching: free for a contact-only check, not for the planner."""
+    from raptar_twin.collision import SELF_CLEARANCE_M
+
+    contact_only = CollisionChecker(checker.scene, 0.0)
+    prof = get_profile("panda")
+    rng = np.random.default_rng(11)
+    links = lambda c: c.geom_a.startswith("panda/link") and c.geom_b.startswith("panda/link")  # noqa: E731
+    while True:
+        q_bad = rng.uniform(prof.q_min_rad, prof.q_max_rad)
+        contacts = contact_only.check(q_bad).contacts
+        if contacts and all(links(c) for c in contacts):
+            break
+    lo, hi = 0.0, 1.0  # fraction of the way home -> q_bad: lo is free, hi collides
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if contact_only.is_free(HOME + mid * (q_bad - HOME)):
+            lo = mid
+        else:
+            hi = mid
+        q = HOME + lo * (q_bad - HOME)
+        gap = contact_only.check(q, clearance=True).min_distance_m
+        if gap is not None and 0.0 < gap < 0.5 * SELF_CLEARANCE_M:
+            break
+    report = checker.check(q)
+    assert contact_only.check(q).free and not report.free
+    assert any(links(c) and 0.0 <= c.distance_m < SELF_CLEARANCE_M for c in report.contacts)
