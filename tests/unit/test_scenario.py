@@ -96,3 +96,11 @@ def test_safety_clearance_may_not_exceed_the_planning_clearance(tmp_path):
     result = run_cli("validate", path)
     assert result.returncode == 2
     assert f"{path}: robot.safety_clearance_m: must not exceed" in result.stderr
+
+
+@pytest.mark.parametrize("path", shipped_scenarios(), ids=lambda p: p.stem)
+def test_every_shipped_scenario_declares_regression_bands(path):
+    expect = load_scenario(path).expect
+    assert expect.coverage_min is not None
+    if not path.stem.startswith("selftest"):  # the self-test checks its peak, not an MAE
+        assert None not in (expect.mae_db_max, expect.pearson_min, expect.repeat_mae_db_max)
