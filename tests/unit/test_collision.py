@@ -161,3 +161,15 @@ def test_links_closer_than_the_self_clearance_are_not_free(checker):
     report = checker.check(q)
     assert contact_only.check(q).free and not report.free
     assert any(links(c) and 0.0 <= c.distance_m < SELF_CLEARANCE_M for c in report.contacts)
+
+
+def test_rf_overhead_absorber_is_the_one_in_the_scene(table_scenario):
+    """The RF model's overhead reflector and the collision scene's sheet are the same object."""
+    from raptar_twin.rf import RfConfig
+    from raptar_twin.scene import TABLE_TOP_Z_M
+
+    scene = nominal_scene(table_scenario.rig)
+    sheet = scene.model.geom("absorbers/overhead_sheet")
+    lower_face_z = float(scene._data.geom_xpos[sheet.id][2] - sheet.size[2])
+    assert RfConfig().overhead_absorber_height_m == pytest.approx(lower_face_z - TABLE_TOP_Z_M,
+                                                                  abs=1e-9)

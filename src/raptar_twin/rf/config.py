@@ -81,8 +81,9 @@ class RfConfig:
     # Absorber sheet lying on the table (its top face): typical 60 GHz absorber, -26 dB.
     table_absorber_reflection_coefficient: float = -0.05
     table_absorber_thickness_m: float = 0.01
-    # Absorber sheet overhead (parallel to the table) above the work volume.
-    overhead_absorber_height_m: float = 0.5
+    # Absorber sheet overhead (parallel to the table) above the work volume: its lower face,
+    # above the table top, as built in assets/fixtures/absorbers.xml (clear of the arm).
+    overhead_absorber_height_m: float = 1.12
     overhead_absorber_reflection_coefficient: float = -0.05
 
     # --- installation effects (rf.installation): scatterers the free-space reference lacks -------
