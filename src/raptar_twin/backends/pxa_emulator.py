@@ -45,7 +45,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from raptar_twin.backends.analyzer_types import MIXER_BANDS_HZ, trace_frequencies_hz
+from raptar_twin.backends.analyzer_types import MIXER_BANDS_HZ, parse_bool, trace_frequencies_hz
 from raptar_twin.backends.protocols import Clock
 from raptar_twin.rf.link_budget import RfModel
 from raptar_twin.rf.noise import OuDrift, dbm_to_mw, held_trace_mw, noise_floor_dbm
@@ -158,12 +158,12 @@ def _enum(choices: tuple[str, ...]) -> Callable[[str], str]:
 
 
 def _bool(arg: str) -> bool:
-    key = arg.strip().upper()
-    if key in ("1", "ON"):
-        return True
-    if key in ("0", "OFF"):
-        return False
-    raise ScpiError(-109 if not key else -224, "Missing parameter" if not key else "Illegal parameter value")
+    if not arg.strip():
+        raise ScpiError(-109, "Missing parameter")
+    try:
+        return parse_bool(arg)
+    except ValueError:
+        raise ScpiError(-224, "Illegal parameter value") from None
 
 
 @dataclass
