@@ -6,7 +6,6 @@ a run make identical choices for the same scene and seed.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -56,7 +55,6 @@ class MotionPlanner:
         self.home_q = np.array(scenario.robot.home_q_rad, dtype=float)
         self.ik = IKSolver(self.checker, self.profile, scenario.ik, home_q_rad=self.home_q)
         self.T_centre = sphere_centre_transform(scenario)
-        self._probe_data = None
         self.planner = JointSpacePlanner(
             self.profile,
             self.checker.is_free,
@@ -97,11 +95,3 @@ class MotionPlanner:
                                   np.asarray(q_goal, float), self.home_q)
         return plan, time_parameterize(plan.waypoints_rad, self.profile,
                                        scaling=self.scenario.robot.scaling)
-
-
-def percentile(values, q: float) -> float | None:
-    return float(np.percentile(values, q)) if len(values) else None
-
-
-def finite_or_none(x: float | None) -> float | None:
-    return None if x is None or not math.isfinite(x) else x

@@ -13,8 +13,12 @@ from collections.abc import Callable
 import numpy as np
 
 from raptar_twin.grid import scan_points
-from raptar_twin.motion import MotionPlanner, PointMotion, percentile
+from raptar_twin.motion import MotionPlanner, PointMotion
 from raptar_twin.scenario import Scenario
+
+
+def percentile(values, q: float) -> float | None:
+    return float(np.percentile(values, q)) if len(values) else None
 
 
 def sweep_time_s(span_hz: float, rbw_hz: float) -> float:

@@ -257,13 +257,13 @@ def remaining_rest_points(rest_points: np.ndarray, q_now: np.ndarray,
     w = np.asarray(rest_points, dtype=float)
     q = np.asarray(q_now, dtype=float)
     if len(w) == 1:
-        dist, k, s = float(np.max(np.abs(q - w[0]))), 0, 1.0
+        dist, k = float(np.max(np.abs(q - w[0]))), 0
     else:
-        dist, k, s = math.inf, 0, 0.0
+        dist, k = math.inf, 0
         for i in range(len(w) - 1):
-            d_i, s_i = _point_segment_distance(q, w[i], w[i + 1])
+            d_i, _ = _point_segment_distance(q, w[i], w[i + 1])
             if d_i < dist - 1e-12:
-                dist, k, s = d_i, i, s_i
+                dist, k = d_i, i
     if dist > off_path_max_rad:
         raise RobotFault(f"arm stopped {dist:.4f} rad off the planned path (more than "
                          f"{off_path_max_rad:g} rad); not resuming the motion automatically")

@@ -128,7 +128,7 @@ def read_cst_farfield(path: str | Path) -> TablePattern:
 def write_hfss_csv(path: str | Path, pattern: TablePattern, freq_hz: float | None = None,
                    quantity: str = "dB(GainTotal)") -> None:
     t, p, g = pattern.samples()
-    header = ([f'"Freq [GHz]"'] if freq_hz is not None else []) + ['"Phi [deg]"', '"Theta [deg]"', f'"{quantity} []"']
+    header = (['"Freq [GHz]"'] if freq_hz is not None else []) + ['"Phi [deg]"', '"Theta [deg]"', f'"{quantity} []"']
     rows = [",".join(header)]
     for a, b, c in zip(t, p, g):
         vals = ([f"{freq_hz / 1e9:.9g}"] if freq_hz is not None else []) + [f"{b:.9g}", f"{a:.9g}", f"{c:.12g}"]
