@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import math
 import re
-import socket
 import threading
 import time
 from collections.abc import Callable
@@ -36,6 +35,7 @@ from dataclasses import asdict, dataclass, fields
 import numpy as np
 
 from raptar_twin.errors import InstrumentError, PlanningFailure, RaptarError, RobotFault
+from raptar_twin.netcheck import tcp_connect_problem
 from raptar_twin.robot_profile import RobotProfile, get_profile
 from raptar_twin.scenario import Scenario
 
@@ -109,15 +109,14 @@ def open_analyzer(resource: str, timeout_s: float):
     endpoint = visa_tcp_endpoint(resource)
     if endpoint is not None:
         host, port = endpoint
-        try:
-            with socket.create_connection((host, port), timeout=timeout_s):
-                pass
-        except socket.timeout:
-            raise InstrumentError(f"analyzer {resource!r}: no answer from {host}:{port} within "
-                                  f"{timeout_s:g} s") from None
-        except OSError as exc:
+        problem = tcp_connect_problem(host, port, timeout_s)
+        if problem is not None:
+            timed_out, reason = problem
+            if timed_out:
+                raise InstrumentError(f"analyzer {resource!r}: no answer from {host}:{port} "
+                                      f"within {timeout_s:g} s")
             raise InstrumentError(f"analyzer {resource!r}: cannot connect to {host}:{port}: "
-                                  f"{exc.strerror or exc}") from None
+                                  f"{reason}")
     result: dict = {}
 
     def connect() -> None:

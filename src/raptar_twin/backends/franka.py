@@ -38,7 +38,6 @@ journal's lab timeline stays consistent.
 from __future__ import annotations
 
 import math
-import socket
 import threading
 import time
 import xml.etree.ElementTree as ET
@@ -51,6 +50,7 @@ import numpy as np
 
 from raptar_twin.clock import WallClock
 from raptar_twin.errors import RobotFault, SafetyViolation, ScenarioError
+from raptar_twin.netcheck import tcp_connect_problem
 from raptar_twin.robot_profile import N_JOINTS, RobotProfile
 
 if TYPE_CHECKING:
@@ -221,16 +221,15 @@ def model_info_from_urdf(urdf: str) -> RobotModelInfo:
 
 def probe_tcp(host: str, port: int, timeout_s: float) -> None:
     """Raise RobotFault unless something accepts TCP connections on host:port within timeout."""
-    try:
-        with socket.create_connection((host, port), timeout=timeout_s):
-            pass
-    except socket.timeout:
+    problem = tcp_connect_problem(host, port, timeout_s)
+    if problem is None:
+        return
+    timed_out, reason = problem
+    if timed_out:
         raise RobotFault(f"franka {host}: no answer on the FCI port {port} within "
-                         f"{timeout_s:g} s (robot off, unplugged or wrong address?)") from None
-    except OSError as exc:
-        reason = exc.strerror or _one_line(exc)
-        raise RobotFault(f"franka {host}: cannot connect to the FCI port {port}: {reason} "
-                         "(robot off, FCI not enabled in Desk, or wrong address?)") from None
+                         f"{timeout_s:g} s (robot off, unplugged or wrong address?)")
+    raise RobotFault(f"franka {host}: cannot connect to the FCI port {port}: {reason} "
+                     "(robot off, FCI not enabled in Desk, or wrong address?)")
 
 
 def planned_rest_points(trajectory: TimedTrajectory) -> np.ndarray:
