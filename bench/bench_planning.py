@@ -17,9 +17,9 @@ import time
 import numpy as np
 from _common import SCENARIOS, TABLE_IV, write_result
 
-from raptar_twin.grid import scan_points
-from raptar_twin.motion import MotionPlanner
-from raptar_twin.scenario import load_scenario
+from raptar_twin.scenario.grid import scan_points
+from raptar_twin.motion.planner import MotionPlanner
+from raptar_twin.scenario.spec import load_scenario
 
 TARGET_MEDIAN_MS = 10.0
 TARGET_P95_MS = 100.0

@@ -11,8 +11,8 @@ import time
 
 import numpy as np
 
-from raptar_twin.journal import JOURNAL_NAME, read_journal
-from raptar_twin.scenario import HOME_Q_RAD
+from raptar_twin.campaign.journal import JOURNAL_NAME, read_journal
+from raptar_twin.scenario.spec import HOME_Q_RAD
 
 from ..cli_helpers import run_cli
 

@@ -16,11 +16,11 @@ from raptar_twin.backends.franka import (
     remaining_rest_points,
 )
 from raptar_twin.backends.protocols import RobotBackend
-from raptar_twin.clock import SimClock
+from raptar_twin.backends.clock import SimClock
 from raptar_twin.errors import RobotFault
-from raptar_twin.robot_profile import FR3, HOME_Q_RAD
-from raptar_twin.trajectory import time_parameterize
-from raptar_twin.scenario import load_scenario
+from raptar_twin.cell.arm import FR3, HOME_Q_RAD
+from raptar_twin.motion.trajectory import time_parameterize
+from raptar_twin.scenario.spec import load_scenario
 from tests.conftest import scenario_path
 from tests.hil.conftest import random_loopback_host
 

@@ -13,21 +13,21 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from raptar_twin import campaign
+from raptar_twin.campaign import rundir as campaign
 from raptar_twin.backends.franka import FRANKY_JOINT_TOLERANCE_RAD, FrankaRobot
 from raptar_twin.backends.measured_pose import MeasuredPoseSource
-from raptar_twin.backends.pxa import PxaAnalyzer
-from raptar_twin.backends.pxa_emulator import VirtualPXA, serve_analyzer
-from raptar_twin.clock import WallClock
-from raptar_twin.controller import ScanController
+from raptar_twin.backends.pxa.driver import PxaAnalyzer
+from raptar_twin.backends.pxa.emulator import VirtualPXA, serve_analyzer
+from raptar_twin.backends.clock import WallClock
+from raptar_twin.campaign.controller import ScanController
 from raptar_twin.errors import RobotFault
-from raptar_twin.grid import scan_points
-from raptar_twin.journal import Journal, check_completeness
-from raptar_twin.motion import MotionPlanner
+from raptar_twin.scenario.grid import scan_points
+from raptar_twin.campaign.journal import Journal, check_completeness
+from raptar_twin.motion.planner import MotionPlanner
 from raptar_twin.rf import build_rf_model
-from raptar_twin.robot_profile import get_profile
-from raptar_twin.safety import SafetyShadow
-from raptar_twin.scenario import load_scenario
+from raptar_twin.cell.arm import get_profile
+from raptar_twin.cell.safety import SafetyShadow
+from raptar_twin.scenario.spec import load_scenario
 from tests.conftest import scenario_path
 
 BASE_SCENARIO = "table4_8cm_20deg"  # Table IV, 8 cm / 20 deg (72 points)

@@ -9,16 +9,16 @@ import numpy as np
 import pytest
 
 from raptar_twin.backends.twin import CalibrationError, TwinRobot, TwinWorld
-from raptar_twin.clock import SimClock
-from raptar_twin.collision import CollisionChecker
+from raptar_twin.backends.clock import SimClock
+from raptar_twin.cell.collision import CollisionChecker
 from raptar_twin.errors import RobotFault
 from raptar_twin.geometry import pose_error
-from raptar_twin.grid import scan_points
-from raptar_twin.motion import MotionPlanner
-from raptar_twin.planning import plan_with_fallback
-from raptar_twin.robot_profile import get_profile
-from raptar_twin.scenario import load_scenario
-from raptar_twin.scene import Obstacle
+from raptar_twin.scenario.grid import scan_points
+from raptar_twin.motion.planner import MotionPlanner
+from raptar_twin.motion.planning import plan_with_fallback
+from raptar_twin.cell.arm import get_profile
+from raptar_twin.scenario.spec import load_scenario
+from raptar_twin.cell.scene import Obstacle
 
 from ..cli_helpers import run_cli
 from ..conftest import TABLE_IV, scenario_path
@@ -78,7 +78,7 @@ def test_fallback_via_home_in_the_cell():
     q_b[1] += 0.25
     mid = 0.5 * (q_a + q_b)
     probe_mid = base.scene.fk(mid)[1][:3, 3]
-    from raptar_twin.scene import Scene, scene_config
+    from raptar_twin.cell.scene import Scene, scene_config
 
     pillar = Obstacle("pillar", (0.02, 0.02, 0.02), tuple(probe_mid))
     scene = Scene(scene_config(scenario.rig, obstacles=(pillar,)))

@@ -9,9 +9,9 @@ from contextlib import contextmanager
 import numpy as np
 import pytest
 
-from raptar_twin.backends.pxa import SIM_RESOURCE, PxaAnalyzer
-from raptar_twin.backends.pxa_emulator import StaticPoseSource, VirtualPXA, serve_analyzer
-from raptar_twin.clock import SimClock
+from raptar_twin.backends.pxa.driver import SIM_RESOURCE, PxaAnalyzer
+from raptar_twin.backends.pxa.emulator import StaticPoseSource, VirtualPXA, serve_analyzer
+from raptar_twin.backends.clock import SimClock
 from raptar_twin.rf import RfConfig, build_rf_model
 
 Exchange = tuple[str, "str | None"]  # (command sent, response received; None for a write)

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from raptar_twin.backends.analyzer_types import AnalyzerSettings
+from raptar_twin.backends.pxa.scpi import AnalyzerSettings
 from raptar_twin.backends.protocols import SpectrumAnalyzer
 from raptar_twin.rf.noise import noise_floor_dbm
 
@@ -71,7 +71,7 @@ def test_power_follows_the_true_pose(bench_quiet):
 
 
 def test_marker_at_fc_extraction(bench_quiet):
-    from raptar_twin.backends.pxa import PxaAnalyzer
+    from raptar_twin.backends.pxa.driver import PxaAnalyzer
 
     b = bench_quiet
     with PxaAnalyzer(b.server.resource_string, timeout_s=2.0, power_extraction="center") as pxa:

@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from raptar_twin.collision import CollisionChecker
-from raptar_twin.grid import sphere_centre_transform
+from raptar_twin.cell.collision import CollisionChecker
+from raptar_twin.scenario.grid import sphere_centre_transform
 from raptar_twin.geometry import make_transform, probe_pose, quat_wxyz_from_matrix
-from raptar_twin.ik import IKSolver
-from raptar_twin.robot_profile import get_profile
-from raptar_twin.scenario import HOME_Q_RAD, IKSpec, load_scenario
-from raptar_twin.scene import Obstacle, Scene, nominal_scene, scene_config
+from raptar_twin.motion.ik import IKSolver
+from raptar_twin.cell.arm import get_profile
+from raptar_twin.scenario.spec import HOME_Q_RAD, IKSpec, load_scenario
+from raptar_twin.cell.scene import Obstacle, Scene, nominal_scene, scene_config
 
 from ..conftest import scenario_path
 
@@ -121,7 +121,7 @@ def test_random_configurations_report_consistently(checker):
 def test_pair_thresholds_by_class(checker):
     """Environment pairs keep the scenario clearance, links keep 1 mm from each other, and the
     bracket's design gap to link6 is contact-only."""
-    from raptar_twin.collision import SELF_CLEARANCE_M
+    from raptar_twin.cell.collision import SELF_CLEARANCE_M
 
     m = checker.model
     thr = checker._threshold
@@ -136,7 +136,7 @@ def test_pair_thresholds_by_class(checker):
 def test_links_closer_than_the_self_clearance_are_not_free(checker):
     """Bisect from home towards a self-colliding configuration until two links are within the
     1 mm self clearance without touching: free for a contact-only check, not for the planner."""
-    from raptar_twin.collision import SELF_CLEARANCE_M
+    from raptar_twin.cell.collision import SELF_CLEARANCE_M
 
     contact_only = CollisionChecker(checker.scene, 0.0)
     prof = get_profile("panda")
@@ -166,7 +166,7 @@ def test_links_closer_than_the_self_clearance_are_not_free(checker):
 def test_rf_overhead_absorber_is_the_one_in_the_scene(table_scenario):
     """The RF model's overhead reflector and the collision scene's sheet are the same object."""
     from raptar_twin.rf import RfConfig
-    from raptar_twin.scene import TABLE_TOP_Z_M
+    from raptar_twin.cell.scene import TABLE_TOP_Z_M
 
     scene = nominal_scene(table_scenario.rig)
     sheet = scene.model.geom("absorbers/overhead_sheet")

@@ -17,9 +17,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from raptar_twin import journal as jr
+from raptar_twin.campaign import journal as jr
 from raptar_twin.errors import ScenarioError
-from raptar_twin.journal import (Journal, PointRecord, check_completeness, done_indices,
+from raptar_twin.campaign.journal import (Journal, PointRecord, check_completeness, done_indices,
                                  export_scan_csv, latest_by_index, load_reference_csv,
                                  point_key, read_journal, scenario_hash, write_json_atomic)
 
@@ -308,7 +308,7 @@ def test_update_meta_merges_and_protects_hash(tmp_path):
 
 WRITER_SCRIPT = textwrap.dedent("""
     import sys
-    from raptar_twin.journal import Journal, PointRecord, scenario_hash
+    from raptar_twin.campaign.journal import Journal, PointRecord, scenario_hash
     text = sys.argv[2]
     j = Journal.create(sys.argv[1], text, scenario_hash(text), {})
     i = 0

@@ -12,14 +12,14 @@ import numpy as np
 import pytest
 
 from raptar_twin.errors import PlanningFailure
-from raptar_twin.planning import (
+from raptar_twin.motion.planning import (
     PLANNERS,
     JointSpacePlanner,
     PlanResult,
     path_length_rad,
     plan_with_fallback,
 )
-from raptar_twin.robot_profile import PANDA
+from raptar_twin.cell.arm import PANDA
 
 DENSE_STEP_RAD = math.radians(0.25)  # the independent re-check resolution of issue 3
 JOINT_STEP_RAD = math.radians(1.0)
@@ -265,8 +265,8 @@ def test_cli_style_use_prints_nothing_and_no_nanobind_leak_report():
     """OMPL's console chatter is silenced and no OMPL object survives to interpreter exit."""
     script = textwrap.dedent(f"""
         import numpy as np
-        from raptar_twin.planning import JointSpacePlanner, plan_with_fallback
-        from raptar_twin.robot_profile import PANDA
+        from raptar_twin.motion.planning import JointSpacePlanner, plan_with_fallback
+        from raptar_twin.cell.arm import PANDA
         def is_valid(q):
             return not (-0.3 < q[0] < 0.3 and -0.8 < q[1] < 1.2)
         planner = JointSpacePlanner(PANDA, is_valid, seed=0)

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from raptar_twin.backends.twin import BRACKET_BUILD_SEED, TwinImpairments, TwinRobot, TwinWorld, draw_calibration_error
-from raptar_twin.clock import SimClock
+from raptar_twin.backends.clock import SimClock
 from raptar_twin.errors import ScenarioError
-from raptar_twin.fidelity import (
+from raptar_twin.studies.fidelity import (
     PAPER,
     PAPER_REPEATABILITY_DB,
     ConfigResult,
@@ -21,7 +21,7 @@ from raptar_twin.fidelity import (
     manual_reduction_percent,
 )
 from raptar_twin.geometry import invert, rotation_angle_rad
-from raptar_twin.profiles import (
+from raptar_twin.scenario.impairments import (
     MANUAL_PROBE_STATION,
     PROFILES,
     SEMI_ANECHOIC_LAB,
@@ -30,7 +30,7 @@ from raptar_twin.profiles import (
     get_profile,
 )
 from raptar_twin.rf import RfConfig, rf_config_from_mapping
-from raptar_twin.scenario import load_scenario
+from raptar_twin.scenario.spec import load_scenario
 
 from ..conftest import TABLE_IV, scenario_path, shipped_scenarios
 
@@ -99,7 +99,7 @@ def test_toml_writer_round_trips_every_shipped_scenario(path):
 
 
 def test_applied_scenario_text_is_complete_and_reparses_to_the_same_scenario():
-    from raptar_twin.scenario import parse_scenario
+    from raptar_twin.scenario.spec import parse_scenario
 
     s = _profiled("table4_5cm_10deg", SEMI_ANECHOIC_LAB)
     again = parse_scenario(s.text, s.source)
@@ -199,7 +199,7 @@ def test_default_rf_config_is_unchanged_by_the_new_fields():
 
 
 def test_faulted_campaigns_are_reported_and_left_out_of_the_statistics():
-    from raptar_twin.sweep import budget_rows
+    from raptar_twin.studies.sweep import budget_rows
 
     def res(c, label, i, mae, error=None):
         return {"key": [c, label, i], "mae_db": mae, "rmse_db": mae, "pearson": 0.99, "error": error,

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from matplotlib import image as mpimg
 
-from raptar_twin.journal import PointRecord, check_completeness
-from raptar_twin.metrics import compute_scan_metrics, repeat_scan_mae
-from raptar_twin.report import fmt_db, fmt_num, fmt_rho, render_report_md, write_report
+from raptar_twin.campaign.journal import PointRecord, check_completeness
+from raptar_twin.analysis.metrics import compute_scan_metrics, repeat_scan_mae
+from raptar_twin.analysis.report import fmt_db, fmt_num, fmt_rho, render_report_md, write_report
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 MIN_PLOT_PIXELS = 200  # a real figure is hundreds of pixels wide, never a stub
@@ -134,8 +134,8 @@ def test_render_escapes_table_breaking_names():
     assert "# Scan report: a\\|b" in text
 
 
-@pytest.mark.parametrize("module", ["raptar_twin.journal", "raptar_twin.metrics",
-                                    "raptar_twin.report"])
+@pytest.mark.parametrize("module", ["raptar_twin.campaign.journal", "raptar_twin.analysis.metrics",
+                                    "raptar_twin.analysis.report"])
 def test_pure_modules_import_no_backend(module):
     code = (f"import sys, {module}; bad = [m for m in {FORBIDDEN_MODULES!r} "
             "if m in sys.modules]; print(','.join(bad))")

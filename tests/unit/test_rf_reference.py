@@ -7,7 +7,7 @@ import pytest
 
 from raptar_twin.errors import ScenarioError
 from raptar_twin.geometry import make_transform, probe_pose
-from raptar_twin.grid import ScanPoint
+from raptar_twin.scenario.grid import ScanPoint
 from raptar_twin.rf import RfConfig, build_rf_model
 from raptar_twin.rf.reference import (REFERENCE_COLUMNS, free_space_reference, read_reference_csv,
                                       write_reference_csv)

@@ -7,7 +7,7 @@ import dataclasses
 import pytest
 
 from raptar_twin.errors import ScenarioError
-from raptar_twin.scenario import load_scenario, parse_scenario
+from raptar_twin.scenario.spec import load_scenario, parse_scenario
 
 from ..cli_helpers import run_cli
 from ..conftest import shipped_scenarios

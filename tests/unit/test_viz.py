@@ -21,11 +21,11 @@ import pytest
 from rerun.chunk import RrdReader
 
 from raptar_twin.errors import RaptarError
-from raptar_twin.grid import ScanPoint
-from raptar_twin.ik import IKResult
-from raptar_twin.journal import PointRecord
-from raptar_twin.motion import PointMotion
-from raptar_twin.viz import STATUS_RGB, RerunRecorder, power_color, sanitize
+from raptar_twin.scenario.grid import ScanPoint
+from raptar_twin.motion.ik import IKResult
+from raptar_twin.campaign.journal import PointRecord
+from raptar_twin.motion.planner import PointMotion
+from raptar_twin.campaign.viz import STATUS_RGB, RerunRecorder, power_color, sanitize
 
 # rerun stores transforms and positions as float32.
 POS_TOL_M = 1e-5
@@ -465,10 +465,8 @@ def test_viewer_without_display_fails_with_one_line_error(model, tmp_path, monke
 
 
 def test_nominal_scene_geoms_all_recorded(tmp_path):
-    scene_mod = pytest.importorskip("raptar_twin.scene")
-    if not (Path(scene_mod.__file__).parent / "assets" / "panda" / "panda.xml").is_file():
-        pytest.skip("assets/panda/panda.xml not written yet")
-    from raptar_twin.scenario import RigSpec
+    from raptar_twin.cell import scene as scene_mod
+    from raptar_twin.scenario.spec import RigSpec
 
     scene = scene_mod.nominal_scene(RigSpec())
     rrd = tmp_path / "run.rrd"

@@ -1,0 +1,650 @@
+"""Virtual PXA: a Keysight X-series swept SA served as a raw SCPI socket, fed by the RF model.
+
+The same driver (``backends.pxa``) talks to it over pyvisa-py as to the real instrument. What is
+modeled, and how:
+
+* **Command subset** (long or short SCPI forms, case-insensitive, optional ``[:SENSe]``):
+  ``*IDN? *RST *CLS *OPC? *WAI :SYST:ERR?``, ``:INIT:CONT :INIT:IMM :INIT:REST``,
+  ``:FREQ:CENT :FREQ:SPAN :BAND:RES :BAND:VID :DET:TRAC<n> :TRAC<n>:TYPE :SWE:POIN :SWE:TIME?
+  :AVER:COUN :DISP:WIND:TRAC:Y:RLEV :FORM:DATA :FORM:BORD :FEED :MIX:BAND``,
+  ``:TRAC:CLE TRACE<n>``, ``:TRAC:DATA? TRACE<n>``. Unknown headers queue -113 "Undefined
+  header"; bad values -104/-109/-224; out-of-range numbers are clipped and queue -222 (the
+  center frequency is limited to the mixer band with ``:FEED EMIX``, to 50 GHz on the RF input).
+* **Sweeps on the twin clock.** Sweep time is ``K * span / (RBW * min(RBW, VBW))`` (swept-filter
+  settling, K = 2) but at least 1 us per trace point. Single mode (``:INIT:CONT 0``): ``:INIT:IMM``
+  starts a sequence of ``:AVER:COUN`` sweeps (1 for a WRITE trace); ``*OPC?`` returns when it is
+  done, advancing the clock by whatever is still missing (the instrument "takes time"). Sweeps
+  are materialized lazily at the next query from the clock's elapsed time.
+* **Trace types** (Keysight semantics): MAX HOLD keeps the point-wise maximum; a settings change
+  (and ``:INIT``) restarts the hold without clearing the trace (the first sweep after the restart
+  overwrites it); ``:TRAC:CLE`` clears to the bottom of the screen (RLEV - 100 dB). Averaging
+  and hold share ``:AVER:COUN``. Changing center/span/points re-grids and clears the trace.
+* **Trace level.** A CW tone at ``RfConfig.freq_hz`` whose power is ``RfModel`` at the pose
+  source's *current true* poses (sampled when sweeps are materialized; the twin holds still during
+  a dwell) + DUT drift (OU-covariance process of the lab time, at the sequence start) + analyzer
+  jitter (one draw per hold), shaped by a Gaussian RBW filter, on a noise floor DANL + 10 log RBW.
+  Noise and the MAX-HOLD statistics come from ``rf.noise``. Random draws use ``self.rng`` (callers
+  may replace it per scan point for resume-exact runs); the drift is fixed at construction. The tone is only visible through the external mixer
+  (``:FEED EMIX``) in a band that contains it. Detector and VBW only affect the sweep time.
+* **Faults** for tests: ``stop_answering()`` (reads, never replies) and ``inject_trace_fault()``.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import socket
+import socketserver
+import struct
+import sys
+import threading
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from raptar_twin.backends.pxa.scpi import MIXER_BANDS_HZ, parse_bool, trace_frequencies_hz
+from raptar_twin.backends.protocols import Clock
+from raptar_twin.rf.link_budget import RfModel
+from raptar_twin.rf.noise import OuDrift, dbm_to_mw, held_trace_mw, noise_floor_dbm
+
+IDN = "Keysight Technologies,N9030B,VIRTUAL0001,raptar-twin virtual PXA"
+SWEEP_TIME_K = 2.0  # swept analysis: ST = K span / RBW^2 (Gaussian RBW filters settle with K ~ 2-3)
+MIN_SWEEP_TIME_PER_POINT_S = 1e-6
+ERROR_QUEUE_LENGTH = 100
+SCREEN_DEPTH_DB = 100.0  # 10 divisions x 10 dB/div: "bottom of the screen" below the reference level
+TRACE_FAULTS = ("garbage", "truncated", "nan", "huge")
+RF_INPUT_MAX_HZ = 50e9  # N9030B option 550; beyond it only the external mixer input tunes
+_LN2 = math.log(2.0)
+
+
+def auto_sweep_time_s(span_hz: float, rbw_hz: float, vbw_hz: float, points: int) -> float:
+    """Auto-coupled sweep time of the swept SA (see module docstring)."""
+    return max(SWEEP_TIME_K * span_hz / (rbw_hz * min(rbw_hz, vbw_hz)), MIN_SWEEP_TIME_PER_POINT_S * points)
+
+
+# --- pose source ---------------------------------------------------------------------------------
+@runtime_checkable
+class ProbePoseSource(Protocol):
+    def true_poses(self) -> tuple[np.ndarray, np.ndarray]:
+        """(T_world_probe, T_world_dut) as the twin's physics state has them now."""
+        ...
+
+
+class StaticPoseSource:
+    """Fixed poses, for standalone use (``serve-analyzer``) and tests."""
+
+    def __init__(self, T_world_probe: np.ndarray, T_world_dut: np.ndarray) -> None:
+        self._poses = (np.array(T_world_probe, dtype=float), np.array(T_world_dut, dtype=float))
+        self._lock = threading.Lock()
+
+    def set_poses(self, T_world_probe: np.ndarray, T_world_dut: np.ndarray) -> None:
+        with self._lock:
+            self._poses = (np.array(T_world_probe, dtype=float), np.array(T_world_dut, dtype=float))
+
+    def true_poses(self) -> tuple[np.ndarray, np.ndarray]:
+        with self._lock:
+            return self._poses[0].copy(), self._poses[1].copy()
+
+
+# --- SCPI parsing --------------------------------------------------------------------------------
+class ScpiError(Exception):
+    def __init__(self, code: int, message: str) -> None:
+        super().__init__(f'{code},"{message}"')
+        self.code, self.message = code, message
+
+
+def _node_regex(node: str) -> str:
+    """'FREQuency' -> (?:FREQUENCY|FREQ); a trailing '#' allows a numeric suffix (captured)."""
+    suffix = node.endswith("#")
+    node = node.rstrip("#")
+    short = "".join(ch for ch in node if ch.isupper() or ch.isdigit() or ch == "*")
+    alts = sorted({node.upper(), short}, key=len, reverse=True)
+    rx = "(?:" + "|".join(re.escape(a) for a in alts) + ")"
+    return rx + r"(\d*)" if suffix else rx
+
+
+def compile_header(pattern: str) -> re.Pattern[str]:
+    """Compile a manual-style header like '[:SENSe]:DETector:TRACe#' to an anchored regex."""
+    if pattern.startswith("*"):
+        return re.compile("^" + re.escape(pattern.upper()) + "$")
+    pieces = []
+    for optional, node in re.findall(r"(\[?):([A-Za-z#]+)\]?", pattern):
+        piece = ":" + _node_regex(node)
+        pieces.append(f"(?:{piece})?" if optional else piece)
+    return re.compile("^" + "".join(pieces) + "$")
+
+
+_NUMBER = re.compile(r"^([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*([A-Za-z]*)$")
+_UNIT_SCALE = {"": 1.0, "HZ": 1.0, "KHZ": 1e3, "MHZ": 1e6, "GHZ": 1e9, "DBM": 1.0, "DB": 1.0,
+               "S": 1.0, "MS": 1e-3, "US": 1e-6}
+
+
+def _parse_number(arg: str) -> float:
+    if not arg:
+        raise ScpiError(-109, "Missing parameter")
+    m = _NUMBER.match(arg.strip())
+    if m is None or m.group(2).upper() not in _UNIT_SCALE:
+        raise ScpiError(-104, "Data type error")
+    return float(m.group(1)) * _UNIT_SCALE[m.group(2).upper()]
+
+
+def _format_nr3(value: float) -> str:
+    """X-series style real: '+6.05000000000000E+010'."""
+    mant, exp = f"{value:.14E}".split("E")
+    sign = "" if mant.startswith("-") else "+"
+    return f"{sign}{mant}E{exp[0]}{int(exp[1:]):03d}"
+
+
+def _enum(choices: tuple[str, ...]) -> Callable[[str], str]:
+    """Accept short or long forms of manual-style tokens ('POSitive'); return the short form."""
+    table = {}
+    for c in choices:
+        short = "".join(ch for ch in c if not ch.islower())
+        table[short.upper()] = short
+        table[c.upper()] = short
+
+    def parse(arg: str) -> str:
+        if not arg:
+            raise ScpiError(-109, "Missing parameter")
+        key = arg.strip().upper().replace(" ", "")
+        if key not in table:
+            raise ScpiError(-224, "Illegal parameter value")
+        return table[key]
+
+    return parse
+
+
+def _bool(arg: str) -> bool:
+    if not arg.strip():
+        raise ScpiError(-109, "Missing parameter")
+    try:
+        return parse_bool(arg)
+    except ValueError:
+        raise ScpiError(-224, "Illegal parameter value") from None
+
+
+@dataclass
+class _State:
+    center_hz: float = 13.255e9  # X-series preset values
+    span_hz: float = 26.49e9
+    rbw_hz: float = 3e6
+    vbw_hz: float = 3e6
+    detector: str = "NORM"
+    trace_type: str = "WRIT"
+    sweep_points: int = 1001
+    reference_level_dbm: float = 0.0
+    data_format: str = "ASC"
+    byte_order: str = "NORM"
+    input_port: str = "RF"
+    mixer_band: str = "V"
+    hold_count: int = 100
+    continuous: bool = True
+
+
+@dataclass(frozen=True)
+class _Param:
+    attr: str
+    parse: Callable[[str], object]
+    fmt: Callable[[object], str]
+    low: float | None = None
+    high: float | None = None
+    regrid: bool = False  # changing it re-grids the trace (clears it)
+
+
+_PARAMS: dict[str, _Param] = {
+    "[:SENSe]:FREQuency:CENTer": _Param("center_hz", _parse_number, _format_nr3, 10.0, 1.1e12, True),
+    "[:SENSe]:FREQuency:SPAN": _Param("span_hz", _parse_number, _format_nr3, 10.0, 1.1e12, True),
+    "[:SENSe]:BANDwidth:RESolution": _Param("rbw_hz", _parse_number, _format_nr3, 1.0, 8e6),
+    "[:SENSe]:BWIDth:RESolution": _Param("rbw_hz", _parse_number, _format_nr3, 1.0, 8e6),
+    "[:SENSe]:BANDwidth:VIDeo": _Param("vbw_hz", _parse_number, _format_nr3, 1.0, 50e6),
+    "[:SENSe]:BWIDth:VIDeo": _Param("vbw_hz", _parse_number, _format_nr3, 1.0, 50e6),
+    "[:SENSe]:DETector:TRACe#": _Param("detector", _enum(("AVERage", "NEGative", "NORMal", "POSitive",
+                                                          "SAMPle", "QPEak", "EAVerage", "RAVerage")), str),
+    ":TRACe#:TYPE": _Param("trace_type", _enum(("WRITe", "AVERage", "MAXHold", "MINHold")), str),
+    "[:SENSe]:SWEep:POINts": _Param("sweep_points", _parse_number, lambda v: str(int(v)), 1, 100001, True),
+    "[:SENSe]:AVERage:COUNt": _Param("hold_count", _parse_number, lambda v: str(int(v)), 1, 10000),
+    ":DISPlay:WINDow#:TRACe:Y[:SCALe]:RLEVel": _Param("reference_level_dbm", _parse_number, _format_nr3, -170.0, 30.0),
+    ":FORMat[:TRACe][:DATA]": _Param("data_format", _enum(("ASCii", "REAL,32")),
+                                     lambda v: "ASC,8" if v == "ASC" else str(v)),
+    ":FORMat:BORDer": _Param("byte_order", _enum(("NORMal", "SWAPped")), str),
+    "[:SENSe]:FEED": _Param("input_port", _enum(("RF", "EMIXer")), str),
+    "[:SENSe]:MIXer:BAND": _Param("mixer_band", _enum(tuple(MIXER_BANDS_HZ)), str),
+    ":INITiate:CONTinuous": _Param("continuous", _bool, lambda v: "1" if v else "0"),
+}
+_INT_ATTRS = {"sweep_points", "hold_count"}
+
+
+class VirtualPXA:
+    """Instrument state machine; ``handle(message)`` answers one SCPI message (thread-safe)."""
+
+    def __init__(self, model: RfModel, pose_source: ProbePoseSource, clock: Clock,
+                 rng: np.random.Generator, noise: bool = True) -> None:
+        self.model, self.pose_source, self.clock, self.rng = model, pose_source, clock, rng
+        self.noise = bool(noise) and model.config.noise_enabled
+        self._lock = threading.RLock()
+        self._drift = OuDrift(model.config.dut_drift_sigma_db, model.config.dut_drift_tau_s, rng)
+        self._answering = True
+        self._trace_fault: str | None = None
+        self._params = [(compile_header(p), spec) for p, spec in _PARAMS.items()]
+        self._commands: list[tuple[re.Pattern[str], Callable[[str, bool], bytes | str | None]]] = [
+            (compile_header("*IDN"), self._idn),
+            (compile_header("*RST"), self._rst),
+            (compile_header("*CLS"), self._cls),
+            (compile_header("*OPC"), self._opc),
+            (compile_header("*WAI"), self._wai),
+            (compile_header(":SYSTem:ERRor[:NEXT]"), self._syst_err),
+            (compile_header(":INITiate[:IMMediate]"), self._init_imm),
+            (compile_header(":INITiate:RESTart"), self._init_imm),
+            (compile_header("[:SENSe]:SWEep:TIME"), self._sweep_time),
+            (compile_header(":TRACe:CLEar"), self._trace_clear),
+            (compile_header(":TRACe[:DATA]"), self._trace_data),
+        ]
+        self.errors: deque[str] = deque()
+        self._reset()
+
+    # --- fault injection (test API of the emulator itself) -----------------------------------
+    @property
+    def answering(self) -> bool:
+        return self._answering
+
+    def stop_answering(self) -> None:
+        """From now on the instrument reads every message and never replies (a hung PXA)."""
+        self._answering = False
+
+    def resume_answering(self) -> None:
+        self._answering = True
+
+    def inject_trace_fault(self, kind: str | None) -> None:
+        """Corrupt every trace answer: garbage token, truncated, NaN or absurd value; None = off."""
+        if kind is not None and kind not in TRACE_FAULTS:
+            raise ValueError(f"unknown trace fault {kind!r}; valid: {', '.join(TRACE_FAULTS)}")
+        self._trace_fault = kind
+
+    # --- state -----------------------------------------------------------------------------
+    def _reset(self) -> None:
+        self.state = _State()
+        self._seq_active = False
+        self._seq_start_s = 0.0
+        self._seq_total: float = 0
+        self._seq_done = 0
+        self._hold_done = 0
+        self._jitter_db: float | None = None
+        self._trace_mw = self._bottom_trace()
+        if self.state.continuous:
+            self._start_sequence()
+
+    def _bottom_trace(self) -> np.ndarray:
+        return np.full(self.state.sweep_points, dbm_to_mw(self.state.reference_level_dbm - SCREEN_DEPTH_DB))
+
+    @property
+    def sweep_time_s(self) -> float:
+        s = self.state
+        return auto_sweep_time_s(s.span_hz, s.rbw_hz, s.vbw_hz, s.sweep_points)
+
+    def _push_error(self, code: int, message: str) -> None:
+        if len(self.errors) >= ERROR_QUEUE_LENGTH - 1:
+            if len(self.errors) == ERROR_QUEUE_LENGTH - 1:
+                self.errors.append('-350,"Queue overflow"')
+            return
+        self.errors.append(f'{code},"{message}"')
+
+    def _restart_hold(self) -> None:
+        # The jitter of the new hold is drawn when its first sweep materializes, so only sweeps
+        # consume random draws (a resumed run re-sending a setting draws the same numbers).
+        self._hold_done = 0
+        self._jitter_db = None
+
+    def _start_sequence(self) -> None:
+        s = self.state
+        self._seq_active = True
+        self._seq_start_s = self.clock.now_s()
+        self._seq_done = 0
+        self._seq_total = math.inf if s.continuous else (1 if s.trace_type == "WRIT" else s.hold_count)
+        self._restart_hold()
+
+    def _sequence_end_s(self) -> float:
+        return self._seq_start_s + self._seq_total * self.sweep_time_s
+
+    def _signal_trace_mw(self, freqs_hz: np.ndarray) -> np.ndarray:
+        s, cfg = self.state, self.model.config
+        if s.input_port != "EMIX":
+            return np.zeros_like(freqs_hz)  # the RF input does not reach 60 GHz
+        low, high = MIXER_BANDS_HZ[s.mixer_band]
+        if not low <= cfg.freq_hz <= high:
+            return np.zeros_like(freqs_hz)
+        if self._jitter_db is None:
+            sigma = self.model.config.analyzer_jitter_sigma_db
+            self._jitter_db = float(self.rng.normal(0.0, sigma)) if self.noise and sigma > 0 else 0.0
+        T_probe, T_dut = self.pose_source.true_poses()
+        p_dbm = self.model.received_power_dbm(T_probe, T_dut, None) + self._jitter_db
+        if self.noise:
+            p_dbm += self._drift.offset_db(self._seq_start_s)
+        shape = np.exp(-4.0 * _LN2 * ((freqs_hz - cfg.freq_hz) / s.rbw_hz) ** 2)  # -3 dB at +-RBW/2
+        return float(dbm_to_mw(p_dbm)) * shape
+
+    def _materialize(self) -> None:
+        """Fold the sweeps completed since the last call into the trace."""
+        if not self._seq_active:
+            return
+        st = self.sweep_time_s
+        completed = min(self._seq_total, math.floor((self.clock.now_s() - self._seq_start_s) / st + 1e-9))
+        new = int(completed - self._seq_done)
+        if new <= 0:
+            return
+        s = self.state
+        freqs = trace_frequencies_hz(s.center_hz, s.span_hz, s.sweep_points)
+        signal = self._signal_trace_mw(freqs)
+        noise_mw = float(dbm_to_mw(noise_floor_dbm(self.model.config.danl_dbm_per_hz, s.rbw_hz)))
+        rng = self.rng if self.noise else None
+        fresh = held_trace_mw(signal, noise_mw, new, s.trace_type, rng)
+        if self._hold_done == 0 or s.trace_type == "WRIT":
+            self._trace_mw = fresh
+        elif s.trace_type == "MAXH":
+            self._trace_mw = np.maximum(self._trace_mw, fresh)
+        elif s.trace_type == "MINH":
+            self._trace_mw = np.minimum(self._trace_mw, fresh)
+        else:  # AVER: weight old and new log-power averages by their sweep counts (capped at the count)
+            w_old = min(self._hold_done, s.hold_count)
+            w_new = min(new, s.hold_count)
+            avg_db = (w_old * np.log10(self._trace_mw) + w_new * np.log10(fresh)) / (w_old + w_new)
+            self._trace_mw = 10.0**avg_db
+        self._hold_done += new
+        self._seq_done = int(completed)
+        if self._seq_done >= self._seq_total:
+            self._seq_active = False
+
+    # --- command handlers (arg, is_query) -> response -------------------------------------
+    def _idn(self, arg: str, query: bool):
+        return IDN if query else self._undefined()
+
+    def _rst(self, arg: str, query: bool):
+        if query:
+            return self._undefined()
+        self._reset()
+        return None
+
+    def _cls(self, arg: str, query: bool):
+        if query:
+            return self._undefined()
+        self.errors.clear()
+        return None
+
+    def _wait_sequence(self) -> None:
+        self._materialize()
+        if self._seq_active and math.isfinite(self._seq_total):
+            remaining = self._sequence_end_s() - self.clock.now_s()
+            if remaining > 0:
+                self.clock.sleep(remaining)
+            self._materialize()
+
+    def _opc(self, arg: str, query: bool):
+        if not query:
+            return None  # *OPC (set the OPC bit): accepted, no status model
+        self._wait_sequence()
+        return "1"
+
+    def _wai(self, arg: str, query: bool):
+        if query:
+            return self._undefined()
+        self._wait_sequence()
+        return None
+
+    def _syst_err(self, arg: str, query: bool):
+        if not query:
+            return self._undefined()
+        return self.errors.popleft() if self.errors else '+0,"No error"'
+
+    def _init_imm(self, arg: str, query: bool):
+        if query:
+            return self._undefined()
+        self._materialize()
+        self._start_sequence()
+        return None
+
+    def _sweep_time(self, arg: str, query: bool):
+        if not query:
+            raise ScpiError(-221, "Settings conflict;sweep time is auto-coupled in the virtual PXA")
+        return _format_nr3(self.sweep_time_s)
+
+    def _trace_name(self, arg: str) -> None:
+        if not re.fullmatch(r"TRACE[1-6]", arg.strip().upper()):
+            raise ScpiError(-224 if arg.strip() else -109, "Illegal parameter value" if arg.strip() else "Missing parameter")
+
+    def _trace_clear(self, arg: str, query: bool):
+        if query:
+            return self._undefined()
+        self._trace_name(arg)
+        self._materialize()
+        self._trace_mw = self._bottom_trace()
+        self._hold_done = 0
+        return None
+
+    def _trace_data(self, arg: str, query: bool):
+        if not query:
+            return self._undefined()
+        self._trace_name(arg)
+        self._materialize()
+        values = 10.0 * np.log10(self._trace_mw)
+        return self._encode_trace(values)
+
+    def _encode_trace(self, values: np.ndarray) -> bytes | str:
+        fault = self._trace_fault
+        v = [float(x) for x in values]
+        if fault == "truncated":
+            v = v[: max(1, len(v) // 2)]
+        elif fault in ("nan", "huge") and v:
+            v[len(v) // 2] = math.nan if fault == "nan" else 1e30
+        if self.state.data_format == "ASC":
+            text = [f"{x:.9E}" for x in v]
+            if fault == "garbage" and text:
+                text[len(text) // 2] = "-3.1E+01#!"
+            return ",".join(text)
+        order = ">" if self.state.byte_order == "NORM" else "<"
+        data = struct.pack(f"{order}{len(v)}f", *v)
+        if fault == "garbage":
+            return b"#9garbage" + data
+        n = str(len(data))
+        return b"#" + str(len(n)).encode() + n.encode() + data
+
+    def _undefined(self):
+        raise ScpiError(-113, "Undefined header")
+
+    def _set_or_query(self, spec: _Param, arg: str, query: bool):
+        s = self.state
+        if query:
+            self._materialize()
+            return spec.fmt(getattr(s, spec.attr))
+        value = spec.parse(arg)
+        if spec.low is not None:
+            v = float(value)
+            low, high = spec.low, spec.high
+            if spec.attr == "center_hz":  # the selected input limits the tunable range
+                low, high = MIXER_BANDS_HZ[s.mixer_band] if s.input_port == "EMIX" else (low, RF_INPUT_MAX_HZ)
+            if not low <= v <= high:
+                self._push_error(-222, "Data out of range")
+                v = min(max(v, low), high)
+            value = int(round(v)) if spec.attr in _INT_ATTRS else v
+        if value == getattr(s, spec.attr):
+            return None
+        self._materialize()
+        setattr(s, spec.attr, value)
+        if spec.attr == "continuous":
+            if value:
+                self._start_sequence()
+            else:
+                self._seq_active = False
+            return None
+        if spec.regrid:
+            self._trace_mw = self._bottom_trace()
+        # A settings change restarts the hold (and a running sequence) without clearing the trace.
+        if self._seq_active:
+            self._start_sequence()
+        else:
+            self._restart_hold()
+        return None
+
+    # --- dispatch -------------------------------------------------------------------------
+    def _dispatch(self, unit: str) -> bytes | str | None:
+        head, _, arg = unit.strip().partition(" ")
+        head = head.strip().upper()
+        arg = arg.strip()
+        query = head.endswith("?")
+        if query:
+            head = head[:-1]
+        if not head.startswith("*") and not head.startswith(":"):
+            head = ":" + head
+        for rx, handler in self._commands:
+            if rx.match(head):
+                return handler(arg, query)
+        for rx, spec in self._params:
+            m = rx.match(head)
+            if m:
+                suffix = next((g for g in m.groups() if g), "")
+                if suffix not in ("", "1") and spec.attr in ("detector", "trace_type"):
+                    raise ScpiError(-113, "Undefined header;only TRACE1 is modeled")
+                return self._set_or_query(spec, arg, query)
+        return self._undefined()
+
+    def handle(self, message: str) -> bytes | None:
+        """Process one message (';'-separated units); return the reply (no terminator) or None."""
+        replies: list[bytes] = []
+        with self._lock:
+            for unit in message.split(";"):
+                if not unit.strip():
+                    continue
+                try:
+                    r = self._dispatch(unit)
+                except ScpiError as exc:
+                    self._push_error(exc.code, exc.message)
+                    continue
+                if r is not None:
+                    replies.append(r if isinstance(r, bytes) else r.encode())
+        return b";".join(replies) if replies else None
+
+
+# --- TCP server ----------------------------------------------------------------------------------
+class _Handler(socketserver.BaseRequestHandler):
+    def handle(self) -> None:
+        server: _Server = self.server  # type: ignore[assignment]
+        sock: socket.socket = self.request
+        # Small, latency-bound messages: a client's Nagle waiting for our delayed ACK after
+        # unanswered writes stalls ~40 ms per acquisition, so ACK at once (Linux re-arms per recv).
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        quickack = getattr(socket, "TCP_QUICKACK", None)
+        server.track(sock, add=True)
+        buf = b""
+        try:
+            while True:
+                if quickack is not None:
+                    sock.setsockopt(socket.IPPROTO_TCP, quickack, 1)
+                chunk = sock.recv(65536)
+                if not chunk:
+                    return
+                buf += chunk
+                while b"\n" in buf:
+                    line, buf = buf.split(b"\n", 1)
+                    emulator = server.emulator
+                    if not emulator.answering:
+                        continue
+                    reply = emulator.handle(line.decode("ascii", errors="replace").rstrip("\r"))
+                    if reply is not None and emulator.answering:
+                        sock.sendall(reply + b"\n")
+        except OSError:
+            return
+        finally:
+            server.track(sock, add=False)
+
+
+class _Server(socketserver.ThreadingTCPServer):
+    daemon_threads = True
+    allow_reuse_address = True
+
+    def __init__(self, address, emulator: VirtualPXA) -> None:
+        self.emulator = emulator
+        self._clients: set[socket.socket] = set()
+        self._clients_lock = threading.Lock()
+        super().__init__(address, _Handler)
+
+    def track(self, sock: socket.socket, add: bool) -> None:
+        with self._clients_lock:
+            (self._clients.add if add else self._clients.discard)(sock)
+
+    def drop_clients(self) -> None:
+        with self._clients_lock:
+            for s in list(self._clients):
+                try:
+                    s.shutdown(socket.SHUT_RDWR)
+                except OSError:
+                    pass
+
+
+class AnalyzerServer:
+    """A running virtual PXA on a raw SCPI socket; use as a context manager or call close()."""
+
+    def __init__(self, emulator: VirtualPXA, host: str = "127.0.0.1", port: int = 0) -> None:
+        self.emulator = emulator
+        self._server = _Server((host, port), emulator)
+        self.host = host
+        self.port = int(self._server.server_address[1])
+        self._thread = threading.Thread(target=self._server.serve_forever, kwargs={"poll_interval": 0.05},
+                                        name=f"virtual-pxa:{self.port}", daemon=True)
+        self._thread.start()
+        self._closed = False
+
+    @property
+    def resource_string(self) -> str:
+        return f"TCPIP0::{self.host}::{self.port}::SOCKET"
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        self._server.shutdown()
+        self._server.drop_clients()
+        self._server.server_close()
+        self._thread.join(timeout=5.0)
+
+    def __enter__(self) -> AnalyzerServer:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def serve_analyzer(emulator: VirtualPXA, host: str = "127.0.0.1", port: int = 0) -> AnalyzerServer:
+    """Serve ``emulator`` in a background thread (port 0 = an ephemeral port)."""
+    return AnalyzerServer(emulator, host, port)
+
+
+def standalone_emulator(seed: int = 0) -> VirtualPXA:
+    """Virtual PXA on the nominal rig: probe 5 cm above the DUT on boresight, sim clock."""
+    from raptar_twin.backends.clock import SimClock
+    from raptar_twin.geometry import make_transform, probe_pose
+    from raptar_twin.rf import build_rf_model
+
+    T_dut = make_transform(None, [0.44, 0.17, 0.1225])  # DUT fixture top (released lab scripts)
+    T_probe = probe_pose(T_dut, 0.0, 0.0, 0.05)
+    return VirtualPXA(build_rf_model(), StaticPoseSource(T_probe, T_dut), SimClock(),
+                      np.random.default_rng(seed))
+
+
+def main_serve(host: str, port: int, stop_event: threading.Event | None = None, seed: int = 0) -> int:
+    """``raptar-twin serve-analyzer``: print the resource string once, serve until Ctrl-C."""
+    server = serve_analyzer(standalone_emulator(seed), host, port)
+    print(server.resource_string, flush=True)
+    stop = stop_event if stop_event is not None else threading.Event()
+    try:
+        while not stop.wait(0.2):
+            pass
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.close()
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover - manual use
+    sys.exit(main_serve("127.0.0.1", 0))

@@ -1,0 +1,308 @@
+"""The twin backends: the as-built MuJoCo world and a robot that moves under physics.
+
+:class:`TwinWorld` is the rig as it was *built*: the scenario's nominal rig plus a calibration
+error drawn (seeded, fixed for a "day") within the declared tolerances. :class:`TwinRobot`
+executes timed trajectories through the position actuators under MuJoCo physics, never by
+writing qpos, waits until the arm has settled, and is the safety monitor franky-sim lacks: any
+contact in the as-built world stops the motion with :class:`~raptar_twin.errors.RobotFault`
+naming the geoms.
+
+Impairments beyond the bracket (:class:`TwinImpairments`, set by a fidelity profile through the
+scenario's ``[rf]`` table, all off by default): the bracket error fixed for the rig instead of
+redrawn daily, the horn's roll in its clamp and the DUT's re-seating on its fixture (both drawn
+per day), and a manual probe station's per-point placement errors (drawn per point from the
+robot's per-point generator). They act on the *true* poses only (``true_poses``); the controller
+and the reference keep the nominal rig.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from raptar_twin.errors import RobotFault
+from raptar_twin.geometry import euler_zyx_angles, euler_zyx_matrix, make_transform, offset_transform, rot_x, rot_y, rot_z
+from raptar_twin.rf.config import rf_config_from_mapping
+from raptar_twin.cell.arm import get_profile
+from raptar_twin.scenario.spec import Scenario
+from raptar_twin.cell.scene import Obstacle, Scene, nominal_offset, scene_config
+from raptar_twin.motion.trajectory import TimedTrajectory
+
+SETTLE_SPEED_RAD_S = 2e-4  # every joint slower than this ...
+SETTLE_HOLD_S = 0.1  # ... for this long counts as settled
+MAX_SETTLE_S = 5.0
+LISTENER_EVERY_STEPS = 25  # state_listener cadence (50 ms of sim time at 2 ms steps)
+# Panda pose repeatability is +-0.1 mm (ISO 9283, ~3 sigma); spread over the joints through a
+# ~0.6 m lever arm this is a per-joint sigma of about 0.1e-3 / 3 / 0.6 rad.
+_REPEATABILITY_LEVER_M = 0.6
+# The rig has one bracket: when its error is not redrawn daily it is drawn once, from this seed.
+BRACKET_BUILD_SEED = 0
+
+
+@dataclass(frozen=True)
+class TwinImpairments:
+    """What the as-built twin perturbs (tolerances uniform +-, manual errors Gaussian 1 sigma)."""
+
+    bracket_tolerance_m: float = 0.0
+    bracket_tolerance_deg: float = 0.0
+    bracket_per_day: bool = True
+    probe_roll_tolerance_deg: float = 0.0
+    dut_position_tolerance_m: float = 0.0
+    dut_angle_tolerance_deg: float = 0.0
+    manual_position_sigma_m: float = 0.0
+    manual_pointing_sigma_deg: float = 0.0
+    manual_roll_sigma_deg: float = 0.0
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario) -> TwinImpairments:
+        rf = rf_config_from_mapping(dict(scenario.rf_overrides), scenario.source)
+        return cls(scenario.rig.bracket_tolerance_m, scenario.rig.bracket_tolerance_deg,
+                   rf.bracket_error_per_day_enabled, rf.probe_roll_tolerance_deg,
+                   rf.dut_position_tolerance_m, rf.dut_angle_tolerance_deg,
+                   rf.manual_position_sigma_m, rf.manual_pointing_sigma_deg, rf.manual_roll_sigma_deg)
+
+    @property
+    def manual(self) -> bool:
+        return (self.manual_position_sigma_m > 0 or self.manual_pointing_sigma_deg > 0
+                or self.manual_roll_sigma_deg > 0)
+
+
+@dataclass(frozen=True)
+class DayInstallation:
+    """Per-day re-installation: horn roll in its clamp, DUT shift (m) and Z-Y-X Euler (deg)."""
+
+    probe_roll_deg: float = 0.0
+    dut_shift_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    dut_euler_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+def draw_day_installation(impairments: TwinImpairments, seed: int | None) -> DayInstallation:
+    if seed is None:
+        return DayInstallation()
+    rng = np.random.default_rng([seed, 0xDA7])
+    roll, sx, sy, yaw, tilt_y, tilt_x = rng.uniform(-1.0, 1.0, 6)
+    p, a = impairments.dut_position_tolerance_m, impairments.dut_angle_tolerance_deg
+    return DayInstallation(float(roll * impairments.probe_roll_tolerance_deg),
+                           (float(sx * p), float(sy * p), 0.0),
+                           (float(yaw * a), float(tilt_y * a), float(tilt_x * a)))
+
+
+@dataclass(frozen=True)
+class CalibrationError:
+    """As-built minus nominal bracket: translation (m, flange frame) and Z-Y-X Euler (deg)."""
+
+    translation_m: tuple[float, float, float]
+    euler_deg: tuple[float, float, float]
+
+
+class TwinWorld:
+    """As-built cell for one simulated day (calibration error fixed by ``day_seed``)."""
+
+    def __init__(self, scenario: Scenario, day_seed: int | None = 0, *,
+                 calibration_error: CalibrationError | None = None,
+                 obstacles: tuple[Obstacle, ...] = (),
+                 impairments: TwinImpairments | None = None) -> None:
+        self.scenario = scenario
+        rig = scenario.rig
+        self.impairments = impairments or TwinImpairments.from_scenario(scenario)
+        if calibration_error is None:
+            seed = day_seed if self.impairments.bracket_per_day or day_seed is None \
+                else BRACKET_BUILD_SEED
+            calibration_error = draw_calibration_error(rig.bracket_tolerance_m,
+                                                       rig.bracket_tolerance_deg, seed)
+        self.calibration_error = calibration_error
+        self.day_installation = draw_day_installation(self.impairments, day_seed)
+        gamma, beta, alpha = (n + e for n, e in zip(rig.bracket_euler_deg,
+                                                     calibration_error.euler_deg))
+        translation = np.add(rig.bracket_translation_m, calibration_error.translation_m)
+        self.T_offset_nominal = nominal_offset(rig)
+        # The horn's roll in its clamp turns the aperture frame about its own boresight.
+        roll = make_transform(rot_z(math.radians(self.day_installation.probe_roll_deg)))
+        self.T_offset = offset_transform(gamma, beta, alpha, translation) @ roll
+        self.scene = Scene(scene_config(rig, T_offset=self.T_offset, obstacles=obstacles,
+                                        dut_shift_m=self.day_installation.dut_shift_m))
+        # As-built DUT antenna frame: the (shifted) scene site, tilted as re-seated.
+        R = euler_zyx_matrix(*np.radians(self.day_installation.dut_euler_deg))
+        self.T_world_dut = self.scene.dut_pose() @ make_transform(R)
+
+    def describe(self) -> dict:
+        """Nominal and as-built rig, for meta.json."""
+        rig = self.scenario.rig
+        angles = np.degrees(euler_zyx_angles(self.T_offset[:3, :3]))
+        return {
+            "nominal": {"bracket_euler_deg": list(rig.bracket_euler_deg),
+                        "bracket_translation_m": list(rig.bracket_translation_m),
+                        "sphere_centre_m": list(rig.sphere_centre_m), "riser": rig.riser},
+            "as_built": {"bracket_euler_deg": [float(a) for a in angles],
+                         "bracket_translation_m": self.T_offset[:3, 3].tolist(),
+                         "calibration_error": {
+                             "translation_m": list(self.calibration_error.translation_m),
+                             "euler_deg": list(self.calibration_error.euler_deg)},
+                         "day_installation": {
+                             "probe_roll_deg": self.day_installation.probe_roll_deg,
+                             "dut_shift_m": list(self.day_installation.dut_shift_m),
+                             "dut_euler_deg": list(self.day_installation.dut_euler_deg)}},
+            "impairments": dict(vars(self.impairments)),
+        }
+
+
+def draw_calibration_error(tolerance_m: float, tolerance_deg: float,
+                           seed: int | None) -> CalibrationError:
+    """Uniform within +-tolerance per axis: a bracket that passed its +-2 mm / +-1 deg check."""
+    if seed is None:
+        return CalibrationError((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    rng = np.random.default_rng([seed, 0xB4AC])
+    t = rng.uniform(-tolerance_m, tolerance_m, 3)
+    e = rng.uniform(-tolerance_deg, tolerance_deg, 3)
+    return CalibrationError(tuple(map(float, t)), tuple(map(float, e)))
+
+
+@dataclass(frozen=True)
+class ExecutionResult:
+    duration_s: float  # simulated motion time
+    steps: int
+    max_speed_ratio: float  # max over steps and joints of |dq| / dq_max of the MJCF profile
+    min_limit_margin_rad: float  # closest approach of any joint to its position limit
+
+
+class TwinRobot:
+    """RobotBackend over the as-built MuJoCo world (physics, position actuators)."""
+
+    def __init__(self, world: TwinWorld, clock, rng: np.random.Generator | None = None, *,
+                 q_init_rad=None, repeatability_m: float | None = None) -> None:
+        self.world = world
+        self.scene: Scene = world.scene
+        self.model = self.scene.model
+        self.data = mujoco.MjData(self.model)
+        self.clock = clock
+        self.rng = rng
+        self.repeatability_m = (world.scenario.robot.repeatability_m
+                                if repeatability_m is None else repeatability_m)
+        self.dt_s = float(self.model.opt.timestep)
+        self.dq_max_rad_s = np.array(get_profile(world.scenario.robot.profile).dq_max_rad_s)
+        q0 = np.array(world.scenario.robot.home_q_rad if q_init_rad is None else q_init_rad)
+        self._qadr, self._dadr = self.scene.qpos_adr, self.scene.dof_adr
+        self.data.qpos[self._qadr] = q0
+        self.data.ctrl[:] = q0
+        mujoco.mj_forward(self.model, self.data)
+        self._fault: str | None = None
+        # Manual probe station: this point's placement error (probe frame), drawn per motion.
+        self._placement = np.eye(4)
+        # Optional observer of the physics state (the rerun recorder): (sim time s, MjData).
+        self.state_listener = None
+
+    # --- state ---------------------------------------------------------------------------
+    def joint_positions(self) -> np.ndarray:
+        return self.data.qpos[self._qadr].copy()
+
+    def joint_velocities(self) -> np.ndarray:
+        return self.data.qvel[self._dadr].copy()
+
+    def flange_pose(self) -> np.ndarray:
+        return self.scene.site_pose(self.data, self.scene.flange_site)
+
+    def true_poses(self) -> tuple[np.ndarray, np.ndarray]:
+        """(T_world_probe, T_world_dut) read from the physics state (the PXA emulator's input),
+        with the point's manual placement error and the as-built DUT pose."""
+        T_probe = self.scene.site_pose(self.data, self.scene.probe_site) @ self._placement
+        return T_probe, self.world.T_world_dut.copy()
+
+    # --- motion --------------------------------------------------------------------------
+    def execute(self, trajectory: TimedTrajectory) -> ExecutionResult:
+        if self._fault:
+            raise RobotFault(f"robot is in fault state ({self._fault}); call recover() first")
+        q_now = self.joint_positions()
+        if np.max(np.abs(trajectory.q_rad[0] - q_now)) > 1e-3:
+            raise RobotFault("trajectory does not start at the current joint state "
+                             f"(max deviation {np.max(np.abs(trajectory.q_rad[0] - q_now)):.4f} rad)")
+        n = int(math.ceil(trajectory.duration_s / self.dt_s))
+        ref = trajectory.sample(np.arange(1, n + 1) * self.dt_s)
+        ref[-1] = ref[-1] + self._repeatability_offset()
+        m, d = self.model, self.data
+        t0 = self.clock.now_s()
+        listener = self.state_listener
+        qadr, dadr = self._qadr, self._dadr
+        q_log = np.empty((n, len(qadr)))
+        dq_log = np.empty((n, len(dadr)))
+        for k in range(n):
+            d.ctrl[:] = ref[k]
+            mujoco.mj_step(m, d)
+            q_log[k] = d.qpos[qadr]
+            dq_log[k] = d.qvel[dadr]
+            if d.ncon:
+                self._on_contact(k * self.dt_s)
+            if listener is not None and (k % LISTENER_EVERY_STEPS == 0 or k == n - 1):
+                listener(t0 + (k + 1) * self.dt_s, d)
+        self.clock.sleep(n * self.dt_s)
+        self._placement = self._draw_placement()
+        margin = np.minimum(q_log - self.scene.q_min_rad, self.scene.q_max_rad - q_log)
+        return ExecutionResult(n * self.dt_s, n,
+                               float(np.max(np.abs(dq_log) / self.dq_max_rad_s)) if n else 0.0,
+                               float(margin.min()) if n else math.inf)
+
+    def _draw_placement(self) -> np.ndarray:
+        """Manual probe station: where the operator actually put the probe, relative to the
+        intended pose (probe frame); identity for a robot-held probe."""
+        imp = self.world.impairments
+        if self.rng is None or not imp.manual:
+            return np.eye(4)
+        t = self.rng.normal(0.0, imp.manual_position_sigma_m, 3)
+        tilt_x, tilt_y = np.radians(self.rng.normal(0.0, imp.manual_pointing_sigma_deg, 2))
+        roll = math.radians(float(self.rng.normal(0.0, imp.manual_roll_sigma_deg)))
+        return make_transform(rot_z(roll) @ rot_y(tilt_y) @ rot_x(tilt_x), t)
+
+    def _repeatability_offset(self) -> np.ndarray:
+        if self.rng is None or self.repeatability_m <= 0:
+            return np.zeros(len(self._qadr))
+        sigma = self.repeatability_m / 3.0 / _REPEATABILITY_LEVER_M
+        return self.rng.normal(0.0, sigma, len(self._qadr))
+
+    def _on_contact(self, t_s: float) -> None:
+        d, names = self.data, self.scene.geom_names
+        worst = min(range(d.ncon), key=lambda i: d.contact[i].dist)
+        c = d.contact[worst]
+        a, b = names[c.geom1], names[c.geom2]
+        self._fault = f"contact {a} <-> {b}"
+        self._hold_here()
+        raise RobotFault(f"contact in the as-built world: {a} <-> {b} "
+                         f"(depth {-c.dist * 1000:.2f} mm) at t = {t_s:.3f} s into the motion")
+
+    def _hold_here(self) -> None:
+        self.data.ctrl[:] = self.joint_positions()
+
+    def wait_settled(self, speed_rad_s: float = SETTLE_SPEED_RAD_S, hold_s: float = SETTLE_HOLD_S,
+                     timeout_s: float = MAX_SETTLE_S) -> float:
+        """Step with the final command held until every joint is slower than ``speed_rad_s`` for
+        ``hold_s``; returns the settling time (s, simulated) and advances the clock by it."""
+        m, d = self.model, self.data
+        hold_steps = max(1, int(round(hold_s / self.dt_s)))
+        quiet, steps = 0, 0
+        max_steps = int(timeout_s / self.dt_s)
+        while quiet < hold_steps:
+            if steps >= max_steps:
+                raise RobotFault(f"arm did not settle within {timeout_s} s (max joint speed "
+                                 f"{np.max(np.abs(self.joint_velocities())):.2e} rad/s)")
+            mujoco.mj_step(m, d)
+            steps += 1
+            if d.ncon:
+                self._on_contact(steps * self.dt_s)
+            quiet = quiet + 1 if np.max(np.abs(d.qvel[self._dadr])) < speed_rad_s else 0
+        settle_s = steps * self.dt_s
+        self.clock.sleep(settle_s)
+        if self.state_listener is not None:  # the settled pose the measurement is taken at
+            self.state_listener(self.clock.now_s(), d)
+        return settle_s
+
+    def stop(self) -> None:
+        self._hold_here()
+
+    def recover(self) -> None:
+        """Clear a fault (the twin's analogue of franky's automatic error recovery)."""
+        self._fault = None
+        self._hold_here()
+
+    def close(self) -> None:
+        pass

@@ -1,0 +1,134 @@
+"""The scan loop: Algorithms 1 and 2 as one controller, typed only against backend protocols.
+
+Per point: plan from the robot's measured joint state, execute, wait until settled, then the
+analyzer restarts MAX HOLD, dwells on the clock, fetches and extracts P_rx; the power is checked
+against the scenario's link-budget bounds and the record is appended (fsync'd) to the journal
+before observers hear of it. Unreachable points are journaled with their reason. A robot or
+instrument fault stops the scan with the journal intact; ``run --resume`` continues it.
+
+It never learns whether it drives the twin or the lab: everything it touches comes in through
+``raptar_twin.backends.protocols``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from raptar_twin.backends.protocols import AnalyzerSettings, Clock, RobotBackend, SpectrumAnalyzer
+from raptar_twin.errors import InstrumentError, RobotFault
+from raptar_twin.scenario.grid import ScanPoint
+from raptar_twin.campaign.journal import Journal, PointRecord, check_completeness, utc_now_iso
+from raptar_twin.motion.planner import MotionPlanner, PointMotion
+from raptar_twin.rf.validity import check_power
+from raptar_twin.scenario.spec import Scenario
+
+
+class ScanObserver(Protocol):
+    """Observers only watch (progress bar, rerun recording); they never steer the scan.
+
+    An observer may also define ``on_point_start(point)``, called before a point is planned
+    (the twin uses it to seed its simulated devices per point)."""
+
+    def on_point(self, record: PointRecord, motion: PointMotion | None) -> None: ...
+
+
+@dataclass(frozen=True)
+class ScanOutcome:
+    records: tuple[PointRecord, ...]
+    complete: bool
+    completeness_summary: str
+    lab_time_s: float
+    wall_s: float
+
+
+def analyzer_settings(scenario: Scenario) -> AnalyzerSettings:
+    acq = scenario.acquisition
+    return AnalyzerSettings(center_hz=acq.center_freq_hz, span_hz=acq.span_hz, rbw_hz=acq.rbw_hz,
+                            vbw_hz=acq.vbw_hz, sweep_points=acq.sweep_points,
+                            reference_level_dbm=acq.reference_level_dbm)
+
+
+class ScanController:
+    def __init__(self, scenario: Scenario, points: Sequence[ScanPoint], planner: MotionPlanner,
+                 robot: RobotBackend, analyzer: SpectrumAnalyzer, clock: Clock,
+                 journal: Journal, observers: Iterable[ScanObserver] = (),
+                 probe_position: Callable[[], np.ndarray] | None = None) -> None:
+        self.scenario = scenario
+        self.points = tuple(points)
+        self.planner = planner
+        self.robot = robot
+        self.analyzer = analyzer
+        self.clock = clock
+        self.journal = journal
+        self.observers = tuple(observers)
+        self.probe_position = probe_position
+
+    def run(self, skip: frozenset[int] = frozenset(), configure: bool = True) -> ScanOutcome:
+        t_wall = time.perf_counter()
+        if configure:
+            self.analyzer.configure(analyzer_settings(self.scenario))
+        starts = [obs.on_point_start for obs in self.observers if hasattr(obs, "on_point_start")]
+        for point in self.points:
+            if point.index in skip:
+                continue
+            for start in starts:
+                start(point)
+            record, motion = self._measure(point)
+            self.journal.append(record)
+            for obs in self.observers:
+                obs.on_point(record, motion)
+        records = self.journal.records
+        completeness = check_completeness(records, [p.index for p in self.points])
+        return ScanOutcome(records, completeness.complete, completeness.summary(),
+                           self.clock.now_s(), time.perf_counter() - t_wall)
+
+    def _measure(self, point: ScanPoint) -> tuple[PointRecord, PointMotion | None]:
+        base = {"index": point.index, "phi_deg": point.phi_deg, "theta_deg": point.theta_deg,
+                "radius_m": point.radius_m}
+        motion = self.planner.plan_point(point, self.robot.joint_positions())
+        if not motion.reachable:
+            return PointRecord(**base, status="unreachable", reason=motion.reason,
+                               lab_time_s=self.clock.now_s(), wall_time_utc=utc_now_iso()), motion
+        plan = motion.plan
+        timing = {"planning_ms": plan.planning_time_s * 1e3, "planner": plan.planner,
+                  "path_length_rad": plan.path_length_rad, "home_fallback": plan.home_fallback}
+        try:
+            t0 = self.clock.now_s()
+            self.robot.execute(motion.trajectory)
+            t1 = self.clock.now_s()
+            self.robot.wait_settled()
+            t2 = self.clock.now_s()
+        except RobotFault as exc:
+            raise RobotFault(f"point {point.index} (phi {point.phi_deg:g}, theta "
+                             f"{point.theta_deg:g} deg): {exc}") from exc
+        try:
+            acq = self.analyzer.acquire(self.scenario.acquisition.dwell_s, self.clock)
+        except InstrumentError as exc:
+            raise InstrumentError(f"point {point.index}: {exc}") from exc
+        t3 = self.clock.now_s()
+        acq_cfg = self.scenario.acquisition
+        valid, reason = check_power(acq.power_dbm, acq_cfg.power_min_dbm, acq_cfg.power_max_dbm)
+        probe = None if self.probe_position is None else tuple(self.probe_position())
+        record = PointRecord(
+            **base,
+            status="measured" if valid else "invalid",
+            power_dbm=acq.power_dbm,
+            reason=reason,
+            valid=valid,
+            lab_time_s=t3,
+            wall_time_utc=utc_now_iso(),
+            motion_s=t1 - t0,
+            settle_s=t2 - t1,
+            dwell_s=acq_cfg.dwell_s,
+            acquire_s=max(t3 - t2 - acq_cfg.dwell_s, 0.0),
+            q_rad=tuple(self.robot.joint_positions()),
+            probe_position_true_m=probe,
+            noise_floor_dbm=acq.noise_floor_dbm,
+            **timing,
+        )
+        return record, motion

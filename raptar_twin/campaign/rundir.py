@@ -1,0 +1,109 @@
+"""A campaign's run directory around the scan loop: open or resume, then metrics and report.
+
+Backends are built by ``cli`` and handed in; this module only wires the controller, the
+journal, the reference and the post-processing together.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import sys
+from dataclasses import dataclass
+from importlib import metadata
+from pathlib import Path
+
+from raptar_twin.scenario.grid import nominal_probe_poses, scan_points
+from raptar_twin.campaign.journal import (
+    SCAN_CSV_NAME,
+    Journal,
+    check_completeness,
+    export_scan_csv,
+    load_meta,
+    read_journal,
+    JOURNAL_NAME,
+    write_json_atomic,
+)
+from raptar_twin.analysis.metrics import compute_scan_metrics
+from raptar_twin.analysis.report import write_report
+from raptar_twin.rf import RfConfig, build_rf_model, rf_config_from_mapping
+from raptar_twin.rf.reference import free_space_reference, write_reference_csv
+from raptar_twin.scenario.spec import Scenario
+from raptar_twin.cell.scene import nominal_scene
+
+REFERENCE_NAME = "reference.csv"
+METRICS_NAME = "metrics.json"
+_VERSIONED = ("raptar-twin", "mujoco", "numpy", "scipy", "ompl", "ruckig", "frankik", "pyvisa",
+              "pyvisa-py", "rerun-sdk")
+
+
+def rf_config(scenario: Scenario) -> RfConfig:
+    return rf_config_from_mapping(dict(scenario.rf_overrides), scenario.source)
+
+
+def versions() -> dict[str, str]:
+    out = {"python": sys.version.split()[0], "platform": platform.platform()}
+    for name in _VERSIONED:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def reference_powers(scenario: Scenario) -> dict[int, float]:
+    """Idealized free-space reference at the nominal poses, keyed by scan index."""
+    points = scan_points(scenario.grid)
+    model = build_rf_model(rf_config(scenario), base_dir=Path(scenario.source).parent)
+    dut = nominal_scene(scenario.rig).dut_pose()
+    powers = free_space_reference(model, points, dut, nominal_probe_poses(scenario, points))
+    return {p.index: float(v) for p, v in zip(points, powers)}
+
+
+@dataclass(frozen=True)
+class OpenRun:
+    journal: Journal
+    done: frozenset[int]
+    resumed: bool
+    note: str | None  # e.g. "dropped a torn last line (57 bytes)"
+
+
+def open_run(scenario: Scenario, run_dir: Path, meta: dict, resume: bool) -> OpenRun:
+    if resume:
+        state = Journal.resume(run_dir, scenario.hash)
+        note = (f"dropped a torn last line ({state.dropped_bytes} bytes)"
+                if state.dropped_bytes else None)
+        return OpenRun(state.journal, state.done_indices, True, note)
+    return OpenRun(Journal.create(run_dir, scenario.text, scenario.hash, meta), frozenset(),
+                   False, None)
+
+
+def finish_run(run_dir: Path, scenario: Scenario, *, reference: dict | None = None,
+               external: bool = False, write_plots: bool = True) -> dict:
+    """scan.csv, metrics.json and report.md from the journal; returns the metrics.
+
+    ``reference``: keyed by scan index or by (phi_deg, theta_deg, radius_m). By default (and
+    whenever ``external`` is False) it is the twin's idealized free-space reference, which is
+    also written to reference.csv.
+    """
+    run_dir = Path(run_dir)
+    records = read_journal(run_dir / JOURNAL_NAME).records
+    points = scan_points(scenario.grid)
+    if reference is None:
+        reference = reference_powers(scenario)
+    if not external:
+        write_reference_csv(run_dir / REFERENCE_NAME, points,
+                            [reference[p.index] for p in points])
+    export_scan_csv(records, run_dir / SCAN_CSV_NAME)
+    completeness = check_completeness(records, [p.index for p in points])
+    metrics = compute_scan_metrics(records, reference, expected=len(points))
+    result = metrics.to_json_dict() | {"completeness": completeness.to_json_dict()}
+    write_json_atomic(run_dir / METRICS_NAME, result)
+    if write_plots:
+        write_report(run_dir, records, reference, metrics, scenario.name, load_meta(run_dir),
+                     completeness=completeness)
+    return result
+
+
+def load_metrics(run_dir: Path) -> dict:
+    return json.loads((Path(run_dir) / METRICS_NAME).read_text())

@@ -1,0 +1,206 @@
+"""MJCF assembly of the measurement cell: one model for planning (collision) and physics.
+
+``assets/panda/panda.xml`` plus the small fixture files in ``assets/fixtures`` are composed with
+dm_control's ``mjcf`` attachment. The rig parameters (bracket Euler offsets and translation, riser,
+DUT position) come from the scenario's :class:`~raptar_twin.scenario.spec.RigSpec`; the twin builds the
+*as-built* variant by passing the perturbed ``T_offset`` / DUT shift explicitly.
+
+Names in the compiled model follow the attachment tree: robot geoms ``panda/<geom>``, tool geoms
+``panda/bracket/plate``, ``panda/bracket/arm``, ``panda/mixer/body``, ``panda/horn/flare``;
+static geoms ``table/top``, ``dut/fixture``, ``riser/block``, ``absorbers/table_sheet``,
+``absorbers/overhead_sheet``; sites ``panda/flange``, ``panda/horn/aperture`` (the probe frame),
+``dut/antenna`` (the sphere centre / DUT antenna frame).
+
+MuJoCo's parent filter is disabled because it would also hide tool-vs-link6 contacts (the tool
+is welded to link7, whose parent is link6); the allowed pairs are listed explicitly instead.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from functools import lru_cache
+from importlib import resources
+
+import mujoco
+import numpy as np
+
+from raptar_twin.geometry import (
+    invert,
+    make_transform,
+    offset_transform,
+    quat_wxyz_from_matrix,
+)
+from raptar_twin.scenario.spec import RigSpec
+
+# dm_control imports glfw for rendering, which warns on a headless machine; we never render.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+ASSETS = resources.files("raptar_twin.assets")
+N_JOINTS = 7
+TABLE_TOP_Z_M = 0.02
+
+# Adjacent links touch by construction at their joints: never a collision.
+ADJACENT_LINK_PAIRS = tuple((f"link{i}", f"link{i + 1}") for i in range(7))
+STATIC_BODIES = ("table/", "dut/", "riser/", "absorbers/", "corner_reflector/")
+TOOL_GEOMS = ("panda/bracket/plate", "panda/bracket/arm", "panda/mixer/body", "panda/horn/flare")
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A box that exists only where it is added (e.g. only in the as-built world)."""
+
+    name: str
+    half_size_m: tuple[float, float, float]
+    pos_m: tuple[float, float, float]
+    quat_wxyz: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    """Everything that shapes one compiled cell model."""
+
+    T_offset: tuple  # flange -> probe aperture, 4x4 as nested tuples (hashable)
+    sphere_centre_m: tuple[float, float, float]
+    dut_fixture_center_m: tuple[float, float, float]
+    riser: bool
+    riser_height_m: float
+    absorbers: bool
+    corner_reflector: bool
+    obstacles: tuple[Obstacle, ...] = ()
+
+
+def scene_config(rig: RigSpec, *, T_offset: np.ndarray | None = None,
+                 dut_shift_m=(0.0, 0.0, 0.0), obstacles: tuple[Obstacle, ...] = ()) -> SceneConfig:
+    """Nominal scene for a rig; pass ``T_offset`` / ``dut_shift_m`` for an as-built variant."""
+    if T_offset is None:
+        T_offset = nominal_offset(rig)
+    shift = np.asarray(dut_shift_m, dtype=float)
+    lift = np.array([0.0, 0.0, rig.lift_m])
+    return SceneConfig(
+        T_offset=tuple(map(tuple, np.asarray(T_offset, dtype=float))),
+        sphere_centre_m=tuple(np.asarray(rig.sphere_centre_m) + shift),
+        dut_fixture_center_m=tuple(np.asarray(rig.dut_fixture_center_m) + lift + shift),
+        riser=rig.riser,
+        riser_height_m=rig.riser_height_m,
+        absorbers=rig.absorbers,
+        corner_reflector=rig.corner_reflector,
+        obstacles=tuple(obstacles),
+    )
+
+
+def nominal_offset(rig: RigSpec) -> np.ndarray:
+    gamma, beta, alpha = rig.bracket_euler_deg
+    return offset_transform(gamma, beta, alpha, rig.bracket_translation_m)
+
+
+def _mjcf():
+    from dm_control import mjcf  # heavy import, only when a model is built
+
+    return mjcf
+
+
+def _fixture(name: str):
+    return _mjcf().from_path(str(ASSETS / "fixtures" / f"{name}.xml"))
+
+
+def _pose_attrs(T: np.ndarray) -> dict:
+    return {"pos": T[:3, 3].tolist(), "quat": quat_wxyz_from_matrix(T[:3, :3]).tolist()}
+
+
+def build_mjcf(config: SceneConfig):
+    """The composed ``mjcf.RootElement`` (kept separate so viz can read the geometry)."""
+    mjcf = _mjcf()
+    root = mjcf.RootElement(model="raptar_cell")
+    root.option.timestep = 0.002
+    root.option.integrator = "implicitfast"
+    root.option.flag.filterparent = "disable"
+
+    panda = mjcf.from_path(str(ASSETS / "panda" / "panda.xml"))
+    flange = panda.find("body", "flange")
+    tool_root = flange.add("site", name="tool_root")
+    tool_root.attach(_fixture("bracket"))
+    tool_root.attach(_fixture("mixer"))
+    T_offset = np.array(config.T_offset)
+    flange.add("site", name="probe_mount", **_pose_attrs(T_offset)).attach(_fixture("horn"))
+    root.worldbody.attach(panda)
+
+    root.worldbody.attach(_fixture("table"))
+    dut_center = np.array(config.dut_fixture_center_m)
+    dut = _fixture("dut")
+    dut.find("site", "antenna").pos = (np.array(config.sphere_centre_m) - dut_center).tolist()
+    root.worldbody.add("site", name="dut_mount", pos=dut_center.tolist()).attach(dut)
+    if config.riser:
+        base = [dut_center[0], dut_center[1], TABLE_TOP_Z_M]
+        root.worldbody.add("site", name="riser_mount", pos=base).attach(_fixture("riser"))
+    if config.absorbers:
+        root.worldbody.attach(_fixture("absorbers"))
+    if config.corner_reflector:
+        apex = np.array(config.sphere_centre_m)
+        root.worldbody.add("site", name="reflector_mount", pos=apex.tolist()).attach(
+            _fixture("corner_reflector"))
+    for ob in config.obstacles:
+        root.worldbody.add("geom", name=ob.name, type="box", size=list(ob.half_size_m),
+                           pos=list(ob.pos_m), quat=list(ob.quat_wxyz), contype=1,
+                           conaffinity=1, group=1,
+                           rgba=[0.9, 0.1, 0.1, 0.6])
+    for a, b in ADJACENT_LINK_PAIRS:
+        root.contact.add("exclude", body1=panda.find("body", a), body2=panda.find("body", b))
+    return root
+
+
+class Scene:
+    """A compiled cell model plus the indices every consumer needs."""
+
+    def __init__(self, config: SceneConfig) -> None:
+        root = build_mjcf(config)
+        self.config = config
+        self.model = mujoco.MjModel.from_xml_string(root.to_xml_string(), root.get_assets())
+        m = self.model
+        # Franka's controller compensates gravity including the configured tool payload; the
+        # twin's position actuators get the same help (static bodies are unaffected).
+        m.body_gravcomp[:] = 1.0
+        self.T_offset = np.array(config.T_offset)
+        self.joint_ids = np.array([m.joint(f"panda/joint{i + 1}").id for i in range(N_JOINTS)])
+        self.qpos_adr = m.jnt_qposadr[self.joint_ids].copy()
+        self.dof_adr = m.jnt_dofadr[self.joint_ids].copy()
+        self.flange_site = m.site("panda/flange").id
+        self.probe_site = m.site("panda/horn/aperture").id
+        self.dut_site = m.site("dut/antenna").id
+        self.q_min_rad = m.jnt_range[self.joint_ids, 0].copy()
+        self.q_max_rad = m.jnt_range[self.joint_ids, 1].copy()
+        self.geom_names = tuple(m.geom(i).name for i in range(m.ngeom))
+        self._data = mujoco.MjData(m)
+        mujoco.mj_kinematics(m, self._data)
+        self._T_world_dut = self.site_pose(self._data, self.dut_site)  # static: compute once
+
+    @property
+    def sphere_centre_m(self) -> np.ndarray:
+        return np.array(self.config.sphere_centre_m)
+
+    def site_pose(self, data: mujoco.MjData, site_id: int) -> np.ndarray:
+        return make_transform(data.site_xmat[site_id].reshape(3, 3), data.site_xpos[site_id])
+
+    def fk(self, q_rad) -> tuple[np.ndarray, np.ndarray]:
+        """(T_world_flange, T_world_probe) for a joint configuration (kinematics only)."""
+        d = self._data
+        d.qpos[self.qpos_adr] = q_rad
+        mujoco.mj_kinematics(self.model, d)
+        return self.site_pose(d, self.flange_site), self.site_pose(d, self.probe_site)
+
+    def dut_pose(self) -> np.ndarray:
+        """T_world_dut: the DUT antenna site (axes parallel to the base frame; sphere centre)."""
+        return self._T_world_dut.copy()
+
+    def flange_from_probe(self, T_world_probe: np.ndarray) -> np.ndarray:
+        return T_world_probe @ invert(self.T_offset)
+
+
+@lru_cache(maxsize=16)
+def compiled_scene(config: SceneConfig) -> Scene:
+    """Compiling costs ~0.1 s; configurations repeat (nominal rig per scenario), so cache them."""
+    return Scene(config)
+
+
+def nominal_scene(rig: RigSpec) -> Scene:
+    return compiled_scene(scene_config(rig))

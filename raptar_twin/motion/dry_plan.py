@@ -1,0 +1,74 @@
+"""Offline dry plan of a whole scan (the ``plan`` command): IK + planning for every point.
+
+The robot is assumed to arrive at each planned goal, so the next point plans from there, as in
+the scan loop. The estimated lab time adds the timed trajectories, the dwell per measured point
+and the analyzer sweep time; settling is measured by the twin during a run, not estimated here.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from raptar_twin.scenario.grid import scan_points
+from raptar_twin.motion.planner import MotionPlanner, PointMotion
+from raptar_twin.scenario.spec import Scenario
+
+
+def percentile(values, q: float) -> float | None:
+    return float(np.percentile(values, q)) if len(values) else None
+
+
+def sweep_time_s(span_hz: float, rbw_hz: float) -> float:
+    """Swept-analyzer sweep time ~ k * span / RBW^2 (k ~ 2 for Keysight's Gaussian RBW filters)."""
+    return max(2.0 * span_hz / rbw_hz**2, 1e-3)
+
+
+def plan_motions(scenario: Scenario, *, planner: str | None = None, seed: int | None = 0,
+                 progress: Callable[[int, int, float], None] | None = None,
+                 motion_planner: MotionPlanner | None = None) -> list[PointMotion]:
+    mp = motion_planner or MotionPlanner(scenario, planner=planner, seed=seed)
+    points = scan_points(scenario.grid)
+    q = mp.home_q
+    out = []
+    t0 = time.perf_counter()
+    for i, point in enumerate(points):
+        motion = mp.plan_point(point, q)
+        if motion.reachable:
+            q = motion.q_goal_rad
+        out.append(motion)
+        if progress:
+            progress(i + 1, len(points), t0)
+    return out
+
+
+def summarize(scenario: Scenario, motions: list[PointMotion]) -> dict:
+    reachable = [m for m in motions if m.reachable]
+    planning_ms = [m.plan.planning_time_s * 1e3 for m in reachable]
+    ik_ms = [m.ik.solve_time_s * 1e3 for m in motions]
+    acq = scenario.acquisition
+    per_point_s = acq.dwell_s + sweep_time_s(acq.span_hz, acq.rbw_hz)
+    motion_s = sum(m.trajectory.duration_s for m in reachable)
+    n = len(motions)
+    return {
+        "scenario": scenario.name,
+        "points": n,
+        "reachable": len(reachable),
+        "coverage": len(reachable) / n if n else 0.0,
+        "ik_median_ms": percentile(ik_ms, 50),
+        "planning_median_ms": percentile(planning_ms, 50),
+        "planning_p95_ms": percentile(planning_ms, 95),
+        "path_length_rad_mean": float(np.mean([m.plan.path_length_rad for m in reachable]))
+        if reachable else None,
+        "home_fallbacks": sum(m.plan.home_fallback for m in reachable),
+        "estimated_lab_s": motion_s + len(reachable) * per_point_s,
+        "unreachable": [{"index": m.point.index, "phi_deg": m.point.phi_deg,
+                         "theta_deg": m.point.theta_deg, "radius_m": m.point.radius_m,
+                         "reason": m.reason} for m in motions if not m.reachable],
+    }
+
+
+def plan_scenario(scenario: Scenario, **kwargs) -> dict:
+    return summarize(scenario, plan_motions(scenario, **kwargs))

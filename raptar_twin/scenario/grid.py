@@ -1,0 +1,51 @@
+"""Scenario grid -> ordered scan points.
+
+Order: shells in the order the scenario lists them; within a shell, theta rings ascending; within
+a ring, phi ascending ("rows") or alternating direction ring by ring ("serpentine", which saves the
+long joint-7 unwind between rings). The theta = 0 ring keeps all its phi points: the probe rolls
+in place at the pole, which the published point counts include.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from raptar_twin.geometry import make_transform, probe_pose
+from raptar_twin.scenario.spec import GridSpec, Scenario
+
+
+@dataclass(frozen=True)
+class ScanPoint:
+    index: int  # position in scan order, the journal key
+    phi_deg: float
+    theta_deg: float
+    radius_m: float
+
+
+def scan_points(grid: GridSpec) -> tuple[ScanPoint, ...]:
+    points: list[ScanPoint] = []
+    ring = 0
+    for shell in grid.shells:
+        n_phi = round(360.0 / shell.dphi_deg)
+        phis = [round((grid.phi_start_deg + k * shell.dphi_deg) % 360.0, 9) for k in range(n_phi)]
+        for theta in shell.theta_deg:
+            ordered = phis[::-1] if grid.order == "serpentine" and ring % 2 == 1 else phis
+            start = len(points)
+            points.extend([ScanPoint(start + i, phi, theta, shell.radius_m)
+                           for i, phi in enumerate(ordered)])
+            ring += 1
+    return tuple(points)
+
+
+def sphere_centre_transform(scenario: Scenario) -> np.ndarray:
+    """T_base_centre: sphere-centre frame (axes parallel to the base frame) in the base frame."""
+    return make_transform(None, scenario.rig.sphere_centre_m)
+
+
+def nominal_probe_poses(scenario: Scenario, points=None) -> list[np.ndarray]:
+    """Nominal probe aperture targets (base frame) for the scenario's grid."""
+    T_centre = sphere_centre_transform(scenario)
+    pts = scan_points(scenario.grid) if points is None else points
+    return [probe_pose(T_centre, p.phi_deg, p.theta_deg, p.radius_m) for p in pts]

@@ -1,0 +1,410 @@
+"""TOML scenario -> validated, frozen :class:`Scenario`.
+
+Every problem is reported as one :class:`~raptar_twin.errors.ScenarioError` naming the file,
+the dotted field path (``grid.shells[0].radius_m``) and what is wrong; unknown keys are
+rejected too, so a typo never silently falls back to a default.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from raptar_twin.errors import ScenarioError, unknown_choice
+
+_REQUIRED = object()
+
+SCAN_ORDERS = ("rows", "serpentine")
+IK_SELECTIONS = ("least_motion", "max_clearance")
+ROBOT_PROFILES = ("panda", "fr3")
+
+# Released lab script / DESIGN.md facts (robot base frame, metres).
+HOME_Q_RAD = (0.15, -0.16, 0.22, -2.41, 0.10, 2.25, 0.6)
+# The sphere centre is the home flange (x, y) at z = 0.125 m (DUT on the table).
+HOME_FLANGE_XY_M = (0.43712, 0.17257)
+DUT_FIXTURE_CENTER_M = (0.44, 0.17, 0.07)
+
+
+@dataclass(frozen=True)
+class Shell:
+    """One radius of the scan: every (phi, theta) on it."""
+
+    radius_m: float
+    dphi_deg: float
+    theta_deg: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class GridSpec:
+    shells: tuple[Shell, ...]
+    order: str = "serpentine"  # "rows": phi ascending on every ring; "serpentine": alternate
+    phi_start_deg: float = 0.0
+
+
+@dataclass(frozen=True)
+class RigSpec:
+    """Nominal rig: what the lab believes was built."""
+
+    riser: bool = False
+    riser_height_m: float = 0.1
+    dut_fixture_center_m: tuple[float, float, float] = DUT_FIXTURE_CENTER_M
+    # Antenna reference point (sphere centre) with the DUT on the table; the riser lifts it.
+    antenna_reference_m: tuple[float, float, float] = (*HOME_FLANGE_XY_M, 0.125)
+    bracket_euler_deg: tuple[float, float, float] = (-100.0, 0.0, 0.0)  # gamma, beta, alpha (Z-Y-X)
+    bracket_translation_m: tuple[float, float, float] = (0.035, -0.035, 0.05)
+    bracket_tolerance_m: float = 0.002
+    bracket_tolerance_deg: float = 1.0
+    absorbers: bool = True
+    corner_reflector: bool = False
+
+    @property
+    def lift_m(self) -> float:
+        return self.riser_height_m if self.riser else 0.0
+
+    @property
+    def sphere_centre_m(self) -> tuple[float, float, float]:
+        x, y, z = self.antenna_reference_m
+        return (x, y, z + self.lift_m)
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    profile: str = "panda"
+    scaling: float = 0.05  # velocity/acceleration/jerk scaling (the lab runs at 5-10 %)
+    home_q_rad: tuple[float, ...] = HOME_Q_RAD
+    repeatability_m: float = 1e-4  # Panda ISO 9283 pose repeatability, +-0.1 mm
+    # The live safety shadow stops a hardware motion closer than this to the environment.
+    # Planning keeps ik.min_clearance_m; the difference absorbs tracking error between the plan
+    # and the measured arm, so a motion planned at the clearance boundary is not stopped.
+    safety_clearance_m: float = 1e-3
+
+
+@dataclass(frozen=True)
+class IKSpec:
+    selection: str = "least_motion"
+    min_clearance_m: float = 0.002
+    sigma_min: float = 0.01  # smallest singular value of the 6x7 Jacobian accepted
+    q7_samples: int = 24  # q7 sweep resolution for the analytic enumeration
+
+
+@dataclass(frozen=True)
+class PlanningSpec:
+    planner: str = "RRTConnect"
+    timeout_s: float = 2.0
+
+
+@dataclass(frozen=True)
+class AcquisitionSpec:
+    dwell_s: float = 20.0
+    center_freq_hz: float = 60.5e9
+    span_hz: float = 20e6
+    rbw_hz: float = 1e6
+    vbw_hz: float = 1e6
+    sweep_points: int = 1001
+    reference_level_dbm: float = -10.0
+    power_min_dbm: float = -90.0  # link-budget bounds for the validity check
+    power_max_dbm: float = -10.0
+    timeout_s: float = 10.0
+
+
+@dataclass(frozen=True)
+class ExpectSpec:
+    """CI regression bands for a scenario run on the twin (None: not checked)."""
+
+    coverage_min: float | None = None
+    mae_db_max: float | None = None
+    pearson_min: float | None = None
+    repeat_mae_db_max: float | None = None
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: str
+    grid: GridSpec
+    rig: RigSpec = RigSpec()
+    robot: RobotSpec = RobotSpec()
+    ik: IKSpec = IKSpec()
+    planning: PlanningSpec = PlanningSpec()
+    acquisition: AcquisitionSpec = AcquisitionSpec()
+    rf_overrides: tuple[tuple[str, Any], ...] = ()  # [rf] table, keys = RfConfig field names
+    expect: ExpectSpec = ExpectSpec()
+    source: str = "<memory>"
+    text: str = field(default="", repr=False)
+
+    @property
+    def hash(self) -> str:
+        return hashlib.sha256(self.text.encode()).hexdigest()
+
+
+class _Table:
+    """Typed, path-aware reader over one TOML table; rejects keys it was never asked for."""
+
+    def __init__(self, file: str, path: str, data: Any) -> None:
+        self.file, self.path = file, path
+        if not isinstance(data, dict):
+            raise ScenarioError(file, path or "<root>", f"must be a table, got {_type(data)}")
+        self.data = data
+        self.seen: set[str] = set()
+
+    def _name(self, key: str) -> str:
+        return f"{self.path}.{key}" if self.path else key
+
+    def error(self, key: str, problem: str) -> ScenarioError:
+        return ScenarioError(self.file, self._name(key), problem)
+
+    def _get(self, key: str, default: Any) -> Any:
+        self.seen.add(key)
+        if key not in self.data:
+            if default is _REQUIRED:
+                raise self.error(key, "missing required field")
+            return default
+        return self.data[key]
+
+    def has(self, key: str) -> bool:
+        return key in self.data
+
+    def number(self, key, default=_REQUIRED, *, gt=None, ge=None, le=None, lt=None, integer=False):
+        value = self._get(key, default)
+        if value is default and key not in self.data:
+            return value
+        return self._check_number(key, value, gt=gt, ge=ge, le=le, lt=lt, integer=integer)
+
+    def _check_number(self, key, value, *, gt=None, ge=None, le=None, lt=None, integer=False):
+        kind = "an integer" if integer else "a number"
+        ok_types = (int,) if integer else (int, float)
+        if isinstance(value, bool) or not isinstance(value, ok_types):
+            raise self.error(key, f"must be {kind}, got {_type(value)} {value!r}")
+        if not integer and not math.isfinite(value):
+            raise self.error(key, f"must be finite, got {value!r}")
+        for bound, test, word in ((gt, lambda v, b: v > b, ">"), (ge, lambda v, b: v >= b, ">="),
+                                  (le, lambda v, b: v <= b, "<="), (lt, lambda v, b: v < b, "<")):
+            if bound is not None and not test(value, bound):
+                raise self.error(key, f"must be {word} {bound}, got {value!r}")
+        return int(value) if integer else float(value)
+
+    def numbers(self, key, default=_REQUIRED, *, length=None, **bounds) -> tuple[float, ...]:
+        value = self._get(key, default)
+        if value is default and key not in self.data:
+            return value
+        if not isinstance(value, list):
+            raise self.error(key, f"must be an array of numbers, got {_type(value)}")
+        if length is not None and len(value) != length:
+            raise self.error(key, f"must have {length} elements, got {len(value)}")
+        if not value:
+            raise self.error(key, "must not be empty")
+        return tuple(self._check_number(f"{key}[{i}]", v, **bounds) for i, v in enumerate(value))
+
+    def boolean(self, key, default=_REQUIRED) -> bool:
+        value = self._get(key, default)
+        if not isinstance(value, bool):
+            raise self.error(key, f"must be true or false, got {_type(value)} {value!r}")
+        return value
+
+    def string(self, key, default=_REQUIRED, *, choices=None) -> str:
+        value = self._get(key, default)
+        if not isinstance(value, str):
+            raise self.error(key, f"must be a string, got {_type(value)} {value!r}")
+        if choices is not None and value not in choices:
+            raise self.error(key, unknown_choice("value", value, choices))
+        return value
+
+    def table(self, key) -> _Table:
+        return _Table(self.file, self._name(key), self._get(key, {}))
+
+    def tables(self, key) -> list[_Table]:
+        value = self._get(key, _REQUIRED)
+        if not isinstance(value, list) or not value:
+            raise self.error(key, "must be a non-empty array of tables ([[...]])")
+        return [_Table(self.file, f"{self._name(key)}[{i}]", v) for i, v in enumerate(value)]
+
+    def finish(self) -> None:
+        unknown = sorted(set(self.data) - self.seen)
+        if unknown:
+            valid = ", ".join(sorted(self.seen))
+            raise self.error(unknown[0], f"unknown field; valid fields here: {valid}")
+
+
+def _type(value: Any) -> str:
+    return {bool: "boolean", int: "integer", float: "float", str: "string", list: "array",
+            dict: "table"}.get(type(value), type(value).__name__)
+
+
+def _theta_values(t: _Table) -> tuple[float, ...]:
+    if t.has("theta_deg"):
+        values = t.numbers("theta_deg", ge=0.0, le=90.0)
+        if list(values) != sorted(set(values)):
+            raise t.error("theta_deg", "must be strictly increasing")
+        return values
+    theta_max = t.number("theta_max_deg", le=90.0, ge=0.0)
+    theta_min = t.number("theta_min_deg", 0.0, ge=0.0, le=theta_max)
+    step = t.number("dtheta_deg", gt=0.0)
+    count = int(math.floor((theta_max - theta_min) / step + 1e-9)) + 1
+    return tuple(round(theta_min + i * step, 9) for i in range(count))
+
+
+def _shell(t: _Table) -> Shell:
+    radius = t.number("radius_m", gt=0.0, le=2.0)
+    dphi = t.number("dphi_deg", gt=0.0, le=360.0)
+    if abs(360.0 / dphi - round(360.0 / dphi)) > 1e-9:
+        raise t.error("dphi_deg", f"must divide 360 evenly, got {dphi!r}")
+    shell = Shell(radius, dphi, _theta_values(t))
+    t.finish()
+    return shell
+
+
+def _grid(t: _Table) -> GridSpec:
+    shells = tuple(_shell(s) for s in t.tables("shells"))
+    spec = GridSpec(shells, t.string("order", "serpentine", choices=SCAN_ORDERS),
+                    t.number("phi_start_deg", 0.0, ge=0.0, lt=360.0))
+    t.finish()
+    return spec
+
+
+def _rig(t: _Table) -> RigSpec:
+    d = RigSpec()
+    euler = t.numbers("bracket_euler_deg", d.bracket_euler_deg, length=3, ge=-360.0, le=360.0)
+    spec = RigSpec(
+        riser=t.boolean("riser", d.riser),
+        riser_height_m=t.number("riser_height_m", d.riser_height_m, gt=0.0, le=0.5),
+        dut_fixture_center_m=t.numbers("dut_fixture_center_m", d.dut_fixture_center_m, length=3),
+        antenna_reference_m=t.numbers("antenna_reference_m", d.antenna_reference_m, length=3),
+        bracket_euler_deg=euler,
+        bracket_translation_m=t.numbers("bracket_translation_m", d.bracket_translation_m,
+                                        length=3, ge=-0.2, le=0.2),
+        bracket_tolerance_m=t.number("bracket_tolerance_m", d.bracket_tolerance_m, ge=0.0, le=0.02),
+        bracket_tolerance_deg=t.number("bracket_tolerance_deg", d.bracket_tolerance_deg,
+                                       ge=0.0, le=10.0),
+        absorbers=t.boolean("absorbers", d.absorbers),
+        corner_reflector=t.boolean("corner_reflector", d.corner_reflector),
+    )
+    t.finish()
+    return spec
+
+
+def _robot(t: _Table) -> RobotSpec:
+    d = RobotSpec()
+    spec = RobotSpec(
+        profile=t.string("profile", d.profile, choices=ROBOT_PROFILES),
+        scaling=t.number("scaling", d.scaling, gt=0.0, le=1.0),
+        home_q_rad=t.numbers("home_q_rad", d.home_q_rad, length=7),
+        repeatability_m=t.number("repeatability_m", d.repeatability_m, ge=0.0, le=0.01),
+        safety_clearance_m=t.number("safety_clearance_m", d.safety_clearance_m, ge=0.0, le=0.1),
+    )
+    t.finish()
+    return spec
+
+
+def _ik(t: _Table) -> IKSpec:
+    d = IKSpec()
+    spec = IKSpec(
+        selection=t.string("selection", d.selection, choices=IK_SELECTIONS),
+        min_clearance_m=t.number("min_clearance_m", d.min_clearance_m, ge=0.0, le=0.1),
+        sigma_min=t.number("sigma_min", d.sigma_min, ge=0.0, le=1.0),
+        q7_samples=t.number("q7_samples", d.q7_samples, integer=True, ge=1, le=720),
+    )
+    t.finish()
+    return spec
+
+
+def _planning(t: _Table) -> PlanningSpec:
+    from raptar_twin.motion.planning import PLANNERS  # single source of planner names
+
+    d = PlanningSpec()
+    spec = PlanningSpec(
+        planner=t.string("planner", d.planner, choices=tuple(PLANNERS)),
+        timeout_s=t.number("timeout_s", d.timeout_s, gt=0.0, le=600.0),
+    )
+    t.finish()
+    return spec
+
+
+def _acquisition(t: _Table) -> AcquisitionSpec:
+    d = AcquisitionSpec()
+    spec = AcquisitionSpec(
+        dwell_s=t.number("dwell_s", d.dwell_s, ge=0.0, le=3600.0),
+        center_freq_hz=t.number("center_freq_hz", d.center_freq_hz, gt=1e9, le=110e9),
+        span_hz=t.number("span_hz", d.span_hz, gt=0.0),
+        rbw_hz=t.number("rbw_hz", d.rbw_hz, gt=0.0),
+        vbw_hz=t.number("vbw_hz", d.vbw_hz, gt=0.0),
+        sweep_points=t.number("sweep_points", d.sweep_points, integer=True, ge=1, le=100001),
+        reference_level_dbm=t.number("reference_level_dbm", d.reference_level_dbm,
+                                     ge=-170.0, le=30.0),
+        power_min_dbm=t.number("power_min_dbm", d.power_min_dbm),
+        power_max_dbm=t.number("power_max_dbm", d.power_max_dbm),
+        timeout_s=t.number("timeout_s", d.timeout_s, gt=0.0, le=600.0),
+    )
+    if spec.power_min_dbm >= spec.power_max_dbm:
+        raise t.error("power_min_dbm", "must be below acquisition.power_max_dbm")
+    t.finish()
+    return spec
+
+
+def _rf(t: _Table) -> tuple[tuple[str, Any], ...]:
+    if not t.data:
+        return ()
+    from raptar_twin.rf import rf_config_from_mapping
+
+    rf_config_from_mapping(t.data, t.file, t.path)  # validates names, types and ranges
+    return tuple(t.data.items())
+
+
+def _expect(t: _Table) -> ExpectSpec:
+    spec = ExpectSpec(
+        coverage_min=t.number("coverage_min", None, ge=0.0, le=1.0),
+        mae_db_max=t.number("mae_db_max", None, gt=0.0),
+        pearson_min=t.number("pearson_min", None, ge=-1.0, le=1.0),
+        repeat_mae_db_max=t.number("repeat_mae_db_max", None, gt=0.0),
+    )
+    t.finish()
+    return spec
+
+
+def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
+    """Parse and validate scenario TOML text; ``source`` names the file in errors."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(source, "<toml>", f"not valid TOML: {exc}") from None
+    root = _Table(source, "", data)
+    name = root.string("name")
+    if not name.strip():
+        raise root.error("name", "must not be empty")
+    robot = _robot(root.table("robot"))
+    ik = _ik(root.table("ik"))
+    if robot.safety_clearance_m > ik.min_clearance_m:
+        raise ScenarioError(source, "robot.safety_clearance_m",
+                            f"must not exceed ik.min_clearance_m ({ik.min_clearance_m}): the "
+                            "shadow would stop motions the planner considers clear")
+    scenario = Scenario(
+        name=name,
+        description=root.string("description", ""),
+        grid=_grid(root.table("grid")),
+        rig=_rig(root.table("rig")),
+        robot=robot,
+        ik=ik,
+        planning=_planning(root.table("planning")),
+        acquisition=_acquisition(root.table("acquisition")),
+        rf_overrides=_rf(root.table("rf")),
+        expect=_expect(root.table("expect")),
+        source=source,
+        text=text,
+    )
+    root.finish()
+    return scenario
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError(str(p), "<file>", "no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(str(p), "<file>", f"cannot read: {exc}") from None
+    return parse_scenario(text, str(p))

@@ -1,0 +1,355 @@
+"""Monte-Carlo uncertainty budget on Dask, and the campaign executor ``reproduce`` shares.
+
+``sweep SCENARIO --samples N``: for a profile (default ``semi_anechoic_lab``) run N twin campaigns
+with *no* impairment (the ideal twin: what remains is physics the reference shares, plus the
+arm's settling), with *each impairment group alone*, and with *all together*; report each
+group's MAE, RMSE and rho (mean and spread over the samples) and its contribution (mean MAE /
+RMSE above the ideal, rho below it), as a table (``sweep.md``, ``sweep.json``) and a plot
+(``sweep.png``).
+
+Each sample is a different as-built lab: its noise seed and day seed come from
+``SeedSequence((seed, crc32(config), sample))`` and, unlike in ``reproduce``, the bracket error is
+redrawn per sample (``bracket_error_per_day_enabled``), so the bracket's tolerance enters the
+budget as a distribution and not as one lab's draw. A task depends only on its seeds, results are
+gathered and ordered by (config, sample), so the table is identical whatever the number of
+workers.
+
+Dask: a ``LocalCluster`` (processes, one thread each) is created inside :func:`run_tasks` only,
+never at import; ``scheduler`` connects to an existing cluster instead (its workers need this
+package installed).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import tempfile
+import zlib
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from raptar_twin.errors import RaptarError, ScenarioError
+from raptar_twin.scenario.impairments import SEMI_ANECHOIC_LAB, Profile, apply_profile, get_profile
+from raptar_twin.scenario.spec import Scenario
+
+IDEAL = "none"
+ALL = "all"
+METRICS = ("mae_db", "rmse_db", "pearson")
+DEFAULT_WORKERS = 2
+RESULT_KEYS = ("points", "measured", "coverage", "mae_db", "rmse_db", "std_db", "pearson", "snr_db",
+               "max_prx_dbm", "peak_theta_deg", "peak_phi_deg", "median_abs_db", "max_abs_db",
+               "estimated_lab_s")
+
+
+# --- executor ------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class CampaignTask:
+    """One twin campaign, self-contained so any worker process can run it."""
+
+    key: tuple  # ordering key of the result
+    scenario_text: str
+    scenario_source: str
+    seed: int
+    day: int
+    run_dir: str | None = None  # None: a temporary directory, removed afterwards
+
+
+def run_campaign_task(task: CampaignTask) -> dict[str, Any]:
+    """Worker entry point: parse, run on the twin, return the summary (plus the run dir if kept)."""
+    from raptar_twin.cli import run_campaign
+    from raptar_twin.scenario.spec import parse_scenario
+
+    scenario = parse_scenario(task.scenario_text, task.scenario_source)
+    tmp = None
+    run_dir = task.run_dir
+    if run_dir is None:
+        tmp = tempfile.mkdtemp(prefix="raptar-sweep-")
+        run_dir = str(Path(tmp) / "run")
+    error = None
+    summary: dict[str, Any] = {}
+    completeness = None
+    try:
+        summary, completeness = run_campaign(scenario, run_dir, seed=task.seed, day=task.day,
+                                             rrd=False, quiet=True)
+    except RaptarError as exc:
+        # A faulted campaign (e.g. a contact in this sample's as-built cell) is a result too:
+        # it is reported and left out of the statistics instead of killing the whole batch.
+        error = f"{type(exc).__name__}: {exc}"
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+    out = {k: summary.get(k) for k in RESULT_KEYS}
+    out.update(key=list(task.key), seed=task.seed, day=task.day, completeness=completeness,
+               run_dir=task.run_dir, error=error)
+    return out
+
+
+def run_tasks(tasks: Sequence[CampaignTask], *, scheduler: str | None = None,
+              workers: int | None = None,
+              progress: Callable[[int, int], None] | None = None) -> list[dict[str, Any]]:
+    """Run the tasks on Dask distributed and return their results in the tasks' order.
+
+    ``scheduler``: address of a running scheduler (``tcp://host:8786``); otherwise a LocalCluster
+    of ``workers`` processes (default 2) lives for the duration of this call.
+    """
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    if workers is not None and workers < 1:
+        raise ScenarioError("<command line>", "--workers", f"must be >= 1, got {workers}")
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(n_workers=workers or DEFAULT_WORKERS, threads_per_worker=1,
+                               processes=True, dashboard_address=":0")
+        client = Client(cluster)
+    else:
+        try:
+            client = Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError) as exc:
+            raise ScenarioError("<command line>", "--scheduler",
+                                f"cannot connect to {scheduler!r}: {exc}") from None
+    try:
+        futures = client.map(run_campaign_task, list(tasks), pure=False)
+        index = {f.key: i for i, f in enumerate(futures)}
+        results: list[dict[str, Any] | None] = [None] * len(futures)
+        done = 0
+        for future in as_completed(futures):
+            results[index[future.key]] = future.result()
+            done += 1
+            if progress is not None:
+                progress(done, len(futures))
+        return results  # type: ignore[return-value]
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+# --- the Monte-Carlo budget ------------------------------------------------------------------------
+
+def sample_seeds(seed: int, config: str, sample: int) -> tuple[int, int]:
+    """(noise seed, day seed) of one sample: a pure function of (seed, config, sample)."""
+    ss = np.random.SeedSequence([int(seed), zlib.crc32(config.encode()), int(sample)])
+    noise, day = ss.generate_state(2)
+    return int(noise), int(day)
+
+
+def sweep_configs(profile: Profile, groups: Iterable[str] | None = None) -> list[tuple[str, tuple[str, ...]]]:
+    """(label, enabled groups): the ideal twin, each group alone, all groups together."""
+    chosen = tuple(profile.groups if groups is None else groups)
+    unknown = [g for g in chosen if g not in profile.groups]
+    if unknown:
+        from raptar_twin.errors import unknown_choice
+
+        raise ScenarioError("<command line>", "--impairments",
+                            unknown_choice("impairment", unknown[0], profile.groups))
+    return [(IDEAL, ()), *((g, (g,)) for g in chosen), (ALL, chosen)]
+
+
+def sweep_tasks(scenario: Scenario, profile: Profile, samples: int, seed: int = 0,
+                groups: Iterable[str] | None = None,
+                extra: dict | None = None) -> list[CampaignTask]:
+    if samples < 1:
+        raise ScenarioError("<command line>", "--samples", f"must be >= 1, got {samples}")
+    # Every sample is its own as-built lab: the bracket is redrawn with the sample's day seed.
+    rf_extra = {"bracket_error_per_day_enabled": True, **(extra or {}).get("rf", {})}
+    layer = {**(extra or {}), "rf": rf_extra}
+    tasks = []
+    for c, (label, enabled) in enumerate(sweep_configs(profile, groups)):
+        s = apply_profile(scenario, profile, enabled, layer)
+        for i in range(samples):
+            noise, day = sample_seeds(seed, label, i)
+            tasks.append(CampaignTask((c, label, i), s.text, s.source, noise, day))
+    return tasks
+
+
+@dataclass(frozen=True)
+class BudgetRow:
+    impairment: str
+    samples: int  # campaigns that finished (faulted ones are counted in ``failed``)
+    mae_db_mean: float | None
+    mae_db_std: float | None
+    rmse_db_mean: float | None
+    rmse_db_std: float | None
+    pearson_mean: float | None
+    pearson_std: float | None
+    delta_mae_db: float | None  # mean MAE above the ideal twin
+    delta_rmse_db: float | None
+    delta_pearson: float | None  # ideal rho minus this rho (>= 0: the impairment costs correlation)
+    failed: int = 0
+
+
+def _stat(values: list[float | None]) -> tuple[float | None, float | None]:
+    v = [x for x in values if x is not None and math.isfinite(x)]
+    if not v:
+        return None, None
+    return float(np.mean(v)), float(np.std(v))
+
+
+def budget_rows(results: Sequence[dict[str, Any]]) -> list[BudgetRow]:
+    """Aggregate per configuration, in config order (results carry ``key`` = (c, label, i))."""
+    by: dict[int, tuple[str, list[dict]]] = {}
+    for r in sorted(results, key=lambda r: (r["key"][0], r["key"][2])):
+        by.setdefault(r["key"][0], (r["key"][1], []))[1].append(r)
+    ok = {c: (label, [r for r in rs if not r.get("error")]) for c, (label, rs) in by.items()}
+    stats = {c: {m: _stat([r[m] for r in rs]) for m in METRICS} for c, (_, rs) in ok.items()}
+    ideal = next((stats[c] for c, (label, _) in by.items() if label == IDEAL), None)
+    rows = []
+    for c in sorted(by):
+        label, rs = by[c]
+        s = stats[c]
+
+        def delta(metric: str, sign: float = 1.0) -> float | None:
+            if ideal is None or s[metric][0] is None or ideal[metric][0] is None:
+                return None
+            return sign * (s[metric][0] - ideal[metric][0])
+
+        finished = len(ok[c][1])
+        rows.append(BudgetRow(label, finished, *s["mae_db"], *s["rmse_db"], *s["pearson"],
+                              delta("mae_db"), delta("rmse_db"), delta("pearson", -1.0),
+                              len(rs) - finished))
+    return rows
+
+
+def _f(v: float | None, digits: int = 3) -> str:
+    if v is None:
+        return "-"
+    text = f"{v:.{digits}f}"
+    return text[1:] if text.startswith("-") and float(text) == 0.0 else text  # no "-0.000"
+
+
+def budget_table_markdown(rows: Sequence[BudgetRow]) -> str:
+    lines = ["| impairment | samples | MAE dB (mean +- sd) | RMSE dB | rho | dMAE dB | dRMSE dB | "
+             "d(1-rho) |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        n = f"{r.samples}" + (f" ({r.failed} faulted)" if r.failed else "")
+        lines.append(f"| {r.impairment} | {n} | {_f(r.mae_db_mean)} +- {_f(r.mae_db_std)} | "
+                     f"{_f(r.rmse_db_mean)} +- {_f(r.rmse_db_std)} | "
+                     f"{_f(r.pearson_mean, 4)} +- {_f(r.pearson_std, 4)} | {_f(r.delta_mae_db)} | "
+                     f"{_f(r.delta_rmse_db)} | {_f(r.delta_pearson, 4)} |")
+    return "\n".join(lines)
+
+
+def write_budget_plot(rows: Sequence[BudgetRow], path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    shown = [r for r in rows if r.impairment != IDEAL]
+    labels = [r.impairment for r in shown]
+    x = np.arange(len(shown))
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.2), sharex=True)
+    for ax, (attr, std_attr, name) in zip(axes, (("mae_db_mean", "mae_db_std", "MAE (dB)"),
+                                                 ("rmse_db_mean", "rmse_db_std", "RMSE (dB)"),
+                                                 ("pearson_mean", "pearson_std", "Pearson rho"))):
+        vals = [getattr(r, attr) if getattr(r, attr) is not None else np.nan for r in shown]
+        errs = [getattr(r, std_attr) or 0.0 for r in shown]
+        colors = ["tab:red" if r.impairment == ALL else "tab:blue" for r in shown]
+        ax.bar(x, vals, yerr=errs, color=colors, capsize=3)
+        ideal = next((getattr(r, attr) for r in rows if r.impairment == IDEAL), None)
+        if ideal is not None:
+            ax.axhline(ideal, color="k", lw=1, ls="--", label="no impairment")
+            ax.legend(fontsize=8)
+        ax.set_title(name)
+        ax.set_xticks(x, labels, rotation=60, ha="right", fontsize=8)
+        if attr == "pearson_mean":
+            lo = min([v for v in vals if math.isfinite(v)] + [ideal or 1.0])
+            ax.set_ylim(max(0.0, lo - 0.01), 1.0005)
+    fig.suptitle(title)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    scenario: str
+    profile: str
+    samples: int
+    seed: int
+    rows: tuple[BudgetRow, ...]
+    results: tuple[dict[str, Any], ...]
+    out_dir: Path | None
+
+    def to_json_dict(self) -> dict[str, Any]:
+        return {"scenario": self.scenario, "profile": self.profile, "samples": self.samples,
+                "seed": self.seed, "rows": [asdict(r) for r in self.rows],
+                "runs": [{k: v for k, v in r.items() if k != "run_dir"} for r in self.results]}
+
+
+def run_sweep(scenario: Scenario, *, samples: int, seed: int = 0,
+              profile: Profile = SEMI_ANECHOIC_LAB, groups: Iterable[str] | None = None,
+              scheduler: str | None = None, workers: int | None = None,
+              out_dir: str | Path | None = None, extra: dict | None = None,
+              progress: Callable[[int, int], None] | None = None) -> SweepResult:
+    """The Monte-Carlo budget (module docstring); writes sweep.{json,md,png} if ``out_dir``."""
+    tasks = sweep_tasks(scenario, profile, samples, seed, groups, extra)
+    results = run_tasks(tasks, scheduler=scheduler, workers=workers, progress=progress)
+    rows = tuple(budget_rows(results))
+    result = SweepResult(scenario.name, profile.name, samples, seed, rows, tuple(results),
+                         None if out_dir is None else Path(out_dir))
+    if out_dir is not None:
+        write_sweep_outputs(result, Path(out_dir))
+    return result
+
+
+def write_sweep_outputs(result: SweepResult, out: Path) -> None:
+    from raptar_twin.campaign.journal import write_json_atomic
+
+    out.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(out / "sweep.json", result.to_json_dict())
+    title = f"{result.scenario}: {result.profile}, {result.samples} samples/config, seed {result.seed}"
+    write_budget_plot(result.rows, out / "sweep.png", title)
+    faults = [r for r in result.results if r.get("error")]
+    fault_text = "".join(f"- {r['key'][1]} sample {r['key'][2]} (seed {r['seed']}, day {r['day']}): "
+                         f"{r['error']}\n" for r in faults)
+    text = (f"# Uncertainty budget: {title}\n\n"
+            "Each impairment alone and all together, on the twin (MAE/RMSE/rho against the "
+            "idealized free-space reference); d* = difference to the impairment-free twin.\n\n"
+            f"{budget_table_markdown(result.rows)}\n\n![budget](sweep.png)\n"
+            + (f"\n## Faulted campaigns (left out of the statistics)\n\n{fault_text}" if faults else ""))
+    tmp = out / ".sweep.md.tmp"
+    tmp.write_text(text)
+    tmp.replace(out / "sweep.md")
+
+
+def sweep_main(scenario_path: str, *, samples: int, seed: int = 0,
+               profile: str = SEMI_ANECHOIC_LAB.name, impairments: str | None = None,
+               scheduler: str | None = None, workers: int | None = None,
+               out: str | None = None, as_json: bool = False) -> int:
+    """``raptar-twin sweep`` (argparse lives in cli.py); returns the exit code."""
+    import sys
+    import time
+
+    from raptar_twin.scenario.spec import load_scenario
+
+    scenario = load_scenario(scenario_path)
+    prof = get_profile(profile)
+    groups = None if not impairments else [g.strip() for g in impairments.split(",") if g.strip()]
+    out_dir = Path(out or f"runs/sweep-{scenario.name}-{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}")
+    started = time.perf_counter()
+
+    def progress(done: int, total: int) -> None:
+        if not as_json:
+            sys.stderr.write(f"\rsweep: {done}/{total} campaigns, {time.perf_counter() - started:6.1f} s")
+            if done == total:
+                sys.stderr.write("\n")
+            sys.stderr.flush()
+
+    result = run_sweep(scenario, samples=samples, seed=seed, profile=prof, groups=groups,
+                       scheduler=scheduler, workers=workers, out_dir=out_dir, progress=progress)
+    if as_json:
+        print(json.dumps({"scenario": result.scenario, "profile": result.profile,
+                          "samples": result.samples, "seed": result.seed,
+                          "rows": [asdict(r) for r in result.rows], "out_dir": str(out_dir)}))
+    else:
+        print(budget_table_markdown(result.rows))
+        print(f"\n{out_dir / 'sweep.md'}, {out_dir / 'sweep.png'}")
+    return 0
