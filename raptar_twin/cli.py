@@ -244,7 +244,8 @@ def run_campaign(scenario, run_dir, *, seed: int = 0, day: int = 0, resume: bool
     from raptar_twin.campaign import rundir as campaign
     from raptar_twin.campaign.controller import ScanController
     from raptar_twin.scenario.grid import scan_points
-    from raptar_twin.campaign.journal import JOURNAL_NAME, load_meta, read_journal, utc_now_iso
+    from raptar_twin.campaign.journal import JOURNAL_NAME, load_meta, read_journal
+    from raptar_twin.records import utc_now_iso
     from raptar_twin.motion.planner import MotionPlanner
 
     points = scan_points(scenario.grid)
@@ -371,7 +372,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from raptar_twin.campaign import rundir as campaign
-    from raptar_twin.campaign.journal import load_reference_csv
+    from raptar_twin.analysis.reference_csv import load_reference_csv
 
     run_dir = Path(args.run_dir)
     scenario = _scenario_of_run(run_dir)

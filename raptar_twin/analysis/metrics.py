@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from raptar_twin.errors import ScenarioError
-from raptar_twin.campaign.journal import PointRecord, latest_by_index, point_key
+from raptar_twin.records import PointRecord, latest_by_index, point_key
 
 Reference = Mapping[int, float] | Mapping[tuple[float, float, float], float]
 

@@ -17,17 +17,18 @@ from raptar_twin.scenario.grid import nominal_probe_poses, scan_points
 from raptar_twin.campaign.journal import (
     SCAN_CSV_NAME,
     Journal,
-    check_completeness,
     export_scan_csv,
     load_meta,
     read_journal,
     JOURNAL_NAME,
-    write_json_atomic,
 )
+from raptar_twin.records import check_completeness
+from raptar_twin.files import write_json_atomic
 from raptar_twin.analysis.metrics import compute_scan_metrics
 from raptar_twin.analysis.report import write_report
 from raptar_twin.rf import RfConfig, build_rf_model, rf_config_from_mapping
-from raptar_twin.rf.reference import free_space_reference, write_reference_csv
+from raptar_twin.analysis.reference_csv import write_reference_csv
+from raptar_twin.rf.reference import free_space_reference
 from raptar_twin.scenario.spec import Scenario
 from raptar_twin.cell.scene import nominal_scene
 
@@ -92,7 +93,8 @@ def finish_run(run_dir: Path, scenario: Scenario, *, reference: dict | None = No
     if reference is None:
         reference = reference_powers(scenario)
     if not external:
-        write_reference_csv(run_dir / REFERENCE_NAME, points,
+        write_reference_csv(run_dir / REFERENCE_NAME,
+                            [(p.phi_deg, p.theta_deg, p.radius_m) for p in points],
                             [reference[p.index] for p in points])
     export_scan_csv(records, run_dir / SCAN_CSV_NAME)
     completeness = check_completeness(records, [p.index for p in points])

@@ -44,7 +44,7 @@ import numpy as np
 import rerun as rr
 
 from raptar_twin.errors import RaptarError
-from raptar_twin.campaign.journal import PointRecord
+from raptar_twin.records import PointRecord
 
 if TYPE_CHECKING:  # motion pulls in planning (OMPL); the recorder only reads T_world_probe
     from raptar_twin.motion.planner import PointMotion

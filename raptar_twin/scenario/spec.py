@@ -16,6 +16,12 @@ from typing import Any
 
 from raptar_twin.errors import ScenarioError, unknown_choice
 
+def scenario_text_hash(text: str) -> str:
+    """SHA-256 (hex) of the exact scenario text (UTF-8, no newline normalization): the identity a
+    run directory is bound to."""
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
 _REQUIRED = object()
 
 SCAN_ORDERS = ("rows", "serpentine")
@@ -138,7 +144,7 @@ class Scenario:
 
     @property
     def hash(self) -> str:
-        return hashlib.sha256(self.text.encode()).hexdigest()
+        return scenario_text_hash(self.text)
 
 
 class _Table:

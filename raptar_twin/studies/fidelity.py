@@ -432,7 +432,7 @@ def profiles_markdown() -> str:
 
 
 def write_reproduce_report(result: ReproduceResult, out: Path) -> None:
-    from raptar_twin.campaign.journal import write_json_atomic
+    from raptar_twin.files import write_json_atomic
 
     s = result.settings
     head = (f"# raptar-twin reproduce: twin vs the paper (Tables V-VII)\n\n"

@@ -301,7 +301,7 @@ def run_sweep(scenario: Scenario, *, samples: int, seed: int = 0,
 
 
 def write_sweep_outputs(result: SweepResult, out: Path) -> None:
-    from raptar_twin.campaign.journal import write_json_atomic
+    from raptar_twin.files import write_json_atomic
 
     out.mkdir(parents=True, exist_ok=True)
     write_json_atomic(out / "sweep.json", result.to_json_dict())

@@ -22,7 +22,8 @@ from raptar_twin.backends.clock import WallClock
 from raptar_twin.campaign.controller import ScanController
 from raptar_twin.errors import RobotFault
 from raptar_twin.scenario.grid import scan_points
-from raptar_twin.campaign.journal import Journal, check_completeness
+from raptar_twin.campaign.journal import Journal
+from raptar_twin.records import check_completeness
 from raptar_twin.motion.planner import MotionPlanner
 from raptar_twin.rf import build_rf_model
 from raptar_twin.cell.arm import get_profile

@@ -19,9 +19,18 @@ from hypothesis import strategies as st
 
 from raptar_twin.campaign import journal as jr
 from raptar_twin.errors import ScenarioError
-from raptar_twin.campaign.journal import (Journal, PointRecord, check_completeness, done_indices,
-                                 export_scan_csv, latest_by_index, load_reference_csv,
-                                 point_key, read_journal, scenario_hash, write_json_atomic)
+from raptar_twin.campaign.journal import Journal, export_scan_csv, read_journal
+from raptar_twin.records import (
+    PointRecord,
+    check_completeness,
+    done_indices,
+    latest_by_index,
+    point_key,
+    WALL_CLOCK_FIELDS,
+)
+from raptar_twin.analysis.reference_csv import load_reference_csv
+from raptar_twin.scenario.spec import scenario_text_hash as scenario_hash
+from raptar_twin.files import write_json_atomic
 
 SCENARIO_TEXT = '[scan]\nname = "unit"\nradius_m = 0.05\n'
 SHA256_OF_EMPTY = "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855"
@@ -116,7 +125,7 @@ def test_from_json_errors_name_source_and_field():
 def test_deterministic_dict_drops_only_wall_clock():
     rec = full_record(1)
     d = rec.deterministic_dict()
-    assert set(rec.to_dict()) - set(d) == set(jr.WALL_CLOCK_FIELDS) == {"wall_time_utc", "planning_ms"}
+    assert set(rec.to_dict()) - set(d) == set(WALL_CLOCK_FIELDS) == {"wall_time_utc", "planning_ms"}
 
 
 record_strategy = st.builds(
@@ -308,7 +317,9 @@ def test_update_meta_merges_and_protects_hash(tmp_path):
 
 WRITER_SCRIPT = textwrap.dedent("""
     import sys
-    from raptar_twin.campaign.journal import Journal, PointRecord, scenario_hash
+    from raptar_twin.campaign.journal import Journal
+    from raptar_twin.records import PointRecord
+    from raptar_twin.scenario.spec import scenario_text_hash as scenario_hash
     text = sys.argv[2]
     j = Journal.create(sys.argv[1], text, scenario_hash(text), {})
     i = 0

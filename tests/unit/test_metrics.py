@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from scipy import stats
 
 from raptar_twin.errors import ScenarioError
-from raptar_twin.campaign.journal import PointRecord
+from raptar_twin.records import PointRecord
 from raptar_twin.analysis.metrics import (ScanMetrics, compute_scan_metrics, coverage, error_stats,
                                  errors_by_index, pearson_rho, peak_direction,
                                  per_point_snr_db, repeat_scan_mae, resolve_reference,

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from matplotlib import image as mpimg
 
-from raptar_twin.campaign.journal import PointRecord, check_completeness
+from raptar_twin.records import PointRecord, check_completeness
 from raptar_twin.analysis.metrics import compute_scan_metrics, repeat_scan_mae
 from raptar_twin.analysis.report import fmt_db, fmt_num, fmt_rho, render_report_md, write_report
 

@@ -9,8 +9,10 @@ from raptar_twin.errors import ScenarioError
 from raptar_twin.geometry import make_transform, probe_pose
 from raptar_twin.scenario.grid import ScanPoint
 from raptar_twin.rf import RfConfig, build_rf_model
-from raptar_twin.rf.reference import (REFERENCE_COLUMNS, free_space_reference, read_reference_csv,
-                                      write_reference_csv)
+from raptar_twin.analysis.reference_csv import (REFERENCE_COLUMNS, load_reference_csv,
+                                               write_reference_csv)
+from raptar_twin.records import point_key
+from raptar_twin.rf.reference import free_space_reference
 
 CSV_PRECISION_DB = 1e-6
 
@@ -40,15 +42,11 @@ def test_reference_csv_round_trip(tmp_path, grid):
     T_dut, points, poses = grid
     ref = free_space_reference(build_rf_model(), points, T_dut, poses)
     path = tmp_path / "reference.csv"
-    write_reference_csv(path, points, ref)
+    write_reference_csv(path, [(p.phi_deg, p.theta_deg, p.radius_m) for p in points], ref)
     assert path.read_text().splitlines()[0] == ",".join(REFERENCE_COLUMNS)
-    rows = read_reference_csv(path)
-    assert [(r.phi_deg, r.theta_deg, r.radius_m) for r in rows] == \
-        [(p.phi_deg, p.theta_deg, p.radius_m) for p in points]
-    np.testing.assert_allclose([r.power_dbm for r in rows], ref, atol=CSV_PRECISION_DB)
-    # plain (phi, theta, r) tuples work as points too
-    write_reference_csv(path, [(1.0, 2.0, 0.1)], [-30.0])
-    assert read_reference_csv(path)[0].power_dbm == -30.0
+    rows = load_reference_csv(path)
+    assert list(rows) == [point_key(p.phi_deg, p.theta_deg, p.radius_m) for p in points]
+    np.testing.assert_allclose(list(rows.values()), ref, atol=CSV_PRECISION_DB)
 
 
 def test_reference_input_errors(tmp_path, grid):
@@ -57,8 +55,8 @@ def test_reference_input_errors(tmp_path, grid):
         free_space_reference(build_rf_model(), points, T_dut, poses[:-1])
     bad = tmp_path / "bad.csv"
     bad.write_text("phi_deg,theta_deg,radius_m,power_dbm\n0,0,0.05,nan\n")
-    with pytest.raises(ScenarioError, match="line 2"):
-        read_reference_csv(bad)
+    with pytest.raises(ScenarioError, match="row 1.power_dbm"):
+        load_reference_csv(bad)
     bad.write_text("phi,theta,r,p\n")
     with pytest.raises(ScenarioError, match="header"):
-        read_reference_csv(bad)
+        load_reference_csv(bad)

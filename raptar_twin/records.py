@@ -1,0 +1,325 @@
+"""What happened at each grid point: the record type every stage after the scan shares.
+
+:class:`PointRecord` is one journal line; :func:`check_completeness` judges a set of records
+against the expected grid. Duplicate indices: the **last record for an index wins**
+(:func:`latest_by_index`); a ``"fault"`` record is not terminal (resume retries that point),
+which is the only legitimate way an index appears twice. Two terminal records for one index are
+reported as ``duplicated`` and the run is then not complete.
+
+Serialization is canonical (fixed field order, shortest float repr, no NaN) so two runs with the
+same seed give identical records except for :data:`WALL_CLOCK_FIELDS`. Standard library only.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from typing import Any
+
+from raptar_twin.errors import ScenarioError
+
+#: Record statuses. "measured": acquired and passed the validity check; "invalid": acquired
+#: but failed it (power out of the link-budget bounds, malformed trace); "unreachable": IK or
+#: planning failed, nothing was acquired; "fault": robot/instrument stopped at this point.
+STATUSES: tuple[str, ...] = ("measured", "invalid", "unreachable", "fault")
+#: Statuses that settle a point for good; a "fault" point is retried on resume.
+TERMINAL_STATUSES: frozenset[str] = frozenset({"measured", "invalid", "unreachable"})
+#: Fields that may differ between two runs with the same seed (planning_ms is compute time).
+WALL_CLOCK_FIELDS: tuple[str, ...] = ("wall_time_utc", "planning_ms")
+
+# Rounding used to match points by coordinates (reference files, cross-run checks):
+# 1e-3 deg and 1e-5 m are far below any grid step and far above float noise.
+KEY_ANGLE_DECIMALS = 3
+KEY_RADIUS_DECIMALS = 5
+
+Q_LEN = 7
+POS_LEN = 3
+
+
+Q_LEN = 7
+POS_LEN = 3
+
+
+def utc_now_iso() -> str:
+    """Current UTC time as ISO 8601 with milliseconds, for ``PointRecord.wall_time_utc``."""
+    return datetime.now(timezone.utc).isoformat(timespec="milliseconds")
+
+
+def point_key(phi_deg: float, theta_deg: float, radius_m: float) -> tuple[float, float, float]:
+    """Canonical coordinate key: phi wrapped into [0, 360), all rounded (see KEY_* decimals).
+
+    The pole (theta = 0) is *not* collapsed: different phi there mean different probe roll.
+    """
+    phi = round(float(phi_deg) % 360.0, KEY_ANGLE_DECIMALS)
+    if phi >= 360.0:  # e.g. -1e-12 % 360 rounds up to 360.0
+        phi -= 360.0
+    phi += 0.0  # turn -0.0 into 0.0 so the key prints canonically
+    theta = round(float(theta_deg), KEY_ANGLE_DECIMALS) + 0.0
+    radius = round(float(radius_m), KEY_RADIUS_DECIMALS) + 0.0
+    return (phi, theta, radius)
+
+
+def _native(value: Any) -> Any:
+    """numpy scalars -> Python scalars (json and canonical repr need the builtins)."""
+    item = getattr(value, "item", None)
+    if item is not None and not isinstance(value, (list, tuple, str, bytes)):
+        try:
+            return item()
+        except (TypeError, ValueError):
+            return value
+    return value
+
+
+def _as_float(name: str, value: Any, *, allow_none: bool = False) -> float | None:
+    value = _native(value)
+    if value is None:
+        if allow_none:
+            return None
+        raise ValueError(f"{name}: required, got None")
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"{name}: expected a number, got {value!r}")
+    out = float(value)
+    if not math.isfinite(out):
+        raise ValueError(f"{name}: must be finite, got {out!r}")
+    return out
+
+
+def _as_bool(name: str, value: Any) -> bool:
+    value = _native(value)
+    if not isinstance(value, bool):
+        raise ValueError(f"{name}: expected true/false, got {value!r}")
+    return value
+
+
+def _as_vector(name: str, value: Any, length: int) -> tuple[float, ...] | None:
+    if value is None:
+        return None
+    try:
+        items = list(value)
+    except TypeError:
+        raise ValueError(f"{name}: expected a list of {length} numbers, got {value!r}") from None
+    if len(items) != length:
+        raise ValueError(f"{name}: expected {length} numbers, got {len(items)}")
+    return tuple(_as_float(f"{name}[{i}]", v) for i, v in enumerate(items))  # type: ignore[misc]
+
+
+@dataclass(frozen=True)
+class PointRecord:
+    """What happened at one grid point; one journal line.
+
+    Units are in the names. ``lab_time_s`` is the lab timeline (simulated clock on the twin,
+    wall clock on hardware) at acquisition; ``motion_s/settle_s/dwell_s/acquire_s`` are the lab
+    durations of the phases for this point; ``planning_ms`` is planner compute time.
+    ``q_rad`` is the executed joint configuration (7), ``probe_position_true_m`` the true
+    aperture position (3, world frame) after settling, when known. ``noise_floor_dbm`` is the
+    analyzer's noise-floor estimate for this acquisition, when known (used for SNR).
+    ``valid`` is True exactly when ``status == "measured"`` (kept explicit for readers).
+    Vectors are stored as tuples (hashable); JSON writes them as lists.
+    """
+
+    index: int
+    phi_deg: float
+    theta_deg: float
+    radius_m: float
+    status: str
+    power_dbm: float | None = None
+    reason: str | None = None
+    valid: bool = False
+    lab_time_s: float = 0.0
+    wall_time_utc: str = ""
+    motion_s: float = 0.0
+    settle_s: float = 0.0
+    dwell_s: float = 0.0
+    acquire_s: float = 0.0
+    planning_ms: float = 0.0
+    planner: str = ""
+    path_length_rad: float = 0.0
+    home_fallback: bool = False
+    q_rad: tuple[float, ...] | None = None
+    probe_position_true_m: tuple[float, ...] | None = None
+    noise_floor_dbm: float | None = None
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        index = _native(self.index)
+        if isinstance(index, bool) or not isinstance(index, int) or index < 0:
+            raise ValueError(f"index: expected an integer >= 0, got {self.index!r}")
+        set_(self, "index", int(index))
+        for name in ("phi_deg", "theta_deg", "radius_m", "lab_time_s", "motion_s", "settle_s",
+                     "dwell_s", "acquire_s", "planning_ms", "path_length_rad"):
+            set_(self, name, _as_float(name, getattr(self, name)))
+        for name in ("power_dbm", "noise_floor_dbm"):
+            set_(self, name, _as_float(name, getattr(self, name), allow_none=True))
+        for name in ("valid", "home_fallback"):
+            set_(self, name, _as_bool(name, getattr(self, name)))
+        set_(self, "q_rad", _as_vector("q_rad", self.q_rad, Q_LEN))
+        set_(self, "probe_position_true_m",
+             _as_vector("probe_position_true_m", self.probe_position_true_m, POS_LEN))
+        if self.status not in STATUSES:
+            raise ValueError(f"status: unknown {self.status!r}; valid choices: "
+                             + ", ".join(STATUSES))
+        if not 0.0 <= self.theta_deg <= 180.0:
+            raise ValueError(f"theta_deg: must be in [0, 180], got {self.theta_deg}")
+        if self.radius_m <= 0.0:
+            raise ValueError(f"radius_m: must be > 0, got {self.radius_m}")
+        for name in ("motion_s", "settle_s", "dwell_s", "acquire_s", "planning_ms",
+                     "path_length_rad"):
+            if getattr(self, name) < 0.0:
+                raise ValueError(f"{name}: must be >= 0, got {getattr(self, name)}")
+        if self.valid != (self.status == "measured"):
+            raise ValueError(f"valid: must be {self.status == 'measured'} for status "
+                             f"{self.status!r}")
+        if self.status == "measured" and self.power_dbm is None:
+            raise ValueError("power_dbm: required for status 'measured'")
+        if self.status != "measured" and not self.reason:
+            raise ValueError(f"reason: required for status {self.status!r}")
+        for name in ("reason", "wall_time_utc", "planner"):
+            value = getattr(self, name)
+            if value is not None and not isinstance(value, str):
+                raise ValueError(f"{name}: expected a string, got {value!r}")
+
+    # -- serialization -------------------------------------------------------------------
+
+    @property
+    def key(self) -> tuple[float, float, float]:
+        """Canonical (phi_deg, theta_deg, radius_m) key, see :func:`point_key`."""
+        return point_key(self.phi_deg, self.theta_deg, self.radius_m)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready dict in field order (tuples become lists)."""
+        out: dict[str, Any] = {}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            out[f.name] = list(value) if isinstance(value, tuple) else value
+        return out
+
+    def deterministic_dict(self) -> dict[str, Any]:
+        """:meth:`to_dict` without the wall-clock fields (for same-seed comparisons)."""
+        out = self.to_dict()
+        for name in WALL_CLOCK_FIELDS:
+            out.pop(name, None)
+        return out
+
+    def to_json(self) -> str:
+        """One canonical JSON line (no trailing newline; strict JSON, no NaN)."""
+        return json.dumps(self.to_dict(), separators=(",", ":"), allow_nan=False,
+                          ensure_ascii=False)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], source: str = "<record>") -> PointRecord:
+        """Build from a dict; any problem raises ScenarioError(source, field, problem)."""
+        if not isinstance(data, Mapping):
+            raise ScenarioError(source, "record", f"expected a JSON object, got {data!r}")
+        names = [f.name for f in dataclasses.fields(cls)]
+        unknown = sorted(set(data) - set(names))
+        if unknown:
+            raise ScenarioError(source, unknown[0],
+                                "unknown record field; valid fields: " + ", ".join(names))
+        for required in ("index", "phi_deg", "theta_deg", "radius_m", "status"):
+            if required not in data:
+                raise ScenarioError(source, required, "missing required field")
+        try:
+            return cls(**dict(data))
+        except ValueError as exc:
+            name, _, problem = str(exc).partition(": ")
+            raise ScenarioError(source, name, problem or str(exc)) from None
+        except TypeError as exc:
+            raise ScenarioError(source, "record", str(exc)) from None
+
+    @classmethod
+    def from_json(cls, text: str, source: str = "<json>") -> PointRecord:
+        """Parse one journal line; errors raise ScenarioError(source, field, problem)."""
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ScenarioError(source, "record", f"invalid JSON: {exc.msg} at column "
+                                f"{exc.colno}") from None
+        return cls.from_dict(data, source)
+
+
+def latest_by_index(records: Iterable[PointRecord]) -> dict[int, PointRecord]:
+    """Effective record per index: the last one in journal order wins (see module doc)."""
+    out: dict[int, PointRecord] = {}
+    for record in records:
+        out[record.index] = record
+    return out
+
+
+def done_indices(records: Iterable[PointRecord]) -> frozenset[int]:
+    """Indices whose latest record is terminal; these are skipped on resume."""
+    return frozenset(i for i, r in latest_by_index(records).items()
+                     if r.status in TERMINAL_STATUSES)
+
+
+@dataclass(frozen=True)
+class Completeness:
+    """Journal check at the end of a run.
+
+    ``missing``: expected indices with no terminal record (never reached, or last attempt was a
+    fault). ``duplicated``: indices with more than one terminal record. ``invalid`` /
+    ``unreachable``: indices whose effective record has that status. ``unexpected``: indices
+    not in the expected set. ``complete``: every expected point has exactly one valid
+    measurement and nothing else is wrong. ``accounted``: weaker — every expected point has
+    exactly one terminal record (the journal itself is whole, some points may be bad).
+    """
+
+    expected: int
+    missing: tuple[int, ...]
+    duplicated: tuple[int, ...]
+    invalid: tuple[int, ...]
+    unreachable: tuple[int, ...] = ()
+    unexpected: tuple[int, ...] = ()
+    complete: bool = field(init=False)
+    accounted: bool = field(init=False)
+
+    def __post_init__(self) -> None:
+        accounted = not (self.missing or self.duplicated or self.unexpected)
+        object.__setattr__(self, "accounted", accounted)
+        object.__setattr__(self, "complete",
+                           accounted and not (self.invalid or self.unreachable))
+
+    def summary(self) -> str:
+        """One line for logs and report.md."""
+        if self.complete:
+            return f"complete: all {self.expected} points measured once and valid"
+        parts = []
+        for name in ("missing", "duplicated", "invalid", "unreachable", "unexpected"):
+            values = getattr(self, name)
+            if values:
+                shown = ", ".join(str(v) for v in values[:10])
+                more = f", ... (+{len(values) - 10})" if len(values) > 10 else ""
+                parts.append(f"{len(values)} {name} [{shown}{more}]")
+        return f"incomplete ({self.expected} expected): " + "; ".join(parts)
+
+    def to_json_dict(self) -> dict[str, Any]:
+        return {"expected": self.expected, "complete": self.complete,
+                "accounted": self.accounted, "missing": list(self.missing),
+                "duplicated": list(self.duplicated), "invalid": list(self.invalid),
+                "unreachable": list(self.unreachable), "unexpected": list(self.unexpected)}
+
+
+def check_completeness(records: Iterable[PointRecord],
+                       expected_indices: Iterable[int]) -> Completeness:
+    """Compare a journal against the expected point indices (see :class:`Completeness`)."""
+    records = list(records)
+    expected = frozenset(int(i) for i in expected_indices)
+    terminal_counts: dict[int, int] = {}
+    for r in records:
+        if r.status in TERMINAL_STATUSES:
+            terminal_counts[r.index] = terminal_counts.get(r.index, 0) + 1
+    latest = latest_by_index(records)
+    settled = {i for i, r in latest.items() if r.status in TERMINAL_STATUSES}
+    return Completeness(
+        expected=len(expected),
+        missing=tuple(sorted(expected - settled)),
+        duplicated=tuple(sorted(i for i, n in terminal_counts.items() if n > 1)),
+        invalid=tuple(sorted(i for i, r in latest.items()
+                             if r.status == "invalid" and i in expected)),
+        unreachable=tuple(sorted(i for i, r in latest.items()
+                                 if r.status == "unreachable" and i in expected)),
+        unexpected=tuple(sorted(set(latest) - expected)),
+    )
