@@ -31,7 +31,7 @@ from scipy.spatial import cKDTree
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import REPO_ROOT, write_result  # noqa: E402
 
-from raptar_twin.cell.arm import PANDA_MJCF_PATH  # noqa: E402
+from raptar_twin.arm import PANDA_MJCF_PATH  # noqa: E402
 
 REFERENCE_DIR = REPO_ROOT.parent / "shared" / "panda_reference"
 N_LINKS = 8

@@ -113,7 +113,7 @@ def _build_backends(scenario, robot: str, analyzer: str, seed: int, day: int, q_
     if analyzer == "twin":
         from raptar_twin.backends.pxa.emulator import VirtualPXA, serve_analyzer
 
-        rf_model = build_rf_model(rf_config(scenario), base_dir=_scenario_dir(scenario))
+        rf_model = build_rf_model(scenario.rf, base_dir=scenario.base_dir)
         emulator = VirtualPXA(rf_model, pose_source, stack.clock, np.random.default_rng([seed, 2]))
         server = serve_analyzer(emulator)
         stack._closers.append(server.close)

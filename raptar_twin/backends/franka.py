@@ -51,7 +51,7 @@ import numpy as np
 from raptar_twin.backends.clock import WallClock
 from raptar_twin.errors import RobotFault, SafetyViolation, ScenarioError
 from raptar_twin.backends.netcheck import tcp_connect_problem
-from raptar_twin.cell.arm import N_JOINTS, RobotProfile
+from raptar_twin.arm import N_JOINTS, RobotProfile
 
 if TYPE_CHECKING:
     from raptar_twin.cell.safety import SafetyShadow
@@ -158,7 +158,7 @@ def franka_from_url(url: str, scenario, *, clock=None, shadow: bool = True, scen
 
     Raises ScenarioError (bad URL, exit 2) or RobotFault (cannot connect, exit 3).
     """
-    from raptar_twin.cell.arm import get_profile
+    from raptar_twin.arm import get_profile
 
     address = parse_franka_url(url)
     watcher = None

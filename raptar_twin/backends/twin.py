@@ -25,8 +25,7 @@ import numpy as np
 
 from raptar_twin.errors import RobotFault
 from raptar_twin.geometry import euler_zyx_angles, euler_zyx_matrix, make_transform, offset_transform, rot_x, rot_y, rot_z
-from raptar_twin.rf.config import rf_config_from_mapping
-from raptar_twin.cell.arm import get_profile
+from raptar_twin.arm import get_profile
 from raptar_twin.scenario.spec import Scenario
 from raptar_twin.cell.scene import Obstacle, Scene, nominal_offset, scene_config
 from raptar_twin.motion.trajectory import TimedTrajectory
@@ -58,7 +57,7 @@ class TwinImpairments:
 
     @classmethod
     def from_scenario(cls, scenario: Scenario) -> TwinImpairments:
-        rf = rf_config_from_mapping(dict(scenario.rf_overrides), scenario.source)
+        rf = scenario.rf
         return cls(scenario.rig.bracket_tolerance_m, scenario.rig.bracket_tolerance_deg,
                    rf.bracket_error_per_day_enabled, rf.probe_roll_tolerance_deg,
                    rf.dut_position_tolerance_m, rf.dut_angle_tolerance_deg,

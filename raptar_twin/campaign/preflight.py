@@ -36,7 +36,7 @@ import numpy as np
 
 from raptar_twin.errors import InstrumentError, PlanningFailure, RaptarError, RobotFault
 from raptar_twin.backends.netcheck import tcp_connect_problem
-from raptar_twin.cell.arm import RobotProfile, get_profile
+from raptar_twin.arm import RobotProfile, get_profile
 from raptar_twin.scenario.spec import Scenario
 
 TWIN = "twin"

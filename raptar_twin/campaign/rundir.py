@@ -26,7 +26,7 @@ from raptar_twin.records import check_completeness
 from raptar_twin.files import write_json_atomic
 from raptar_twin.analysis.metrics import compute_scan_metrics
 from raptar_twin.analysis.report import write_report
-from raptar_twin.rf import RfConfig, build_rf_model, rf_config_from_mapping
+from raptar_twin.rf import build_rf_model
 from raptar_twin.analysis.reference_csv import write_reference_csv
 from raptar_twin.rf.reference import free_space_reference
 from raptar_twin.scenario.spec import Scenario
@@ -36,10 +36,6 @@ REFERENCE_NAME = "reference.csv"
 METRICS_NAME = "metrics.json"
 _VERSIONED = ("raptar-twin", "mujoco", "numpy", "scipy", "ompl", "ruckig", "frankik", "pyvisa",
               "pyvisa-py", "rerun-sdk")
-
-
-def rf_config(scenario: Scenario) -> RfConfig:
-    return rf_config_from_mapping(dict(scenario.rf_overrides), scenario.source)
 
 
 def versions() -> dict[str, str]:
@@ -55,7 +51,7 @@ def versions() -> dict[str, str]:
 def reference_powers(scenario: Scenario) -> dict[int, float]:
     """Idealized free-space reference at the nominal poses, keyed by scan index."""
     points = scan_points(scenario.grid)
-    model = build_rf_model(rf_config(scenario), base_dir=Path(scenario.source).parent)
+    model = build_rf_model(scenario.rf, base_dir=scenario.base_dir)
     dut = nominal_scene(scenario.rig).dut_pose()
     powers = free_space_reference(model, points, dut, nominal_probe_poses(scenario, points))
     return {p.index: float(v) for p, v in zip(points, powers)}

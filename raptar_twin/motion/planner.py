@@ -16,7 +16,7 @@ from raptar_twin.scenario.grid import ScanPoint, sphere_centre_transform
 from raptar_twin.geometry import probe_pose
 from raptar_twin.motion.ik import IKResult, IKSolver
 from raptar_twin.motion.planning import JointSpacePlanner, PlanResult, plan_with_fallback
-from raptar_twin.cell.arm import RobotProfile, get_profile
+from raptar_twin.arm import RobotProfile, get_profile
 from raptar_twin.scenario.spec import Scenario
 from raptar_twin.cell.scene import Scene, nominal_scene
 from raptar_twin.motion.trajectory import TimedTrajectory, time_parameterize

@@ -61,20 +61,16 @@ from ompl import geometric as og
 from ompl import util as ou
 
 from raptar_twin.errors import PlanningFailure, unknown_choice
+from raptar_twin.scenario.spec import PLANNER_NAMES
 
 if TYPE_CHECKING:
-    from raptar_twin.cell.arm import RobotProfile
+    from raptar_twin.arm import RobotProfile
 
 N_JOINTS = 7
 DEFAULT_PLANNER = "RRTConnect"
 
-# Every geometric planner the ompl 2.0.1 wheel binds (EST, SBL, LazyPRM*, ... are not bound).
-_PLANNER_NAMES = (
-    "RRTConnect", "RRT", "RRTstar", "InformedRRTstar", "SORRTstar", "AORRTC", "BITstar",
-    "PRM", "PRMstar", "FMT", "BFMT", "KPIECE1", "BKPIECE1", "LBKPIECE1",
-)
 PLANNERS: dict[str, Callable[[ob.SpaceInformation], ob.Planner]] = {
-    name: getattr(og, name) for name in _PLANNER_NAMES if hasattr(og, name)
+    name: getattr(og, name) for name in PLANNER_NAMES if hasattr(og, name)
 }
 
 # Consecutive waypoints closer than this (max-norm) are one waypoint.

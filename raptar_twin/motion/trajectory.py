@@ -27,7 +27,7 @@ from ruckig import InputParameter, Result, Ruckig, Trajectory
 from raptar_twin.errors import PlanningFailure
 
 if TYPE_CHECKING:
-    from raptar_twin.cell.arm import RobotProfile
+    from raptar_twin.arm import RobotProfile
 
 DEFAULT_SCALING = 0.05
 DEFAULT_DT_S = 0.001

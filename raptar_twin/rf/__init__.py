@@ -1,47 +1,26 @@
 """Synthetic RF model: antenna patterns, link budget, multipath, noise, free-space reference.
 
 numpy/scipy only (no MuJoCo, no pyvisa): the twin feeds it true poses, the virtual PXA turns its
-power into a trace.
+power into a trace. Names are re-exported lazily so that reading a scenario (which needs only
+``rf.config``) does not pull in scipy.
 """
 
 from __future__ import annotations
 
-from pathlib import Path
+import importlib
+from typing import Any
 
-from raptar_twin.rf.config import RfConfig, rf_config_from_mapping
-from raptar_twin.rf.link_budget import LinkBudget, PathContribution, RfModel
-from raptar_twin.rf.multipath import TABLE_TOP_Z_M, PlaneReflector, rig_reflectors
-from raptar_twin.rf.installation import installation_sources
-from raptar_twin.rf.near_field import ApertureProbe
-from raptar_twin.rf.patterns import AntennaPattern, DutPattern, HornPattern, TablePattern
-
-__all__ = [
-    "AntennaPattern", "DutPattern", "HornPattern", "LinkBudget", "PathContribution", "PlaneReflector",
-    "RfConfig", "RfModel", "TABLE_TOP_Z_M", "TablePattern", "build_rf_model", "rf_config_from_mapping",
-    "rig_reflectors",
-]
+_EXPORTS = {
+    "RfConfig": "config", "rf_config_from_mapping": "config",
+    "LinkBudget": "link_budget", "PathContribution": "link_budget", "RfModel": "link_budget",
+    "TABLE_TOP_Z_M": "multipath", "PlaneReflector": "multipath", "rig_reflectors": "multipath",
+    "AntennaPattern": "patterns", "DutPattern": "patterns", "HornPattern": "patterns",
+    "TablePattern": "patterns", "build_rf_model": "model",
+}
+__all__ = sorted(_EXPORTS)
 
 
-def build_rf_model(config: RfConfig | None = None, table_top_z_m: float = TABLE_TOP_Z_M,
-                   base_dir: str | Path | None = None) -> RfModel:
-    """RfModel of the rig: built-in or file patterns (relative to ``base_dir``) + rig reflectors."""
-    from raptar_twin.rf.pattern_io import load_pattern
-
-    config = config or RfConfig()
-
-    def resolve(name: str) -> Path:
-        p = Path(name)
-        return p if p.is_absolute() or base_dir is None else Path(base_dir) / p
-
-    dut = (load_pattern(resolve(config.dut_pattern_file), freq_hz=config.freq_hz)
-           if config.dut_pattern_file else DutPattern.from_config(config))
-    probe = (load_pattern(resolve(config.probe_pattern_file), freq_hz=config.freq_hz)
-             if config.probe_pattern_file else HornPattern.from_config(config))
-    aperture = None
-    if config.near_field_enabled:
-        if config.probe_pattern_file:
-            raise ValueError("near_field_enabled needs the built-in aperture probe; "
-                             "probe_pattern_file only describes a far-field pattern")
-        aperture = ApertureProbe.from_config(config)
-    return RfModel(config, dut, probe, rig_reflectors(config, table_top_z_m), aperture=aperture,
-                   secondary_sources=installation_sources(config))
+def __getattr__(name: str) -> Any:
+    if name not in _EXPORTS:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)

@@ -10,11 +10,15 @@ from __future__ import annotations
 import hashlib
 import math
 import tomllib
+from importlib import resources
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from raptar_twin.arm import HOME_Q_RAD, PROFILES as ROBOT_PROFILES
 from raptar_twin.errors import ScenarioError, unknown_choice
+from raptar_twin.rf.config import RfConfig, rf_config_from_mapping
+
 
 def scenario_text_hash(text: str) -> str:
     """SHA-256 (hex) of the exact scenario text (UTF-8, no newline normalization): the identity a
@@ -26,10 +30,14 @@ _REQUIRED = object()
 
 SCAN_ORDERS = ("rows", "serpentine")
 IK_SELECTIONS = ("least_motion", "max_clearance")
-ROBOT_PROFILES = ("panda", "fr3")
+# The geometric OMPL planners a scenario may name (every one the ompl 2.0.1 wheel binds; EST, SBL,
+# LazyPRM*, ... are not bound). raptar_twin.motion.planning maps the names to OMPL classes.
+PLANNER_NAMES = (
+    "RRTConnect", "RRT", "RRTstar", "InformedRRTstar", "SORRTstar", "AORRTC", "BITstar",
+    "PRM", "PRMstar", "FMT", "BFMT", "KPIECE1", "BKPIECE1", "LBKPIECE1",
+)
 
-# Released lab script / DESIGN.md facts (robot base frame, metres).
-HOME_Q_RAD = (0.15, -0.16, 0.22, -2.41, 0.10, 2.25, 0.6)
+# Released lab script facts (robot base frame, metres).
 # The sphere centre is the home flange (x, y) at z = 0.125 m (DUT on the table).
 HOME_FLANGE_XY_M = (0.43712, 0.17257)
 DUT_FIXTURE_CENTER_M = (0.44, 0.17, 0.07)
@@ -137,7 +145,8 @@ class Scenario:
     ik: IKSpec = IKSpec()
     planning: PlanningSpec = PlanningSpec()
     acquisition: AcquisitionSpec = AcquisitionSpec()
-    rf_overrides: tuple[tuple[str, Any], ...] = ()  # [rf] table, keys = RfConfig field names
+    rf_overrides: tuple[tuple[str, Any], ...] = ()  # the [rf] table as written
+    rf: RfConfig = RfConfig()  # the [rf] table, validated and typed
     expect: ExpectSpec = ExpectSpec()
     source: str = "<memory>"
     text: str = field(default="", repr=False)
@@ -145,6 +154,11 @@ class Scenario:
     @property
     def hash(self) -> str:
         return scenario_text_hash(self.text)
+
+    @property
+    def base_dir(self) -> Path:
+        """Where relative paths in the scenario (pattern files) are resolved."""
+        return Path(self.source).parent
 
 
 class _Table:
@@ -295,7 +309,7 @@ def _rig(t: _Table) -> RigSpec:
 def _robot(t: _Table) -> RobotSpec:
     d = RobotSpec()
     spec = RobotSpec(
-        profile=t.string("profile", d.profile, choices=ROBOT_PROFILES),
+        profile=t.string("profile", d.profile, choices=tuple(ROBOT_PROFILES)),
         scaling=t.number("scaling", d.scaling, gt=0.0, le=1.0),
         home_q_rad=t.numbers("home_q_rad", d.home_q_rad, length=7),
         repeatability_m=t.number("repeatability_m", d.repeatability_m, ge=0.0, le=0.01),
@@ -318,11 +332,9 @@ def _ik(t: _Table) -> IKSpec:
 
 
 def _planning(t: _Table) -> PlanningSpec:
-    from raptar_twin.motion.planning import PLANNERS  # single source of planner names
-
     d = PlanningSpec()
     spec = PlanningSpec(
-        planner=t.string("planner", d.planner, choices=tuple(PLANNERS)),
+        planner=t.string("planner", d.planner, choices=PLANNER_NAMES),
         timeout_s=t.number("timeout_s", d.timeout_s, gt=0.0, le=600.0),
     )
     t.finish()
@@ -350,13 +362,9 @@ def _acquisition(t: _Table) -> AcquisitionSpec:
     return spec
 
 
-def _rf(t: _Table) -> tuple[tuple[str, Any], ...]:
-    if not t.data:
-        return ()
-    from raptar_twin.rf import rf_config_from_mapping
-
-    rf_config_from_mapping(t.data, t.file, t.path)  # validates names, types and ranges
-    return tuple(t.data.items())
+def _rf(t: _Table) -> RfConfig:
+    """The typed RF model configuration; names, types and ranges are validated by rf.config."""
+    return rf_config_from_mapping(t.data, t.file, t.path) if t.data else RfConfig()
 
 
 def _expect(t: _Table) -> ExpectSpec:
@@ -386,6 +394,7 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
         raise ScenarioError(source, "robot.safety_clearance_m",
                             f"must not exceed ik.min_clearance_m ({ik.min_clearance_m}): the "
                             "shadow would stop motions the planner considers clear")
+    rf_table = data.get("rf", {})
     scenario = Scenario(
         name=name,
         description=root.string("description", ""),
@@ -395,7 +404,8 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
         ik=ik,
         planning=_planning(root.table("planning")),
         acquisition=_acquisition(root.table("acquisition")),
-        rf_overrides=_rf(root.table("rf")),
+        rf_overrides=tuple(rf_table.items()) if isinstance(rf_table, dict) else (),
+        rf=_rf(root.table("rf")),
         expect=_expect(root.table("expect")),
         source=source,
         text=text,
@@ -404,9 +414,29 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
     return scenario
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario file."""
-    p = Path(path)
+def shipped_scenario_names() -> tuple[str, ...]:
+    """Names of the scenarios installed with the package (``raptar_twin.scenarios``)."""
+    return tuple(sorted(p.name[:-5] for p in resources.files("raptar_twin.scenarios").iterdir()
+                        if p.name.endswith(".toml")))
+
+
+def resolve_scenario_path(name_or_path: str | Path) -> Path:
+    """A path as given when it exists; else a shipped scenario by name (``table4_8cm_20deg``, with
+    or without ``.toml``). Neither: ScenarioError listing the shipped names."""
+    p = Path(name_or_path)
+    if p.exists() or p.parent != Path("."):
+        return p
+    name = p.name[:-5] if p.name.endswith(".toml") else p.name
+    shipped = resources.files("raptar_twin.scenarios") / f"{name}.toml"
+    if shipped.is_file():
+        return Path(str(shipped))
+    raise ScenarioError(str(p), "<file>", "no such file or shipped scenario; shipped scenarios: "
+                        + ", ".join(shipped_scenario_names()))
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Read and validate a scenario file, or a shipped scenario by name."""
+    p = resolve_scenario_path(name_or_path)
     try:
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:

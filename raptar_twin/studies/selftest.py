@@ -40,9 +40,8 @@ class SelfTestResult:
 
 def expected_direction(scenario: Scenario) -> tuple[float, float]:
     """(phi_deg, theta_deg) of the self-test target's beam, from the scenario's [rf] table."""
-    from raptar_twin.rf import rf_config_from_mapping
 
-    rf = rf_config_from_mapping(dict(scenario.rf_overrides), scenario.source)
+    rf = scenario.rf
     if not scenario.rig.corner_reflector:
         raise ScenarioError(scenario.source, "rig.corner_reflector",
                             "must be true for the corner-reflector self-test")

@@ -26,7 +26,7 @@ from raptar_twin.campaign.journal import Journal
 from raptar_twin.records import check_completeness
 from raptar_twin.motion.planner import MotionPlanner
 from raptar_twin.rf import build_rf_model
-from raptar_twin.cell.arm import get_profile
+from raptar_twin.arm import get_profile
 from raptar_twin.cell.safety import SafetyShadow
 from raptar_twin.scenario.spec import load_scenario
 from tests.conftest import scenario_path
@@ -81,7 +81,7 @@ class _Stack:
         self.robot = FrankaRobot(host, get_profile(scenario.robot.profile), scenario.robot.scaling,
                                  clock=self.clock, shadow=self.shadow)
         self.poses = MeasuredPoseSource(self.robot, planner.scene)
-        rf = build_rf_model(campaign.rf_config(scenario), base_dir=Path(scenario.source).parent)
+        rf = build_rf_model(scenario.rf, base_dir=scenario.base_dir)
         self.emulator = VirtualPXA(rf, self.poses, self.clock, np.random.default_rng(2))
         self.server = serve_analyzer(self.emulator)
         self.analyzer = PxaAnalyzer(self.server.resource_string,

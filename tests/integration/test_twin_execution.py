@@ -16,7 +16,7 @@ from raptar_twin.geometry import pose_error
 from raptar_twin.scenario.grid import scan_points
 from raptar_twin.motion.planner import MotionPlanner
 from raptar_twin.motion.planning import plan_with_fallback
-from raptar_twin.cell.arm import get_profile
+from raptar_twin.arm import get_profile
 from raptar_twin.scenario.spec import load_scenario
 from raptar_twin.cell.scene import Obstacle
 

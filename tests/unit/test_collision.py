@@ -9,7 +9,7 @@ from raptar_twin.cell.collision import CollisionChecker
 from raptar_twin.scenario.grid import sphere_centre_transform
 from raptar_twin.geometry import make_transform, probe_pose, quat_wxyz_from_matrix
 from raptar_twin.motion.ik import IKSolver
-from raptar_twin.cell.arm import get_profile
+from raptar_twin.arm import get_profile
 from raptar_twin.scenario.spec import HOME_Q_RAD, IKSpec, load_scenario
 from raptar_twin.cell.scene import Obstacle, Scene, nominal_scene, scene_config
 

@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from raptar_twin.cell.arm import (
+from raptar_twin.arm import (
     FR3,
     HOME_Q_RAD,
     PANDA,

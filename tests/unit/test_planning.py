@@ -19,7 +19,7 @@ from raptar_twin.motion.planning import (
     path_length_rad,
     plan_with_fallback,
 )
-from raptar_twin.cell.arm import PANDA
+from raptar_twin.arm import PANDA
 
 DENSE_STEP_RAD = math.radians(0.25)  # the independent re-check resolution of issue 3
 JOINT_STEP_RAD = math.radians(1.0)
@@ -266,7 +266,7 @@ def test_cli_style_use_prints_nothing_and_no_nanobind_leak_report():
     script = textwrap.dedent(f"""
         import numpy as np
         from raptar_twin.motion.planning import JointSpacePlanner, plan_with_fallback
-        from raptar_twin.cell.arm import PANDA
+        from raptar_twin.arm import PANDA
         def is_valid(q):
             return not (-0.3 < q[0] < 0.3 and -0.8 < q[1] < 1.2)
         planner = JointSpacePlanner(PANDA, is_valid, seed=0)
