@@ -1,4 +1,4 @@
-"""Whole-campaign wall time on the twin (issue 3 and issue 5 targets).
+"""Whole-campaign wall time on the twin.
 
 * plan+execute: the 252-point 5 cm / 10 deg campaign planned (IK + OMPL) and executed under MuJoCo
   physics with settling, no analyzer: target <= 60 s wall.

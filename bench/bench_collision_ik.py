@@ -1,4 +1,4 @@
-"""Collision checks per second and IK candidate set + filters per pose (issue 2 targets).
+"""Collision checks per second and IK candidate set + filters per pose.
 
 Targets: >= 50,000 collision checks/s single thread (Python overhead included) on the Table IV
 scene; IK candidates + filters per pose median <= 2 ms over the Table IV points in scan order.

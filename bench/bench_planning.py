@@ -1,4 +1,4 @@
-"""Planning time per point over the Table IV targets in scan order (issue 3 benchmark).
+"""Planning time per point over the Table IV targets in scan order .
 
 Target (RRTConnect): median <= 10 ms and p95 <= 100 ms per point, where "planning" is
 ``plan_with_fallback`` (straight edge first, then OMPL + shortcutting + re-validation) from the

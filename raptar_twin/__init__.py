@@ -1,1 +1,67 @@
+"""raptar_twin: a MuJoCo digital twin and hardware-in-the-loop bench for a robotic mmWave
+antenna-measurement cell, as a Python library (the ``raptar-twin`` CLI is a thin layer on it).
+
+>>> import raptar_twin as rt
+>>> scenario = rt.load_scenario("table4_8cm_20deg")   # a shipped scenario, or a path
+>>> run = rt.run_campaign(scenario, out="runs/demo")  # on the built-in twin
+>>> run.summary["mae_db"], run.figures()["maps"]       # metrics, a matplotlib Figure
+
+Names are imported lazily: ``import raptar_twin`` loads neither MuJoCo nor OMPL.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
 __version__ = "0.1.0"
+
+_EXPORTS: dict[str, str] = {
+    # scenarios
+    "Scenario": "raptar_twin.scenario.spec",
+    "load_scenario": "raptar_twin.scenario.spec",
+    "parse_scenario": "raptar_twin.scenario.spec",
+    "shipped_scenario_names": "raptar_twin.scenario.spec",
+    "ScanPoint": "raptar_twin.scenario.grid",
+    "scan_points": "raptar_twin.scenario.grid",
+    # backends
+    "Bench": "raptar_twin.backends.bench",
+    "build_bench": "raptar_twin.backends.bench",
+    "ScanObserver": "raptar_twin.backends.protocols",
+    "ScanObserverBase": "raptar_twin.backends.protocols",
+    # campaigns
+    "plan": "raptar_twin.campaign.dry_run",
+    "run_campaign": "raptar_twin.campaign.run",
+    "open_run": "raptar_twin.campaign.run",
+    "RunResult": "raptar_twin.campaign.run",
+    "PointRecord": "raptar_twin.records",
+    "run_preflight": "raptar_twin.campaign.preflight",
+    # analysis
+    "report_figures": "raptar_twin.analysis.report",
+    "repeat_scan_mae": "raptar_twin.analysis.metrics",
+    # studies
+    "run_selftest": "raptar_twin.studies.selftest",
+    "run_sweep": "raptar_twin.studies.sweep",
+    "run_reproduce": "raptar_twin.studies.fidelity",
+    # errors
+    "RaptarError": "raptar_twin.errors",
+    "ScenarioError": "raptar_twin.errors",
+    "PlanningFailure": "raptar_twin.errors",
+    "RobotFault": "raptar_twin.errors",
+    "SafetyViolation": "raptar_twin.errors",
+    "InstrumentError": "raptar_twin.errors",
+}
+__all__ = ["__version__", *sorted(_EXPORTS)]
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'raptar_twin' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return __all__

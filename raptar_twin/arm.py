@@ -93,7 +93,7 @@ FR3 = RobotProfile(
 
 PROFILES: dict[str, RobotProfile] = {"panda": PANDA, "fr3": FR3}
 
-# Home configuration of the released lab scripts (DESIGN.md); the sphere centre sits below its flange.
+# Home configuration of the released lab scripts; the sphere centre sits below its flange.
 HOME_Q_RAD: tuple[float, ...] = (0.15, -0.16, 0.22, -2.41, 0.10, 2.25, 0.6)
 
 # The project's own Panda MJCF (bodies link0..link7 + flange, site "flange", actuator1..7).

@@ -1,7 +1,8 @@
-"""``raptar-twin`` command line: the only place that constructs backends.
+"""``raptar-twin`` command line: parses arguments, calls the library, prints, maps exit codes.
 
 Exit codes: 0 ok, 2 bad input, 3 robot/instrument fault, 1 anything else. Bad input is one line
-on stderr, ``error: <file>: <field.path>: <problem>``, never a traceback.
+on stderr, ``error: <file>: <field.path>: <problem>``, never a traceback. Results go to stdout
+(``--json``: one JSON object as the last line); progress and notes go to stderr.
 """
 
 from __future__ import annotations
@@ -9,17 +10,56 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
+import threading
 from collections.abc import Callable, Sequence
+from dataclasses import asdict
+from pathlib import Path
 
 from raptar_twin.errors import InstrumentError, RaptarError, RobotFault, ScenarioError
 
 EXIT_OK, EXIT_OTHER, EXIT_BAD_INPUT, EXIT_FAULT = 0, 1, 2, 3
+CLI = "<command line>"
+SELFTEST_SCENARIO = "selftest_corner_reflector"
 
 
 def _emit_json(obj: dict) -> None:
     print(json.dumps(obj, sort_keys=False))
 
+
+def _fmt(value) -> str:
+    if isinstance(value, float):
+        return f"{value:.3f}"
+    return "-" if value is None else str(value)
+
+
+def _out_dir(given: str | None, prefix: str) -> Path:
+    from raptar_twin.campaign.run import default_run_dir
+
+    return Path(given) if given else default_run_dir(prefix)
+
+
+def _checked_planner(name: str | None) -> str | None:
+    from raptar_twin.scenario.spec import PLANNER_NAMES
+
+    if name is None:
+        return None
+    by_lower = {n.lower(): n for n in PLANNER_NAMES}
+    if name.lower() not in by_lower:
+        from raptar_twin.errors import unknown_choice
+
+        raise ScenarioError(CLI, "--planner", unknown_choice("planner", name, PLANNER_NAMES))
+    return by_lower[name.lower()]
+
+
+def _progress_callback(desc: str, quiet: bool):
+    """A ``progress(done, total)`` callback on one tqdm bar, and the bar (to close)."""
+    from raptar_twin.campaign.observers import ProgressBar
+
+    bar = ProgressBar(0, desc=desc, enabled=False if quiet else None)
+    return bar.step_to, bar
+
+
+# --- commands ---------------------------------------------------------------------------------
 
 def cmd_validate(args: argparse.Namespace) -> int:
     from raptar_twin.scenario.grid import scan_points
@@ -32,322 +72,56 @@ def cmd_validate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-class _Stack:
-    """The backends of one run and how to tear them down."""
-
-    def __init__(self) -> None:
-        self.robot = self.analyzer = self.clock = None
-        self.probe_position = None
-        self.model = None
-        self.observers: list = []
-        self.describe: dict = {}
-        self.rig: dict = {}
-        self._closers: list = []
-
-    def make_recorder(self, path, view: bool, reference=None):
-        if self.model is None:
-            return None
-        from raptar_twin.campaign.viz import RerunRecorder
-
-        recorder = RerunRecorder(self.model, path, spawn_viewer=view, reference=reference)
-        if hasattr(self.robot, "state_listener"):
-            self.robot.state_listener = recorder.state_callback()
-        return recorder
-
-    def close(self) -> None:
-        for close in reversed(self._closers):
-            close()
-        self._closers.clear()
-
-
-def _build_backends(scenario, robot: str, analyzer: str, seed: int, day: int, q_init,
-                    lab_start_s: float) -> _Stack:
-    """Construct the run's backends (this is the only place that does).
-
-    ``--robot twin``: the as-built MuJoCo world under physics, simulated clock.
-    ``--robot franka://HOST``: the real arm through franky, wall clock, live safety shadow; its
-    measured joint state drives the virtual PXA through the twin's kinematics when
-    ``--analyzer twin`` (motion rehearsal). ``--analyzer VISA_RESOURCE``: the real instrument
-    (or any VISA resource), wall clock.
-    """
-    import numpy as np
-
-    from raptar_twin.backends.pxa.driver import PxaAnalyzer
-    from raptar_twin.campaign.rundir import rf_config
-    from raptar_twin.backends.clock import SimClock, WallClock
-    from raptar_twin.rf import build_rf_model
-
-    stack = _Stack()
-    hardware_robot = robot != "twin"
-    if hardware_robot and not robot.startswith("franka://"):
-        raise ScenarioError("<command line>", "--robot",
-                            f"unknown robot backend {robot!r}; valid choices: twin, franka://HOST")
-    stack.clock = SimClock(lab_start_s) if (analyzer == "twin" and not hardware_robot) \
-        else WallClock()
-    if hardware_robot:
-        from raptar_twin.backends.franka import franka_from_url
-        from raptar_twin.backends.measured_pose import MeasuredPoseSource
-        from raptar_twin.cell.scene import nominal_scene
-
-        scene = nominal_scene(scenario.rig)
-        stack.robot = franka_from_url(robot, scenario, clock=stack.clock, scene=scene)
-        stack._closers.append(stack.robot.close)
-        pose_source = MeasuredPoseSource(stack.robot, scene)
-        stack.rig = {"nominal": {"bracket_euler_deg": list(scenario.rig.bracket_euler_deg),
-                                 "bracket_translation_m": list(scenario.rig.bracket_translation_m),
-                                 "sphere_centre_m": list(scenario.rig.sphere_centre_m)},
-                     "as_built": "the lab rig (measured, not simulated)"}
-        robot_desc = f"Franka via franky at {robot} (live safety shadow)"
-    else:
-        from raptar_twin.backends.twin import TwinRobot, TwinWorld
-
-        world = TwinWorld(scenario, day_seed=day)
-        stack.robot = TwinRobot(world, stack.clock, np.random.default_rng([seed, 1]),
-                                q_init_rad=q_init)
-        stack.model = world.scene.model
-        stack.rig = world.describe()
-        pose_source = stack.robot
-        robot_desc = "twin (MuJoCo physics, as-built rig)"
-    stack.probe_position = lambda: pose_source.true_poses()[0][:3, 3]
-    emulator = None
-    if analyzer == "twin":
-        from raptar_twin.backends.pxa.emulator import VirtualPXA, serve_analyzer
-
-        rf_model = build_rf_model(scenario.rf, base_dir=scenario.base_dir)
-        emulator = VirtualPXA(rf_model, pose_source, stack.clock, np.random.default_rng([seed, 2]))
-        server = serve_analyzer(emulator)
-        stack._closers.append(server.close)
-        resource = server.resource_string
-    else:
-        resource = analyzer
-    stack.analyzer = PxaAnalyzer(resource, timeout_s=scenario.acquisition.timeout_s)
-    stack._closers.append(stack.analyzer.close)
-    stack.observers.append(_TwinSeeding(seed, None if hardware_robot else stack.robot, emulator))
-    stack.describe = {"robot": robot_desc,
-                      "analyzer": "virtual PXA over TCP" if emulator else resource,
-                      "analyzer_resource": resource, "clock": type(stack.clock).__name__}
-    return stack
-
-
-def _scenario_dir(scenario):
-    from pathlib import Path
-
-    return Path(scenario.source).parent
-
-
 def cmd_plan(args: argparse.Namespace) -> int:
-    from raptar_twin.motion.dry_plan import plan_scenario
+    from raptar_twin.campaign.dry_run import plan
     from raptar_twin.scenario.spec import load_scenario
 
     scenario = load_scenario(args.scenario)
-    planner = _checked_planner(args.planner)
-    summary = plan_scenario(scenario, planner=planner, progress=None if args.json else _progress)
-    if not args.json:
+    progress, bar = _progress_callback("plan", args.json)
+    with bar:
+        summary = plan(scenario, planner=_checked_planner(args.planner), progress=progress)
+    if args.json:
+        _emit_json(summary)
+    else:
         for key, value in summary.items():
             print(f"{key:>22}: {value}")
-    else:
-        _emit_json(summary)
     return EXIT_OK
 
 
-def _checked_planner(name: str | None) -> str | None:
-    if name is None:
-        return None
-    from raptar_twin.motion.planning import PLANNERS, resolve_planner_name
-
-    try:
-        return resolve_planner_name(name)
-    except ValueError:
-        from raptar_twin.errors import unknown_choice
-
-        raise ScenarioError("<command line>", "--planner", unknown_choice("planner", name, PLANNERS))
-
-
-def _progress(done: int, total: int, started_s: float) -> None:
-    elapsed = time.perf_counter() - started_s
-    eta = elapsed / done * (total - done) if done else 0.0
-    width = 30
-    filled = int(width * done / total) if total else width
-    sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} "
-                     f"eta {eta:5.1f} s")
-    if done == total:
-        sys.stderr.write("\n")
-    sys.stderr.flush()
-
-
-# --- run -------------------------------------------------------------------------------------
-
-class _Progress:
-    """Points done, ETA in wall time and in lab time (stderr; stdout stays for results)."""
-
-    def __init__(self, total: int, done: int, clock, quiet: bool) -> None:
-        self.total, self.done, self.clock, self.quiet = total, done, clock, quiet
-        self.started = time.perf_counter()
-        self.lab_started = clock.now_s()
-        self.session_done = 0
-
-    def on_point_start(self, point) -> None:
-        pass
-
-    def on_point(self, record, motion) -> None:
-        self.done += 1
-        self.session_done += 1
-        if self.quiet:
-            return
-        wall = time.perf_counter() - self.started
-        lab = self.clock.now_s() - self.lab_started
-        left = self.total - self.done
-        eta_wall = wall / self.session_done * left
-        eta_lab = lab / self.session_done * left
-        width = 28
-        filled = int(width * self.done / self.total)
-        sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} "
-                         f"{record.status:<11} eta {eta_wall:6.1f} s wall, "
-                         f"{eta_lab / 60:6.1f} min lab ")
-        if self.done == self.total:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
-
-
-class _TwinSeeding:
-    """Seeds every simulated random draw of a point from (seed, point index), so a resumed run
-    draws exactly what the uninterrupted run would have drawn."""
-
-    def __init__(self, seed: int, robot, emulator) -> None:
-        self.seed, self.robot, self.emulator = seed, robot, emulator
-
-    def on_point_start(self, point) -> None:
-        import numpy as np
-
-        if self.robot is not None:
-            self.robot.rng = np.random.default_rng([self.seed, 1, point.index])
-        if self.emulator is not None:
-            self.emulator.rng = np.random.default_rng([self.seed, 2, point.index])
-
-    def on_point(self, record, motion) -> None:
-        pass
-
-
-def _default_run_dir(scenario_name: str) -> str:
-    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
-    return f"runs/{scenario_name}-{stamp}"
-
-
-def run_campaign(scenario, run_dir, *, seed: int = 0, day: int = 0, resume: bool = False,
-                 robot: str = "twin", analyzer: str = "twin", rrd: bool = True,
-                 view: bool = False, quiet: bool = True, rerun_hint: str = "SCENARIO"):
-    """One campaign into ``run_dir`` (new or resumed); returns (summary dict, completeness).
-
-    Library entry point for ``run`` and for tools that run many campaigns (sweeps)."""
-    from pathlib import Path
-
-    from raptar_twin.campaign import rundir as campaign
-    from raptar_twin.campaign.controller import ScanController
-    from raptar_twin.scenario.grid import scan_points
-    from raptar_twin.campaign.journal import JOURNAL_NAME, load_meta, read_journal
-    from raptar_twin.records import utc_now_iso
-    from raptar_twin.motion.planner import MotionPlanner
-
-    points = scan_points(scenario.grid)
-    run_dir = Path(run_dir)
-    q_init, lab_start_s = None, 0.0
-    if resume:
-        meta = load_meta(run_dir)
-        seed, day = meta.get("seed", seed), meta.get("day", day)
-        previous = read_journal(run_dir / JOURNAL_NAME).records
-        measured = [r for r in previous if r.q_rad is not None]
-        if measured:  # the arm is still where the last measurement left it
-            q_init = measured[-1].q_rad
-        if previous:
-            lab_start_s = max(r.lab_time_s for r in previous)
-    stack = _build_backends(scenario, robot, analyzer, seed, day, q_init, lab_start_s)
-    try:
-        meta = {"scenario": scenario.name, "points": len(points), "seed": seed, "day": day,
-                "backends": stack.describe, "rig": stack.rig, "versions": campaign.versions(),
-                "started_utc": utc_now_iso()}
-        reference = campaign.reference_powers(scenario)
-        # The recorder first: a viewer that cannot start must not leave a half-made run dir.
-        recorder = None
-        if rrd:
-            created = not run_dir.exists()
-            run_dir.mkdir(parents=True, exist_ok=True)
-            try:
-                recorder = stack.make_recorder(run_dir / "run.rrd", view, reference)
-            except RaptarError:
-                if created and not any(run_dir.iterdir()):
-                    run_dir.rmdir()
-                raise
-        opened = campaign.open_run(scenario, run_dir, meta, resume)
-        if opened.note:
-            print(f"note: {run_dir}: {opened.note}", file=sys.stderr)
-        observers = [_Progress(len(points), len(opened.done), stack.clock, quiet),
-                     *stack.observers]
-        if recorder is not None:
-            for record in opened.journal.records:  # a resumed run.rrd starts over: replay
-                recorder.on_point(record, None)
-            observers.append(recorder)
-        controller = ScanController(scenario, points, MotionPlanner(scenario, seed=seed),
-                                    stack.robot, stack.analyzer, stack.clock, opened.journal,
-                                    observers, probe_position=stack.probe_position)
-        try:
-            outcome = controller.run(skip=opened.done)
-        except (RobotFault, InstrumentError) as exc:
-            raise type(exc)(f"{exc}; the journal is intact: resume with raptar-twin run "
-                            f"{rerun_hint} --resume {run_dir}") from exc
-        finally:
-            opened.journal.close()
-            if recorder is not None:
-                recorder.close()
-        result = campaign.finish_run(run_dir, scenario, reference=reference)
-    finally:
-        stack.close()
-    summary = {k: result.get(k) for k in (
-        "points", "measured", "coverage", "mae_db", "rmse_db", "std_db", "pearson", "snr_db",
-        "max_prx_dbm", "peak_theta_deg", "peak_phi_deg", "min_abs_db", "median_abs_db",
-        "max_abs_db", "planning_median_ms", "planning_p95_ms")}
-    summary = {"scenario": scenario.name, **summary, "wall_s": outcome.wall_s,
-               "estimated_lab_s": outcome.lab_time_s, "run_dir": str(run_dir)}
-    return summary, outcome.completeness_summary
-
-
 def cmd_run(args: argparse.Namespace) -> int:
+    from raptar_twin.campaign.run import run_campaign
     from raptar_twin.scenario.spec import load_scenario
 
     scenario = load_scenario(args.scenario)
     resume = args.resume is not None
-    run_dir = args.resume if resume else (args.out or _default_run_dir(scenario.name))
-    summary, completeness = run_campaign(
-        scenario, run_dir, seed=args.seed, day=args.day, resume=resume, robot=args.robot,
-        analyzer=args.analyzer, rrd=not args.no_rrd, view=args.view, quiet=args.json,
-        rerun_hint=args.scenario)
+    out = args.resume if resume else args.out
+    try:
+        result = run_campaign(scenario, out=out, resume=resume, seed=args.seed, day=args.day,
+                              robot=args.robot, analyzer=args.analyzer, rrd=not args.no_rrd,
+                              view=args.view, progress=False if args.json else None)
+    except (RobotFault, InstrumentError) as exc:
+        run_dir = out or "RUN_DIR"
+        raise type(exc)(f"{exc} (raptar-twin run {args.scenario} --resume {run_dir})") from exc
+    for note in result.notes:
+        print(f"note: {note}", file=sys.stderr)
+    summary = result.summary
     if args.json:
         _emit_json(summary)
     else:
-        _print_summary(summary, completeness)
+        print(f"run {summary['scenario']}: {result.completeness.summary()}")
+        for key, value in summary.items():
+            if key != "scenario":
+                print(f"  {key:>20}  {_fmt(value)}")
     return EXIT_OK
-
-
-def _fmt(value) -> str:
-    if isinstance(value, float):
-        return f"{value:.3f}"
-    return "-" if value is None else str(value)
-
-
-def _print_summary(summary: dict, completeness: str) -> None:
-    print(f"run {summary['scenario']}: {completeness}")
-    for key, value in summary.items():
-        if key != "scenario":
-            print(f"  {key:>20}  {_fmt(value)}")
 
 
 def cmd_bench_planners(args: argparse.Namespace) -> int:
     from raptar_twin.motion.planner_bench import bench_planners
-    from raptar_twin.motion.planning import DEFAULT_PLANNER
     from raptar_twin.scenario.spec import load_scenario
 
     scenarios = [load_scenario(p) for p in args.scenarios]
     names = [_checked_planner(n.strip()) for n in args.planners.split(",") if n.strip()] \
-        if args.planners else [DEFAULT_PLANNER, "BITstar", "PRMstar"]
+        if args.planners else ["RRTConnect", "BITstar", "PRMstar"]
     rows = bench_planners(scenarios, names, timeout_s=args.timeout_s, max_points=args.max_points)
     if args.json:
         _emit_json({"rows": [r.to_json_dict() for r in rows]})
@@ -359,38 +133,24 @@ def cmd_bench_planners(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _scenario_of_run(run_dir):
-    from pathlib import Path
-
+def cmd_report(args: argparse.Namespace) -> int:
+    from raptar_twin.analysis.reference_csv import load_reference_csv
     from raptar_twin.campaign.journal import SCENARIO_NAME
+    from raptar_twin.campaign.rundir import finish_run
     from raptar_twin.scenario.spec import load_scenario
 
-    return load_scenario(Path(run_dir) / SCENARIO_NAME)
-
-
-def cmd_report(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
-    from raptar_twin.campaign import rundir as campaign
-    from raptar_twin.analysis.reference_csv import load_reference_csv
-
     run_dir = Path(args.run_dir)
-    scenario = _scenario_of_run(run_dir)
-    reference = None
-    if args.reference:
-        reference = load_reference_csv(args.reference)
-    result = campaign.finish_run(run_dir, scenario, reference=reference,
-                                 external=reference is not None)
-    print(f"{run_dir / 'report.md'}: mae {_fmt(result.get('mae_db'))} dB, "
-          f"rho {_fmt(result.get('pearson'))}, coverage {_fmt(result.get('coverage'))}")
+    scenario = load_scenario(run_dir / SCENARIO_NAME)
+    reference = load_reference_csv(args.reference) if args.reference else None
+    metrics = finish_run(run_dir, scenario, reference=reference, external=reference is not None)
+    print(f"{run_dir / 'report.md'}: mae {_fmt(metrics.get('mae_db'))} dB, "
+          f"rho {_fmt(metrics.get('pearson'))}, coverage {_fmt(metrics.get('coverage'))}")
     return EXIT_OK
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
-    from raptar_twin.campaign.journal import JOURNAL_NAME, read_journal
     from raptar_twin.analysis.metrics import repeat_scan_mae
+    from raptar_twin.campaign.journal import JOURNAL_NAME, read_journal
 
     a, b = Path(args.run_a), Path(args.run_b)
     for run in (a, b):
@@ -407,10 +167,22 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def cmd_serve_analyzer(args: argparse.Namespace) -> int:
-    from raptar_twin.backends.pxa.emulator import main_serve
+def cmd_serve_analyzer(args: argparse.Namespace,
+                       stop_event: threading.Event | None = None) -> int:
+    from raptar_twin.backends.pxa.emulator import standalone_emulator
+    from raptar_twin.backends.pxa.server import serve_analyzer
 
-    return main_serve(args.host, args.port, seed=args.seed)
+    server = serve_analyzer(standalone_emulator(args.seed), args.host, args.port)
+    print(server.resource_string, flush=True)
+    stop = stop_event if stop_event is not None else threading.Event()
+    try:
+        while not stop.wait(0.2):
+            pass
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.close()
+    return EXIT_OK
 
 
 def cmd_preflight(args: argparse.Namespace) -> int:
@@ -418,7 +190,10 @@ def cmd_preflight(args: argparse.Namespace) -> int:
     from raptar_twin.scenario.spec import load_scenario
 
     scenario = load_scenario(args.scenario)
-    report = run_preflight(scenario, args.robot, args.analyzer, timeout_s=args.timeout)
+    progress, bar = _progress_callback("plan", args.json)
+    with bar:
+        report = run_preflight(scenario, args.robot, args.analyzer, timeout_s=args.timeout,
+                               progress=progress)
     if args.json:
         _emit_json(report.to_json_dict())
     else:
@@ -430,102 +205,153 @@ def cmd_preflight(args: argparse.Namespace) -> int:
     return EXIT_OTHER if failed else EXIT_OK
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="raptar-twin", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True)
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from raptar_twin.studies.fidelity import run_reproduce, tables_markdown, targets_markdown
 
-    p = sub.add_parser("validate", help="check a scenario file")
-    p.add_argument("scenario")
-    p.set_defaults(func=cmd_validate)
+    out_dir = _out_dir(args.out, "reproduce")
+    progress, bar = _progress_callback("reproduce", args.json)
+    with bar:
+        result = run_reproduce(out_dir, scenario_dir=args.scenario_dir, n_intra=args.intra,
+                               n_days=args.days, n_manual=args.manual, seed=args.seed,
+                               day=args.day, scheduler=args.scheduler, workers=args.workers,
+                               progress=progress)
+    if args.json:
+        _emit_json({"out_dir": str(out_dir), "targets": [asdict(t) for t in result.targets],
+                    "missed": sum(not t.ok for t in result.targets)})
+    else:
+        print(tables_markdown(result))
+        print()
+        print(targets_markdown(result.targets))
+        print(f"\n{out_dir / 'reproduce.md'}")
+    return EXIT_OK
 
-    p = sub.add_parser("plan", help="IK + planning for every point, no measurement")
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from raptar_twin.scenario.impairments import PROFILES
+    from raptar_twin.scenario.spec import load_scenario
+    from raptar_twin.studies.sweep import budget_table_markdown, run_sweep
+
+    scenario = load_scenario(args.scenario)
+    if args.profile not in PROFILES:
+        from raptar_twin.errors import unknown_choice
+
+        raise ScenarioError(CLI, "--profile", unknown_choice("profile", args.profile, PROFILES))
+    groups = None if not args.impairments else \
+        [g.strip() for g in args.impairments.split(",") if g.strip()]
+    out_dir = _out_dir(args.out, f"sweep-{scenario.name}")
+    progress, bar = _progress_callback("sweep", args.json)
+    with bar:
+        result = run_sweep(scenario, samples=args.samples, seed=args.seed,
+                           profile=PROFILES[args.profile], groups=groups,
+                           scheduler=args.scheduler, workers=args.workers, out_dir=out_dir,
+                           progress=progress)
+    if args.json:
+        _emit_json({"scenario": result.scenario, "profile": result.profile,
+                    "samples": result.samples, "seed": result.seed,
+                    "rows": [asdict(r) for r in result.rows], "out_dir": str(out_dir)})
+    else:
+        print(budget_table_markdown(result.rows))
+        print(f"\n{out_dir / 'sweep.md'}, {out_dir / 'sweep.png'}")
+    return EXIT_OK
+
+
+def cmd_selftest(args: argparse.Namespace) -> int:
+    """Exit 0 when the peak is where expected, 1 when not."""
+    from raptar_twin.scenario.spec import load_scenario
+    from raptar_twin.studies.selftest import run_selftest
+
+    scenario = load_scenario(args.scenario)
+    result, run_dir = run_selftest(scenario, out=args.out, seed=args.seed, day=args.day)
+    if args.json:
+        _emit_json(asdict(result) | {"run_dir": str(run_dir)})
+    else:
+        print(f"selftest {scenario.name}: {result.message}")
+    return EXIT_OK if result.ok else EXIT_OTHER
+
+
+# --- parser -----------------------------------------------------------------------------------
+
+def _add(sub, name: str, func: Callable[[argparse.Namespace], int], help: str,
+         *, json_flag: bool = True) -> argparse.ArgumentParser:
+    p = sub.add_parser(name, help=help)
+    p.set_defaults(func=func)
+    if json_flag:
+        p.add_argument("--json", action="store_true", help="one JSON object as the last line")
+    return p
+
+
+def _add_backends(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--robot", default="twin", help="twin | franka://HOST")
+    p.add_argument("--analyzer", default="twin", help="twin | VISA resource string")
+
+
+def _add_dask(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="Dask scheduler address")
+    p.add_argument("--workers", type=int, default=None, help="LocalCluster workers (default 2)")
+
+
+def _campaign_commands(sub) -> None:
+    p = _add(sub, "validate", cmd_validate, "check a scenario file", json_flag=False)
+    p.add_argument("scenario", help="scenario file or shipped scenario name")
+
+    p = _add(sub, "plan", cmd_plan, "IK + planning for every point, no measurement")
     p.add_argument("scenario")
     p.add_argument("--planner", default=None)
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=cmd_plan)
 
-    p = sub.add_parser("run", help="run a measurement campaign (twin by default)")
+    p = _add(sub, "run", cmd_run, "run a measurement campaign (twin by default)")
     p.add_argument("scenario")
     p.add_argument("--out", default=None, help="run directory (default runs/<scenario>-<UTC>)")
     p.add_argument("--seed", type=int, default=0, help="noise seed (repeat scans: change it)")
     p.add_argument("--day", type=int, default=0,
                    help="twin calibration draw: same day = same as-built rig")
     p.add_argument("--resume", default=None, metavar="RUN_DIR")
-    p.add_argument("--robot", default="twin", help="twin | franka://HOST")
-    p.add_argument("--analyzer", default="twin", help="twin | VISA resource string")
+    _add_backends(p)
     p.add_argument("--view", action="store_true", help="open the rerun viewer live")
     p.add_argument("--no-rrd", action="store_true", help="skip the rerun recording")
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser("bench-planners", help="Table III analogue over scenarios' targets")
-    p.add_argument("scenarios", nargs="+")
-    p.add_argument("--planners", default=None, help="comma-separated (default RRTConnect,BITstar,PRMstar)")
-    p.add_argument("--timeout-s", type=float, default=2.0)
-    p.add_argument("--max-points", type=int, default=None, help="first N points per scenario")
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=cmd_bench_planners)
-
-    p = sub.add_parser("report", help="metrics, plots and report.md of a run directory")
+    p = _add(sub, "report", cmd_report, "metrics, plots and report.md of a run directory",
+             json_flag=False)
     p.add_argument("run_dir")
     p.add_argument("--reference", default=None, help="CSV phi_deg,theta_deg,radius_m,power_dbm")
-    p.set_defaults(func=cmd_report)
 
-    p = sub.add_parser("compare", help="repeat-scan MAE between two runs")
+    p = _add(sub, "compare", cmd_compare, "repeat-scan MAE between two runs")
     p.add_argument("run_a")
     p.add_argument("run_b")
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=cmd_compare)
 
-    p = sub.add_parser("serve-analyzer", help="serve a virtual PXA over raw SCPI/TCP")
+    p = _add(sub, "preflight", cmd_preflight, "lab-day checks before the first real motion")
+    p.add_argument("scenario")
+    _add_backends(p)
+    p.add_argument("--timeout", type=float, default=5.0, help="connection timeout (s)")
+
+
+def _tool_commands(sub) -> None:
+    p = _add(sub, "bench-planners", cmd_bench_planners, "Table III analogue over scenarios' targets")
+    p.add_argument("scenarios", nargs="+")
+    p.add_argument("--planners", default=None,
+                   help="comma-separated (default RRTConnect,BITstar,PRMstar)")
+    p.add_argument("--timeout-s", type=float, default=2.0)
+    p.add_argument("--max-points", type=int, default=None, help="first N points per scenario")
+
+    p = _add(sub, "serve-analyzer", cmd_serve_analyzer, "serve a virtual PXA over raw SCPI/TCP",
+             json_flag=False)
     p.add_argument("--host", default="127.0.0.1")
     p.add_argument("--port", type=int, default=0)
     p.add_argument("--seed", type=int, default=0)
-    p.set_defaults(func=cmd_serve_analyzer)
 
-    p = sub.add_parser("preflight", help="lab-day checks before the first real motion")
-    p.add_argument("scenario")
-    p.add_argument("--robot", default="twin", help="twin | franka://HOST")
-    p.add_argument("--analyzer", default="twin", help="twin | VISA resource string")
-    p.add_argument("--timeout", type=float, default=5.0, help="connection timeout (s)")
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=cmd_preflight)
 
-    # --- issue 7 (twin fidelity): reproduce, sweep, selftest --------------------------------
-    # Implementations live in fidelity.py, sweep.py and selftest.py; this block only parses.
-    def _cmd_reproduce(a: argparse.Namespace) -> int:
-        from raptar_twin.studies.fidelity import reproduce_main
-
-        return reproduce_main(out=a.out, scenario_dir=a.scenario_dir, n_intra=a.intra,
-                              n_days=a.days, n_manual=a.manual, seed=a.seed, day=a.day,
-                              scheduler=a.scheduler, workers=a.workers, as_json=a.json)
-
-    def _cmd_sweep(a: argparse.Namespace) -> int:
-        from raptar_twin.studies.sweep import sweep_main
-
-        return sweep_main(a.scenario, samples=a.samples, seed=a.seed, profile=a.profile,
-                          impairments=a.impairments, scheduler=a.scheduler, workers=a.workers,
-                          out=a.out, as_json=a.json)
-
-    def _cmd_selftest(a: argparse.Namespace) -> int:
-        from raptar_twin.studies.selftest import selftest_main
-
-        return selftest_main(a.scenario, out=a.out, seed=a.seed, day=a.day, as_json=a.json)
-
-    p = sub.add_parser("reproduce", help="the paper's Tables V-VII on the twin, both profiles")
+def _study_commands(sub) -> None:
+    p = _add(sub, "reproduce", cmd_reproduce, "the paper's Tables V-VII on the twin, both profiles")
     p.add_argument("--out", default=None, help="output directory (default runs/reproduce-<UTC>)")
-    p.add_argument("--scenario-dir", default="scenarios", help="where the table4_*.toml live")
+    p.add_argument("--scenario-dir", default=None,
+                   help="where the table4_*.toml live (default: the shipped scenarios)")
     p.add_argument("--intra", type=int, default=3, help="intra-day scans per configuration")
     p.add_argument("--days", type=int, default=3, help="days per configuration (incl. the first)")
     p.add_argument("--manual", type=int, default=2, help="manual-profile scans per configuration")
     p.add_argument("--seed", type=int, default=0, help="first noise seed")
     p.add_argument("--day", type=int, default=0, help="first day seed")
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="Dask scheduler address")
-    p.add_argument("--workers", type=int, default=None, help="LocalCluster workers (default 2)")
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=_cmd_reproduce)
+    _add_dask(p)
 
-    p = sub.add_parser("sweep", help="Monte-Carlo uncertainty budget on Dask")
+    p = _add(sub, "sweep", cmd_sweep, "Monte-Carlo uncertainty budget on Dask")
     p.add_argument("scenario")
     p.add_argument("--samples", type=int, required=True, help="campaigns per configuration")
     p.add_argument("--seed", type=int, default=0)
@@ -533,29 +359,29 @@ def build_parser() -> argparse.ArgumentParser:
                    help="semi_anechoic_lab | manual_probe_station")
     p.add_argument("--impairments", default=None,
                    help="comma-separated impairment groups (default: all of the profile)")
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="Dask scheduler address")
-    p.add_argument("--workers", type=int, default=None, help="LocalCluster workers (default 2)")
+    _add_dask(p)
     p.add_argument("--out", default=None, help="output directory (default runs/sweep-...)")
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=_cmd_sweep)
 
-    p = sub.add_parser("selftest", help="corner-reflector self-test: is the peak where expected?")
-    p.add_argument("scenario", nargs="?", default="scenarios/selftest_corner_reflector.toml")
+    p = _add(sub, "selftest", cmd_selftest, "corner-reflector self-test: is the peak where expected?")
+    p.add_argument("scenario", nargs="?", default=SELFTEST_SCENARIO)
     p.add_argument("--out", default=None, help="run directory")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--day", type=int, default=0)
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=_cmd_selftest)
-    # --- end of the issue 7 block ---------------------------------------------------------------
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="raptar-twin", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    _campaign_commands(sub)
+    _tool_commands(sub)
+    _study_commands(sub)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    func: Callable[[argparse.Namespace], int] = args.func
+    args = build_parser().parse_args(argv)
     try:
-        return func(args)
+        return args.func(args)
     except ScenarioError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -24,14 +24,6 @@ class ScenarioError(RaptarError):
         super().__init__(f"{self.file}: {field}: {problem}")
 
 
-class IKFailure(RaptarError):
-    """No admissible joint configuration for a probe pose; ``reasons`` lists why candidates failed."""
-
-    def __init__(self, message: str, reasons: Iterable[str] = ()) -> None:
-        self.reasons = tuple(reasons)
-        super().__init__(message)
-
-
 class PlanningFailure(RaptarError):
     """No collision-free joint path was found (after the fallback via home)."""
 

@@ -14,7 +14,7 @@ Pose chain (paper eq. 1-3), with this project's frame conventions:
 * ``T_offset``: flange -> probe aperture (the bracket), ``Rz(gamma) Ry(beta) Rx(alpha)``
   (Z-Y-X intrinsic) plus a translation in the flange frame.
 
-DESIGN.md erratum: the paper writes the sphere rotation as ``Rz(phi) Ry(-theta)``. Its z-axis is
+Erratum: the paper writes the sphere rotation as ``Rz(phi) Ry(-theta)``. Its z-axis is
 the radial direction mirrored through the sphere's z-axis, so for theta != 0 no constant offset
 makes the probe look at the centre; :func:`paper_sphere_pose` keeps that literal form for the
 test that documents the discrepancy.

@@ -88,7 +88,7 @@ def _no_data(ax: Any, text: str) -> None:
     ax.set_yticks([])
 
 
-def plot_grid_status(records: Sequence[PointRecord], radius_m: float, path: Path) -> Path:
+def grid_status_figure(records: Sequence[PointRecord], radius_m: float) -> Figure:
     """Paper Fig. 7 analogue: phi as angle, theta as radius, one marker colour per status."""
     fig = _new_figure(5.5, 5.0)
     ax = fig.add_subplot(projection="polar")
@@ -102,7 +102,7 @@ def plot_grid_status(records: Sequence[PointRecord], radius_m: float, path: Path
     ax.set_title(f"Executed grid, r = {radius_m * 100:g} cm (radial: theta, deg)")
     ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8)
     fig.tight_layout()
-    return _save(fig, path)
+    return fig
 
 
 def _choose_cuts(thetas: Sequence[float], requested: Sequence[float] | None) -> list[float]:
@@ -115,8 +115,8 @@ def _choose_cuts(thetas: Sequence[float], requested: Sequence[float] | None) -> 
     return [unique[i] for i in sorted(set(picks.tolist()))]
 
 
-def plot_polar_cuts(records: Sequence[PointRecord], ref: Mapping[int, float], radius_m: float,
-                    path: Path, cut_thetas_deg: Sequence[float] | None = None) -> Path:
+def polar_cuts_figure(records: Sequence[PointRecord], ref: Mapping[int, float], radius_m: float,
+                      cut_thetas_deg: Sequence[float] | None = None) -> Figure:
     """Paper Fig. 8 analogue: P_rx (dBm, radial) over phi for a few theta rings."""
     valid = [r for r in records if r.valid]
     cuts = _choose_cuts([r.key[1] for r in valid], cut_thetas_deg)
@@ -124,7 +124,7 @@ def plot_polar_cuts(records: Sequence[PointRecord], ref: Mapping[int, float], ra
     fig = _new_figure(4.2 * n, 4.6)
     if not cuts:
         _no_data(fig.add_subplot(), "no valid measurements")
-        return _save(fig, path)
+        return fig
     values = [float(r.power_dbm) for r in valid] + [ref[r.index] for r in valid
                                                      if r.index in ref]
     lo, hi = min(values), max(values)
@@ -154,7 +154,7 @@ def plot_polar_cuts(records: Sequence[PointRecord], ref: Mapping[int, float], ra
     fig.suptitle(f"P_rx (dBm) vs phi, r = {radius_m * 100:g} cm")
     fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.93))
     fig.legend(handles, labels, loc="upper right", fontsize=8)
-    return _save(fig, path)
+    return fig
 
 
 def _grid_array(records: Sequence[PointRecord], value_by_index: Mapping[int, float]
@@ -170,8 +170,8 @@ def _grid_array(records: Sequence[PointRecord], value_by_index: Mapping[int, flo
     return np.array(phis), np.array(thetas), z
 
 
-def plot_maps(records: Sequence[PointRecord], ref: Mapping[int, float],
-              errors: Mapping[int, float], radius_m: float, path: Path) -> Path:
+def maps_figure(records: Sequence[PointRecord], ref: Mapping[int, float],
+                errors: Mapping[int, float], radius_m: float) -> Figure:
     """theta-phi maps (x: phi, y: theta) of measured P_rx, reference and error."""
     measured = {r.index: float(r.power_dbm) for r in records if r.valid}  # type: ignore[arg-type]
     fig = _new_figure(15.0, 4.4)
@@ -205,10 +205,11 @@ def plot_maps(records: Sequence[PointRecord], ref: Mapping[int, float],
         ax.set_title(title, fontsize=10)
     fig.suptitle(f"theta-phi maps, r = {radius_m * 100:g} cm")
     fig.tight_layout()
-    return _save(fig, path)
+    return fig
 
 
-def plot_error_histogram(errors: Sequence[float], metrics: ScanMetrics, path: Path) -> Path:
+def error_histogram_figure(errors: Sequence[float], metrics: ScanMetrics) -> Figure:
+    """Histogram of error_db = measured - reference over every radius."""
     fig = _new_figure(6.0, 4.2)
     ax = fig.add_subplot()
     if not errors:
@@ -222,7 +223,7 @@ def plot_error_histogram(errors: Sequence[float], metrics: ScanMetrics, path: Pa
         ax.set_title(f"Error histogram: MAE {fmt_db(metrics.mae_db)} dB, "
                      f"RMSE {fmt_db(metrics.rmse_db)} dB, n = {len(errors)}", fontsize=10)
     fig.tight_layout()
-    return _save(fig, path)
+    return fig
 
 
 # --------------------------------------------------------------------------------------------
@@ -313,6 +314,27 @@ def render_report_md(scenario_name: str, metrics: ScanMetrics, completeness: Com
     return "\n".join(lines) + "\n"
 
 
+def report_figures(records: Iterable[PointRecord], reference: Reference | None,
+                   metrics: ScanMetrics,
+                   cut_thetas_deg: Sequence[float] | None = None) -> dict[str, Figure]:
+    """Every plot of the report as a Figure, keyed by file stem (``grid_status``, ``polar_cuts``,
+    ``maps`` per radius, then ``error_histogram``); :func:`write_report` saves them as PNG."""
+    latest = [r for _, r in sorted(latest_by_index(records).items())]
+    ref = resolve_reference(latest, reference)
+    errors = errors_by_index(latest, reference)
+    groups = _radius_groups(latest)
+    multi = len(groups) > 1
+    figures: dict[str, Figure] = {}
+    for radius, group in groups.items():
+        sfx = _suffix(radius, multi)
+        figures[f"grid_status{sfx}"] = grid_status_figure(group, radius)
+        figures[f"polar_cuts{sfx}"] = polar_cuts_figure(group, ref, radius, cut_thetas_deg)
+        figures[f"maps{sfx}"] = maps_figure(group, ref, errors, radius)
+    figures["error_histogram"] = error_histogram_figure([errors[i] for i in sorted(errors)],
+                                                        metrics)
+    return figures
+
+
 def write_report(run_dir: str | Path, records: Iterable[PointRecord],
                  reference: Reference | None, metrics: ScanMetrics, scenario_name: str,
                  meta: Mapping[str, Any], *, completeness: Completeness | None = None,
@@ -331,19 +353,8 @@ def write_report(run_dir: str | Path, records: Iterable[PointRecord],
     latest = [r for _, r in sorted(latest_by_index(records).items())]
     if completeness is None:
         completeness = check_completeness(records, range(metrics.points))
-    ref = resolve_reference(latest, reference)
-    errors = errors_by_index(latest, reference)
-    groups = _radius_groups(latest)
-    multi = len(groups) > 1
-    written: list[Path] = []
-    for radius, group in groups.items():
-        sfx = _suffix(radius, multi)
-        written.append(plot_grid_status(group, radius, plots / f"grid_status{sfx}.png"))
-        written.append(plot_polar_cuts(group, ref, radius, plots / f"polar_cuts{sfx}.png",
-                                       cut_thetas_deg))
-        written.append(plot_maps(group, ref, errors, radius, plots / f"maps{sfx}.png"))
-    written.append(plot_error_histogram([errors[i] for i in sorted(errors)], metrics,
-                                        plots / "error_histogram.png"))
+    figures = report_figures(latest, reference, metrics, cut_thetas_deg)
+    written = [_save(fig, plots / f"{stem}.png") for stem, fig in figures.items()]
     text = render_report_md(scenario_name, metrics, completeness, meta,
                             [p.name for p in written], repeat)
     return write_text_atomic(run_dir / REPORT_NAME, text)

@@ -134,7 +134,7 @@ def parse_franka_url(url: str) -> FrankaAddress:
             problem = (f"libfranka always connects to port {FCI_COMMAND_PORT}; got {url!r} "
                        f"(use {URL_SCHEME}://{parts.hostname})")
     if problem:
-        raise ScenarioError("<command line>", "--robot", problem)
+        raise ScenarioError("<backends>", "robot", problem)
     return FrankaAddress(parts.hostname)
 
 
@@ -148,28 +148,6 @@ def _franky_errors() -> tuple[type[BaseException], ...]:
     own = tuple(c for c in vars(_franky).values()
                 if isinstance(c, type) and issubclass(c, BaseException))
     return own + (RuntimeError,)
-
-
-def franka_from_url(url: str, scenario, *, clock=None, shadow: bool = True, scene=None,
-                    connect_timeout_s: float = CONNECT_TIMEOUT_S) -> FrankaRobot:
-    """The CLI's constructor for ``--robot franka://HOST``: profile and scaling from the
-    scenario's [robot] table; with ``shadow`` (default) the live safety shadow watches the arm in
-    ``scene`` (default: the scenario's nominal scene) at the scenario's safety clearance (robot.safety_clearance_m).
-
-    Raises ScenarioError (bad URL, exit 2) or RobotFault (cannot connect, exit 3).
-    """
-    from raptar_twin.arm import get_profile
-
-    address = parse_franka_url(url)
-    watcher = None
-    if shadow:
-        from raptar_twin.cell.safety import SafetyShadow
-        from raptar_twin.cell.scene import nominal_scene
-
-        watcher = SafetyShadow(scene if scene is not None else nominal_scene(scenario.rig),
-                               scenario.robot.safety_clearance_m)
-    return FrankaRobot(address.host, get_profile(scenario.robot.profile), scenario.robot.scaling,
-                       clock=clock, shadow=watcher, connect_timeout_s=connect_timeout_s)
 
 
 class _MotionFailure(RobotFault):

@@ -1,18 +1,28 @@
 """Backend protocols: what the scan controller may call, nothing more.
 
-The controller is typed only against these; ``cli`` constructs the concrete backends (twin or
-hardware). Runtime-checkable so wiring code can assert what it was handed.
+The controller is typed only against these; :func:`raptar_twin.backends.bench.build_bench` constructs
+the concrete backends (twin or hardware). Runtime-checkable so wiring code can assert what it was
+handed. Observers of a scan (progress, recording, the twin's per-point seeding) implement
+:class:`ScanObserver`; :class:`ScanObserverBase` gives no-op defaults.
 """
 
 from __future__ import annotations
 
-from typing import Any, Protocol, runtime_checkable
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
 from raptar_twin.backends.pxa.scpi import Acquisition, AnalyzerSettings
+from raptar_twin.records import PointRecord
+from raptar_twin.scenario.grid import ScanPoint
 
-__all__ = ["Acquisition", "AnalyzerSettings", "Clock", "RobotBackend", "SpectrumAnalyzer"]
+if TYPE_CHECKING:
+    from raptar_twin.motion.planner import PointMotion
+    from raptar_twin.motion.trajectory import TimedTrajectory
+
+__all__ = ["Acquisition", "AnalyzerSettings", "Clock", "PhysicsStateSource", "ProbePoseSource",
+           "RobotBackend", "ScanObserver", "ScanObserverBase", "SpectrumAnalyzer"]
 
 
 @runtime_checkable
@@ -64,9 +74,10 @@ class RobotBackend(Protocol):
         """Measured joint velocities (rad/s, 7)."""
         ...
 
-    def execute(self, trajectory: Any) -> Any:
-        """Run a :class:`raptar_twin.motion.trajectory.TimedTrajectory` that starts at the current state;
-        returns when the motion is done. Raises RobotFault on reflex, contact or lost link."""
+    def execute(self, trajectory: TimedTrajectory) -> Any:
+        """Run a timed joint trajectory that starts at the current state; returns when the motion
+        is done (with a backend-specific execution summary). Raises RobotFault on reflex, contact
+        or lost link."""
         ...
 
     def wait_settled(self) -> float:
@@ -83,3 +94,44 @@ class RobotBackend(Protocol):
 
     def close(self) -> None:
         ...
+
+
+@runtime_checkable
+class ProbePoseSource(Protocol):
+    """Where the probe and the DUT truly are: the virtual PXA evaluates the RF model there."""
+
+    def true_poses(self) -> tuple[np.ndarray, np.ndarray]:
+        """(T_world_probe, T_world_dut), 4x4 homogeneous, metres."""
+        ...
+
+
+@runtime_checkable
+class PhysicsStateSource(Protocol):
+    """A simulated backend whose physics state can be watched (the twin robot)."""
+
+    model: Any  # mujoco.MjModel
+
+    def add_state_listener(self, listener: Callable[[float, Any], None]) -> None:
+        """Call ``listener(sim_time_s, mjdata)`` during motion and at every settled pose."""
+        ...
+
+
+@runtime_checkable
+class ScanObserver(Protocol):
+    """Watches a scan (progress, recording, per-point seeding of simulated devices); it never
+    steers it. ``on_point_start`` runs before a point is planned, ``on_point`` after its record
+    is journaled (``motion`` is None for records replayed on resume)."""
+
+    def on_point_start(self, point: ScanPoint) -> None: ...
+
+    def on_point(self, record: PointRecord, motion: PointMotion | None) -> None: ...
+
+
+class ScanObserverBase:
+    """No-op :class:`ScanObserver`: subclass and override what you watch."""
+
+    def on_point_start(self, point: ScanPoint) -> None:
+        pass
+
+    def on_point(self, record: PointRecord, motion: PointMotion | None) -> None:
+        pass

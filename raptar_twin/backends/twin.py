@@ -18,6 +18,7 @@ and the reference keep the nominal rig.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import mujoco
@@ -33,7 +34,7 @@ from raptar_twin.motion.trajectory import TimedTrajectory
 SETTLE_SPEED_RAD_S = 2e-4  # every joint slower than this ...
 SETTLE_HOLD_S = 0.1  # ... for this long counts as settled
 MAX_SETTLE_S = 5.0
-LISTENER_EVERY_STEPS = 25  # state_listener cadence (50 ms of sim time at 2 ms steps)
+LISTENER_EVERY_STEPS = 25  # state-listener cadence (50 ms of sim time at 2 ms steps)
 # Panda pose repeatability is +-0.1 mm (ISO 9283, ~3 sigma); spread over the joints through a
 # ~0.6 m lever arm this is a per-joint sigma of about 0.1e-3 / 3 / 0.6 rad.
 _REPEATABILITY_LEVER_M = 0.6
@@ -190,8 +191,12 @@ class TwinRobot:
         self._fault: str | None = None
         # Manual probe station: this point's placement error (probe frame), drawn per motion.
         self._placement = np.eye(4)
-        # Optional observer of the physics state (the rerun recorder): (sim time s, MjData).
-        self.state_listener = None
+        # Observers of the physics state (the rerun recorder): (sim time s, MjData).
+        self._state_listeners: list[Callable[[float, mujoco.MjData], None]] = []
+
+    def add_state_listener(self, listener: Callable[[float, mujoco.MjData], None]) -> None:
+        """Call ``listener(sim_time_s, data)`` every 50 ms of motion and at every settled pose."""
+        self._state_listeners.append(listener)
 
     # --- state ---------------------------------------------------------------------------
     def joint_positions(self) -> np.ndarray:
@@ -222,7 +227,7 @@ class TwinRobot:
         ref[-1] = ref[-1] + self._repeatability_offset()
         m, d = self.model, self.data
         t0 = self.clock.now_s()
-        listener = self.state_listener
+        listeners = tuple(self._state_listeners)
         qadr, dadr = self._qadr, self._dadr
         q_log = np.empty((n, len(qadr)))
         dq_log = np.empty((n, len(dadr)))
@@ -233,8 +238,9 @@ class TwinRobot:
             dq_log[k] = d.qvel[dadr]
             if d.ncon:
                 self._on_contact(k * self.dt_s)
-            if listener is not None and (k % LISTENER_EVERY_STEPS == 0 or k == n - 1):
-                listener(t0 + (k + 1) * self.dt_s, d)
+            if listeners and (k % LISTENER_EVERY_STEPS == 0 or k == n - 1):
+                for listener in listeners:
+                    listener(t0 + (k + 1) * self.dt_s, d)
         self.clock.sleep(n * self.dt_s)
         self._placement = self._draw_placement()
         margin = np.minimum(q_log - self.scene.q_min_rad, self.scene.q_max_rad - q_log)
@@ -291,8 +297,8 @@ class TwinRobot:
             quiet = quiet + 1 if np.max(np.abs(d.qvel[self._dadr])) < speed_rad_s else 0
         settle_s = steps * self.dt_s
         self.clock.sleep(settle_s)
-        if self.state_listener is not None:  # the settled pose the measurement is taken at
-            self.state_listener(self.clock.now_s(), d)
+        for listener in self._state_listeners:  # the settled pose the measurement is taken at
+            listener(self.clock.now_s(), d)
         return settle_s
 
     def stop(self) -> None:

@@ -4,7 +4,7 @@ Per point: plan from the robot's measured joint state, execute, wait until settl
 analyzer restarts MAX HOLD, dwells on the clock, fetches and extracts P_rx; the power is checked
 against the scenario's link-budget bounds and the record is appended (fsync'd) to the journal
 before observers hear of it. Unreachable points are journaled with their reason. A robot or
-instrument fault stops the scan with the journal intact; ``run --resume`` continues it.
+instrument fault stops the scan with the journal intact; a resumed run continues it.
 
 It never learns whether it drives the twin or the lab: everything it touches comes in through
 ``raptar_twin.backends.protocols``.
@@ -15,11 +15,16 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
-from typing import Protocol
 
 import numpy as np
 
-from raptar_twin.backends.protocols import AnalyzerSettings, Clock, RobotBackend, SpectrumAnalyzer
+from raptar_twin.backends.protocols import (
+    AnalyzerSettings,
+    Clock,
+    RobotBackend,
+    ScanObserver,
+    SpectrumAnalyzer,
+)
 from raptar_twin.errors import InstrumentError, RobotFault
 from raptar_twin.scenario.grid import ScanPoint
 from raptar_twin.campaign.journal import Journal
@@ -27,15 +32,6 @@ from raptar_twin.records import PointRecord, check_completeness, utc_now_iso
 from raptar_twin.motion.planner import MotionPlanner, PointMotion
 from raptar_twin.rf.validity import check_power
 from raptar_twin.scenario.spec import Scenario
-
-
-class ScanObserver(Protocol):
-    """Observers only watch (progress bar, rerun recording); they never steer the scan.
-
-    An observer may also define ``on_point_start(point)``, called before a point is planned
-    (the twin uses it to seed its simulated devices per point)."""
-
-    def on_point(self, record: PointRecord, motion: PointMotion | None) -> None: ...
 
 
 @dataclass(frozen=True)
@@ -73,12 +69,11 @@ class ScanController:
         t_wall = time.perf_counter()
         if configure:
             self.analyzer.configure(analyzer_settings(self.scenario))
-        starts = [obs.on_point_start for obs in self.observers if hasattr(obs, "on_point_start")]
         for point in self.points:
             if point.index in skip:
                 continue
-            for start in starts:
-                start(point)
+            for obs in self.observers:
+                obs.on_point_start(point)
             record, motion = self._measure(point)
             self.journal.append(record)
             for obs in self.observers:

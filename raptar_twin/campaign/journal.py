@@ -140,7 +140,7 @@ class Journal:
         if (run_dir / JOURNAL_NAME).exists() or (run_dir / META_NAME).exists():
             raise ScenarioError(str(run_dir), JOURNAL_NAME,
                                 "run directory already holds a run; resume it or pick a new "
-                                "--out")
+                                "run directory")
         if scenario_text_hash(scenario_text) != scenario_hash:
             raise ScenarioError(str(run_dir / SCENARIO_NAME), "scenario_hash",
                                 "does not match the scenario text given")

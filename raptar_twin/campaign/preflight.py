@@ -26,27 +26,19 @@ scan plan          the whole scan planned in the twin: coverage (>= the scenario
 from __future__ import annotations
 
 import math
-import re
-import threading
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
-from raptar_twin.errors import InstrumentError, PlanningFailure, RaptarError, RobotFault
-from raptar_twin.backends.netcheck import tcp_connect_problem
+from raptar_twin.errors import PlanningFailure, RaptarError, RobotFault
+from raptar_twin.backends.bench import TWIN, connect_analyzer, connect_franka
 from raptar_twin.arm import RobotProfile, get_profile
 from raptar_twin.scenario.spec import Scenario
 
-TWIN = "twin"
 CATEGORIES = ("robot", "analyzer", "plan")
 SETTINGS_REL_TOL = 1e-6  # read-back equality for numeric analyzer settings
-# VISA TCP/IP resource forms and their ports (raw socket, VXI-11 portmapper, HiSLIP).
-_SOCKET_RE = re.compile(r"^TCPIP\d*::([^:]+)::(\d+)::SOCKET$", re.IGNORECASE)
-_HISLIP_RE = re.compile(r"^TCPIP\d*::([^:]+)::hislip\d*(::INSTR)?$", re.IGNORECASE)
-_INSTR_RE = re.compile(r"^TCPIP\d*::([^:]+)(::inst\d*)?(::INSTR)?$", re.IGNORECASE)
-VXI11_PORT, HISLIP_PORT = 111, 4880
 
 
 @dataclass(frozen=True)
@@ -63,7 +55,7 @@ class PreflightReport:
     robot: str
     analyzer: str
     checks: tuple[PreflightCheck, ...]
-    plan: dict | None = None  # plan_summary.plan_scenario's summary
+    plan: dict | None = None  # the dry-run plan (campaign.dry_run.plan)
     wall_s: float = 0.0
 
     @property
@@ -92,51 +84,6 @@ class PreflightReport:
 
 
 # --- connections -----------------------------------------------------------------------------
-
-def visa_tcp_endpoint(resource: str) -> tuple[str, int] | None:
-    """(host, port) a TCP/IP VISA resource connects to, or None (USB, GPIB, pyvisa-sim, ...)."""
-    for rx, port in ((_SOCKET_RE, None), (_HISLIP_RE, HISLIP_PORT), (_INSTR_RE, VXI11_PORT)):
-        m = rx.match(resource.strip())
-        if m:
-            return m.group(1), int(m.group(2)) if port is None else port
-    return None
-
-
-def open_analyzer(resource: str, timeout_s: float):
-    """PxaAnalyzer on ``resource``, or InstrumentError within ``timeout_s`` (one line)."""
-    from raptar_twin.backends.pxa.driver import PxaAnalyzer
-
-    endpoint = visa_tcp_endpoint(resource)
-    if endpoint is not None:
-        host, port = endpoint
-        problem = tcp_connect_problem(host, port, timeout_s)
-        if problem is not None:
-            timed_out, reason = problem
-            if timed_out:
-                raise InstrumentError(f"analyzer {resource!r}: no answer from {host}:{port} "
-                                      f"within {timeout_s:g} s")
-            raise InstrumentError(f"analyzer {resource!r}: cannot connect to {host}:{port}: "
-                                  f"{reason}")
-    result: dict = {}
-
-    def connect() -> None:
-        try:
-            result["analyzer"] = PxaAnalyzer(resource, timeout_s=timeout_s)
-        except BaseException as exc:  # handed to the caller's thread
-            result["error"] = exc
-
-    worker = threading.Thread(target=connect, name="preflight-analyzer", daemon=True)
-    worker.start()
-    worker.join(timeout_s)
-    if worker.is_alive():
-        raise InstrumentError(f"analyzer {resource!r}: not opened within {timeout_s:g} s")
-    if "error" in result:
-        error = result["error"]
-        if isinstance(error, RaptarError):
-            raise error
-        raise InstrumentError(f"analyzer {resource!r}: {' '.join(str(error).split())}")
-    return result["analyzer"]
-
 
 # --- checks ----------------------------------------------------------------------------------
 
@@ -252,12 +199,12 @@ def _plan_check(scenario: Scenario, summary: dict) -> str:
 
 def run_preflight(scenario: Scenario, robot_url: str, analyzer_resource: str, *,
                   timeout_s: float,
-                  progress: Callable[[int, int, float], None] | None = None) -> PreflightReport:
+                  progress: Callable[[int, int], None] | None = None) -> PreflightReport:
     """Connect, check, plan; see the module docstring. Raises RobotFault / InstrumentError
     (one line, within ``timeout_s`` each) when the robot or the analyzer cannot be reached;
     ScenarioError for a malformed ``franka://`` URL."""
     from raptar_twin.motion.planner import MotionPlanner
-    from raptar_twin.motion.dry_plan import plan_scenario
+    from raptar_twin.campaign.dry_run import plan as plan_scan
     from raptar_twin.cell.safety import SafetyShadow
 
     if not (timeout_s > 0 and math.isfinite(timeout_s)):
@@ -268,15 +215,13 @@ def run_preflight(scenario: Scenario, robot_url: str, analyzer_resource: str, *,
     robot = analyzer = None
     try:
         if robot_url != TWIN:
-            from raptar_twin.backends.franka import franka_from_url
-
-            robot = franka_from_url(robot_url, scenario, shadow=False, connect_timeout_s=timeout_s)
+            robot = connect_franka(robot_url, scenario, shadow=False, timeout_s=timeout_s)
             checks.append(PreflightCheck("robot link", "robot", True,
                                          f"franka://{robot.host} connected in "
                                          f"{robot.connect_s * 1e3:.0f} ms"))
         if analyzer_resource != TWIN:
             t0 = time.perf_counter()
-            analyzer = open_analyzer(analyzer_resource, timeout_s)
+            analyzer = connect_analyzer(analyzer_resource, timeout_s)
             checks.append(PreflightCheck("analyzer link", "analyzer", True,
                                          f"{analyzer_resource} opened in "
                                          f"{(time.perf_counter() - t0) * 1e3:.0f} ms"))
@@ -293,7 +238,7 @@ def run_preflight(scenario: Scenario, robot_url: str, analyzer_resource: str, *,
                 checks.append(_check("robot state", "robot",
                                      lambda: _state_check(robot, profile, q, shadow)))
                 checks.append(_check("home reachable", "plan", lambda: _home_check(planner, q)))
-        summary = plan_scenario(scenario, motion_planner=planner, progress=progress)
+        summary = plan_scan(scenario, motion_planner=planner, progress=progress)
         checks.append(_check("scan plan", "plan", lambda: _plan_check(scenario, summary)))
     finally:
         if analyzer is not None:

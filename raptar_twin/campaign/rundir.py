@@ -1,8 +1,6 @@
-"""A campaign's run directory around the scan loop: open or resume, then metrics and report.
-
-Backends are built by ``cli`` and handed in; this module only wires the controller, the
-journal, the reference and the post-processing together.
-"""
+"""A campaign's run directory around the scan loop: the journal opened or resumed, the twin's
+reference, and after the scan the exports, metrics and report (``finish_run``, which ``report``
+re-runs on an existing directory)."""
 
 from __future__ import annotations
 
@@ -29,6 +27,7 @@ from raptar_twin.analysis.report import write_report
 from raptar_twin.rf import build_rf_model
 from raptar_twin.analysis.reference_csv import write_reference_csv
 from raptar_twin.rf.reference import free_space_reference
+from raptar_twin.errors import ScenarioError
 from raptar_twin.scenario.spec import Scenario
 from raptar_twin.cell.scene import nominal_scene
 
@@ -58,20 +57,21 @@ def reference_powers(scenario: Scenario) -> dict[int, float]:
 
 
 @dataclass(frozen=True)
-class OpenRun:
+class OpenedJournal:
     journal: Journal
     done: frozenset[int]
     resumed: bool
     note: str | None  # e.g. "dropped a torn last line (57 bytes)"
 
 
-def open_run(scenario: Scenario, run_dir: Path, meta: dict, resume: bool) -> OpenRun:
+def open_journal(scenario: Scenario, run_dir: Path, meta: dict, resume: bool) -> OpenedJournal:
+    """A new run's journal (scenario copy and meta written first), or a resumed one."""
     if resume:
         state = Journal.resume(run_dir, scenario.hash)
         note = (f"dropped a torn last line ({state.dropped_bytes} bytes)"
                 if state.dropped_bytes else None)
-        return OpenRun(state.journal, state.done_indices, True, note)
-    return OpenRun(Journal.create(run_dir, scenario.text, scenario.hash, meta), frozenset(),
+        return OpenedJournal(state.journal, state.done_indices, True, note)
+    return OpenedJournal(Journal.create(run_dir, scenario.text, scenario.hash, meta), frozenset(),
                    False, None)
 
 
@@ -104,4 +104,14 @@ def finish_run(run_dir: Path, scenario: Scenario, *, reference: dict | None = No
 
 
 def load_metrics(run_dir: Path) -> dict:
-    return json.loads((Path(run_dir) / METRICS_NAME).read_text())
+    """metrics.json of a run directory (ScenarioError if missing or malformed)."""
+    path = Path(run_dir) / METRICS_NAME
+    try:
+        metrics = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ScenarioError(str(path), "-", "missing; run the report of this run first") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ScenarioError(str(path), "-", f"invalid JSON: {exc}") from None
+    if not isinstance(metrics, dict):
+        raise ScenarioError(str(path), "-", "expected a JSON object")
+    return metrics

@@ -34,7 +34,7 @@ import shutil
 import socket
 import sys
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from pathlib import Path
 from types import TracebackType
 from typing import TYPE_CHECKING, Any
@@ -43,6 +43,7 @@ import mujoco
 import numpy as np
 import rerun as rr
 
+from raptar_twin.backends.protocols import ScanObserverBase
 from raptar_twin.errors import RaptarError
 from raptar_twin.records import PointRecord
 
@@ -184,7 +185,7 @@ class DecimatedStateLogger:
             self._last_t_s = t_s
 
 
-class RerunRecorder:
+class RerunRecorder(ScanObserverBase):
     """Scan observer that records the cell, the arm's motion and the measurements to rerun.
 
     ``model`` should be the model the robot's MjData belongs to (on the twin: the as-built
@@ -516,6 +517,3 @@ def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
                      aw * by - ax * bz + ay * bw + az * bx,
                      aw * bz + ax * by - ay * bx + az * bw], axis=1)
 
-
-# What the twin robot accepts as its state callback (a DecimatedStateLogger is one).
-StateCallback = Callable[[float, mujoco.MjData], None]

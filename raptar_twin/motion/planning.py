@@ -101,7 +101,7 @@ class PlanResult:
     """A collision-free joint path (rad), every edge re-validated by the planner's edge check.
 
     ``path_length_rad`` is the sum over consecutive waypoints of sum_j |dq_j| (L1 joint travel,
-    as issue 3 defines path length). ``planner`` is the configured planner name, also when
+    the paper's joint path length). ``planner`` is the configured planner name, also when
     ``straight_line`` is True (the free straight edge made a planner call unnecessary).
     ``planning_time_s`` is wall time of the whole call, including failed attempts before a home
     fallback succeeded.

@@ -2,7 +2,7 @@
 
 Fields are plain float/bool/str so a scenario's ``[rf]`` table sets them by name. Values marked
 "assumed" are engineering estimates chosen so the twin lands near the published levels (max P_rx
--26.3/-27.8/-29.0/-30.0 dBm at 4/5/8/15 cm, SNR ~37-44 dB); the fidelity issue tunes them.
+-26.3/-27.8/-29.0/-30.0 dBm at 4/5/8/15 cm, SNR ~37-44 dB); the fidelity profiles set them for a published lab.
 
 Known limitation (documented on purpose): the model is far-field (Friis). At 4-15 cm the WR-15
 horn (40 x 30 mm, 2D^2/lambda ~ 1 m) is deep in its radiating near field, where the real gain is
@@ -65,7 +65,7 @@ class RfConfig:
     # --- receive chain ---------------------------------------------------------------------------
     # Conversion loss of the M1971V harmonic mixer not corrected by the analyzer, assumed. (With
     # the smart mixer's stored table the PXA corrects most of it; the remainder plus the near-field
-    # gain shortfall is what this term absorbs until the fidelity issue separates them.)
+    # gain shortfall is what this term absorbs.)
     mixer_conversion_loss_db: float = 20.0
     # IF/LO cable and waveguide adapter losses, assumed.
     cable_loss_db: float = 1.5

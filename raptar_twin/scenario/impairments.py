@@ -247,7 +247,7 @@ def get_profile(name: str) -> Profile:
     try:
         return PROFILES[name]
     except KeyError:
-        raise ScenarioError("<command line>", "--profile",
+        raise ScenarioError("<impairments>", "profile",
                             unknown_choice("profile", name, PROFILES)) from None
 
 

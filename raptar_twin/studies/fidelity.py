@@ -13,8 +13,8 @@ Table VI/VII metrics of a configuration are the means over its intra-day scans.
 
 ``reproduce`` runs the paper's four Table IV configurations with the ``semi_anechoic_lab`` profile
 (protocol above) and with the ``manual_probe_station`` profile (``n_manual`` scans), and writes
-Tables V, VI and VII side by side with the paper's numbers (DESIGN.md) and the differences, plus
-the targets of issue 7 with a verdict -- and, where a target is missed, the physical reason --
+Tables V, VI and VII side by side with the paper's numbers and the differences, plus
+the fidelity targets with a verdict -- and, where a target is missed, the physical reason --
 to ``reproduce.md`` / ``reproduce.json`` in the output directory. All run directories are kept
 under ``runs/`` (each a complete, reproducible ``raptar-twin run`` directory).
 """
@@ -22,10 +22,7 @@ under ``runs/`` (each a complete, reproducible ``raptar-twin run`` directory).
 from __future__ import annotations
 
 import itertools
-import json
 import math
-import sys
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -37,13 +34,12 @@ from raptar_twin.scenario.impairments import (
     CHAIN_LEVEL_ERROR_DB,
     MANUAL_PROBE_STATION,
     SEMI_ANECHOIC_LAB,
-    Profile,
     apply_profile,
 )
 from raptar_twin.scenario.spec import Scenario
 from raptar_twin.studies.sweep import CampaignTask, run_tasks
 
-# --- the paper's numbers (DESIGN.md) --------------------------------------------------------------
+# --- the paper's numbers (Tables V-VII) -----------------------------------------------------------
 
 TABLE_IV = ("table4_4cm_15deg", "table4_5cm_10deg", "table4_8cm_20deg", "table4_15cm_15deg")
 LABELS = {"table4_4cm_15deg": "4 cm / 15 deg", "table4_5cm_10deg": "5 cm / 10 deg (riser)",
@@ -72,7 +68,7 @@ PAPER: dict[str, PaperRow] = {
 PAPER_REPEATABILITY_DB = (0.16, 0.19)  # Table V, intra-day, range over the configurations
 PAPER_DAY_TO_DAY_DB = (0.18, 0.24)
 
-# Targets of issue 7.
+# Fidelity targets: how close the twin must come to the paper.
 MAE_TOLERANCE_DB = 0.3
 PEARSON_MIN = 0.98
 REPEATABILITY_TOLERANCE_DB = 0.1
@@ -176,18 +172,6 @@ def plan_tasks(plans: Sequence[TrialPlan], scenarios: dict[tuple[str, str], Scen
     return tasks
 
 
-def repeatability_protocol(scenario: Scenario, profile: Profile, out_dir: str | Path, *,
-                           n_intra: int = 3, n_days: int = 3, seed: int = 0, day: int = 0,
-                           scheduler: str | None = None, workers: int | None = None) -> ConfigResult:
-    """Table V for one scenario under one profile (module docstring)."""
-    out = Path(out_dir)
-    s = apply_profile(scenario, profile)
-    plans = protocol_plans(scenario.name, profile.name, out, n_intra, n_days, seed, day)
-    results = run_tasks(plan_tasks(plans, {(profile.name, scenario.name): s}),
-                        scheduler=scheduler, workers=workers)
-    return summarize(scenario.name, profile.name, plans, results)
-
-
 # --- reproduce -------------------------------------------------------------------------------------
 
 @dataclass(frozen=True)
@@ -285,12 +269,14 @@ def evaluate_targets(automated: dict[str, ConfigResult],
     return out
 
 
-def run_reproduce(out_dir: str | Path, *, scenario_dir: str | Path = "scenarios",
+def run_reproduce(out_dir: str | Path, *, scenario_dir: str | Path | None = None,
                   scenarios: Sequence[str] = TABLE_IV, n_intra: int = 3, n_days: int = 3,
                   n_manual: int = 2, seed: int = 0, day: int = 0, scheduler: str | None = None,
                   workers: int | None = None, extra: dict | None = None,
                   progress: Callable[[int, int], None] | None = None) -> ReproduceResult:
-    """Run everything (one Dask batch), summarize, evaluate targets, write the report."""
+    """Run everything (one Dask batch), summarize, evaluate targets, write the report.
+
+    ``scenario_dir``: where the Table IV scenarios are read (default: the shipped ones)."""
     from raptar_twin.scenario.spec import load_scenario
 
     out = Path(out_dir)
@@ -298,7 +284,7 @@ def run_reproduce(out_dir: str | Path, *, scenario_dir: str | Path = "scenarios"
     profiled: dict[tuple[str, str], Scenario] = {}
     plans: list[TrialPlan] = []
     for name in scenarios:
-        base = load_scenario(Path(scenario_dir) / f"{name}.toml")
+        base = load_scenario(name if scenario_dir is None else Path(scenario_dir) / f"{name}.toml")
         for prof in (SEMI_ANECHOIC_LAB, MANUAL_PROBE_STATION):
             profiled[(prof.name, name)] = apply_profile(base, prof, extra=extra)
         plans += protocol_plans(name, SEMI_ANECHOIC_LAB.name, out, n_intra, n_days, seed, day)
@@ -392,7 +378,7 @@ def tables_markdown(result: ReproduceResult) -> str:
 def targets_markdown(targets: Sequence[Target]) -> str:
     rows = [[t.name, LABELS.get(t.config, t.config), _f(t.twin, 3), t.paper,
              "ok" if t.ok else "MISSED"] for t in targets]
-    text = "## Targets (issue 7)\n\n" + _table(["target", "config", "twin", "paper", "verdict"], rows)
+    text = "## Targets\n\n" + _table(["target", "config", "twin", "paper", "verdict"], rows)
     missed = {}
     for t in targets:
         if not t.ok:
@@ -452,34 +438,3 @@ def write_reproduce_report(result: ReproduceResult, out: Path) -> None:
     tmp = out / ".reproduce.md.tmp"
     tmp.write_text(text)
     tmp.replace(out / "reproduce.md")
-
-
-def reproduce_main(*, out: str | None = None, scenario_dir: str = "scenarios", n_intra: int = 3,
-                   n_days: int = 3, n_manual: int = 2, seed: int = 0, day: int = 0,
-                   scheduler: str | None = None, workers: int | None = None,
-                   as_json: bool = False) -> int:
-    """``raptar-twin reproduce`` (argparse lives in cli.py); returns the exit code."""
-    out_dir = Path(out or f"runs/reproduce-{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}")
-    started = time.perf_counter()
-
-    def progress(done: int, total: int) -> None:
-        if not as_json:
-            sys.stderr.write(f"\rreproduce: {done}/{total} campaigns, "
-                             f"{time.perf_counter() - started:6.1f} s")
-            if done == total:
-                sys.stderr.write("\n")
-            sys.stderr.flush()
-
-    result = run_reproduce(out_dir, scenario_dir=scenario_dir, n_intra=n_intra, n_days=n_days,
-                           n_manual=n_manual, seed=seed, day=day, scheduler=scheduler,
-                           workers=workers, progress=progress)
-    if as_json:
-        print(json.dumps({"out_dir": str(out_dir),
-                          "targets": [asdict(t) for t in result.targets],
-                          "missed": sum(not t.ok for t in result.targets)}))
-    else:
-        print(tables_markdown(result))
-        print()
-        print(targets_markdown(result.targets))
-        print(f"\n{out_dir / 'reproduce.md'}")
-    return 0

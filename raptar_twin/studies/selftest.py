@@ -13,8 +13,7 @@ expected direction, in both phi (wrapped) and theta.
 
 from __future__ import annotations
 
-import json
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 from raptar_twin.errors import ScenarioError
@@ -109,23 +108,11 @@ def bracket_yaw_mounting_error(scenario: Scenario, yaw_deg: float):
     return CalibrationError(tuple(map(float, moved - t)), (float(yaw_deg), 0.0, 0.0))
 
 
-def selftest_main(scenario_path: str, *, out: str | None = None, seed: int = 0, day: int = 0,
-                  as_json: bool = False) -> int:
-    """``raptar-twin selftest``: run the self-test scenario on the twin and check the peak.
+def run_selftest(scenario: Scenario, *, out: str | Path | None = None, seed: int = 0,
+                 day: int = 0) -> tuple[SelfTestResult, Path]:
+    """Run the self-test scenario on the twin and check its peak; returns (result, run dir)."""
+    from raptar_twin.campaign.run import run_campaign
 
-    Exit code 0 if the peak is where expected, 1 if not (argparse lives in cli.py)."""
-    import time
-
-    from raptar_twin.cli import run_campaign
-    from raptar_twin.scenario.spec import load_scenario
-
-    scenario = load_scenario(scenario_path)
     expected_direction(scenario)  # fail fast on a scenario that is no self-test
-    run_dir = out or f"runs/{scenario.name}-{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}"
-    run_campaign(scenario, run_dir, seed=seed, day=day, rrd=False, quiet=True)
-    result = check_run(run_dir)
-    if as_json:
-        print(json.dumps(asdict(result) | {"run_dir": str(run_dir)}))
-    else:
-        print(f"selftest {scenario.name}: {result.message}")
-    return 0 if result.ok else 1
+    run = run_campaign(scenario, out=out, seed=seed, day=day, rrd=False, progress=False)
+    return check_run(run.run_dir), run.run_dir

@@ -21,7 +21,6 @@ package installed).
 
 from __future__ import annotations
 
-import json
 import math
 import shutil
 import tempfile
@@ -34,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from raptar_twin.errors import RaptarError, ScenarioError
-from raptar_twin.scenario.impairments import SEMI_ANECHOIC_LAB, Profile, apply_profile, get_profile
+from raptar_twin.scenario.impairments import SEMI_ANECHOIC_LAB, Profile, apply_profile
 from raptar_twin.scenario.spec import Scenario
 
 IDEAL = "none"
@@ -62,7 +61,7 @@ class CampaignTask:
 
 def run_campaign_task(task: CampaignTask) -> dict[str, Any]:
     """Worker entry point: parse, run on the twin, return the summary (plus the run dir if kept)."""
-    from raptar_twin.cli import run_campaign
+    from raptar_twin.campaign.run import run_campaign
     from raptar_twin.scenario.spec import parse_scenario
 
     scenario = parse_scenario(task.scenario_text, task.scenario_source)
@@ -75,8 +74,9 @@ def run_campaign_task(task: CampaignTask) -> dict[str, Any]:
     summary: dict[str, Any] = {}
     completeness = None
     try:
-        summary, completeness = run_campaign(scenario, run_dir, seed=task.seed, day=task.day,
-                                             rrd=False, quiet=True)
+        result = run_campaign(scenario, out=run_dir, seed=task.seed, day=task.day, rrd=False,
+                              progress=False)
+        summary, completeness = result.summary, result.completeness.summary()
     except RaptarError as exc:
         # A faulted campaign (e.g. a contact in this sample's as-built cell) is a result too:
         # it is reported and left out of the statistics instead of killing the whole batch.
@@ -101,7 +101,7 @@ def run_tasks(tasks: Sequence[CampaignTask], *, scheduler: str | None = None,
     from dask.distributed import Client, LocalCluster, as_completed
 
     if workers is not None and workers < 1:
-        raise ScenarioError("<command line>", "--workers", f"must be >= 1, got {workers}")
+        raise ScenarioError("<dask>", "workers", f"must be >= 1, got {workers}")
     cluster = None
     if scheduler is None:
         cluster = LocalCluster(n_workers=workers or DEFAULT_WORKERS, threads_per_worker=1,
@@ -111,7 +111,7 @@ def run_tasks(tasks: Sequence[CampaignTask], *, scheduler: str | None = None,
         try:
             client = Client(scheduler, timeout="10s")
         except (OSError, TimeoutError) as exc:
-            raise ScenarioError("<command line>", "--scheduler",
+            raise ScenarioError("<dask>", "scheduler",
                                 f"cannot connect to {scheduler!r}: {exc}") from None
     try:
         futures = client.map(run_campaign_task, list(tasks), pure=False)
@@ -146,7 +146,7 @@ def sweep_configs(profile: Profile, groups: Iterable[str] | None = None) -> list
     if unknown:
         from raptar_twin.errors import unknown_choice
 
-        raise ScenarioError("<command line>", "--impairments",
+        raise ScenarioError("<sweep>", "impairments",
                             unknown_choice("impairment", unknown[0], profile.groups))
     return [(IDEAL, ()), *((g, (g,)) for g in chosen), (ALL, chosen)]
 
@@ -155,7 +155,7 @@ def sweep_tasks(scenario: Scenario, profile: Profile, samples: int, seed: int = 
                 groups: Iterable[str] | None = None,
                 extra: dict | None = None) -> list[CampaignTask]:
     if samples < 1:
-        raise ScenarioError("<command line>", "--samples", f"must be >= 1, got {samples}")
+        raise ScenarioError("<sweep>", "samples", f"must be >= 1, got {samples}")
     # Every sample is its own as-built lab: the bracket is redrawn with the sample's day seed.
     rf_extra = {"bracket_error_per_day_enabled": True, **(extra or {}).get("rf", {})}
     layer = {**(extra or {}), "rf": rf_extra}
@@ -318,38 +318,3 @@ def write_sweep_outputs(result: SweepResult, out: Path) -> None:
     tmp = out / ".sweep.md.tmp"
     tmp.write_text(text)
     tmp.replace(out / "sweep.md")
-
-
-def sweep_main(scenario_path: str, *, samples: int, seed: int = 0,
-               profile: str = SEMI_ANECHOIC_LAB.name, impairments: str | None = None,
-               scheduler: str | None = None, workers: int | None = None,
-               out: str | None = None, as_json: bool = False) -> int:
-    """``raptar-twin sweep`` (argparse lives in cli.py); returns the exit code."""
-    import sys
-    import time
-
-    from raptar_twin.scenario.spec import load_scenario
-
-    scenario = load_scenario(scenario_path)
-    prof = get_profile(profile)
-    groups = None if not impairments else [g.strip() for g in impairments.split(",") if g.strip()]
-    out_dir = Path(out or f"runs/sweep-{scenario.name}-{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}")
-    started = time.perf_counter()
-
-    def progress(done: int, total: int) -> None:
-        if not as_json:
-            sys.stderr.write(f"\rsweep: {done}/{total} campaigns, {time.perf_counter() - started:6.1f} s")
-            if done == total:
-                sys.stderr.write("\n")
-            sys.stderr.flush()
-
-    result = run_sweep(scenario, samples=samples, seed=seed, profile=prof, groups=groups,
-                       scheduler=scheduler, workers=workers, out_dir=out_dir, progress=progress)
-    if as_json:
-        print(json.dumps({"scenario": result.scenario, "profile": result.profile,
-                          "samples": result.samples, "seed": result.seed,
-                          "rows": [asdict(r) for r in result.rows], "out_dir": str(out_dir)}))
-    else:
-        print(budget_table_markdown(result.rows))
-        print(f"\n{out_dir / 'sweep.md'}, {out_dir / 'sweep.png'}")
-    return 0

@@ -1,4 +1,4 @@
-"""Mixed hardware-in-the-loop modes through the real CLI (issue 6, item 3) and preflight's exit
+"""Mixed hardware-in-the-loop modes through the real CLI and preflight's exit
 codes: the arm on franky-sim with the virtual analyzer, and the twin arm with an external VISA
 instrument (a virtual PXA served by ``raptar-twin serve-analyzer`` in another process)."""
 

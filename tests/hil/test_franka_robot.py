@@ -12,9 +12,10 @@ import pytest
 from raptar_twin.backends.franka import (
     FRANKY_JOINT_TOLERANCE_RAD,
     FrankaRobot,
-    franka_from_url,
+
     remaining_rest_points,
 )
+from raptar_twin.backends.bench import connect_franka
 from raptar_twin.backends.protocols import RobotBackend
 from raptar_twin.backends.clock import SimClock
 from raptar_twin.errors import RobotFault
@@ -110,7 +111,7 @@ def test_cli_constructor_takes_profile_scaling_and_shadow_from_the_scenario(sim,
     path.write_text(scenario_path("table4_8cm_20deg").read_text()
                     + '\n[robot]\nprofile = "fr3"\nscaling = 0.1\n')
     scenario = load_scenario(path)
-    robot = franka_from_url(sim.url, scenario)
+    robot = connect_franka(sim.url, scenario)
     try:
         assert robot.host == sim.host and robot.profile is FR3 and robot.scaling == 0.1
         assert robot.shadow is not None

@@ -9,7 +9,8 @@ import time
 import numpy as np
 import pytest
 
-from raptar_twin.backends.pxa.emulator import StaticPoseSource, VirtualPXA, serve_analyzer
+from raptar_twin.backends.pxa.emulator import StaticPoseSource, VirtualPXA
+from raptar_twin.backends.pxa.server import serve_analyzer
 from raptar_twin.backends.clock import WallClock
 from raptar_twin.errors import InstrumentError, RobotFault, ScenarioError
 from raptar_twin.campaign.preflight import PreflightReport, run_preflight, visa_tcp_endpoint

@@ -17,7 +17,8 @@ from raptar_twin.campaign import rundir as campaign
 from raptar_twin.backends.franka import FRANKY_JOINT_TOLERANCE_RAD, FrankaRobot
 from raptar_twin.backends.measured_pose import MeasuredPoseSource
 from raptar_twin.backends.pxa.driver import PxaAnalyzer
-from raptar_twin.backends.pxa.emulator import VirtualPXA, serve_analyzer
+from raptar_twin.backends.pxa.emulator import VirtualPXA
+from raptar_twin.backends.pxa.server import serve_analyzer
 from raptar_twin.backends.clock import WallClock
 from raptar_twin.campaign.controller import ScanController
 from raptar_twin.errors import RobotFault

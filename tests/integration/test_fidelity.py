@@ -113,7 +113,7 @@ def test_reproduce_report_puts_the_twin_beside_the_paper(reproduced):
     result, out = reproduced
     md = (out / "reproduce.md").read_text()
     for heading in ("## Table V", "## Table VI", "## Table VII", "## Manual baseline",
-                    "## Targets (issue 7)", "## Profiles"):
+                    "## Targets", "## Profiles"):
         assert heading in md
     for name in TABLE_IV:
         assert LABELS[name] in md

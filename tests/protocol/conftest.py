@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from raptar_twin.backends.pxa.driver import SIM_RESOURCE, PxaAnalyzer
-from raptar_twin.backends.pxa.emulator import StaticPoseSource, VirtualPXA, serve_analyzer
+from raptar_twin.backends.pxa.emulator import StaticPoseSource, VirtualPXA
+from raptar_twin.backends.pxa.server import serve_analyzer
 from raptar_twin.backends.clock import SimClock
 from raptar_twin.rf import RfConfig, build_rf_model
 

@@ -11,8 +11,7 @@ import numpy as np
 import pytest
 
 from raptar_twin.backends.pxa.driver import PxaAnalyzer
-from raptar_twin.backends.pxa.emulator import (SCREEN_DEPTH_DB, StaticPoseSource, VirtualPXA,
-                                               auto_sweep_time_s, main_serve)
+from raptar_twin.backends.pxa.emulator import SCREEN_DEPTH_DB, StaticPoseSource, VirtualPXA, auto_sweep_time_s, main_serve
 from raptar_twin.backends.clock import SimClock
 from raptar_twin.rf import RfConfig, build_rf_model
 

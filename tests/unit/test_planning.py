@@ -21,7 +21,7 @@ from raptar_twin.motion.planning import (
 )
 from raptar_twin.arm import PANDA
 
-DENSE_STEP_RAD = math.radians(0.25)  # the independent re-check resolution of issue 3
+DENSE_STEP_RAD = math.radians(0.25)  # the independent dense re-check resolution
 JOINT_STEP_RAD = math.radians(1.0)
 PROBE_STEP_M = 0.002
 STEP_TOL = 1e-9  # float slack on the step criteria

@@ -1,6 +1,6 @@
 """Virtual PXA: a Keysight X-series swept SA served as a raw SCPI socket, fed by the RF model.
 
-The same driver (``backends.pxa``) talks to it over pyvisa-py as to the real instrument. What is
+The same driver (``backends.pxa.driver``) talks to it over pyvisa-py as to the real instrument. What is
 modeled, and how:
 
 * **Command subset** (long or short SCPI forms, case-insensitive, optional ``[:SENSe]``):
@@ -33,26 +33,32 @@ from __future__ import annotations
 
 import math
 import re
-import socket
-import socketserver
 import struct
-import sys
 import threading
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from raptar_twin.backends.pxa.scpi import MIXER_BANDS_HZ, parse_bool, trace_frequencies_hz
-from raptar_twin.backends.protocols import Clock
+from raptar_twin.backends.pxa.scpi import (
+    CENTER_RANGE_HZ,
+    HOLD_COUNT_RANGE,
+    MIXER_BANDS_HZ,
+    RBW_RANGE_HZ,
+    REFERENCE_LEVEL_RANGE_DBM,
+    SPAN_RANGE_HZ,
+    SWEEP_POINTS_RANGE,
+    VBW_RANGE_HZ,
+    auto_sweep_time_s,
+    parse_bool,
+    trace_frequencies_hz,
+)
+from raptar_twin.backends.protocols import Clock, ProbePoseSource
 from raptar_twin.rf.link_budget import RfModel
 from raptar_twin.rf.noise import OuDrift, dbm_to_mw, held_trace_mw, noise_floor_dbm
 
 IDN = "Keysight Technologies,N9030B,VIRTUAL0001,raptar-twin virtual PXA"
-SWEEP_TIME_K = 2.0  # swept analysis: ST = K span / RBW^2 (Gaussian RBW filters settle with K ~ 2-3)
-MIN_SWEEP_TIME_PER_POINT_S = 1e-6
 ERROR_QUEUE_LENGTH = 100
 SCREEN_DEPTH_DB = 100.0  # 10 divisions x 10 dB/div: "bottom of the screen" below the reference level
 TRACE_FAULTS = ("garbage", "truncated", "nan", "huge")
@@ -60,19 +66,7 @@ RF_INPUT_MAX_HZ = 50e9  # N9030B option 550; beyond it only the external mixer i
 _LN2 = math.log(2.0)
 
 
-def auto_sweep_time_s(span_hz: float, rbw_hz: float, vbw_hz: float, points: int) -> float:
-    """Auto-coupled sweep time of the swept SA (see module docstring)."""
-    return max(SWEEP_TIME_K * span_hz / (rbw_hz * min(rbw_hz, vbw_hz)), MIN_SWEEP_TIME_PER_POINT_S * points)
-
-
 # --- pose source ---------------------------------------------------------------------------------
-@runtime_checkable
-class ProbePoseSource(Protocol):
-    def true_poses(self) -> tuple[np.ndarray, np.ndarray]:
-        """(T_world_probe, T_world_dut) as the twin's physics state has them now."""
-        ...
-
-
 class StaticPoseSource:
     """Fixed poses, for standalone use (``serve-analyzer``) and tests."""
 
@@ -195,18 +189,19 @@ class _Param:
 
 
 _PARAMS: dict[str, _Param] = {
-    "[:SENSe]:FREQuency:CENTer": _Param("center_hz", _parse_number, _format_nr3, 10.0, 1.1e12, True),
-    "[:SENSe]:FREQuency:SPAN": _Param("span_hz", _parse_number, _format_nr3, 10.0, 1.1e12, True),
-    "[:SENSe]:BANDwidth:RESolution": _Param("rbw_hz", _parse_number, _format_nr3, 1.0, 8e6),
-    "[:SENSe]:BWIDth:RESolution": _Param("rbw_hz", _parse_number, _format_nr3, 1.0, 8e6),
-    "[:SENSe]:BANDwidth:VIDeo": _Param("vbw_hz", _parse_number, _format_nr3, 1.0, 50e6),
-    "[:SENSe]:BWIDth:VIDeo": _Param("vbw_hz", _parse_number, _format_nr3, 1.0, 50e6),
+    "[:SENSe]:FREQuency:CENTer": _Param("center_hz", _parse_number, _format_nr3, *CENTER_RANGE_HZ, True),
+    "[:SENSe]:FREQuency:SPAN": _Param("span_hz", _parse_number, _format_nr3, *SPAN_RANGE_HZ, True),
+    "[:SENSe]:BANDwidth:RESolution": _Param("rbw_hz", _parse_number, _format_nr3, *RBW_RANGE_HZ),
+    "[:SENSe]:BWIDth:RESolution": _Param("rbw_hz", _parse_number, _format_nr3, *RBW_RANGE_HZ),
+    "[:SENSe]:BANDwidth:VIDeo": _Param("vbw_hz", _parse_number, _format_nr3, *VBW_RANGE_HZ),
+    "[:SENSe]:BWIDth:VIDeo": _Param("vbw_hz", _parse_number, _format_nr3, *VBW_RANGE_HZ),
     "[:SENSe]:DETector:TRACe#": _Param("detector", _enum(("AVERage", "NEGative", "NORMal", "POSitive",
                                                           "SAMPle", "QPEak", "EAVerage", "RAVerage")), str),
     ":TRACe#:TYPE": _Param("trace_type", _enum(("WRITe", "AVERage", "MAXHold", "MINHold")), str),
-    "[:SENSe]:SWEep:POINts": _Param("sweep_points", _parse_number, lambda v: str(int(v)), 1, 100001, True),
-    "[:SENSe]:AVERage:COUNt": _Param("hold_count", _parse_number, lambda v: str(int(v)), 1, 10000),
-    ":DISPlay:WINDow#:TRACe:Y[:SCALe]:RLEVel": _Param("reference_level_dbm", _parse_number, _format_nr3, -170.0, 30.0),
+    "[:SENSe]:SWEep:POINts": _Param("sweep_points", _parse_number, lambda v: str(int(v)), *SWEEP_POINTS_RANGE, True),
+    "[:SENSe]:AVERage:COUNt": _Param("hold_count", _parse_number, lambda v: str(int(v)), *HOLD_COUNT_RANGE),
+    ":DISPlay:WINDow#:TRACe:Y[:SCALe]:RLEVel": _Param("reference_level_dbm", _parse_number, _format_nr3,
+                                                       *REFERENCE_LEVEL_RANGE_DBM),
     ":FORMat[:TRACe][:DATA]": _Param("data_format", _enum(("ASCii", "REAL,32")),
                                      lambda v: "ASC,8" if v == "ASC" else str(v)),
     ":FORMat:BORDer": _Param("byte_order", _enum(("NORMal", "SWAPped")), str),
@@ -525,100 +520,6 @@ class VirtualPXA:
         return b";".join(replies) if replies else None
 
 
-# --- TCP server ----------------------------------------------------------------------------------
-class _Handler(socketserver.BaseRequestHandler):
-    def handle(self) -> None:
-        server: _Server = self.server  # type: ignore[assignment]
-        sock: socket.socket = self.request
-        # Small, latency-bound messages: a client's Nagle waiting for our delayed ACK after
-        # unanswered writes stalls ~40 ms per acquisition, so ACK at once (Linux re-arms per recv).
-        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        quickack = getattr(socket, "TCP_QUICKACK", None)
-        server.track(sock, add=True)
-        buf = b""
-        try:
-            while True:
-                if quickack is not None:
-                    sock.setsockopt(socket.IPPROTO_TCP, quickack, 1)
-                chunk = sock.recv(65536)
-                if not chunk:
-                    return
-                buf += chunk
-                while b"\n" in buf:
-                    line, buf = buf.split(b"\n", 1)
-                    emulator = server.emulator
-                    if not emulator.answering:
-                        continue
-                    reply = emulator.handle(line.decode("ascii", errors="replace").rstrip("\r"))
-                    if reply is not None and emulator.answering:
-                        sock.sendall(reply + b"\n")
-        except OSError:
-            return
-        finally:
-            server.track(sock, add=False)
-
-
-class _Server(socketserver.ThreadingTCPServer):
-    daemon_threads = True
-    allow_reuse_address = True
-
-    def __init__(self, address, emulator: VirtualPXA) -> None:
-        self.emulator = emulator
-        self._clients: set[socket.socket] = set()
-        self._clients_lock = threading.Lock()
-        super().__init__(address, _Handler)
-
-    def track(self, sock: socket.socket, add: bool) -> None:
-        with self._clients_lock:
-            (self._clients.add if add else self._clients.discard)(sock)
-
-    def drop_clients(self) -> None:
-        with self._clients_lock:
-            for s in list(self._clients):
-                try:
-                    s.shutdown(socket.SHUT_RDWR)
-                except OSError:
-                    pass
-
-
-class AnalyzerServer:
-    """A running virtual PXA on a raw SCPI socket; use as a context manager or call close()."""
-
-    def __init__(self, emulator: VirtualPXA, host: str = "127.0.0.1", port: int = 0) -> None:
-        self.emulator = emulator
-        self._server = _Server((host, port), emulator)
-        self.host = host
-        self.port = int(self._server.server_address[1])
-        self._thread = threading.Thread(target=self._server.serve_forever, kwargs={"poll_interval": 0.05},
-                                        name=f"virtual-pxa:{self.port}", daemon=True)
-        self._thread.start()
-        self._closed = False
-
-    @property
-    def resource_string(self) -> str:
-        return f"TCPIP0::{self.host}::{self.port}::SOCKET"
-
-    def close(self) -> None:
-        if self._closed:
-            return
-        self._closed = True
-        self._server.shutdown()
-        self._server.drop_clients()
-        self._server.server_close()
-        self._thread.join(timeout=5.0)
-
-    def __enter__(self) -> AnalyzerServer:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
-
-def serve_analyzer(emulator: VirtualPXA, host: str = "127.0.0.1", port: int = 0) -> AnalyzerServer:
-    """Serve ``emulator`` in a background thread (port 0 = an ephemeral port)."""
-    return AnalyzerServer(emulator, host, port)
-
-
 def standalone_emulator(seed: int = 0) -> VirtualPXA:
     """Virtual PXA on the nominal rig: probe 5 cm above the DUT on boresight, sim clock."""
     from raptar_twin.backends.clock import SimClock
@@ -629,22 +530,3 @@ def standalone_emulator(seed: int = 0) -> VirtualPXA:
     T_probe = probe_pose(T_dut, 0.0, 0.0, 0.05)
     return VirtualPXA(build_rf_model(), StaticPoseSource(T_probe, T_dut), SimClock(),
                       np.random.default_rng(seed))
-
-
-def main_serve(host: str, port: int, stop_event: threading.Event | None = None, seed: int = 0) -> int:
-    """``raptar-twin serve-analyzer``: print the resource string once, serve until Ctrl-C."""
-    server = serve_analyzer(standalone_emulator(seed), host, port)
-    print(server.resource_string, flush=True)
-    stop = stop_event if stop_event is not None else threading.Event()
-    try:
-        while not stop.wait(0.2):
-            pass
-    except KeyboardInterrupt:
-        pass
-    finally:
-        server.close()
-    return 0
-
-
-if __name__ == "__main__":  # pragma: no cover - manual use
-    sys.exit(main_serve("127.0.0.1", 0))

@@ -50,6 +50,19 @@ PLAUSIBLE_TRACE_DBM = (-250.0, 60.0)
 POWER_EXTRACTIONS = ("peak", "center")
 
 
+# Auto-coupled sweep time of the swept SA: ST = K span / (RBW min(RBW, VBW)) (Gaussian RBW
+# filters settle with K ~ 2-3), at least 1 us per trace point. The virtual PXA sweeps with it and
+# the dry-run plan estimates lab time with it.
+SWEEP_TIME_K = 2.0  # swept analysis: ST = K span / RBW^2 (Gaussian RBW filters settle with K ~ 2-3)
+MIN_SWEEP_TIME_PER_POINT_S = 1e-6
+
+
+def auto_sweep_time_s(span_hz: float, rbw_hz: float, vbw_hz: float, points: int) -> float:
+    """Auto-coupled sweep time (s) of one sweep."""
+    return max(SWEEP_TIME_K * span_hz / (rbw_hz * min(rbw_hz, vbw_hz)), MIN_SWEEP_TIME_PER_POINT_S * points)
+
+
+
 # --- validators (pymeasure spirit: each returns the cleaned value or raises ValueError) ---------
 Validator = Callable[[object], object]
 

@@ -7,11 +7,11 @@ and the analyzer sweep time; settling is measured by the twin during a run, not 
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 
 import numpy as np
 
+from raptar_twin.backends.pxa.scpi import auto_sweep_time_s
 from raptar_twin.scenario.grid import scan_points
 from raptar_twin.motion.planner import MotionPlanner, PointMotion
 from raptar_twin.scenario.spec import Scenario
@@ -21,26 +21,20 @@ def percentile(values, q: float) -> float | None:
     return float(np.percentile(values, q)) if len(values) else None
 
 
-def sweep_time_s(span_hz: float, rbw_hz: float) -> float:
-    """Swept-analyzer sweep time ~ k * span / RBW^2 (k ~ 2 for Keysight's Gaussian RBW filters)."""
-    return max(2.0 * span_hz / rbw_hz**2, 1e-3)
-
-
 def plan_motions(scenario: Scenario, *, planner: str | None = None, seed: int | None = 0,
-                 progress: Callable[[int, int, float], None] | None = None,
+                 progress: Callable[[int, int], None] | None = None,
                  motion_planner: MotionPlanner | None = None) -> list[PointMotion]:
     mp = motion_planner or MotionPlanner(scenario, planner=planner, seed=seed)
     points = scan_points(scenario.grid)
     q = mp.home_q
     out = []
-    t0 = time.perf_counter()
     for i, point in enumerate(points):
         motion = mp.plan_point(point, q)
         if motion.reachable:
             q = motion.q_goal_rad
         out.append(motion)
         if progress:
-            progress(i + 1, len(points), t0)
+            progress(i + 1, len(points))
     return out
 
 
@@ -49,7 +43,8 @@ def summarize(scenario: Scenario, motions: list[PointMotion]) -> dict:
     planning_ms = [m.plan.planning_time_s * 1e3 for m in reachable]
     ik_ms = [m.ik.solve_time_s * 1e3 for m in motions]
     acq = scenario.acquisition
-    per_point_s = acq.dwell_s + sweep_time_s(acq.span_hz, acq.rbw_hz)
+    per_point_s = acq.dwell_s + auto_sweep_time_s(acq.span_hz, acq.rbw_hz, acq.vbw_hz,
+                                                  acq.sweep_points)
     motion_s = sum(m.trajectory.duration_s for m in reachable)
     n = len(motions)
     return {
@@ -70,5 +65,11 @@ def summarize(scenario: Scenario, motions: list[PointMotion]) -> dict:
     }
 
 
-def plan_scenario(scenario: Scenario, **kwargs) -> dict:
-    return summarize(scenario, plan_motions(scenario, **kwargs))
+def plan(scenario: Scenario, *, planner: str | None = None, seed: int | None = 0,
+         progress: Callable[[int, int], None] | None = None,
+         motion_planner: MotionPlanner | None = None) -> dict:
+    """IK + planning for every point of ``scenario`` (no measurement): the ``plan --json`` keys."""
+    return summarize(scenario, plan_motions(scenario, planner=planner, seed=seed,
+                                            progress=progress, motion_planner=motion_planner))
+
+

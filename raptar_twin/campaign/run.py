@@ -1,0 +1,205 @@
+"""A whole campaign as one call: :func:`run_campaign` (new or resumed) and :func:`open_run`.
+
+The orchestration the CLI, the studies, the HIL tests and a notebook share. It takes a
+:class:`~raptar_twin.backends.bench.Bench` (or builds one from backend addresses), opens the run
+directory's journal, lets the scan controller drive the backends with the observers watching,
+then writes the exports, metrics and report. It neither prints nor exits: faults propagate as
+:class:`~raptar_twin.errors.RobotFault` / :class:`~raptar_twin.errors.InstrumentError` with the
+journal intact, and anything worth telling the user comes back in :attr:`RunResult.notes`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from raptar_twin.backends.bench import TWIN, Bench, build_bench
+from raptar_twin.backends.protocols import ScanObserver
+from raptar_twin.campaign import rundir
+from raptar_twin.campaign.journal import JOURNAL_NAME, SCENARIO_NAME, load_meta, read_journal
+from raptar_twin.errors import InstrumentError, RaptarError, RobotFault, ScenarioError
+from raptar_twin.records import Completeness, PointRecord, check_completeness, utc_now_iso
+from raptar_twin.scenario.grid import scan_points
+from raptar_twin.scenario.spec import Scenario, load_scenario
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+RUNS_ROOT = "runs"
+RRD_NAME = "run.rrd"
+#: The keys of ``run --json`` (and of :attr:`RunResult.summary`), in order.
+SUMMARY_KEYS: tuple[str, ...] = (
+    "scenario", "points", "measured", "coverage", "mae_db", "rmse_db", "std_db", "pearson",
+    "snr_db", "max_prx_dbm", "peak_theta_deg", "peak_phi_deg", "min_abs_db", "median_abs_db",
+    "max_abs_db", "planning_median_ms", "planning_p95_ms", "wall_s", "estimated_lab_s", "run_dir",
+)
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """A run directory read back: its scenario, journal records, metrics and meta.
+
+    ``wall_s`` is the wall time of the scan when this result comes from :func:`run_campaign`
+    (None from :func:`open_run`); ``lab_s`` is the lab timeline at the last record (simulated on
+    the twin). ``notes`` are one-line remarks (e.g. a torn journal line dropped on resume).
+    """
+
+    run_dir: Path
+    scenario: Scenario
+    records: tuple[PointRecord, ...]
+    metrics: dict[str, Any]
+    meta: dict[str, Any]
+    lab_s: float
+    wall_s: float | None = None
+    notes: tuple[str, ...] = ()
+
+    @property
+    def completeness(self) -> Completeness:
+        return check_completeness(self.records, [p.index for p in scan_points(self.scenario.grid)])
+
+    @property
+    def summary(self) -> dict[str, Any]:
+        """The ``run --json`` object (:data:`SUMMARY_KEYS`)."""
+        out = {key: self.metrics.get(key) for key in SUMMARY_KEYS}
+        out.update(scenario=self.scenario.name, wall_s=self.wall_s, estimated_lab_s=self.lab_s,
+                   run_dir=str(self.run_dir))
+        return out
+
+    def figures(self) -> dict[str, Figure]:
+        """The report's plots as matplotlib Figures, keyed by their file stem."""
+        from raptar_twin.analysis.metrics import compute_scan_metrics
+        from raptar_twin.analysis.report import report_figures
+
+        reference = rundir.reference_powers(self.scenario)
+        metrics = compute_scan_metrics(self.records, reference,
+                                       expected=len(scan_points(self.scenario.grid)))
+        return report_figures(self.records, reference, metrics)
+
+
+def default_run_dir(scenario_name: str, root: str | Path = RUNS_ROOT) -> Path:
+    """``runs/<scenario>-<UTC time>``: the run directory when none is given."""
+    return Path(root) / f"{scenario_name}-{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}"
+
+
+def open_run(run_dir: str | Path) -> RunResult:
+    """Read a run directory (finished or not) without changing it."""
+    run_dir = Path(run_dir)
+    meta = load_meta(run_dir)
+    scenario = load_scenario(run_dir / SCENARIO_NAME)
+    if meta.get("scenario_hash") != scenario.hash:
+        raise ScenarioError(str(run_dir / SCENARIO_NAME), "scenario_hash",
+                            "the scenario copy does not match meta.json")
+    records = read_journal(run_dir / JOURNAL_NAME).records
+    metrics_path = run_dir / rundir.METRICS_NAME
+    metrics = rundir.load_metrics(run_dir) if metrics_path.exists() else {}
+    return RunResult(run_dir, scenario, records, metrics, meta, _lab_end_s(records))
+
+
+def _lab_end_s(records: Iterable[PointRecord]) -> float:
+    return max((r.lab_time_s for r in records), default=0.0)
+
+
+def run_campaign(scenario: Scenario, bench: Bench | None = None, *, out: str | Path | None = None,
+                 resume: bool = False, seed: int = 0, day: int = 0, robot: str = TWIN,
+                 analyzer: str = TWIN, rrd: bool = True, view: bool = False,
+                 observers: Iterable[ScanObserver] = (), progress: bool | None = None) -> RunResult:
+    """Run ``scenario`` into ``out`` (default :func:`default_run_dir`) and return the result.
+
+    ``bench``: the backends to drive; when None they are built from ``robot`` / ``analyzer``
+    (``"twin"``, ``"franka://HOST"``, a VISA resource) with ``seed`` and ``day`` and closed at
+    the end (a bench passed in stays open: its owner closes it). ``resume``: continue the run in
+    ``out``; its seed and day come from its meta.json, the twin restarts where the last
+    measurement left the arm. ``rrd``: write ``run.rrd`` (twin only); ``view``: also stream to a
+    live rerun viewer. ``progress``: a progress bar (None: when someone watches, see
+    :mod:`raptar_twin.campaign.observers`).
+    """
+    run_dir = Path(out) if out is not None else default_run_dir(scenario.name)
+    if resume and out is None:
+        raise ScenarioError("<run>", "out", "resuming needs the run directory to continue")
+    owned = bench is None
+    if owned:
+        seed, day, q_init, lab_start_s = _resume_point(run_dir, seed, day) if resume \
+            else (seed, day, None, 0.0)
+        bench = build_bench(scenario, robot=robot, analyzer=analyzer, seed=seed, day=day,
+                            q_init_rad=q_init, lab_start_s=lab_start_s)
+    try:
+        wall_s, lab_s, notes = _scan(scenario, bench, run_dir, resume=resume, seed=seed, day=day,
+                                     rrd=rrd, view=view, observers=tuple(observers),
+                                     progress=progress)
+        metrics = rundir.finish_run(run_dir, scenario)
+    finally:
+        if owned:
+            bench.close()
+    records = read_journal(run_dir / JOURNAL_NAME).records
+    return RunResult(run_dir, scenario, records, metrics, load_meta(run_dir), lab_s, wall_s,
+                     notes)
+
+
+def _resume_point(run_dir: Path, seed: int, day: int):
+    """(seed, day, q_init_rad, lab_start_s) of a run to resume: the arm is still where the last
+    measurement left it, the lab clock at the last record."""
+    meta = load_meta(run_dir)
+    previous = read_journal(run_dir / JOURNAL_NAME).records
+    measured = [r for r in previous if r.q_rad is not None]
+    return (meta.get("seed", seed), meta.get("day", day),
+            measured[-1].q_rad if measured else None, _lab_end_s(previous))
+
+
+def _scan(scenario: Scenario, bench: Bench, run_dir: Path, *, resume: bool, seed: int, day: int,
+          rrd: bool, view: bool, observers: tuple[ScanObserver, ...], progress: bool | None):
+    """The scan loop inside the run directory; returns (wall_s, lab_s, notes)."""
+    from raptar_twin.campaign.controller import ScanController
+    from raptar_twin.campaign.observers import ScanProgress
+    from raptar_twin.motion.planner import MotionPlanner
+
+    points = scan_points(scenario.grid)
+    meta = {"scenario": scenario.name, "points": len(points), "seed": seed, "day": day,
+            "backends": bench.description, "rig": bench.rig, "versions": rundir.versions(),
+            "started_utc": utc_now_iso()}
+    reference = rundir.reference_powers(scenario)
+    recorder = _recorder(bench, run_dir, view, reference) if rrd else None
+    opened = rundir.open_journal(scenario, run_dir, meta, resume)
+    notes = (f"{run_dir}: {opened.note}",) if opened.note else ()
+    bar = ScanProgress(len(points), len(opened.done), bench.clock, enabled=progress)
+    watching: list[ScanObserver] = [bar, *bench.observers, *observers]
+    if recorder is not None:
+        for record in opened.journal.records:  # a resumed run.rrd starts over: replay
+            recorder.on_point(record, None)
+        watching.append(recorder)
+    controller = ScanController(scenario, points, MotionPlanner(scenario, seed=seed),
+                                bench.robot, bench.analyzer, bench.clock, opened.journal,
+                                watching, probe_position=bench.probe_position_m
+                                if bench.pose_source is not None else None)
+    try:
+        outcome = controller.run(skip=opened.done)
+    except (RobotFault, InstrumentError) as exc:
+        raise type(exc)(f"{exc}; the journal is intact: resume the run in {run_dir}") from exc
+    finally:
+        bar.close()
+        opened.journal.close()
+        if recorder is not None:
+            recorder.close()
+    return outcome.wall_s, outcome.lab_time_s, notes
+
+
+def _recorder(bench: Bench, run_dir: Path, view: bool, reference: dict[int, float]):
+    """The rerun recorder of a simulated bench (None for a real arm), created before the run
+    directory's files: a viewer that cannot start must not leave a half-made run directory."""
+    if bench.physics is None:
+        return None
+    from raptar_twin.campaign.viz import RerunRecorder
+
+    created = not run_dir.exists()
+    run_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        recorder = RerunRecorder(bench.physics.model, run_dir / RRD_NAME, spawn_viewer=view,
+                                 reference=reference)
+    except RaptarError:
+        if created and not any(run_dir.iterdir()):
+            run_dir.rmdir()
+        raise
+    bench.physics.add_state_listener(recorder.state_callback())
+    return recorder
