@@ -17,7 +17,7 @@ from pathlib import Path
 from _common import SCENARIOS, write_result
 
 from raptar_twin.backends.twin import TwinRobot, TwinWorld
-from raptar_twin.cli import run_campaign
+from raptar_twin.campaign.run import run_campaign
 from raptar_twin.backends.clock import SimClock
 from raptar_twin.scenario.grid import scan_points
 from raptar_twin.motion.planner import MotionPlanner
@@ -46,7 +46,8 @@ def plan_and_execute(scenario) -> dict:
 
 def full_run(scenario) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
-        summary, _ = run_campaign(scenario, Path(tmp) / "run", seed=0, rrd=False)
+        summary = run_campaign(scenario, out=Path(tmp) / "run", seed=0, rrd=False,
+                               progress=False).summary
     return {"points": summary["points"], "measured": summary["measured"],
             "wall_s": summary["wall_s"], "lab_s": summary["estimated_lab_s"],
             "lab_over_wall": summary["estimated_lab_s"] / summary["wall_s"],

@@ -39,10 +39,10 @@ def test_url_host_and_default_port():
 
 @pytest.mark.parametrize("url", ["franka://10.0.0.2:5000", "http://10.0.0.2", "franka://",
                                  "10.0.0.2", "franka://10.0.0.2/path"])
-def test_url_errors_name_the_option(url):
+def test_url_errors_name_the_field(url):
     with pytest.raises(ScenarioError) as info:
         parse_franka_url(url)
-    assert info.value.field == "--robot"
+    assert info.value.field == "robot"
     assert "\n" not in str(info.value)
 
 

@@ -13,7 +13,8 @@ from raptar_twin.backends.pxa.emulator import StaticPoseSource, VirtualPXA
 from raptar_twin.backends.pxa.server import serve_analyzer
 from raptar_twin.backends.clock import WallClock
 from raptar_twin.errors import InstrumentError, RobotFault, ScenarioError
-from raptar_twin.campaign.preflight import PreflightReport, run_preflight, visa_tcp_endpoint
+from raptar_twin.backends.bench import visa_tcp_endpoint
+from raptar_twin.campaign.preflight import PreflightReport, run_preflight
 from raptar_twin.rf import build_rf_model
 from raptar_twin.scenario.spec import load_scenario
 from tests.hil.conftest import random_loopback_host
@@ -110,7 +111,7 @@ def test_analyzer_on_a_closed_port_fails_within_the_timeout(tmp_path, franky_sim
 
 
 def test_malformed_robot_url_is_bad_input(tmp_path):
-    with pytest.raises(ScenarioError, match="--robot"):
+    with pytest.raises(ScenarioError, match="robot: libfranka always connects to port"):
         run_preflight(_scenario(tmp_path), "franka://10.0.0.2:80", "twin", timeout_s=TIMEOUT_S)
 
 

@@ -17,7 +17,7 @@ from raptar_twin.scenario.grid import nominal_probe_poses, scan_points
 from raptar_twin.campaign.journal import JOURNAL_NAME, read_journal
 from raptar_twin.scenario.impairments import MANUAL_PROBE_STATION, SEMI_ANECHOIC_LAB, dump_toml
 from raptar_twin.scenario.spec import load_scenario
-from raptar_twin.studies.selftest import bracket_yaw_mounting_error, check_run, selftest_main
+from raptar_twin.studies.selftest import bracket_yaw_mounting_error, check_run, run_selftest
 
 from ..cli_helpers import run_cli
 from ..conftest import SCENARIO_DIR
@@ -43,16 +43,16 @@ def test_selftest_passes_on_the_rig_as_declared(tmp_path):
     assert check_run(out).ok
 
 
-def test_selftest_detects_a_bracket_mounted_10_deg_off_its_declared_yaw(tmp_path, monkeypatch, capsys):
+def test_selftest_detects_a_bracket_mounted_10_deg_off_its_declared_yaw(tmp_path, monkeypatch):
     scenario = load_scenario(SELFTEST)
     error = bracket_yaw_mounting_error(scenario, WRONG_YAW_DEG)
     # The cell as built: the whole bracket turned 10 deg about the flange axis (horn offset
     # included) while the nominal rig the controller plans with still says -100 deg.
     monkeypatch.setattr(twin, "draw_calibration_error", lambda *args: error)
-    code = selftest_main(str(SELFTEST), out=str(tmp_path / "wrong"), as_json=True)
-    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert code == 1 and summary["ok"] is False
-    assert max(summary["theta_steps"], summary["phi_steps"]) > 1.0
+    result, run_dir = run_selftest(scenario, out=tmp_path / "wrong")
+    assert run_dir == tmp_path / "wrong"
+    assert result.ok is False
+    assert max(result.theta_steps, result.phi_steps) > 1.0
     meta = json.loads((tmp_path / "wrong" / "meta.json").read_text())
     assert meta["rig"]["as_built"]["calibration_error"]["euler_deg"][0] == WRONG_YAW_DEG
     # The probe really was elsewhere: ~9 mm across the boresight at every point.

@@ -91,9 +91,9 @@ def test_two_worker_local_cluster_gives_the_same_table_as_one_worker(reduced_sce
 
 
 def test_sweep_cli_rejects_bad_input_in_one_line(reduced_scenario):
-    for args, field in ((("--samples", 0), "--samples"), (("--samples", 1, "--impairments", "bogus"),
-                                                          "--impairments"),
-                        (("--samples", 1, "--profile", "bogus"), "--profile")):
+    for args, field in ((("--samples", 0), "samples: must be >= 1"),
+                        (("--samples", 1, "--impairments", "bogus"), "impairments: unknown"),
+                        (("--samples", 1, "--profile", "bogus"), "--profile: unknown profile")):
         result = run_cli("sweep", reduced_scenario, *args)
         assert result.returncode == 2
         assert field in result.stderr and "Traceback" not in result.stderr

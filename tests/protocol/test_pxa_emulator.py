@@ -11,7 +11,11 @@ import numpy as np
 import pytest
 
 from raptar_twin.backends.pxa.driver import PxaAnalyzer
-from raptar_twin.backends.pxa.emulator import SCREEN_DEPTH_DB, StaticPoseSource, VirtualPXA, auto_sweep_time_s, main_serve
+import argparse
+
+from raptar_twin.backends.pxa.emulator import SCREEN_DEPTH_DB, StaticPoseSource, VirtualPXA
+from raptar_twin.backends.pxa.scpi import auto_sweep_time_s
+from raptar_twin.cli import cmd_serve_analyzer
 from raptar_twin.backends.clock import SimClock
 from raptar_twin.rf import RfConfig, build_rf_model
 
@@ -202,7 +206,12 @@ def test_silent_mode_and_fault_validation():
         e.inject_trace_fault("slow")
 
 
-def test_main_serve_prints_one_resource_line_and_stops(capsys):
+def main_serve(host: str, port: int, stop_event) -> int:
+    """``raptar-twin serve-analyzer --host HOST --port PORT`` in this process."""
+    return cmd_serve_analyzer(argparse.Namespace(host=host, port=port, seed=0), stop_event)
+
+
+def test_serve_analyzer_prints_one_resource_line_and_stops(capsys):
     stop = threading.Event()
     result = {}
     t = threading.Thread(target=lambda: result.setdefault("rc", main_serve("127.0.0.1", 0, stop)))
@@ -222,7 +231,7 @@ def test_main_serve_prints_one_resource_line_and_stops(capsys):
     assert capsys.readouterr().out == ""
 
 
-def test_main_serve_exits_cleanly_on_ctrl_c(capsys):
+def test_serve_analyzer_exits_cleanly_on_ctrl_c(capsys):
     class CtrlC:
         def wait(self, timeout):
             raise KeyboardInterrupt

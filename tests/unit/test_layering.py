@@ -1,42 +1,158 @@
-"""Import rules of DESIGN.md, checked on the source (not by convention)."""
+"""The layering of docs/architecture.md, checked on the source (``ast``), not by convention.
+
+Every import counts, including those inside functions and under ``TYPE_CHECKING``: a lazy import
+is still a dependency.
+"""
 
 from __future__ import annotations
 
 import ast
+from collections import defaultdict
 from pathlib import Path
 
 import pytest
 
-PKG = Path(__file__).resolve().parents[2] / "src" / "raptar_twin"
+PKG = Path(__file__).resolve().parents[2] / "raptar_twin"
+ARCHITECTURE = PKG.parent / "docs" / "architecture.md"
+
+# Bottom to top; a module may import its own layer and the layers below it, never above.
+LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("base", ("errors", "geometry", "files", "records", "arm")),
+    ("rf", ("rf",)),
+    ("scenario", ("scenario",)),
+    ("cell", ("cell",)),
+    ("motion", ("motion",)),
+    ("backends", ("backends",)),
+    ("analysis", ("analysis",)),
+    ("campaign", ("campaign",)),
+    ("studies", ("studies",)),
+    ("api", ("__init__",)),
+    ("cli", ("cli", "__main__")),
+)
+# Each external stack is imported by exactly one module.
+OWNERS = {
+    "ompl": "motion/planning.py",
+    "pyvisa": "backends/pxa/driver.py",
+    "franky": "backends/franka.py",
+    "rerun": "campaign/viz.py",
+    "dask": "studies/sweep.py",
+}
+NO_MUJOCO = ("analysis", "records.py", "files.py", "campaign/journal.py", "scenario", "rf")
+
+
+def _module_name(path: Path) -> str:
+    rel = path.relative_to(PKG).with_suffix("")
+    parts = rel.parts[:-1] if rel.name == "__init__" and len(rel.parts) > 1 else rel.parts
+    return ".".join(("raptar_twin", *parts))
 
 
 def _imports(path: Path) -> set[str]:
-    tree = ast.parse(path.read_text())
     out = set()
-    for node in ast.walk(tree):
+    for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.Import):
             out.update(a.name for a in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.module:
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
             out.add(node.module)
+            out.update(f"{node.module}.{a.name}" for a in node.names)
     return out
 
 
+MODULES = {p: _module_name(p) for p in sorted(PKG.rglob("*.py"))}
+KNOWN = set(MODULES.values())
+
+
+def _internal_imports(path: Path) -> set[str]:
+    """raptar_twin modules ``path`` imports (``from pkg import mod`` resolves to ``pkg.mod``)."""
+    return {m for m in _imports(path) if m in KNOWN} - {MODULES[path]}
+
+
+def _layer(module: str) -> int:
+    parts = module.split(".")
+    top = parts[1] if len(parts) > 1 else "__init__"
+    for index, (_, members) in enumerate(LAYERS):
+        if top in members:
+            return index
+    raise AssertionError(f"{module} is in no layer of LAYERS; add it to docs/architecture.md")
+
+
+def test_every_module_has_a_layer():
+    for module in KNOWN:
+        _layer(module)
+
+
+def test_imports_point_down_only():
+    violations = []
+    for path, module in MODULES.items():
+        for target in _internal_imports(path):
+            if _layer(target) > _layer(module):
+                violations.append(f"{module} ({LAYERS[_layer(module)][0]}) imports {target} "
+                                  f"({LAYERS[_layer(target)][0]})")
+    assert not violations, "\n".join(violations)
+
+
+def test_no_import_cycles():
+    graph = {MODULES[p]: _internal_imports(p) for p in MODULES}
+    # A package's __init__ importing its own submodules is not a cycle of responsibility.
+    for module, targets in graph.items():
+        graph[module] = {t for t in targets if not t.startswith(module + ".")}
+    state: dict[str, int] = defaultdict(int)
+    stack: list[str] = []
+
+    def visit(node: str) -> None:
+        state[node] = 1
+        stack.append(node)
+        for nxt in sorted(graph.get(node, ())):
+            if state[nxt] == 1:
+                raise AssertionError("import cycle: " + " -> ".join(stack[stack.index(nxt):] + [nxt]))
+            if state[nxt] == 0:
+                visit(nxt)
+        stack.pop()
+        state[node] = 2
+
+    for node in sorted(graph):
+        if state[node] == 0:
+            visit(node)
+
+
+def test_nothing_imports_the_cli():
+    importers = {MODULES[p] for p in MODULES if "raptar_twin.cli" in _internal_imports(p)}
+    assert importers <= {"raptar_twin.__main__"}, importers
+
+
 def test_controller_imports_only_the_backend_protocols():
-    imports = _imports(PKG / "controller.py")
+    imports = _imports(PKG / "campaign" / "controller.py")
     backend = {m for m in imports if m.startswith("raptar_twin.backends")}
-    assert backend == {"raptar_twin.backends.protocols"}
-    assert not any(m.split(".")[0] in {"mujoco", "pyvisa", "franky", "ompl", "rerun"}
+    assert backend <= {"raptar_twin.backends.protocols"} | {
+        f"raptar_twin.backends.protocols.{n}" for n in
+        ("AnalyzerSettings", "Clock", "RobotBackend", "ScanObserver", "SpectrumAnalyzer")}, backend
+    assert not any(m.split(".")[0] in {"mujoco", "pyvisa", "franky", "ompl", "rerun", "dask"}
                    for m in imports)
 
 
-@pytest.mark.parametrize("lib,owner", [("pyvisa", "backends/pxa.py"), ("franky", "backends/franka.py"),
-                                       ("ompl", "planning.py"), ("rerun", "viz.py")])
-def test_each_external_stack_lives_in_one_module(lib, owner):
-    users = {p.relative_to(PKG).as_posix() for p in PKG.rglob("*.py")
+@pytest.mark.parametrize("lib", sorted(OWNERS))
+def test_each_external_stack_is_imported_by_exactly_one_module(lib):
+    users = {p.relative_to(PKG).as_posix() for p in MODULES
              if any(m == lib or m.startswith(lib + ".") for m in _imports(p))}
-    assert users <= {owner}, users
+    assert users == {OWNERS[lib]}, users
 
 
-@pytest.mark.parametrize("module", ["metrics.py", "report.py", "journal.py"])
-def test_metrics_and_report_never_import_mujoco(module):
-    assert not any(m.startswith("mujoco") for m in _imports(PKG / module))
+@pytest.mark.parametrize("where", NO_MUJOCO)
+def test_results_scenarios_and_rf_never_import_mujoco(where):
+    paths = [p for p in MODULES if p.relative_to(PKG).as_posix().startswith(where)]
+    assert paths
+    for path in paths:
+        assert not any(m.split(".")[0] == "mujoco" for m in _imports(path)), path
+
+
+def test_architecture_doc_lists_the_same_layers():
+    text = ARCHITECTURE.read_text()
+    for name, members in LAYERS:
+        assert f"| {name} |" in text, name
+        for member in members:
+            assert f"`{member}" in text, member
+
+
+def test_every_subpackage_says_what_it_owns():
+    for init in PKG.rglob("__init__.py"):
+        doc = ast.get_docstring(ast.parse(init.read_text()))
+        assert doc and len(doc.split()) >= 12, f"{init.relative_to(PKG)} needs a docstring"

@@ -88,7 +88,7 @@ def test_groups_are_named_and_the_manual_station_has_no_bracket_or_robot_error()
     assert s.rig.bracket_tolerance_m == 0.0 and s.robot.repeatability_m == 0.0
     assert TwinImpairments.from_scenario(s).manual
     assert get_profile("semi_anechoic_lab") is SEMI_ANECHOIC_LAB
-    with pytest.raises(ScenarioError, match="--profile: unknown profile"):
+    with pytest.raises(ScenarioError, match="profile: unknown profile"):
         get_profile("anechoic")
 
 
