@@ -7,9 +7,8 @@ writing qpos, waits until the arm has settled, and is the safety monitor franky-
 contact in the as-built world stops the motion with :class:`~raptar_twin.errors.RobotFault`
 naming the geoms.
 
-Impairments beyond the bracket (:class:`TwinImpairments`, set by a fidelity profile through the
-scenario's ``[rf]`` table, all off by default): the bracket error fixed for the rig instead of
-redrawn daily, the horn's roll in its clamp and the DUT's re-seating on its fixture (both drawn
+Placement errors beyond the bracket (the scenario's ``[placement]`` table, set by a fidelity
+profile, all off by default): the bracket error fixed for the rig instead of redrawn daily, the horn's roll in its clamp and the DUT's re-seating on its fixture (both drawn
 per day), and a manual probe station's per-point placement errors (drawn per point from the
 robot's per-point generator). They act on the *true* poses only (``true_poses``); the controller
 and the reference keep the nominal rig.
@@ -19,7 +18,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import mujoco
 import numpy as np
@@ -27,7 +26,7 @@ import numpy as np
 from raptar_twin.errors import RobotFault
 from raptar_twin.geometry import euler_zyx_angles, euler_zyx_matrix, make_transform, offset_transform, rot_x, rot_y, rot_z
 from raptar_twin.arm import get_profile
-from raptar_twin.scenario.spec import Scenario
+from raptar_twin.scenario.spec import PlacementSpec, Scenario
 from raptar_twin.cell.scene import Obstacle, Scene, nominal_offset, scene_config
 from raptar_twin.motion.trajectory import TimedTrajectory
 
@@ -43,34 +42,6 @@ BRACKET_BUILD_SEED = 0
 
 
 @dataclass(frozen=True)
-class TwinImpairments:
-    """What the as-built twin perturbs (tolerances uniform +-, manual errors Gaussian 1 sigma)."""
-
-    bracket_tolerance_m: float = 0.0
-    bracket_tolerance_deg: float = 0.0
-    bracket_per_day: bool = True
-    probe_roll_tolerance_deg: float = 0.0
-    dut_position_tolerance_m: float = 0.0
-    dut_angle_tolerance_deg: float = 0.0
-    manual_position_sigma_m: float = 0.0
-    manual_pointing_sigma_deg: float = 0.0
-    manual_roll_sigma_deg: float = 0.0
-
-    @classmethod
-    def from_scenario(cls, scenario: Scenario) -> TwinImpairments:
-        rf = scenario.rf
-        return cls(scenario.rig.bracket_tolerance_m, scenario.rig.bracket_tolerance_deg,
-                   rf.bracket_error_per_day_enabled, rf.probe_roll_tolerance_deg,
-                   rf.dut_position_tolerance_m, rf.dut_angle_tolerance_deg,
-                   rf.manual_position_sigma_m, rf.manual_pointing_sigma_deg, rf.manual_roll_sigma_deg)
-
-    @property
-    def manual(self) -> bool:
-        return (self.manual_position_sigma_m > 0 or self.manual_pointing_sigma_deg > 0
-                or self.manual_roll_sigma_deg > 0)
-
-
-@dataclass(frozen=True)
 class DayInstallation:
     """Per-day re-installation: horn roll in its clamp, DUT shift (m) and Z-Y-X Euler (deg)."""
 
@@ -79,13 +50,13 @@ class DayInstallation:
     dut_euler_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
-def draw_day_installation(impairments: TwinImpairments, seed: int | None) -> DayInstallation:
+def draw_day_installation(placement: PlacementSpec, seed: int | None) -> DayInstallation:
     if seed is None:
         return DayInstallation()
     rng = np.random.default_rng([seed, 0xDA7])
     roll, sx, sy, yaw, tilt_y, tilt_x = rng.uniform(-1.0, 1.0, 6)
-    p, a = impairments.dut_position_tolerance_m, impairments.dut_angle_tolerance_deg
-    return DayInstallation(float(roll * impairments.probe_roll_tolerance_deg),
+    p, a = placement.dut_position_tolerance_m, placement.dut_angle_tolerance_deg
+    return DayInstallation(float(roll * placement.probe_roll_tolerance_deg),
                            (float(sx * p), float(sy * p), 0.0),
                            (float(yaw * a), float(tilt_y * a), float(tilt_x * a)))
 
@@ -104,17 +75,17 @@ class TwinWorld:
     def __init__(self, scenario: Scenario, day_seed: int | None = 0, *,
                  calibration_error: CalibrationError | None = None,
                  obstacles: tuple[Obstacle, ...] = (),
-                 impairments: TwinImpairments | None = None) -> None:
+                 placement: PlacementSpec | None = None) -> None:
         self.scenario = scenario
         rig = scenario.rig
-        self.impairments = impairments or TwinImpairments.from_scenario(scenario)
+        self.placement = placement or scenario.placement
         if calibration_error is None:
-            seed = day_seed if self.impairments.bracket_per_day or day_seed is None \
+            seed = day_seed if self.placement.bracket_error_per_day or day_seed is None \
                 else BRACKET_BUILD_SEED
-            calibration_error = draw_calibration_error(rig.bracket_tolerance_m,
-                                                       rig.bracket_tolerance_deg, seed)
+            calibration_error = draw_calibration_error(self.placement.bracket_tolerance_m,
+                                                       self.placement.bracket_tolerance_deg, seed)
         self.calibration_error = calibration_error
-        self.day_installation = draw_day_installation(self.impairments, day_seed)
+        self.day_installation = draw_day_installation(self.placement, day_seed)
         gamma, beta, alpha = (n + e for n, e in zip(rig.bracket_euler_deg,
                                                      calibration_error.euler_deg))
         translation = np.add(rig.bracket_translation_m, calibration_error.translation_m)
@@ -145,7 +116,7 @@ class TwinWorld:
                              "probe_roll_deg": self.day_installation.probe_roll_deg,
                              "dut_shift_m": list(self.day_installation.dut_shift_m),
                              "dut_euler_deg": list(self.day_installation.dut_euler_deg)}},
-            "impairments": dict(vars(self.impairments)),
+            "placement": asdict(self.placement),
         }
 
 
@@ -251,7 +222,7 @@ class TwinRobot:
     def _draw_placement(self) -> np.ndarray:
         """Manual probe station: where the operator actually put the probe, relative to the
         intended pose (probe frame); identity for a robot-held probe."""
-        imp = self.world.impairments
+        imp = self.world.placement
         if self.rng is None or not imp.manual:
             return np.eye(4)
         t = self.rng.normal(0.0, imp.manual_position_sigma_m, 3)

@@ -114,23 +114,6 @@ class RfConfig:
     # table, waveguide/cable losses): one fixed offset of one physical lab.
     chain_level_error_db: float = 0.0
 
-    # --- as-built placement (drawn and applied by the twin world/robot to the *true* poses the RF
-    # model is evaluated at; the reference always uses the nominal ones). Kept here because the
-    # scenario's [rf] table is the one place a profile can set them; all zero = the legacy twin. ---
-    # True: the bracket's calibration error is redrawn every simulated day (re-mounted bracket);
-    # False: drawn once for the rig (one bracket, bolted on for every campaign) and fixed.
-    bracket_error_per_day_enabled: bool = True
-    # Horn roll in its bracket clamp about the boresight (polarization alignment), per day, +-.
-    probe_roll_tolerance_deg: float = 0.0
-    # DUT re-seated on its fixture every day: x/y shift and yaw/tilt, uniform within +-.
-    dut_position_tolerance_m: float = 0.0
-    dut_angle_tolerance_deg: float = 0.0
-    # Manual probe station: the operator places the probe by hand at every point; per-point
-    # Gaussian errors (1 sigma) of position, pointing (tilt of the boresight) and roll.
-    manual_position_sigma_m: float = 0.0
-    manual_pointing_sigma_deg: float = 0.0
-    manual_roll_sigma_deg: float = 0.0
-
     # --- noise and drift -------------------------------------------------------------------------
     # Master switch for every random effect below (the virtual PXA also has its own switch).
     noise_enabled: bool = True
@@ -173,10 +156,7 @@ def _problems(c: RfConfig):
         if not getattr(c, name) > 0:
             yield f"{name} must be > 0, got {getattr(c, name)!r}"
     for name in ("mixer_conversion_loss_db", "cable_loss_db", "table_absorber_thickness_m",
-                 "horn_flare_e_m", "horn_flare_h_m", "dut_board_depth_m", "probe_roll_tolerance_deg",
-                 "dut_position_tolerance_m", "dut_angle_tolerance_deg", "manual_position_sigma_m",
-                 "manual_pointing_sigma_deg", "manual_roll_sigma_deg",
-                 "overhead_absorber_height_m", "dut_drift_sigma_db", "analyzer_jitter_sigma_db"):
+                 "horn_flare_e_m", "horn_flare_h_m", "dut_board_depth_m", "overhead_absorber_height_m", "dut_drift_sigma_db", "analyzer_jitter_sigma_db"):
         if getattr(c, name) < 0:
             yield f"{name} must be >= 0, got {getattr(c, name)!r}"
     if not 0 <= c.edge_diffraction_coefficient <= 1:

@@ -97,7 +97,7 @@ CHAIN_LEVEL_ERROR_DB = -1.65
 class Setting:
     """One scenario field set by a profile: ``table.key = value``; ``off`` = the ideal value."""
 
-    table: str  # "rf", "rig" or "robot"
+    table: str  # "rf", "placement" or "robot"
     key: str
     value: Value
     group: str | None  # impairment group; None = physics shared with the reference
@@ -181,20 +181,20 @@ def _lab_impairments() -> tuple[Setting, ...]:
                 "aperture facing the board", off=0.0),
         Setting("rf", "dut_board_reflection_coefficient", -0.8, "installation",
                 "board ground plane with patches: mostly metal", off=-0.8),
-        Setting("rf", "bracket_error_per_day_enabled", False, "bracket",
+        Setting("placement", "bracket_error_per_day", False, "bracket",
                 "one bracket, bolted on for every campaign: its error is fixed for the rig",
                 off=False),
-        Setting("rig", "bracket_tolerance_m", 0.002, "bracket", "bracket inspection tolerance +-2 mm",
+        Setting("placement", "bracket_tolerance_m", 0.002, "bracket", "bracket inspection tolerance +-2 mm",
                 off=0.0),
-        Setting("rig", "bracket_tolerance_deg", 1.0, "bracket", "bracket inspection tolerance +-1 deg",
+        Setting("placement", "bracket_tolerance_deg", 1.0, "bracket", "bracket inspection tolerance +-1 deg",
                 off=0.0),
         Setting("robot", "repeatability_m", 1e-4, "robot_repeatability",
                 "Panda ISO 9283 pose repeatability +-0.1 mm", off=0.0),
-        Setting("rf", "probe_roll_tolerance_deg", 0.5, "polarization_alignment",
+        Setting("placement", "probe_roll_tolerance_deg", 0.5, "polarization_alignment",
                 "horn roll in its clamp after re-mating the WR-15 flange (pins + 4 screws)", off=0.0),
-        Setting("rf", "dut_position_tolerance_m", 0.0005, "dut_placement",
+        Setting("placement", "dut_position_tolerance_m", 0.0005, "dut_placement",
                 "DUT re-seated daily against the fixture's edges", off=0.0),
-        Setting("rf", "dut_angle_tolerance_deg", 0.5, "dut_placement",
+        Setting("placement", "dut_angle_tolerance_deg", 0.5, "dut_placement",
                 "DUT yaw/tilt on its fixture after re-seating", off=0.0),
         Setting("rf", "danl_dbm_per_hz", -138.0, "receiver_noise",
                 "median published noise floor -68.3 dBm (MAX-HOLD median at RBW 1 MHz) - 9.6 dB "
@@ -217,15 +217,15 @@ def _manual_settings() -> tuple[Setting, ...]:
     lab = tuple(s for s in _lab_impairments() if s.group in keep)
     return lab + (
         # No robot and no bracket: the operator holds the horn (its roll/pointing is per point).
-        Setting("rig", "bracket_tolerance_m", 0.0, None, "no bracket: the probe is hand-placed"),
-        Setting("rig", "bracket_tolerance_deg", 0.0, None, "no bracket: the probe is hand-placed"),
+        Setting("placement", "bracket_tolerance_m", 0.0, None, "no bracket: the probe is hand-placed"),
+        Setting("placement", "bracket_tolerance_deg", 0.0, None, "no bracket: the probe is hand-placed"),
         Setting("robot", "repeatability_m", 0.0, None, "no robot: placement errors below instead"),
-        Setting("rf", "manual_position_sigma_m", 0.001, "manual_placement",
+        Setting("placement", "manual_position_sigma_m", 0.001, "manual_placement",
                 "horn placed by hand against pencil marks on a printed template, per axis",
                 off=0.0),
-        Setting("rf", "manual_pointing_sigma_deg", 2.0, "manual_placement",
+        Setting("placement", "manual_pointing_sigma_deg", 2.0, "manual_placement",
                 "boresight aimed at the DUT by eye, per tilt axis", off=0.0),
-        Setting("rf", "manual_roll_sigma_deg", 2.0, "manual_placement",
+        Setting("placement", "manual_roll_sigma_deg", 2.0, "manual_placement",
                 "E-plane squared to a drawn line by eye", off=0.0),
     )
 

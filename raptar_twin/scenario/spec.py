@@ -70,8 +70,6 @@ class RigSpec:
     antenna_reference_m: tuple[float, float, float] = (*HOME_FLANGE_XY_M, 0.125)
     bracket_euler_deg: tuple[float, float, float] = (-100.0, 0.0, 0.0)  # gamma, beta, alpha (Z-Y-X)
     bracket_translation_m: tuple[float, float, float] = (0.035, -0.035, 0.05)
-    bracket_tolerance_m: float = 0.002
-    bracket_tolerance_deg: float = 1.0
     absorbers: bool = True
     corner_reflector: bool = False
 
@@ -83,6 +81,33 @@ class RigSpec:
     def sphere_centre_m(self) -> tuple[float, float, float]:
         x, y, z = self.antenna_reference_m
         return (x, y, z + self.lift_m)
+
+
+@dataclass(frozen=True)
+class PlacementSpec:
+    """How the as-built cell departs from the nominal rig: what the twin draws and applies to the
+    *true* poses only (the controller and the reference keep the nominal rig).
+
+    Tolerances are uniform +- bounds: the bracket's (redrawn every simulated day when
+    ``bracket_error_per_day``, else drawn once for the rig), the horn's roll in its clamp and the
+    DUT's re-seating on its fixture (both per day). A manual probe station places the probe by hand
+    at every point: Gaussian 1-sigma errors of position, pointing (boresight tilt) and roll.
+    """
+
+    bracket_tolerance_m: float = 0.002
+    bracket_tolerance_deg: float = 1.0
+    bracket_error_per_day: bool = True
+    probe_roll_tolerance_deg: float = 0.0
+    dut_position_tolerance_m: float = 0.0
+    dut_angle_tolerance_deg: float = 0.0
+    manual_position_sigma_m: float = 0.0
+    manual_pointing_sigma_deg: float = 0.0
+    manual_roll_sigma_deg: float = 0.0
+
+    @property
+    def manual(self) -> bool:
+        return (self.manual_position_sigma_m > 0 or self.manual_pointing_sigma_deg > 0
+                or self.manual_roll_sigma_deg > 0)
 
 
 @dataclass(frozen=True)
@@ -141,6 +166,7 @@ class Scenario:
     description: str
     grid: GridSpec
     rig: RigSpec = RigSpec()
+    placement: PlacementSpec = PlacementSpec()
     robot: RobotSpec = RobotSpec()
     ik: IKSpec = IKSpec()
     planning: PlanningSpec = PlanningSpec()
@@ -296,11 +322,26 @@ def _rig(t: _Table) -> RigSpec:
         bracket_euler_deg=euler,
         bracket_translation_m=t.numbers("bracket_translation_m", d.bracket_translation_m,
                                         length=3, ge=-0.2, le=0.2),
+        absorbers=t.boolean("absorbers", d.absorbers),
+        corner_reflector=t.boolean("corner_reflector", d.corner_reflector),
+    )
+    t.finish()
+    return spec
+
+
+def _placement(t: _Table) -> PlacementSpec:
+    d = PlacementSpec()
+    spec = PlacementSpec(
         bracket_tolerance_m=t.number("bracket_tolerance_m", d.bracket_tolerance_m, ge=0.0, le=0.02),
         bracket_tolerance_deg=t.number("bracket_tolerance_deg", d.bracket_tolerance_deg,
                                        ge=0.0, le=10.0),
-        absorbers=t.boolean("absorbers", d.absorbers),
-        corner_reflector=t.boolean("corner_reflector", d.corner_reflector),
+        bracket_error_per_day=t.boolean("bracket_error_per_day", d.bracket_error_per_day),
+        probe_roll_tolerance_deg=t.number("probe_roll_tolerance_deg", 0.0, ge=0.0, le=45.0),
+        dut_position_tolerance_m=t.number("dut_position_tolerance_m", 0.0, ge=0.0, le=0.02),
+        dut_angle_tolerance_deg=t.number("dut_angle_tolerance_deg", 0.0, ge=0.0, le=45.0),
+        manual_position_sigma_m=t.number("manual_position_sigma_m", 0.0, ge=0.0, le=0.02),
+        manual_pointing_sigma_deg=t.number("manual_pointing_sigma_deg", 0.0, ge=0.0, le=45.0),
+        manual_roll_sigma_deg=t.number("manual_roll_sigma_deg", 0.0, ge=0.0, le=45.0),
     )
     t.finish()
     return spec
@@ -400,6 +441,7 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
         description=root.string("description", ""),
         grid=_grid(root.table("grid")),
         rig=_rig(root.table("rig")),
+        placement=_placement(root.table("placement")),
         robot=robot,
         ik=ik,
         planning=_planning(root.table("planning")),

@@ -9,7 +9,7 @@ RMSE above the ideal, rho below it), as a table (``sweep.md``, ``sweep.json``) a
 
 Each sample is a different as-built lab: its noise seed and day seed come from
 ``SeedSequence((seed, crc32(config), sample))`` and, unlike in ``reproduce``, the bracket error is
-redrawn per sample (``bracket_error_per_day_enabled``), so the bracket's tolerance enters the
+redrawn per sample (``placement.bracket_error_per_day``), so the bracket's tolerance enters the
 budget as a distribution and not as one lab's draw. A task depends only on its seeds, results are
 gathered and ordered by (config, sample), so the table is identical whatever the number of
 workers.
@@ -157,8 +157,8 @@ def sweep_tasks(scenario: Scenario, profile: Profile, samples: int, seed: int = 
     if samples < 1:
         raise ScenarioError("<sweep>", "samples", f"must be >= 1, got {samples}")
     # Every sample is its own as-built lab: the bracket is redrawn with the sample's day seed.
-    rf_extra = {"bracket_error_per_day_enabled": True, **(extra or {}).get("rf", {})}
-    layer = {**(extra or {}), "rf": rf_extra}
+    placement = {"bracket_error_per_day": True, **(extra or {}).get("placement", {})}
+    layer = {**(extra or {}), "placement": placement}
     tasks = []
     for c, (label, enabled) in enumerate(sweep_configs(profile, groups)):
         s = apply_profile(scenario, profile, enabled, layer)

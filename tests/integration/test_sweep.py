@@ -60,9 +60,9 @@ def test_sweep_tasks_redraw_the_bracket_per_sample():
     tasks = sweep_tasks(base, SEMI_ANECHOIC_LAB, 2, seed=3, groups=["bracket"])
     assert [t.key[1] for t in tasks] == [IDEAL, IDEAL, "bracket", "bracket", ALL, ALL]
     assert len({t.day for t in tasks}) == len(tasks)
-    assert "bracket_error_per_day_enabled = true" in tasks[2].scenario_text
+    assert "bracket_error_per_day = true" in tasks[2].scenario_text
     ideal = apply_profile(base, SEMI_ANECHOIC_LAB, [])
-    assert ideal.rig.bracket_tolerance_m == 0.0
+    assert ideal.placement.bracket_tolerance_m == 0.0
 
 
 def test_two_worker_local_cluster_gives_the_same_table_as_one_worker(reduced_scenario,

@@ -9,7 +9,8 @@ import tomllib
 import numpy as np
 import pytest
 
-from raptar_twin.backends.twin import BRACKET_BUILD_SEED, TwinImpairments, TwinRobot, TwinWorld, draw_calibration_error
+from raptar_twin.backends.twin import BRACKET_BUILD_SEED, TwinRobot, TwinWorld, draw_calibration_error
+from raptar_twin.scenario.spec import PlacementSpec
 from raptar_twin.backends.clock import SimClock
 from raptar_twin.errors import ScenarioError
 from raptar_twin.studies.fidelity import (
@@ -45,7 +46,7 @@ def _profiled(name: str, profile, enabled=None):
 def test_profile_is_identical_for_every_table_iv_scenario(profile):
     applied = [_profiled(n, profile) for n in sorted(TABLE_IV)]
     rf = {tuple(sorted(s.rf_overrides)) for s in applied}
-    rig = {(s.rig.bracket_tolerance_m, s.rig.bracket_tolerance_deg) for s in applied}
+    rig = {(s.placement.bracket_tolerance_m, s.placement.bracket_tolerance_deg) for s in applied}
     robot = {s.robot.repeatability_m for s in applied}
     assert len(rf) == len(rig) == len(robot) == 1  # no per-scenario value anywhere
     # ... while each scenario keeps its own grid and rig geometry.
@@ -75,7 +76,7 @@ def test_disabled_groups_take_their_ideal_values():
     assert not cfg.installation_effects_enabled and not cfg.multipath_enabled
     assert cfg.analyzer_jitter_sigma_db == cfg.dut_drift_sigma_db == cfg.chain_level_error_db == 0.0
     assert cfg.danl_dbm_per_hz <= -190.0
-    assert s.rig.bracket_tolerance_m == s.rig.bracket_tolerance_deg == s.robot.repeatability_m == 0.0
+    assert s.placement.bracket_tolerance_m == s.placement.bracket_tolerance_deg == s.robot.repeatability_m == 0.0
     with pytest.raises(ValueError, match="unknown impairment 'bogus'"):
         SEMI_ANECHOIC_LAB.overlay(["bogus"])
 
@@ -85,8 +86,8 @@ def test_groups_are_named_and_the_manual_station_has_no_bracket_or_robot_error()
     assert "manual_placement" in MANUAL_PROBE_STATION.groups
     assert not {"bracket", "robot_repeatability"} & set(MANUAL_PROBE_STATION.groups)
     s = _profiled("table4_4cm_15deg", MANUAL_PROBE_STATION)
-    assert s.rig.bracket_tolerance_m == 0.0 and s.robot.repeatability_m == 0.0
-    assert TwinImpairments.from_scenario(s).manual
+    assert s.placement.bracket_tolerance_m == 0.0 and s.robot.repeatability_m == 0.0
+    assert s.placement.manual
     assert get_profile("semi_anechoic_lab") is SEMI_ANECHOIC_LAB
     with pytest.raises(ScenarioError, match="profile: unknown profile"):
         get_profile("anechoic")
@@ -111,12 +112,12 @@ def test_applied_scenario_text_is_complete_and_reparses_to_the_same_scenario():
 def test_lab_bracket_is_fixed_for_the_rig_while_the_dut_is_reseated_every_day():
     s = _profiled("table4_8cm_20deg", SEMI_ANECHOIC_LAB)
     w1, w2 = TwinWorld(s, day_seed=1), TwinWorld(s, day_seed=2)
-    fixed = draw_calibration_error(s.rig.bracket_tolerance_m, s.rig.bracket_tolerance_deg,
+    fixed = draw_calibration_error(s.placement.bracket_tolerance_m, s.placement.bracket_tolerance_deg,
                                    BRACKET_BUILD_SEED)
     assert w1.calibration_error == w2.calibration_error == fixed
     d1, d2 = w1.day_installation, w2.day_installation
     assert d1 != d2
-    imp = w1.impairments
+    imp = w1.placement
     for d in (d1, d2):
         assert all(abs(x) <= imp.dut_position_tolerance_m for x in d.dut_shift_m)
         assert all(abs(a) <= imp.dut_angle_tolerance_deg for a in d.dut_euler_deg)
@@ -127,7 +128,7 @@ def test_lab_bracket_is_fixed_for_the_rig_while_the_dut_is_reseated_every_day():
     assert math.degrees(rotation_angle_rad(w1.T_world_dut[:3, :3])) <= math.sqrt(3) * imp.dut_angle_tolerance_deg
     # The horn roll turns the aperture about its own boresight only.
     err = invert(w1.T_offset_nominal) @ w1.T_offset
-    legacy = TwinWorld(s, calibration_error=w1.calibration_error, impairments=TwinImpairments())
+    legacy = TwinWorld(s, calibration_error=w1.calibration_error, placement=PlacementSpec())
     roll_only = invert(legacy.T_offset) @ w1.T_offset
     assert np.allclose(roll_only[:3, 3], 0.0, atol=1e-12)
     assert np.allclose(roll_only[:3, 2], [0, 0, 1], atol=1e-12)
@@ -138,8 +139,8 @@ def test_lab_bracket_is_fixed_for_the_rig_while_the_dut_is_reseated_every_day():
 def test_legacy_scenario_keeps_the_daily_bracket_draw_and_an_ideal_dut():
     s = load_scenario(scenario_path("table4_8cm_20deg"))
     w = TwinWorld(s, day_seed=3)
-    assert w.calibration_error == draw_calibration_error(s.rig.bracket_tolerance_m,
-                                                         s.rig.bracket_tolerance_deg, 3)
+    assert w.calibration_error == draw_calibration_error(s.placement.bracket_tolerance_m,
+                                                         s.placement.bracket_tolerance_deg, 3)
     assert np.allclose(w.T_world_dut, w.scene.dut_pose()) and w.day_installation.probe_roll_deg == 0.0
 
 
@@ -149,7 +150,7 @@ SIGMA_REL_TOL = 0.2  # sample sigma of 400 draws is within ~7 % (1 sigma) of the
 
 def test_manual_station_displaces_the_true_probe_per_point_by_its_sigmas():
     s = _profiled("table4_8cm_20deg", MANUAL_PROBE_STATION)
-    imp = TwinImpairments.from_scenario(s)
+    imp = s.placement
     robot = TwinRobot(TwinWorld(s, day_seed=0), SimClock(), np.random.default_rng(5))
     physics_pose = robot.scene.site_pose(robot.data, robot.scene.probe_site)
     shifts, tilts = [], []
@@ -195,7 +196,7 @@ def test_targets_use_the_stated_tolerances():
 def test_default_rf_config_is_unchanged_by_the_new_fields():
     cfg = RfConfig()
     assert not cfg.near_field_enabled and not cfg.installation_effects_enabled
-    assert cfg.chain_level_error_db == 0.0 and cfg.bracket_error_per_day_enabled
+    assert cfg.chain_level_error_db == 0.0 and PlacementSpec().bracket_error_per_day
 
 
 def test_faulted_campaigns_are_reported_and_left_out_of_the_statistics():
