@@ -27,16 +27,40 @@ def load_reference_csv(path: str | os.PathLike[str]) -> dict[tuple[float, float,
     two rows may share a point key. Problems raise one-line
     ScenarioError(path, "row N.column", problem); N counts data rows from 1 (header excluded).
     """
-    path = Path(path)
     name = str(path)
+    reader = csv.reader(io.StringIO(_read_text(Path(path))))
+    header = _checked_header(name, next(reader, None))
+    columns = {c: header.index(c) for c in REFERENCE_COLUMNS}
+    out: dict[tuple[float, float, float], float] = {}
+    row_no = 0
+    for row in reader:
+        if not row or all(not cell.strip() for cell in row):
+            continue  # blank lines (e.g. trailing) carry nothing
+        row_no += 1
+        if len(row) != len(header):
+            raise ScenarioError(name, f"row {row_no}", f"has {len(row)} fields, header has "
+                                f"{len(header)} (line {reader.line_num})")
+        values = _row_values(name, row_no, reader.line_num, row, columns)
+        key = point_key(values["phi_deg"], values["theta_deg"], values["radius_m"])
+        if key in out:
+            raise ScenarioError(name, f"row {row_no}", f"duplicate point phi={key[0]} "
+                                f"theta={key[1]} r={key[2]}")
+        out[key] = values["power_dbm"]
+    if not out:
+        raise ScenarioError(name, "row 1", "no data rows")
+    return out
+
+
+def _read_text(path: Path) -> str:
     try:
-        text = path.read_text(encoding="utf-8-sig")
+        return path.read_text(encoding="utf-8-sig")
     except FileNotFoundError:
-        raise ScenarioError(name, "-", "file not found") from None
+        raise ScenarioError(str(path), "-", "file not found") from None
     except UnicodeDecodeError as exc:
-        raise ScenarioError(name, "-", f"not UTF-8 text: {exc.reason}") from None
-    reader = csv.reader(io.StringIO(text))
-    header = next(reader, None)
+        raise ScenarioError(str(path), "-", f"not UTF-8 text: {exc.reason}") from None
+
+
+def _checked_header(name: str, header: list[str] | None) -> list[str]:
     if header is None:
         raise ScenarioError(name, "header", "file is empty; expected columns "
                             + ",".join(REFERENCE_COLUMNS))
@@ -49,43 +73,30 @@ def load_reference_csv(path: str | os.PathLike[str]) -> dict[tuple[float, float,
             raise ScenarioError(name, "header", f"missing column {column!r}; found "
                                 f"{','.join(header) or '(nothing)'}; required "
                                 + ",".join(REFERENCE_COLUMNS))
-    col = {c: header.index(c) for c in REFERENCE_COLUMNS}
-    out: dict[tuple[float, float, float], float] = {}
-    row_no = 0
-    for row in reader:
-        if not row or all(not cell.strip() for cell in row):
-            continue  # blank lines (e.g. trailing) carry nothing
-        row_no += 1
-        if len(row) != len(header):
-            raise ScenarioError(name, f"row {row_no}", f"has {len(row)} fields, header has "
-                                f"{len(header)} (line {reader.line_num})")
-        values: dict[str, float] = {}
-        for column in REFERENCE_COLUMNS:
-            cell = row[col[column]].strip()
-            try:
-                value = float(cell)
-            except ValueError:
-                raise ScenarioError(name, f"row {row_no}.{column}",
-                                    f"expected a number, got {cell!r} (line "
-                                    f"{reader.line_num})") from None
-            if not math.isfinite(value):
-                raise ScenarioError(name, f"row {row_no}.{column}",
-                                    f"must be finite, got {cell!r} (line {reader.line_num})")
-            values[column] = value
-        if not 0.0 <= values["theta_deg"] <= 180.0:
-            raise ScenarioError(name, f"row {row_no}.theta_deg",
-                                f"must be in [0, 180], got {values['theta_deg']}")
-        if values["radius_m"] <= 0.0:
-            raise ScenarioError(name, f"row {row_no}.radius_m",
-                                f"must be > 0, got {values['radius_m']}")
-        key = point_key(values["phi_deg"], values["theta_deg"], values["radius_m"])
-        if key in out:
-            raise ScenarioError(name, f"row {row_no}", f"duplicate point phi={key[0]} "
-                                f"theta={key[1]} r={key[2]}")
-        out[key] = values["power_dbm"]
-    if not out:
-        raise ScenarioError(name, "row 1", "no data rows")
-    return out
+    return header
+
+
+def _row_values(name: str, row_no: int, line_no: int, row: list[str],
+                columns: dict[str, int]) -> dict[str, float]:
+    values: dict[str, float] = {}
+    for column in REFERENCE_COLUMNS:
+        cell = row[columns[column]].strip()
+        try:
+            value = float(cell)
+        except ValueError:
+            raise ScenarioError(name, f"row {row_no}.{column}",
+                                f"expected a number, got {cell!r} (line {line_no})") from None
+        if not math.isfinite(value):
+            raise ScenarioError(name, f"row {row_no}.{column}",
+                                f"must be finite, got {cell!r} (line {line_no})")
+        values[column] = value
+    if not 0.0 <= values["theta_deg"] <= 180.0:
+        raise ScenarioError(name, f"row {row_no}.theta_deg",
+                            f"must be in [0, 180], got {values['theta_deg']}")
+    if values["radius_m"] <= 0.0:
+        raise ScenarioError(name, f"row {row_no}.radius_m",
+                            f"must be > 0, got {values['radius_m']}")
+    return values
 
 
 def write_reference_csv(path: str | os.PathLike[str], coords: Sequence[tuple[float, float, float]],

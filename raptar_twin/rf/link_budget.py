@@ -142,15 +142,8 @@ class RfModel:
         r = float(np.linalg.norm(d))
         if not r > 0:
             raise ValueError("probe aperture and DUT reference point coincide")
-        u = d / r
-        angles, g_d, g_p, c = self._ray(R_d, R_p, u, u)
-        if self.aperture is not None:
-            # Near field: the aperture integral replaces G_probe / r (phase included); the probe
-            # gain reported is the effective one, so the breakdown still adds up.
-            c0 = self.aperture.coupling(T_world_probe, p_d, self._dut_amplitude(R_d))
-            g_p = 20.0 * math.log10(max(abs(c0), 1e-300) * r) - g_d
-        else:
-            c0 = 10.0 ** ((g_d + g_p) / 20.0) / r * np.exp(-1j * self._k * r)
+        angles, g_d, g_p, c = self._ray(R_d, R_p, d / r, d / r)
+        c0, g_p = self._coupling(T_world_probe, R_d, p_d, r, g_d, g_p)
         free_space_db = 20.0 * math.log10(cfg.wavelength_m / (4.0 * math.pi * r))
         pol_db = 10.0 * math.log10(c * c + self._xpd * (1.0 - c * c))
         losses_db = cfg.mixer_conversion_loss_db + cfg.cable_loss_db
@@ -161,35 +154,11 @@ class RfModel:
         co = c0 * c
         cross = c0 * math.sqrt(max(0.0, 1.0 - c * c))
         paths = [PathContribution("direct", r, 1.0, g_d, g_p, c, 0.0)]
-        if cfg.multipath_enabled:
-            for plane in self.reflectors:
-                if plane.reflection_coefficient == 0.0:
-                    continue
-                ip = image_path(plane, p_d, p_p)
-                if ip is None:
-                    continue
-                mirror = plane.mirror_matrix()
-                _, gd_i, gp_i, c_i = self._ray(R_d, R_p, ip.departure_dir, ip.arrival_dir, mirror)
-                if self.aperture is not None:
-                    image_m = p_d - 2.0 * plane.height_m(p_d) * plane.normal
-                    ci = self.aperture.coupling(T_world_probe, image_m, self._dut_amplitude(R_d, mirror))
-                    gp_i = 20.0 * math.log10(max(abs(ci), 1e-300) * ip.length_m) - gd_i
-                else:
-                    ci = 10.0 ** ((gd_i + gp_i) / 20.0) / ip.length_m * np.exp(-1j * self._k * ip.length_m)
-                a_i = plane.reflection_coefficient * ci
-                co += a_i * c_i
-                cross += a_i * math.sqrt(max(0.0, 1.0 - c_i * c_i))
-                paths.append(PathContribution(plane.name, ip.length_m, plane.reflection_coefficient,
-                                              gd_i, gp_i, c_i, 20.0 * math.log10(max(abs(a_i), 1e-300) / a0)))
-        for source in self.secondary_sources:
-            sc = source.contribution(self, T_world_probe, T_world_dut)
-            if sc is None:
-                continue
-            amp, c_s, length_m = sc
-            co += amp * c_s
-            cross += amp * math.sqrt(max(0.0, 1.0 - c_s * c_s))
-            paths.append(PathContribution(source.name, length_m, 1.0, math.nan, math.nan, c_s,
-                                          20.0 * math.log10(max(abs(amp), 1e-300) / a0)))
+        for amp, c_i, path in (*self._image_terms(T_world_probe, R_d, R_p, p_d, p_p, a0),
+                               *self._secondary_terms(T_world_probe, T_world_dut, a0)):
+            co += amp * c_i
+            cross += amp * math.sqrt(max(0.0, 1.0 - c_i * c_i))
+            paths.append(path)
         if len(paths) == 1:
             total_dbm = direct_dbm
         else:
@@ -201,6 +170,48 @@ class RfModel:
         return LinkBudget(cfg.tx_power_dbm, r, th_d, ph_d, th_p, ph_p, g_d, g_p, free_space_db, pol_db,
                           cfg.mixer_conversion_loss_db, cfg.cable_loss_db, direct_dbm,
                           total_dbm - direct_dbm, total_dbm + chain_db, tuple(paths), chain_db)
+
+    def _coupling(self, T_world_probe: np.ndarray, R_d: np.ndarray, source_m: np.ndarray,
+                  length_m: float, g_d: float, g_p: float,
+                  mirror: np.ndarray | None = None) -> tuple[complex, float]:
+        """Complex coupling of a path of ``length_m`` from ``source_m`` and the probe gain (dBi)
+        it implies. Near field: the aperture integral replaces G_probe / r (phase included) and
+        the probe gain reported is the effective one, so the breakdown still adds up."""
+        if self.aperture is not None:
+            coupling = self.aperture.coupling(T_world_probe, source_m,
+                                              self._dut_amplitude(R_d, mirror))
+            return coupling, 20.0 * math.log10(max(abs(coupling), 1e-300) * length_m) - g_d
+        return (10.0 ** ((g_d + g_p) / 20.0) / length_m * np.exp(-1j * self._k * length_m), g_p)
+
+    def _image_terms(self, T_world_probe: np.ndarray, R_d: np.ndarray, R_p: np.ndarray,
+                     p_d: np.ndarray, p_p: np.ndarray, a0: float):
+        """(field amplitude, polarization match, PathContribution) of each single-bounce image."""
+        if not self.config.multipath_enabled:
+            return
+        for plane in self.reflectors:
+            if plane.reflection_coefficient == 0.0:
+                continue
+            ip = image_path(plane, p_d, p_p)
+            if ip is None:
+                continue
+            mirror = plane.mirror_matrix()
+            _, gd_i, gp_i, c_i = self._ray(R_d, R_p, ip.departure_dir, ip.arrival_dir, mirror)
+            image_m = p_d - 2.0 * plane.height_m(p_d) * plane.normal
+            ci, gp_i = self._coupling(T_world_probe, R_d, image_m, ip.length_m, gd_i, gp_i, mirror)
+            a_i = plane.reflection_coefficient * ci
+            yield a_i, c_i, PathContribution(plane.name, ip.length_m, plane.reflection_coefficient,
+                                             gd_i, gp_i, c_i,
+                                             20.0 * math.log10(max(abs(a_i), 1e-300) / a0))
+
+    def _secondary_terms(self, T_world_probe: np.ndarray, T_world_dut: np.ndarray, a0: float):
+        """(field amplitude, polarization match, PathContribution) of each installation scatterer."""
+        for source in self.secondary_sources:
+            sc = source.contribution(self, T_world_probe, T_world_dut)
+            if sc is None:
+                continue
+            amp, c_s, length_m = sc
+            yield amp, c_s, PathContribution(source.name, length_m, 1.0, math.nan, math.nan, c_s,
+                                             20.0 * math.log10(max(abs(amp), 1e-300) / a0))
 
     def _dut_amplitude(self, R_dut: np.ndarray, mirror: np.ndarray | None = None):
         """Field amplitude (sqrt of linear gain) of the DUT toward world unit directions (n, 3);
