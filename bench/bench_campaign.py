@@ -16,11 +16,11 @@ from pathlib import Path
 
 from _common import SCENARIOS, write_result
 
+from raptar_twin.backends.clock import SimClock
 from raptar_twin.backends.twin import TwinRobot, TwinWorld
 from raptar_twin.campaign.run import run_campaign
-from raptar_twin.backends.clock import SimClock
-from raptar_twin.scenario.grid import scan_points
 from raptar_twin.motion.planner import MotionPlanner
+from raptar_twin.scenario.grid import scan_points
 from raptar_twin.scenario.spec import load_scenario
 
 NAME = "table4_5cm_10deg"

@@ -11,12 +11,12 @@ import time
 import numpy as np
 from _common import SCENARIOS, TABLE_IV, write_result
 
-from raptar_twin.cell.collision import CollisionChecker
-from raptar_twin.scenario.grid import nominal_probe_poses
-from raptar_twin.motion.ik import IKSolver
 from raptar_twin.arm import get_profile
-from raptar_twin.scenario.spec import load_scenario
+from raptar_twin.cell.collision import CollisionChecker
 from raptar_twin.cell.scene import nominal_scene
+from raptar_twin.motion.ik import IKSolver
+from raptar_twin.scenario.grid import nominal_probe_poses
+from raptar_twin.scenario.spec import load_scenario
 
 
 def bench_collision(scenario, n: int = 100_000) -> dict:

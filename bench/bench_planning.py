@@ -17,8 +17,8 @@ import time
 import numpy as np
 from _common import SCENARIOS, TABLE_IV, write_result
 
-from raptar_twin.scenario.grid import scan_points
 from raptar_twin.motion.planner import MotionPlanner
+from raptar_twin.scenario.grid import scan_points
 from raptar_twin.scenario.spec import load_scenario
 
 TARGET_MEDIAN_MS = 10.0

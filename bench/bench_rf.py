@@ -12,11 +12,11 @@ import time
 import numpy as np
 from _common import write_result
 
-from raptar_twin.backends.pxa.scpi import AnalyzerSettings
+from raptar_twin.backends.clock import SimClock
 from raptar_twin.backends.pxa.driver import PxaAnalyzer
 from raptar_twin.backends.pxa.emulator import StaticPoseSource, VirtualPXA
+from raptar_twin.backends.pxa.scpi import AnalyzerSettings
 from raptar_twin.backends.pxa.server import serve_analyzer
-from raptar_twin.backends.clock import SimClock
 from raptar_twin.geometry import make_transform, probe_pose
 from raptar_twin.rf import RfConfig, build_rf_model
 

@@ -206,7 +206,11 @@ def cmd_preflight(args: argparse.Namespace) -> int:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from raptar_twin.studies.fidelity import run_reproduce, tables_markdown, targets_markdown
+    from raptar_twin.studies.fidelity import (
+        run_reproduce,
+        tables_markdown,
+        targets_markdown,
+    )
 
     out_dir = _out_dir(args.out, "reproduce")
     progress, bar = _progress_callback("reproduce", args.json)

@@ -23,10 +23,20 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from raptar_twin.records import Completeness, PointRecord, check_completeness, latest_by_index
+from raptar_twin.analysis.metrics import (
+    Reference,
+    RepeatComparison,
+    ScanMetrics,
+    errors_by_index,
+    resolve_reference,
+)
 from raptar_twin.files import write_bytes_atomic, write_text_atomic
-from raptar_twin.analysis.metrics import (RepeatComparison, Reference, ScanMetrics, errors_by_index,
-                                 resolve_reference)
+from raptar_twin.records import (
+    Completeness,
+    PointRecord,
+    check_completeness,
+    latest_by_index,
+)
 
 REPORT_NAME = "report.md"
 PLOTS_DIR = "plots"

@@ -48,10 +48,10 @@ from urllib.parse import urlsplit
 
 import numpy as np
 
-from raptar_twin.backends.clock import WallClock
-from raptar_twin.errors import RobotFault, SafetyViolation, ScenarioError
-from raptar_twin.backends.netcheck import tcp_connect_problem
 from raptar_twin.arm import N_JOINTS, RobotProfile
+from raptar_twin.backends.clock import WallClock
+from raptar_twin.backends.netcheck import tcp_connect_problem
+from raptar_twin.errors import RobotFault, SafetyViolation, ScenarioError
 
 if TYPE_CHECKING:
     from raptar_twin.cell.safety import SafetyShadow

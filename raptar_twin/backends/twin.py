@@ -23,12 +23,20 @@ from dataclasses import asdict, dataclass
 import mujoco
 import numpy as np
 
-from raptar_twin.errors import RobotFault
-from raptar_twin.geometry import euler_zyx_angles, euler_zyx_matrix, make_transform, offset_transform, rot_x, rot_y, rot_z
 from raptar_twin.arm import get_profile
-from raptar_twin.scenario.spec import PlacementSpec, Scenario
 from raptar_twin.cell.scene import Obstacle, Scene, nominal_offset, scene_config
+from raptar_twin.errors import RobotFault
+from raptar_twin.geometry import (
+    euler_zyx_angles,
+    euler_zyx_matrix,
+    make_transform,
+    offset_transform,
+    rot_x,
+    rot_y,
+    rot_z,
+)
 from raptar_twin.motion.trajectory import TimedTrajectory
+from raptar_twin.scenario.spec import PlacementSpec, Scenario
 
 SETTLE_SPEED_RAD_S = 2e-4  # every joint slower than this ...
 SETTLE_HOLD_S = 0.1  # ... for this long counts as settled

@@ -25,12 +25,12 @@ from raptar_twin.backends.protocols import (
     ScanObserver,
     SpectrumAnalyzer,
 )
-from raptar_twin.errors import InstrumentError, RobotFault
-from raptar_twin.scenario.grid import ScanPoint
 from raptar_twin.campaign.journal import Journal
-from raptar_twin.records import PointRecord, check_completeness, utc_now_iso
+from raptar_twin.errors import InstrumentError, RobotFault
 from raptar_twin.motion.planner import MotionPlanner, PointMotion
+from raptar_twin.records import PointRecord, check_completeness, utc_now_iso
 from raptar_twin.rf.validity import check_power
+from raptar_twin.scenario.grid import ScanPoint
 from raptar_twin.scenario.spec import Scenario
 
 

@@ -12,8 +12,8 @@ from collections.abc import Callable
 import numpy as np
 
 from raptar_twin.backends.pxa.scpi import auto_sweep_time_s
-from raptar_twin.scenario.grid import scan_points
 from raptar_twin.motion.planner import MotionPlanner, PointMotion
+from raptar_twin.scenario.grid import scan_points
 from raptar_twin.scenario.spec import Scenario
 
 

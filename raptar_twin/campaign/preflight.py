@@ -32,9 +32,9 @@ from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
-from raptar_twin.errors import PlanningFailure, RaptarError, RobotFault
-from raptar_twin.backends.bench import TWIN, connect_analyzer, connect_franka
 from raptar_twin.arm import RobotProfile, get_profile
+from raptar_twin.backends.bench import TWIN, connect_analyzer, connect_franka
+from raptar_twin.errors import PlanningFailure, RaptarError, RobotFault
 from raptar_twin.scenario.spec import Scenario
 
 CATEGORIES = ("robot", "analyzer", "plan")
@@ -203,9 +203,9 @@ def run_preflight(scenario: Scenario, robot_url: str, analyzer_resource: str, *,
     """Connect, check, plan; see the module docstring. Raises RobotFault / InstrumentError
     (one line, within ``timeout_s`` each) when the robot or the analyzer cannot be reached;
     ScenarioError for a malformed ``franka://`` URL."""
-    from raptar_twin.motion.planner import MotionPlanner
     from raptar_twin.campaign.dry_run import plan as plan_scan
     from raptar_twin.cell.safety import SafetyShadow
+    from raptar_twin.motion.planner import MotionPlanner
 
     if not (timeout_s > 0 and math.isfinite(timeout_s)):
         raise ValueError(f"timeout_s must be a positive number, got {timeout_s!r}")

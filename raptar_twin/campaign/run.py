@@ -19,9 +19,19 @@ from typing import TYPE_CHECKING, Any
 from raptar_twin.backends.bench import TWIN, Bench, build_bench
 from raptar_twin.backends.protocols import ScanObserver
 from raptar_twin.campaign import rundir
-from raptar_twin.campaign.journal import JOURNAL_NAME, SCENARIO_NAME, load_meta, read_journal
+from raptar_twin.campaign.journal import (
+    JOURNAL_NAME,
+    SCENARIO_NAME,
+    load_meta,
+    read_journal,
+)
 from raptar_twin.errors import InstrumentError, RaptarError, RobotFault, ScenarioError
-from raptar_twin.records import Completeness, PointRecord, check_completeness, utc_now_iso
+from raptar_twin.records import (
+    Completeness,
+    PointRecord,
+    check_completeness,
+    utc_now_iso,
+)
 from raptar_twin.scenario.grid import scan_points
 from raptar_twin.scenario.spec import Scenario, load_scenario
 

@@ -11,25 +11,25 @@ from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
 
-from raptar_twin.scenario.grid import nominal_probe_poses, scan_points
+from raptar_twin.analysis.metrics import compute_scan_metrics
+from raptar_twin.analysis.reference_csv import write_reference_csv
+from raptar_twin.analysis.report import write_report
 from raptar_twin.campaign.journal import (
+    JOURNAL_NAME,
     SCAN_CSV_NAME,
     Journal,
     export_scan_csv,
     load_meta,
     read_journal,
-    JOURNAL_NAME,
 )
-from raptar_twin.records import check_completeness
-from raptar_twin.files import write_json_atomic
-from raptar_twin.analysis.metrics import compute_scan_metrics
-from raptar_twin.analysis.report import write_report
-from raptar_twin.rf import build_rf_model
-from raptar_twin.analysis.reference_csv import write_reference_csv
-from raptar_twin.rf.reference import free_space_reference
-from raptar_twin.errors import ScenarioError
-from raptar_twin.scenario.spec import Scenario
 from raptar_twin.cell.scene import nominal_scene
+from raptar_twin.errors import ScenarioError
+from raptar_twin.files import write_json_atomic
+from raptar_twin.records import check_completeness
+from raptar_twin.rf import build_rf_model
+from raptar_twin.rf.reference import free_space_reference
+from raptar_twin.scenario.grid import nominal_probe_poses, scan_points
+from raptar_twin.scenario.spec import Scenario
 
 REFERENCE_NAME = "reference.csv"
 METRICS_NAME = "metrics.json"

@@ -23,8 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from raptar_twin.cell.collision import CollisionChecker, Contact
-from raptar_twin.errors import SafetyViolation
 from raptar_twin.cell.scene import Scene
+from raptar_twin.errors import SafetyViolation
 
 
 @dataclass(frozen=True)

@@ -10,16 +10,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from raptar_twin.arm import RobotProfile, get_profile
 from raptar_twin.cell.collision import CollisionChecker
+from raptar_twin.cell.scene import Scene, nominal_scene
 from raptar_twin.errors import PlanningFailure
-from raptar_twin.scenario.grid import ScanPoint, sphere_centre_transform
 from raptar_twin.geometry import probe_pose
 from raptar_twin.motion.ik import IKResult, IKSolver
-from raptar_twin.motion.planning import JointSpacePlanner, PlanResult, plan_with_fallback
-from raptar_twin.arm import RobotProfile, get_profile
-from raptar_twin.scenario.spec import Scenario
-from raptar_twin.cell.scene import Scene, nominal_scene
+from raptar_twin.motion.planning import (
+    JointSpacePlanner,
+    PlanResult,
+    plan_with_fallback,
+)
 from raptar_twin.motion.trajectory import TimedTrajectory, time_parameterize
+from raptar_twin.scenario.grid import ScanPoint, sphere_centre_transform
+from raptar_twin.scenario.spec import Scenario
 
 
 @dataclass(frozen=True)

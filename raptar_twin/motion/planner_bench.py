@@ -14,9 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from raptar_twin.errors import PlanningFailure
-from raptar_twin.scenario.grid import scan_points
 from raptar_twin.motion.planner import MotionPlanner
 from raptar_twin.motion.planning import JointSpacePlanner
+from raptar_twin.scenario.grid import scan_points
 from raptar_twin.scenario.spec import Scenario
 
 

@@ -10,12 +10,13 @@ from __future__ import annotations
 import hashlib
 import math
 import tomllib
-from importlib import resources
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from raptar_twin.arm import HOME_Q_RAD, PROFILES as ROBOT_PROFILES
+from raptar_twin.arm import HOME_Q_RAD
+from raptar_twin.arm import PROFILES as ROBOT_PROFILES
 from raptar_twin.errors import ScenarioError, unknown_choice
 from raptar_twin.rf.config import RfConfig, rf_config_from_mapping
 

@@ -85,8 +85,8 @@ def check_peak(scenario: Scenario, peak_phi_deg: float | None,
 
 def check_run(run_dir: str | Path) -> SelfTestResult:
     """Check a finished self-test run directory (its scenario.toml and metrics.json)."""
-    from raptar_twin.campaign.rundir import load_metrics
     from raptar_twin.campaign.journal import SCENARIO_NAME
+    from raptar_twin.campaign.rundir import load_metrics
     from raptar_twin.scenario.spec import load_scenario
 
     run_dir = Path(run_dir)

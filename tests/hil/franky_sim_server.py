@@ -45,7 +45,11 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.ERROR)
 
     from franky_sim import SimulationServer
-    from franky_sim.mujoco_simulator import MUJOCO_DEFAULT_KP, MUJOCO_DEFAULT_KV, MujocoSimulator
+    from franky_sim.mujoco_simulator import (
+        MUJOCO_DEFAULT_KP,
+        MUJOCO_DEFAULT_KV,
+        MujocoSimulator,
+    )
 
     kp = args.kp if args.kp is not None else MUJOCO_DEFAULT_KP
     kv = args.kv if args.kv is not None else MUJOCO_DEFAULT_KV

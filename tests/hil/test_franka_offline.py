@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from ruckig import InputParameter, Ruckig, Trajectory
 
+from raptar_twin.arm import FR3, HOME_Q_RAD, PANDA
 from raptar_twin.backends.franka import (
     FCI_COMMAND_PORT,
     OFF_PATH_MAX_RAD,
@@ -20,7 +21,6 @@ from raptar_twin.backends.franka import (
     segment_limits,
 )
 from raptar_twin.errors import RobotFault, ScenarioError
-from raptar_twin.arm import FR3, HOME_Q_RAD, PANDA
 from raptar_twin.motion.trajectory import time_parameterize
 
 # franky's own maxima (libfranka's Panda limits), as franky 2.0 reports them for any arm.

@@ -9,17 +9,16 @@ import time
 import numpy as np
 import pytest
 
+from raptar_twin.arm import FR3, HOME_Q_RAD
+from raptar_twin.backends.bench import connect_franka
+from raptar_twin.backends.clock import SimClock
 from raptar_twin.backends.franka import (
     FRANKY_JOINT_TOLERANCE_RAD,
     FrankaRobot,
-
     remaining_rest_points,
 )
-from raptar_twin.backends.bench import connect_franka
 from raptar_twin.backends.protocols import RobotBackend
-from raptar_twin.backends.clock import SimClock
 from raptar_twin.errors import RobotFault
-from raptar_twin.arm import FR3, HOME_Q_RAD
 from raptar_twin.motion.trajectory import time_parameterize
 from raptar_twin.scenario.spec import load_scenario
 from tests.conftest import scenario_path

@@ -9,12 +9,12 @@ import time
 import numpy as np
 import pytest
 
+from raptar_twin.backends.bench import visa_tcp_endpoint
+from raptar_twin.backends.clock import WallClock
 from raptar_twin.backends.pxa.emulator import StaticPoseSource, VirtualPXA
 from raptar_twin.backends.pxa.server import serve_analyzer
-from raptar_twin.backends.clock import WallClock
-from raptar_twin.errors import InstrumentError, RobotFault, ScenarioError
-from raptar_twin.backends.bench import visa_tcp_endpoint
 from raptar_twin.campaign.preflight import PreflightReport, run_preflight
+from raptar_twin.errors import InstrumentError, RobotFault, ScenarioError
 from raptar_twin.rf import build_rf_model
 from raptar_twin.scenario.spec import load_scenario
 from tests.hil.conftest import random_loopback_host

@@ -13,15 +13,15 @@ import mujoco
 import numpy as np
 import pytest
 
+from raptar_twin.arm import FR3
 from raptar_twin.backends.franka import FrankaRobot
 from raptar_twin.cell.collision import CollisionChecker
-from raptar_twin.errors import SafetyViolation
-from raptar_twin.scenario.grid import scan_points
-from raptar_twin.motion.planner import MotionPlanner
-from raptar_twin.arm import FR3
 from raptar_twin.cell.safety import SafetyShadow
-from raptar_twin.scenario.spec import load_scenario
+from raptar_twin.errors import SafetyViolation
+from raptar_twin.motion.planner import MotionPlanner
 from raptar_twin.motion.trajectory import time_parameterize
+from raptar_twin.scenario.grid import scan_points
+from raptar_twin.scenario.spec import load_scenario
 from tests.conftest import scenario_path
 
 LAB_SCALING = 0.05  # the lab's quasi-static 5 %

@@ -17,8 +17,8 @@ from raptar_twin.backends.bench import build_bench
 from raptar_twin.backends.franka import FRANKY_JOINT_TOLERANCE_RAD
 from raptar_twin.backends.protocols import ScanObserverBase
 from raptar_twin.campaign.journal import Journal
-from raptar_twin.campaign.rundir import reference_powers
 from raptar_twin.campaign.run import run_campaign
+from raptar_twin.campaign.rundir import reference_powers
 from raptar_twin.errors import RobotFault
 from raptar_twin.motion.planner import MotionPlanner
 from raptar_twin.scenario.grid import scan_points

@@ -12,12 +12,20 @@ import numpy as np
 import pytest
 
 import raptar_twin.backends.twin as twin
-from raptar_twin.studies.fidelity import LABELS, PAPER, TABLE_IV, run_reproduce
-from raptar_twin.scenario.grid import nominal_probe_poses, scan_points
 from raptar_twin.campaign.journal import JOURNAL_NAME, read_journal
-from raptar_twin.scenario.impairments import MANUAL_PROBE_STATION, SEMI_ANECHOIC_LAB, dump_toml
+from raptar_twin.scenario.grid import nominal_probe_poses, scan_points
+from raptar_twin.scenario.impairments import (
+    MANUAL_PROBE_STATION,
+    SEMI_ANECHOIC_LAB,
+    dump_toml,
+)
 from raptar_twin.scenario.spec import load_scenario
-from raptar_twin.studies.selftest import bracket_yaw_mounting_error, check_run, run_selftest
+from raptar_twin.studies.fidelity import LABELS, PAPER, TABLE_IV, run_reproduce
+from raptar_twin.studies.selftest import (
+    bracket_yaw_mounting_error,
+    check_run,
+    run_selftest,
+)
 
 from ..cli_helpers import run_cli
 from ..conftest import SCENARIO_DIR

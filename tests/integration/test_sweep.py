@@ -10,7 +10,14 @@ import pytest
 
 from raptar_twin.scenario.impairments import SEMI_ANECHOIC_LAB, apply_profile
 from raptar_twin.scenario.spec import load_scenario
-from raptar_twin.studies.sweep import ALL, IDEAL, run_sweep, sample_seeds, sweep_configs, sweep_tasks
+from raptar_twin.studies.sweep import (
+    ALL,
+    IDEAL,
+    run_sweep,
+    sample_seeds,
+    sweep_configs,
+    sweep_tasks,
+)
 
 from ..cli_helpers import run_cli
 from ..conftest import scenario_path
@@ -26,8 +33,9 @@ IDEAL_MAE_DB_MAX = 0.01  # the impairment-free twin only keeps the arm's settlin
 
 @pytest.fixture(scope="module")
 def reduced_scenario(tmp_path_factory) -> Path:
-    from raptar_twin.scenario.impairments import dump_toml
     import tomllib
+
+    from raptar_twin.scenario.impairments import dump_toml
 
     data = tomllib.loads(scenario_path("table4_8cm_20deg").read_text())
     data["name"] = "sweep_ci_8cm"

@@ -8,17 +8,17 @@ import math
 import numpy as np
 import pytest
 
-from raptar_twin.backends.twin import CalibrationError, TwinRobot, TwinWorld
+from raptar_twin.arm import get_profile
 from raptar_twin.backends.clock import SimClock
+from raptar_twin.backends.twin import CalibrationError, TwinRobot, TwinWorld
 from raptar_twin.cell.collision import CollisionChecker
+from raptar_twin.cell.scene import Obstacle
 from raptar_twin.errors import RobotFault
 from raptar_twin.geometry import pose_error
-from raptar_twin.scenario.grid import scan_points
 from raptar_twin.motion.planner import MotionPlanner
 from raptar_twin.motion.planning import plan_with_fallback
-from raptar_twin.arm import get_profile
+from raptar_twin.scenario.grid import scan_points
 from raptar_twin.scenario.spec import load_scenario
-from raptar_twin.cell.scene import Obstacle
 
 from ..cli_helpers import run_cli
 from ..conftest import TABLE_IV, scenario_path

@@ -9,10 +9,10 @@ from contextlib import contextmanager
 import numpy as np
 import pytest
 
+from raptar_twin.backends.clock import SimClock
 from raptar_twin.backends.pxa.driver import SIM_RESOURCE, PxaAnalyzer
 from raptar_twin.backends.pxa.emulator import StaticPoseSource, VirtualPXA
 from raptar_twin.backends.pxa.server import serve_analyzer
-from raptar_twin.backends.clock import SimClock
 from raptar_twin.rf import RfConfig, build_rf_model
 
 Exchange = tuple[str, "str | None"]  # (command sent, response received; None for a write)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import math
 import struct
 import threading
@@ -10,13 +11,15 @@ import time
 import numpy as np
 import pytest
 
+from raptar_twin.backends.clock import SimClock
 from raptar_twin.backends.pxa.driver import PxaAnalyzer
-import argparse
-
-from raptar_twin.backends.pxa.emulator import SCREEN_DEPTH_DB, StaticPoseSource, VirtualPXA
+from raptar_twin.backends.pxa.emulator import (
+    SCREEN_DEPTH_DB,
+    StaticPoseSource,
+    VirtualPXA,
+)
 from raptar_twin.backends.pxa.scpi import auto_sweep_time_s
 from raptar_twin.cli import cmd_serve_analyzer
-from raptar_twin.backends.clock import SimClock
 from raptar_twin.rf import RfConfig, build_rf_model
 
 from .conftest import probe_on_boresight

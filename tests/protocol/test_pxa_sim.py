@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from raptar_twin.backends.pxa.scpi import AnalyzerSettings
-from raptar_twin.backends.pxa.driver import SIM_MALFORMED_RESOURCE, PxaAnalyzer
 from raptar_twin.backends.clock import SimClock
+from raptar_twin.backends.pxa.driver import SIM_MALFORMED_RESOURCE, PxaAnalyzer
+from raptar_twin.backends.pxa.scpi import AnalyzerSettings
 from raptar_twin.errors import InstrumentError
 
 from .conftest import NO_ERROR, SIM_TIMEOUT_S, expected_protocol

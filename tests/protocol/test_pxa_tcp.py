@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from raptar_twin.backends.pxa.scpi import AnalyzerSettings
 from raptar_twin.backends.protocols import SpectrumAnalyzer
+from raptar_twin.backends.pxa.scpi import AnalyzerSettings
 from raptar_twin.rf.noise import noise_floor_dbm
 
 from .conftest import probe_on_boresight

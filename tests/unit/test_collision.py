@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from raptar_twin.arm import get_profile
 from raptar_twin.cell.collision import CollisionChecker
-from raptar_twin.scenario.grid import sphere_centre_transform
+from raptar_twin.cell.scene import Obstacle, Scene, nominal_scene, scene_config
 from raptar_twin.geometry import make_transform, probe_pose, quat_wxyz_from_matrix
 from raptar_twin.motion.ik import IKSolver
-from raptar_twin.arm import get_profile
+from raptar_twin.scenario.grid import sphere_centre_transform
 from raptar_twin.scenario.spec import HOME_Q_RAD, IKSpec, load_scenario
-from raptar_twin.cell.scene import Obstacle, Scene, nominal_scene, scene_config
 
 from ..conftest import scenario_path
 
@@ -165,8 +165,8 @@ def test_links_closer_than_the_self_clearance_are_not_free(checker):
 
 def test_rf_overhead_absorber_is_the_one_in_the_scene(table_scenario):
     """The RF model's overhead reflector and the collision scene's sheet are the same object."""
-    from raptar_twin.rf import RfConfig
     from raptar_twin.cell.scene import TABLE_TOP_Z_M
+    from raptar_twin.rf import RfConfig
 
     scene = nominal_scene(table_scenario.rig)
     sheet = scene.model.geom("absorbers/overhead_sheet")

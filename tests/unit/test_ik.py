@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from raptar_twin.cell.collision import CollisionChecker
-from raptar_twin.geometry import pose_error, roll_about_z
-from raptar_twin.scenario.grid import nominal_probe_poses, scan_points
-from raptar_twin.motion.ik import IKSolver
-from raptar_twin.campaign.dry_run import plan_motions
 from raptar_twin.arm import get_profile
-from raptar_twin.scenario.spec import load_scenario, parse_scenario
+from raptar_twin.campaign.dry_run import plan_motions
+from raptar_twin.cell.collision import CollisionChecker
 from raptar_twin.cell.scene import nominal_scene
+from raptar_twin.geometry import pose_error, roll_about_z
+from raptar_twin.motion.ik import IKSolver
+from raptar_twin.scenario.grid import nominal_probe_poses, scan_points
+from raptar_twin.scenario.spec import load_scenario, parse_scenario
 
 from ..conftest import TABLE_IV, scenario_path
 

@@ -17,20 +17,20 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from raptar_twin.analysis.reference_csv import load_reference_csv
 from raptar_twin.campaign import journal as jr
-from raptar_twin.errors import ScenarioError
 from raptar_twin.campaign.journal import Journal, export_scan_csv, read_journal
+from raptar_twin.errors import ScenarioError
+from raptar_twin.files import write_json_atomic
 from raptar_twin.records import (
+    WALL_CLOCK_FIELDS,
     PointRecord,
     check_completeness,
     done_indices,
     latest_by_index,
     point_key,
-    WALL_CLOCK_FIELDS,
 )
-from raptar_twin.analysis.reference_csv import load_reference_csv
 from raptar_twin.scenario.spec import scenario_text_hash as scenario_hash
-from raptar_twin.files import write_json_atomic
 
 SCENARIO_TEXT = '[scan]\nname = "unit"\nradius_m = 0.05\n'
 SHA256_OF_EMPTY = "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855"

@@ -12,12 +12,22 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy import stats
 
+from raptar_twin.analysis.metrics import (
+    ScanMetrics,
+    compute_scan_metrics,
+    coverage,
+    error_stats,
+    errors_by_index,
+    peak_direction,
+    pearson_rho,
+    per_point_snr_db,
+    repeat_scan_mae,
+    resolve_reference,
+    ring_breakdown,
+    timing_metrics,
+)
 from raptar_twin.errors import ScenarioError
 from raptar_twin.records import PointRecord
-from raptar_twin.analysis.metrics import (ScanMetrics, compute_scan_metrics, coverage, error_stats,
-                                 errors_by_index, pearson_rho, peak_direction,
-                                 per_point_snr_db, repeat_scan_mae, resolve_reference,
-                                 ring_breakdown, timing_metrics)
 
 EXACT_DB = 1e-12  # dB: arithmetic on a handful of values is exact to float noise
 RUN_JSON_KEYS = {"coverage", "mae_db", "rmse_db", "std_db", "pearson", "snr_db",

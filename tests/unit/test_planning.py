@@ -11,6 +11,7 @@ import textwrap
 import numpy as np
 import pytest
 
+from raptar_twin.arm import PANDA
 from raptar_twin.errors import PlanningFailure
 from raptar_twin.motion.planning import (
     PLANNERS,
@@ -19,7 +20,6 @@ from raptar_twin.motion.planning import (
     path_length_rad,
     plan_with_fallback,
 )
-from raptar_twin.arm import PANDA
 
 DENSE_STEP_RAD = math.radians(0.25)  # the independent dense re-check resolution
 JOINT_STEP_RAD = math.radians(1.0)

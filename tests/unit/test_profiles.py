@@ -9,19 +9,16 @@ import tomllib
 import numpy as np
 import pytest
 
-from raptar_twin.backends.twin import BRACKET_BUILD_SEED, TwinRobot, TwinWorld, draw_calibration_error
-from raptar_twin.scenario.spec import PlacementSpec
 from raptar_twin.backends.clock import SimClock
-from raptar_twin.errors import ScenarioError
-from raptar_twin.studies.fidelity import (
-    PAPER,
-    PAPER_REPEATABILITY_DB,
-    ConfigResult,
-    distance_to_range,
-    evaluate_targets,
-    manual_reduction_percent,
+from raptar_twin.backends.twin import (
+    BRACKET_BUILD_SEED,
+    TwinRobot,
+    TwinWorld,
+    draw_calibration_error,
 )
+from raptar_twin.errors import ScenarioError
 from raptar_twin.geometry import invert, rotation_angle_rad
+from raptar_twin.rf import RfConfig, rf_config_from_mapping
 from raptar_twin.scenario.impairments import (
     MANUAL_PROBE_STATION,
     PROFILES,
@@ -30,8 +27,15 @@ from raptar_twin.scenario.impairments import (
     dump_toml,
     get_profile,
 )
-from raptar_twin.rf import RfConfig, rf_config_from_mapping
-from raptar_twin.scenario.spec import load_scenario
+from raptar_twin.scenario.spec import PlacementSpec, load_scenario
+from raptar_twin.studies.fidelity import (
+    PAPER,
+    PAPER_REPEATABILITY_DB,
+    ConfigResult,
+    distance_to_range,
+    evaluate_targets,
+    manual_reduction_percent,
+)
 
 from ..conftest import TABLE_IV, scenario_path, shipped_scenarios
 

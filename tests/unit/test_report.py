@@ -9,9 +9,15 @@ import numpy as np
 import pytest
 from matplotlib import image as mpimg
 
-from raptar_twin.records import PointRecord, check_completeness
 from raptar_twin.analysis.metrics import compute_scan_metrics, repeat_scan_mae
-from raptar_twin.analysis.report import fmt_db, fmt_num, fmt_rho, render_report_md, write_report
+from raptar_twin.analysis.report import (
+    fmt_db,
+    fmt_num,
+    fmt_rho,
+    render_report_md,
+    write_report,
+)
+from raptar_twin.records import PointRecord, check_completeness
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 MIN_PLOT_PIXELS = 200  # a real figure is hundreds of pixels wide, never a stub

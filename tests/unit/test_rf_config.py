@@ -7,8 +7,8 @@ import threading
 
 import pytest
 
-from raptar_twin.backends.protocols import Clock
 from raptar_twin.backends.clock import SimClock, WallClock
+from raptar_twin.backends.protocols import Clock
 from raptar_twin.errors import ScenarioError
 from raptar_twin.rf import RfConfig, rf_config_from_mapping
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+
 PYVISA_FREE = ["raptar_twin.rf", "raptar_twin.rf.pattern_io", "raptar_twin.rf.reference", "raptar_twin.rf.validity",
                "raptar_twin.backends.protocols", "raptar_twin.backends.pxa.scpi",
                "raptar_twin.backends.pxa.emulator", "raptar_twin.backends.clock"]

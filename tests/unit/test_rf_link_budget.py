@@ -8,8 +8,16 @@ import numpy as np
 import pytest
 
 from raptar_twin.geometry import make_transform, probe_pose, rot_x, rot_z
-from raptar_twin.rf import (DutPattern, HornPattern, PlaneReflector, RfConfig, RfModel, TablePattern,
-                            build_rf_model, rig_reflectors)
+from raptar_twin.rf import (
+    DutPattern,
+    HornPattern,
+    PlaneReflector,
+    RfConfig,
+    RfModel,
+    TablePattern,
+    build_rf_model,
+    rig_reflectors,
+)
 from raptar_twin.rf.config import SPEED_OF_LIGHT_M_PER_S
 
 FRIIS_TOL_DB = 0.01

@@ -7,8 +7,13 @@ import pytest
 
 from raptar_twin.errors import ScenarioError
 from raptar_twin.rf import DutPattern, RfConfig, TablePattern, build_rf_model
-from raptar_twin.rf.pattern_io import (detect_pattern_format, load_pattern, write_cst_farfield,
-                                       write_hfss_csv, write_pattern_csv)
+from raptar_twin.rf.pattern_io import (
+    detect_pattern_format,
+    load_pattern,
+    write_cst_farfield,
+    write_hfss_csv,
+    write_pattern_csv,
+)
 from raptar_twin.rf.patterns import sample_pattern
 
 CST_PRECISION_DB = 1e-5  # 7 significant digits in the CST writer's %e

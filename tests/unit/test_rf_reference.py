@@ -5,14 +5,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from raptar_twin.analysis.reference_csv import (
+    REFERENCE_COLUMNS,
+    load_reference_csv,
+    write_reference_csv,
+)
 from raptar_twin.errors import ScenarioError
 from raptar_twin.geometry import make_transform, probe_pose
-from raptar_twin.scenario.grid import ScanPoint
-from raptar_twin.rf import RfConfig, build_rf_model
-from raptar_twin.analysis.reference_csv import (REFERENCE_COLUMNS, load_reference_csv,
-                                               write_reference_csv)
 from raptar_twin.records import point_key
+from raptar_twin.rf import RfConfig, build_rf_model
 from raptar_twin.rf.reference import free_space_reference
+from raptar_twin.scenario.grid import ScanPoint
 
 CSV_PRECISION_DB = 1e-6
 

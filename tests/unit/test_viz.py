@@ -20,12 +20,12 @@ import pyarrow as pa
 import pytest
 from rerun.chunk import RrdReader
 
-from raptar_twin.errors import RaptarError
-from raptar_twin.scenario.grid import ScanPoint
-from raptar_twin.motion.ik import IKResult
-from raptar_twin.records import PointRecord
-from raptar_twin.motion.planner import PointMotion
 from raptar_twin.campaign.viz import STATUS_RGB, RerunRecorder, power_color, sanitize
+from raptar_twin.errors import RaptarError
+from raptar_twin.motion.ik import IKResult
+from raptar_twin.motion.planner import PointMotion
+from raptar_twin.records import PointRecord
+from raptar_twin.scenario.grid import ScanPoint
 
 # rerun stores transforms and positions as float32.
 POS_TOL_M = 1e-5

@@ -30,14 +30,36 @@ import pyvisa
 from pyvisa import constants
 from pyvisa.errors import VisaIOError
 
-from raptar_twin.backends.pxa.scpi import (
-    BYTE_ORDERS, CENTER_RANGE_HZ, DATA_FORMATS, DETECTORS, HOLD_COUNT_RANGE, INPUT_PORTS,
-    MIXER_BANDS_HZ, POWER_EXTRACTIONS, RBW_RANGE_HZ, REFERENCE_LEVEL_RANGE_DBM, SPAN_RANGE_HZ,
-    SWEEP_POINTS_RANGE, TRACE_TYPES, VBW_RANGE_HZ, Acquisition, AnalyzerSettings, analyze_trace,
-    format_number, parse_bool, parse_data_format, parse_int, parse_number, parse_token, strict_bool,
-    strict_discrete_set, strict_int_range, strict_range,
-)
 from raptar_twin.backends.protocols import Clock
+from raptar_twin.backends.pxa.scpi import (
+    BYTE_ORDERS,
+    CENTER_RANGE_HZ,
+    DATA_FORMATS,
+    DETECTORS,
+    HOLD_COUNT_RANGE,
+    INPUT_PORTS,
+    MIXER_BANDS_HZ,
+    POWER_EXTRACTIONS,
+    RBW_RANGE_HZ,
+    REFERENCE_LEVEL_RANGE_DBM,
+    SPAN_RANGE_HZ,
+    SWEEP_POINTS_RANGE,
+    TRACE_TYPES,
+    VBW_RANGE_HZ,
+    Acquisition,
+    AnalyzerSettings,
+    analyze_trace,
+    format_number,
+    parse_bool,
+    parse_data_format,
+    parse_int,
+    parse_number,
+    parse_token,
+    strict_bool,
+    strict_discrete_set,
+    strict_int_range,
+    strict_range,
+)
 from raptar_twin.errors import InstrumentError
 
 log = logging.getLogger(__name__)

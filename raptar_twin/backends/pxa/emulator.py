@@ -41,6 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from raptar_twin.backends.protocols import Clock, ProbePoseSource
 from raptar_twin.backends.pxa.scpi import (
     CENTER_RANGE_HZ,
     HOLD_COUNT_RANGE,
@@ -54,7 +55,6 @@ from raptar_twin.backends.pxa.scpi import (
     parse_bool,
     trace_frequencies_hz,
 )
-from raptar_twin.backends.protocols import Clock, ProbePoseSource
 from raptar_twin.rf.link_budget import RfModel
 from raptar_twin.rf.noise import OuDrift, dbm_to_mw, held_trace_mw, noise_floor_dbm
 
