@@ -145,6 +145,8 @@ class ExecutionResult:
     steps: int
     max_speed_ratio: float  # max over steps and joints of |dq| / dq_max of the MJCF profile
     min_limit_margin_rad: float  # closest approach of any joint to its position limit
+    max_accel_ratio: float = 0.0  # max over steps and joints of |ddq| / ddq_max (physics, finite
+    #                               difference of the simulated joint velocities)
 
 
 class TwinRobot:
@@ -161,7 +163,9 @@ class TwinRobot:
         self.repeatability_m = (world.scenario.robot.repeatability_m
                                 if repeatability_m is None else repeatability_m)
         self.dt_s = float(self.model.opt.timestep)
-        self.dq_max_rad_s = np.array(get_profile(world.scenario.robot.profile).dq_max_rad_s)
+        profile = get_profile(world.scenario.robot.profile)
+        self.dq_max_rad_s = np.array(profile.dq_max_rad_s)
+        self.ddq_max_rad_s2 = np.array(profile.ddq_max_rad_s2)
         q0 = np.array(world.scenario.robot.home_q_rad if q_init_rad is None else q_init_rad)
         self._qadr, self._dadr = self.scene.qpos_adr, self.scene.dof_adr
         self.data.qpos[self._qadr] = q0
@@ -223,9 +227,11 @@ class TwinRobot:
         self.clock.sleep(n * self.dt_s)
         self._placement = self._draw_placement()
         margin = np.minimum(q_log - self.scene.q_min_rad, self.scene.q_max_rad - q_log)
+        ddq = np.diff(dq_log, axis=0, prepend=dq_log[:1]) / self.dt_s if n else dq_log
         return ExecutionResult(n * self.dt_s, n,
                                float(np.max(np.abs(dq_log) / self.dq_max_rad_s)) if n else 0.0,
-                               float(margin.min()) if n else math.inf)
+                               float(margin.min()) if n else math.inf,
+                               float(np.max(np.abs(ddq) / self.ddq_max_rad_s2)) if n else 0.0)
 
     def _draw_placement(self) -> np.ndarray:
         """Manual probe station: where the operator actually put the probe, relative to the

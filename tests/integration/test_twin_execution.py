@@ -1,5 +1,6 @@
-"""Issue 3 on the real cell: every Table IV point planned, paths independently re-checked,
-trajectories executed under MuJoCo physics end on the planned flange pose, faults are physical."""
+"""The real cell: every Table IV point planned, paths independently re-checked, trajectories
+executed under MuJoCo physics end on the planned flange pose at quasi-static speed and
+acceleration, faults are physical."""
 
 from __future__ import annotations
 
@@ -27,6 +28,15 @@ DENSE_STEP_RAD = math.radians(0.25)
 SETTLED_POSITION_TOL_M = 0.5e-3
 SETTLED_ROTATION_TOL_RAD = math.radians(0.05)
 NO_ERROR = CalibrationError((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+# The paper's quasi-static motion: 5 % of the Panda's velocity and acceleration limits
+# (datasheet values, independent of raptar_twin.arm). Physics adds the position servo's
+# tracking transients (measured: at most 0.065 of the limit), so the executed arm must stay
+# below 10 % of both.
+LAB_SCALING = 0.05
+DATASHEET_DQ_RAD_S = np.array([2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61])
+DATASHEET_DDQ_RAD_S2 = np.array([15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0])
+QUASI_STATIC_RATIO = 0.1
+COMMAND_REL_TOL = 1e-6
 
 
 def dense_path_is_free(checker: CollisionChecker, waypoints: np.ndarray) -> bool:
@@ -47,22 +57,30 @@ def test_table_iv_planned_checked_and_executed_physically(name):
     world = TwinWorld(scenario, calibration_error=NO_ERROR)
     robot = TwinRobot(world, SimClock(), rng=None)
     profile = get_profile(scenario.robot.profile)
-    worst_p, worst_r, worst_speed = 0.0, 0.0, 0.0
+    assert scenario.robot.scaling == LAB_SCALING
+    worst_p, worst_r, worst_speed, worst_accel = 0.0, 0.0, 0.0, 0.0
     for point in scan_points(scenario.grid):
         motion = planner.plan_point(point, robot.joint_positions())
         assert motion.reachable, (point, motion.reason)
         assert dense_path_is_free(independent, np.asarray(motion.plan.waypoints_rad)), point
-        result = robot.execute(motion.trajectory)
+        commanded = motion.trajectory
+        assert np.all(np.abs(commanded.dq_rad_s) <=
+                      LAB_SCALING * DATASHEET_DQ_RAD_S * (1 + COMMAND_REL_TOL)), point
+        assert np.all(np.abs(commanded.ddq_rad_s2) <=
+                      LAB_SCALING * DATASHEET_DDQ_RAD_S2 * (1 + COMMAND_REL_TOL)), point
+        result = robot.execute(commanded)
         robot.wait_settled()
         T_planned, _ = planner.scene.fk(motion.q_goal_rad)
         dp, dr = pose_error(robot.flange_pose(), T_planned)
         worst_p, worst_r = max(worst_p, dp), max(worst_r, dr)
         worst_speed = max(worst_speed, result.max_speed_ratio)
+        worst_accel = max(worst_accel, result.max_accel_ratio)
         assert result.min_limit_margin_rad >= 0.0, point
         assert profile.contains(robot.joint_positions())
     assert worst_p < SETTLED_POSITION_TOL_M and worst_r < SETTLED_ROTATION_TOL_RAD, (worst_p, worst_r)
-    # 5 % scaling: the physical arm stays far below its velocity limits.
-    assert worst_speed < 0.1
+    # 5 % scaling: the physical arm stays far below its velocity and acceleration limits.
+    assert worst_speed < QUASI_STATIC_RATIO and worst_accel < QUASI_STATIC_RATIO, \
+        (worst_speed, worst_accel)
 
 
 def test_fallback_via_home_in_the_cell():

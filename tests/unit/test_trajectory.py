@@ -8,17 +8,18 @@ import numpy as np
 import pytest
 
 from raptar_twin.arm import PANDA
-from raptar_twin.motion.trajectory import (
-    TimedTrajectory,
-    scaled_limits,
-    time_parameterize,
-)
+from raptar_twin.motion.trajectory import TimedTrajectory, scaled_limits, time_parameterize
 
 LIMIT_REL_TOL = 1e-6  # ruckig reaches the limits up to float round-off
 ON_LINE_TOL_RAD = 1e-9
 DT_S = 0.001
 
 HOME = np.array([0.15, -0.16, 0.22, -2.41, 0.10, 2.25, 0.6])
+# Franka's datasheet ("Robot and interface specifications", Panda), written here independently of
+# raptar_twin.arm so that a wrong profile or an unscaled limit cannot hide behind itself.
+DATASHEET_DQ_RAD_S = np.array([2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61])
+DATASHEET_DDQ_RAD_S2 = np.array([15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0])
+DATASHEET_DDDQ_RAD_S3 = np.array([7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0])
 
 
 def random_waypoints(seed: int, n: int = 5) -> np.ndarray:
@@ -35,7 +36,8 @@ def random_waypoints(seed: int, n: int = 5) -> np.ndarray:
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_sampled_trajectory_never_exceeds_the_scaled_limits(seed, scaling):
     traj = time_parameterize(random_waypoints(seed), PANDA, scaling=scaling, dt_s=DT_S)
-    v, a, j = scaled_limits(PANDA, scaling)
+    v, a, j = (scaling * DATASHEET_DQ_RAD_S, scaling * DATASHEET_DDQ_RAD_S2,
+               scaling * DATASHEET_DDDQ_RAD_S3)
     assert np.all(np.abs(traj.dq_rad_s) <= v * (1 + LIMIT_REL_TOL))
     assert np.all(np.abs(traj.ddq_rad_s2) <= a * (1 + LIMIT_REL_TOL))
     # Numerically, from the positions alone (what the robot is actually commanded).
@@ -47,6 +49,14 @@ def test_sampled_trajectory_never_exceeds_the_scaled_limits(seed, scaling):
     assert np.all(np.abs(fd_j) <= j * (1 + LIMIT_REL_TOL))
     # Time-optimal per segment: some joint actually uses its velocity limit (not over-slow).
     assert np.max(np.abs(traj.dq_rad_s) / v) > 0.99
+
+
+@pytest.mark.parametrize("scaling", [0.05, 0.3, 1.0])
+def test_scaled_limits_are_the_datasheet_times_the_scaling(scaling):
+    v, a, j = scaled_limits(PANDA, scaling)
+    np.testing.assert_allclose(v, scaling * DATASHEET_DQ_RAD_S, rtol=1e-12)
+    np.testing.assert_allclose(a, scaling * DATASHEET_DDQ_RAD_S2, rtol=1e-12)
+    np.testing.assert_allclose(j, scaling * DATASHEET_DDDQ_RAD_S3, rtol=1e-12)
 
 
 def test_passes_through_every_waypoint_at_rest():
