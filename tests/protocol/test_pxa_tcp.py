@@ -81,3 +81,20 @@ def test_marker_at_fc_extraction(bench_quiet):
     peak = b.model.received_power_dbm(*probe_on_boresight(0.05), None)
     assert a.freq_hz == pytest.approx(60.501e9)
     assert a.power_dbm == pytest.approx(peak - 12.04, abs=0.05)
+
+
+@pytest.mark.parametrize("offset_hz", [-3.0e6, -1.37e6, 0.5e6, 2.2e6])
+def test_peak_extraction_finds_an_off_centre_tone(bench_quiet, offset_hz):
+    """The DUT's tone away from the analyzer's centre (a radar a few MHz off its nominal
+    frequency): "peak" reads the tone's level at the tone, not the centre bin."""
+    b = bench_quiet
+    tone_hz = b.model.config.freq_hz
+    settings = AnalyzerSettings(center_hz=tone_hz - offset_hz)
+    b.pxa.configure(settings)
+    a = b.pxa.acquire(1.0, b.clock)
+    expected = b.model.received_power_dbm(*probe_on_boresight(0.05), None)
+    bin_hz = settings.span_hz / (settings.sweep_points - 1)
+    assert a.freq_hz == pytest.approx(tone_hz, abs=bin_hz)
+    assert a.power_dbm == pytest.approx(expected, abs=NOISE_OFF_TOL_DB)
+    centre_bin = a.trace_dbm[settings.sweep_points // 2]
+    assert a.power_dbm - centre_bin > 3.0  # the centre bin is well down the RBW skirt
