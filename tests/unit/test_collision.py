@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -86,6 +87,37 @@ def test_clearance_margin_flags_near_misses(table_scenario):
     assert report.contacts[0].distance_m == pytest.approx(gap_m, abs=2e-4)
     assert {report.contacts[0].geom_a, report.contacts[0].geom_b} == {"panda/horn/flare", "probe_target"}
     assert tight.environment_distance_m(HOME) == pytest.approx(gap_m, abs=2e-4)
+
+
+def _box_ahead_of_the_horn(rig, gap_m: float) -> Scene:
+    base = nominal_scene(rig)
+    _, T_probe = base.fk(HOME)
+    half = 0.01
+    centre = T_probe[:3, 3] + T_probe[:3, 2] * (half + gap_m)
+    quat = tuple(quat_wxyz_from_matrix(T_probe[:3, :3]))
+    return Scene(scene_config(rig, obstacles=(Obstacle("probe_target", (half,) * 3,
+                                                       tuple(centre), quat),)))
+
+
+def _measured_gap_m(scene: Scene) -> float:
+    """Independent oracle: MuJoCo's exact horn-to-box distance on a fresh state."""
+    data = mujoco.MjData(scene.model)
+    data.qpos[scene.qpos_adr] = HOME
+    mujoco.mj_forward(scene.model, data)
+    return mujoco.mj_geomDistance(scene.model, data, scene.model.geom("panda/horn/flare").id,
+                                  scene.model.geom("probe_target").id, 0.1, np.zeros(6))
+
+
+@pytest.mark.parametrize("min_clearance_m", [0.001, 0.002, 0.004, 0.008])
+def test_free_exactly_when_the_measured_gap_exceeds_the_clearance(table_scenario, min_clearance_m):
+    """MuJoCo adds both geoms' margins; a wrong split between robot and environment margins
+    would hide gaps between the smaller margin and the clearance."""
+    for gap_m in (0.0005, 0.0015, 0.003, 0.005, 0.009):
+        scene = _box_ahead_of_the_horn(table_scenario.rig, gap_m)
+        measured = _measured_gap_m(scene)
+        assert measured == pytest.approx(gap_m, abs=2e-4)
+        assert CollisionChecker(scene, min_clearance_m).is_free(HOME) == (measured >= min_clearance_m), \
+            (gap_m, min_clearance_m)
 
 
 def test_allowed_pairs_are_explicit(checker):
