@@ -12,7 +12,9 @@ import time
 import numpy as np
 
 from raptar_twin.campaign.journal import JOURNAL_NAME, read_journal
-from raptar_twin.scenario.spec import HOME_Q_RAD
+from raptar_twin.cell.scene import nominal_scene
+from raptar_twin.rf import build_rf_model
+from raptar_twin.scenario.spec import HOME_Q_RAD, load_scenario
 
 from ..cli_helpers import run_cli
 
@@ -30,6 +32,9 @@ scaling = 0.3
 dwell_s = 0.05
 """
 CONNECT_TIMEOUT_S = 2.0
+# Noise, drift, jitter and the MAX-HOLD statistic of the virtual PXA around the model's power.
+PREDICTION_TOL_DB = 1.0
+HIGH_SNR_DB = 20.0
 
 
 def _json(stdout: str) -> dict:
@@ -49,9 +54,23 @@ def test_motion_rehearsal_real_arm_with_virtual_analyzer(tmp_path, franky_sim_fa
     assert meta["backends"]["robot"].startswith("Franka via franky")
     assert meta["backends"]["clock"] == "WallClock"
     records = read_journal(tmp_path / "run" / JOURNAL_NAME).records
-    # The analyzer saw the real arm: powers follow the probe around the ring, not a fixed pose.
-    assert len({round(r.power_dbm, 3) for r in records}) == 4
     assert all(r.q_rad is not None for r in records)
+    # The analyzer saw the real arm: each power is the twin's RF model at the probe pose that the
+    # *measured* joints give through the nominal kinematics (independent FK and RF evaluation).
+    loaded = load_scenario(scenario)
+    scene = nominal_scene(loaded.rig)
+    model = build_rf_model(loaded.rf, base_dir=loaded.base_dir)
+    predicted = [model.received_power_dbm(scene.fk(r.q_rad)[1], scene.dut_pose(), None)
+                 for r in records]
+    # Co-polar azimuths (tone far above the held noise floor) read the model's power; on the
+    # cross-polar ones the tone sinks into the MAX-HOLD noise, far below the co-polar readings.
+    strong = [(r, p) for r, p in zip(records, predicted) if p - r.noise_floor_dbm > HIGH_SNR_DB]
+    weak = [r for r, p in zip(records, predicted) if p - r.noise_floor_dbm <= HIGH_SNR_DB]
+    assert len(strong) >= 2 and len({round(p, 1) for _, p in strong}) == len(strong)
+    for r, p in strong:
+        assert abs(r.power_dbm - p) < PREDICTION_TOL_DB, (r.index, r.power_dbm, p)
+    assert max(p for _, p in strong) - min(p for _, p in strong) > 2 * PREDICTION_TOL_DB
+    assert all(r.power_dbm < min(s.power_dbm for s, _ in strong) - HIGH_SNR_DB for r in weak)
 
 
 def test_instrument_chain_with_no_robot_against_an_external_visa_resource(tmp_path):

@@ -94,8 +94,12 @@ def test_se3_group_axioms(a, b, c, t):
     U = g.offset_transform(b, c, a, t[::-1])
     np.testing.assert_allclose(T @ g.invert(T), np.eye(4), atol=1e-12)
     np.testing.assert_allclose(g.invert(T @ U), g.invert(U) @ g.invert(T), atol=1e-12)
-    dp, dr = g.pose_error(T, T)
-    assert dp == 0.0 and dr < 1e-7
+    # A known perturbation in T's own frame: a translation and a rotation about x.
+    delta = np.array([t[2], t[0], t[1]])
+    twist = math.radians(a) / 10.0
+    dp, dr = g.pose_error(T, T @ g.make_transform(g.rot_x(twist), delta))
+    assert dp == pytest.approx(float(np.linalg.norm(delta)), abs=1e-12)
+    assert dr == pytest.approx(abs(twist), abs=1e-7)
 
 
 def test_final_pose_puts_probe_on_target():
@@ -104,6 +108,12 @@ def test_final_pose_puts_probe_on_target():
     T_flange = g.final_pose(T_centre, 40.0, 30.0, 0.05, T_offset)
     T_probe = T_flange @ T_offset
     np.testing.assert_allclose(T_probe, g.probe_pose(T_centre, 40.0, 30.0, 0.05), atol=1e-15)
+    # Independently: the aperture sits r along the radial direction and looks at the centre.
+    p, th = math.radians(40.0), math.radians(30.0)
+    radial = np.array([math.sin(th) * math.cos(p), math.sin(th) * math.sin(p), math.cos(th)])
+    np.testing.assert_allclose(T_probe[:3, 3], np.array([0.44, 0.17, 0.125]) + 0.05 * radial,
+                               atol=1e-15)
+    np.testing.assert_allclose(T_probe[:3, 2], -radial, atol=1e-12)
 
 
 @given(st.floats(-math.pi, math.pi))
