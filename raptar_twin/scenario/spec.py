@@ -13,6 +13,7 @@ import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
+from collections.abc import Mapping
 from typing import Any
 
 from raptar_twin.arm import HOME_Q_RAD
@@ -151,14 +152,37 @@ class AcquisitionSpec:
     timeout_s: float = 10.0
 
 
+#: Metrics of a run summary that ``[expect]`` may bound two-sided: ``metric = [low, high]``.
+BAND_METRICS = ("mae_db", "rmse_db", "pearson", "max_prx_dbm", "peak_theta_deg", "peak_phi_deg")
+
+
 @dataclass(frozen=True)
 class ExpectSpec:
-    """CI regression bands for a scenario run on the twin (None: not checked)."""
+    """CI regression bands for a scenario run on the twin (None / absent: not checked).
+
+    ``bands``: two-sided (metric, low, high) for :data:`BAND_METRICS`, derived from the spread
+    over noise seeds (``tools/suggest_bands.py``); ``coverage_min`` and ``repeat_mae_db_max``
+    are one-sided by nature.
+    """
 
     coverage_min: float | None = None
-    mae_db_max: float | None = None
-    pearson_min: float | None = None
     repeat_mae_db_max: float | None = None
+    bands: tuple[tuple[str, float, float], ...] = ()
+
+    def band(self, metric: str) -> tuple[float, float] | None:
+        return next(((lo, hi) for m, lo, hi in self.bands if m == metric), None)
+
+    def violations(self, summary: Mapping[str, Any]) -> list[str]:
+        """One line per band the run summary breaks (empty: every declared band holds)."""
+        out = []
+        coverage = summary.get("coverage")
+        if self.coverage_min is not None and (coverage is None or coverage < self.coverage_min):
+            out.append(f"coverage {coverage} below {self.coverage_min}")
+        for metric, low, high in self.bands:
+            value = summary.get(metric)
+            if value is None or not low <= value <= high:
+                out.append(f"{metric} {value} outside [{low}, {high}]")
+        return out
 
 
 @dataclass(frozen=True)
@@ -410,11 +434,19 @@ def _rf(t: _Table) -> RfConfig:
 
 
 def _expect(t: _Table) -> ExpectSpec:
+    bands = []
+    for metric in BAND_METRICS:
+        band = t.numbers(metric, None, length=2)
+        if band is None:
+            continue
+        low, high = band
+        if low > high:
+            raise t.error(metric, f"band [{low}, {high}] has low above high")
+        bands.append((metric, float(low), float(high)))
     spec = ExpectSpec(
         coverage_min=t.number("coverage_min", None, ge=0.0, le=1.0),
-        mae_db_max=t.number("mae_db_max", None, gt=0.0),
-        pearson_min=t.number("pearson_min", None, ge=-1.0, le=1.0),
         repeat_mae_db_max=t.number("repeat_mae_db_max", None, gt=0.0),
+        bands=tuple(bands),
     )
     t.finish()
     return spec

@@ -12,11 +12,13 @@ import math
 import statistics
 from collections.abc import Mapping, Sequence
 
+from raptar_twin.scenario.spec import BAND_METRICS
+
 #: Smallest half-margin per metric (dB, or 1 for rho): measurement resolution of the twin.
 MARGIN_FLOOR = {"mae_db": 0.05, "rmse_db": 0.05, "pearson": 0.001, "max_prx_dbm": 0.2}
 SIGMA_FACTOR = 2.0
 DIRECTION_METRICS = ("peak_theta_deg", "peak_phi_deg")
-BAND_METRICS = (*MARGIN_FLOOR, *DIRECTION_METRICS)
+assert set(BAND_METRICS) == {*MARGIN_FLOOR, *DIRECTION_METRICS}
 
 
 def suggest_bands(summaries: Sequence[Mapping[str, float | None]],

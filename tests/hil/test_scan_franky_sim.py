@@ -24,6 +24,8 @@ from raptar_twin.motion.planner import MotionPlanner
 from raptar_twin.scenario.grid import scan_points
 from raptar_twin.scenario.spec import parse_scenario
 
+pytestmark = pytest.mark.slow  # whole campaigns; `-m 'not slow'` is the fast set
+
 KILL_AT = 4  # the server dies during the motion to the 5th point
 KILL_AFTER_POLLS = 20  # ... this many 5 ms shadow polls into it
 # Table IV 8 cm / 20 deg rings with three azimuths each (12 points, every theta ring), on an FR3.

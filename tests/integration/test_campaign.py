@@ -14,10 +14,12 @@ from pathlib import Path
 import pytest
 
 from raptar_twin.campaign.journal import JOURNAL_NAME, read_journal
-from raptar_twin.scenario.spec import load_scenario
+from raptar_twin.scenario.spec import BAND_METRICS, load_scenario
 
 from ..cli_helpers import run_cli
 from ..conftest import TABLE_IV, scenario_path
+
+pytestmark = pytest.mark.slow  # whole campaigns; `-m 'not slow'` is the fast set
 
 RUN_FILES = ("scenario.toml", "meta.json", "journal.jsonl", "scan.csv", "metrics.json",
              "report.md", "reference.csv", "run.rrd")
@@ -50,10 +52,13 @@ def test_table_iv_scenario_runs_end_to_end_inside_its_bands(table_iv_runs, name)
     assert summary["points"] == TABLE_IV[name] and summary["measured"] == TABLE_IV[name]
     assert summary["coverage"] == 1.0
     expect = load_scenario(scenario_path(name)).expect
-    assert expect.mae_db_max is not None and expect.pearson_min is not None
-    assert summary["mae_db"] <= expect.mae_db_max
-    assert summary["pearson"] >= expect.pearson_min
-    assert summary["coverage"] >= expect.coverage_min
+    assert {m for m, _, _ in expect.bands} == set(BAND_METRICS)  # two-sided, every metric
+    assert expect.violations(summary) == []
+    # The bands are tight enough to catch a 0.3 dB MAE regression and a 1 dB level shift.
+    worse = dict(summary, mae_db=summary["mae_db"] + 0.3)
+    assert any(v.startswith("mae_db") for v in expect.violations(worse))
+    louder = dict(summary, max_prx_dbm=summary["max_prx_dbm"] + 1.0)
+    assert any(v.startswith("max_prx_dbm") for v in expect.violations(louder))
     records = read_journal(run_dir / JOURNAL_NAME).records
     assert sorted(r.index for r in records) == list(range(TABLE_IV[name]))
     assert all(r.probe_position_true_m is not None and r.settle_s > 0 for r in records)

@@ -30,6 +30,8 @@ from raptar_twin.studies.selftest import (
 from ..cli_helpers import run_cli
 from ..conftest import SCENARIO_DIR
 
+pytestmark = pytest.mark.slow  # whole campaigns; `-m 'not slow'` is the fast set
+
 SELFTEST = SCENARIO_DIR / "selftest_corner_reflector.toml"
 WRONG_YAW_DEG = 10.0
 # Thinned grids: each Table IV radius and rig, 4 phi x 3 theta = 12 points.

@@ -17,6 +17,8 @@ import pytest
 
 from ..conftest import REPO_ROOT
 
+pytestmark = pytest.mark.slow  # builds a wheel and runs campaigns from it
+
 BORROW = '''import site, sys
 from pathlib import Path
 deps = Path({deps!r})

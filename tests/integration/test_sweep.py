@@ -22,6 +22,8 @@ from raptar_twin.studies.sweep import (
 from ..cli_helpers import run_cli
 from ..conftest import scenario_path
 
+pytestmark = pytest.mark.slow  # whole campaigns; `-m 'not slow'` is the fast set
+
 SAMPLES = 2
 SEED = 11
 GROUPS = ("bracket", "receiver_noise", "installation")

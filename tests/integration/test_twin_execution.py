@@ -24,6 +24,8 @@ from raptar_twin.scenario.spec import load_scenario
 from ..cli_helpers import run_cli
 from ..conftest import TABLE_IV, scenario_path
 
+pytestmark = pytest.mark.slow  # whole campaigns; `-m 'not slow'` is the fast set
+
 DENSE_STEP_RAD = math.radians(0.25)
 SETTLED_POSITION_TOL_M = 0.5e-3
 SETTLED_ROTATION_TOL_RAD = math.radians(0.05)

@@ -7,7 +7,7 @@ import dataclasses
 import pytest
 
 from raptar_twin.errors import ScenarioError
-from raptar_twin.scenario.spec import load_scenario, parse_scenario
+from raptar_twin.scenario.spec import BAND_METRICS, load_scenario, parse_scenario
 
 from ..cli_helpers import run_cli
 from ..conftest import shipped_scenarios
@@ -103,4 +103,31 @@ def test_every_shipped_scenario_declares_regression_bands(path):
     expect = load_scenario(path).expect
     assert expect.coverage_min is not None
     if not path.stem.startswith("selftest"):  # the self-test checks its peak, not an MAE
-        assert None not in (expect.mae_db_max, expect.pearson_min, expect.repeat_mae_db_max)
+        assert expect.repeat_mae_db_max is not None
+        assert {m for m, _, _ in expect.bands} == set(BAND_METRICS)
+        for metric, low, high in expect.bands:
+            assert low <= high, metric
+
+
+def test_bands_are_two_sided_and_checked_on_both_sides(tmp_path):
+    path = tmp_path / "bands.toml"
+    path.write_text(GOOD + "[expect]\ncoverage_min = 0.9\nmae_db = [1.0, 1.4]\npearson = [0.98, 0.99]\n")
+    expect = load_scenario(path).expect
+    assert expect.band("mae_db") == (1.0, 1.4) and expect.band("rmse_db") is None
+    ok = {"coverage": 1.0, "mae_db": 1.2, "pearson": 0.985}
+    assert expect.violations(ok) == []
+    assert expect.violations(dict(ok, mae_db=0.9)) == ["mae_db 0.9 outside [1.0, 1.4]"]
+    assert expect.violations(dict(ok, mae_db=1.5)) == ["mae_db 1.5 outside [1.0, 1.4]"]
+    assert expect.violations(dict(ok, pearson=None)) == ["pearson None outside [0.98, 0.99]"]
+    assert expect.violations(dict(ok, coverage=0.5)) == ["coverage 0.5 below 0.9"]
+
+
+@pytest.mark.parametrize("line,problem", [("mae_db = [1.4, 1.0]", "expect.mae_db: band"),
+                                          ("mae_db = [1.0]", "expect.mae_db"),
+                                          ("mae_db_max = 1.5", "expect.mae_db_max: unknown field")])
+def test_bad_bands_are_one_line_errors(tmp_path, line, problem):
+    path = tmp_path / "bad.toml"
+    path.write_text(GOOD + f"[expect]\n{line}\n")
+    result = run_cli("validate", path)
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert f"{path}: {problem}" in result.stderr and result.stderr.count("\n") == 1
