@@ -1,6 +1,7 @@
 """``raptar-twin`` command line: parses arguments, calls the library, prints, maps exit codes.
 
-Exit codes: 0 ok, 2 bad input, 3 robot/instrument fault, 1 anything else. Bad input is one line
+Exit codes: 0 ok, 2 bad input, 3 robot/instrument fault, 4 a regression band violated (``check``),
+1 anything else. Bad input is one line
 on stderr, ``error: <file>: <field.path>: <problem>``, never a traceback. Results go to stdout
 (``--json``: one JSON object as the last line); progress and notes go to stderr.
 """
@@ -17,7 +18,7 @@ from pathlib import Path
 
 from raptar_twin.errors import InstrumentError, RaptarError, RobotFault, ScenarioError
 
-EXIT_OK, EXIT_OTHER, EXIT_BAD_INPUT, EXIT_FAULT = 0, 1, 2, 3
+EXIT_OK, EXIT_OTHER, EXIT_BAD_INPUT, EXIT_FAULT, EXIT_BANDS = 0, 1, 2, 3, 4
 CLI = "<command line>"
 SELFTEST_SCENARIO = "selftest_corner_reflector"
 
@@ -273,6 +274,37 @@ def cmd_selftest(args: argparse.Namespace) -> int:
     return EXIT_OK if result.ok else EXIT_OTHER
 
 
+def cmd_check(args: argparse.Namespace) -> int:
+    """Exit 0 when every band holds, 4 when any is violated."""
+    from raptar_twin.scenario.spec import load_scenario
+    from raptar_twin.studies import check
+
+    scenarios = [load_scenario(s) for s in args.scenarios]
+    out_dir = _out_dir(args.out, "check")
+    if args.suggest:
+        for scenario in scenarios:
+            bands = check.suggest(scenario, out_dir, seeds=args.seeds, day=args.day,
+                                  workers=args.workers)
+            print(f"# {scenario.name}: [expect] bands from noise seeds 0-{args.seeds - 1}")
+            print(check.bands_toml(bands), end="")
+        return EXIT_OK
+    if args.accept and not args.baseline:
+        raise ScenarioError(CLI, "--accept", "needs --baseline DIR (where to store the runs)")
+    result = check.run_check(scenarios, out_dir, seed=args.seed, day=args.day,
+                             baseline=None if args.accept else args.baseline,
+                             workers=args.workers, scheduler=args.scheduler)
+    for line in check.table_lines(result):
+        print(line)
+    if args.junit:
+        check.write_junit(result, args.junit)
+    if args.accept:
+        if not result.ok:
+            print(f"not accepted: {len(result.failed)} band(s) violated", file=sys.stderr)
+            return EXIT_BANDS
+        print(f"accepted as baseline: {check.accept_baseline(result, scenarios, args.baseline)}")
+    return EXIT_OK if result.ok else EXIT_BANDS
+
+
 # --- parser -----------------------------------------------------------------------------------
 
 def _add(sub, name: str, func: Callable[[argparse.Namespace], int], help: str,
@@ -365,6 +397,22 @@ def _study_commands(sub) -> None:
                    help="comma-separated impairment groups (default: all of the profile)")
     _add_dask(p)
     p.add_argument("--out", default=None, help="output directory (default runs/sweep-...)")
+
+    p = _add(sub, "check", cmd_check, "run scenarios on the twin and judge their [expect] bands "
+             "(exit 4 when any is violated)", json_flag=False)
+    p.add_argument("scenarios", nargs="+")
+    p.add_argument("--baseline", default=None, metavar="DIR",
+                   help="compare each run with the accepted run of the same scenario in DIR")
+    p.add_argument("--accept", action="store_true",
+                   help="store these runs as the baseline in --baseline DIR (when all bands hold)")
+    p.add_argument("--junit", default=None, metavar="FILE", help="write a JUnit XML report")
+    p.add_argument("--suggest", action="store_true",
+                   help="propose [expect] bands from --seeds noise seeds instead of checking")
+    p.add_argument("--seeds", type=int, default=5, help="noise seeds for --suggest")
+    p.add_argument("--seed", type=int, default=0, help="noise seed of the checked run")
+    p.add_argument("--day", type=int, default=0, help="twin calibration draw")
+    p.add_argument("--out", default=None, help="where the runs go (default runs/check-<UTC>)")
+    _add_dask(p)
 
     p = _add(sub, "selftest", cmd_selftest, "corner-reflector self-test: is the peak where expected?")
     p.add_argument("scenario", nargs="?", default=SELFTEST_SCENARIO)

@@ -116,10 +116,10 @@ def test_bands_are_two_sided_and_checked_on_both_sides(tmp_path):
     assert expect.band("mae_db") == (1.0, 1.4) and expect.band("rmse_db") is None
     ok = {"coverage": 1.0, "mae_db": 1.2, "pearson": 0.985}
     assert expect.violations(ok) == []
-    assert expect.violations(dict(ok, mae_db=0.9)) == ["mae_db 0.9 outside [1.0, 1.4]"]
-    assert expect.violations(dict(ok, mae_db=1.5)) == ["mae_db 1.5 outside [1.0, 1.4]"]
+    assert expect.violations(dict(ok, mae_db=0.9)) == ["mae_db 0.9 outside [1, 1.4]"]
+    assert expect.violations(dict(ok, mae_db=1.5)) == ["mae_db 1.5 outside [1, 1.4]"]
     assert expect.violations(dict(ok, pearson=None)) == ["pearson None outside [0.98, 0.99]"]
-    assert expect.violations(dict(ok, coverage=0.5)) == ["coverage 0.5 below 0.9"]
+    assert expect.violations(dict(ok, coverage=0.5)) == ["coverage 0.5 outside >= 0.9"]
 
 
 @pytest.mark.parametrize("line,problem", [("mae_db = [1.4, 1.0]", "expect.mae_db: band"),
