@@ -36,12 +36,8 @@ WALL_CLOCK_FIELDS: tuple[str, ...] = ("wall_time_utc", "planning_ms")
 KEY_ANGLE_DECIMALS = 3
 KEY_RADIUS_DECIMALS = 5
 
-Q_LEN = 7
-POS_LEN = 3
-
-
-Q_LEN = 7
-POS_LEN = 3
+Q_LEN = 7  # joints of q_rad
+POS_LEN = 3  # coordinates of probe_position_true_m
 
 
 def utc_now_iso() -> str:

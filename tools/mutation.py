@@ -1,4 +1,3 @@
-#!/usr/bin/env python
 """Mutation testing of a few core modules with mutmut 3, each against its own fast test selection.
 
     pip install "mutmut==3.8.*"
@@ -40,6 +39,7 @@ from __future__ import annotations
 import argparse
 import datetime as _dt
 import hashlib
+import importlib.util
 import json
 import os
 import re
@@ -144,7 +144,14 @@ def _toml_list(items: list[str]) -> str:
     return "[" + ", ".join(json.dumps(i) for i in items) + "]"
 
 
-def mutmut_section(source: str, tests: list[str]) -> str:
+def base_pytest_args() -> list[str]:
+    args = ["-p", "no:cacheprovider"]
+    if importlib.util.find_spec("hypothesis") is not None:
+        args.append("--hypothesis-seed=0")  # same examples every run: repeatable kill/survive
+    return args
+
+
+def mutmut_section(source: str, tests: list[str], extra_pytest_args: list[str] = ()) -> str:
     return "\n".join(
         [
             "",
@@ -154,7 +161,7 @@ def mutmut_section(source: str, tests: list[str]) -> str:
             f"only_mutate = {_toml_list([source])}",
             f"also_copy = {_toml_list(ALSO_COPY)}",
             f"pytest_add_cli_args_test_selection = {_toml_list(tests)}",
-            'pytest_add_cli_args = ["-p", "no:cacheprovider"]',
+            f"pytest_add_cli_args = {_toml_list(base_pytest_args() + list(extra_pytest_args))}",
             "use_git_change_detection = false",
             "",
         ]
@@ -167,7 +174,7 @@ def project_pyproject_without_mutmut() -> str:
     return re.sub(r"(?ms)^\[tool\.mutmut\]\s*$.*?(?=^\[|\Z)", "", text)
 
 
-def prepare_workspace(ws: Path, source: str, tests: list[str], keep: bool) -> None:
+def prepare_workspace(ws: Path, source: str, tests: list[str], keep: bool, extra_pytest_args: list[str]) -> None:
     if ws.exists() and not keep:
         shutil.rmtree(ws)
     ws.mkdir(parents=True, exist_ok=True)
@@ -180,7 +187,7 @@ def prepare_workspace(ws: Path, source: str, tests: list[str], keep: bool) -> No
     if shared.is_dir() and not (ws / "shared").exists():
         (ws / "shared").symlink_to(shared, target_is_directory=True)
     (ws / "pyproject.toml").write_text(
-        project_pyproject_without_mutmut() + mutmut_section(source, tests), "utf-8"
+        project_pyproject_without_mutmut() + mutmut_section(source, tests, extra_pytest_args), "utf-8"
     )
 
 
@@ -253,7 +260,7 @@ def mutant_diffs(ws: Path, source: str, names: list[str]) -> dict[str, str]:
     diffs: dict[str, str | None] = {}
     proc = subprocess.run(
         [sys.executable, "-c", _DIFF_HELPER, json.dumps(names), source],
-        cwd=ws, capture_output=True, text=True,
+        cwd=ws, capture_output=True, text=True, check=False,
     )  # fmt: skip
     if proc.returncode == 0:
         try:
@@ -263,7 +270,7 @@ def mutant_diffs(ws: Path, source: str, names: list[str]) -> dict[str, str]:
     for n in names:  # fall back to the public command for anything the helper could not do
         if not diffs.get(n):
             shown = subprocess.run(
-                [mutmut_executable(), "show", n], cwd=ws, capture_output=True, text=True
+                [mutmut_executable(), "show", n], cwd=ws, capture_output=True, text=True, check=False
             )
             lines = shown.stdout.splitlines()
             diffs[n] = "\n".join(lines[1:] if lines and lines[0].startswith("# ") else lines)
@@ -277,10 +284,10 @@ def one_line(diff: str) -> str:
     return f"{' | '.join(minus) or '(nothing)'}  ->  {' | '.join(plus) or '(removed)'}"
 
 
-def summarise(key: str, source: str, tests: list[str], ws: Path, run: dict) -> dict:
+def summarise(key: str, source: str, tests: list[str], ws: Path, run: dict, extra_pytest_args: list[str]) -> dict:
     codes = read_results(ws, source)
     statuses = {name: status_of(code) for name, code in codes.items()}
-    count = lambda *s: sum(1 for v in statuses.values() if v in s)  # noqa: E731
+    count = lambda *s: sum(1 for v in statuses.values() if v in s)
     total = len(statuses)
     killed = count("killed", "caught by type check")
     survived_names = sorted((n for n, s in statuses.items() if s == "survived"), key=_natural)
@@ -290,6 +297,7 @@ def summarise(key: str, source: str, tests: list[str], ws: Path, run: dict) -> d
     entry = {
         "module": source,
         "tests": tests,
+        "extra_pytest_args": extra_pytest_args,
         "total": total,
         "killed": killed,
         "survived": len(survived_names),
@@ -304,15 +312,20 @@ def summarise(key: str, source: str, tests: list[str], ws: Path, run: dict) -> d
         "mutmut_version": mutmut_version(),
         "git_head": git_head(),
         "source_sha256": hashlib.sha256((REPO / source).read_bytes()).hexdigest(),
-        "finished_at": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "finished_at": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "elapsed_s": run["elapsed_s"],
         "budget_hit": run["budget_hit"],
         "mutmut_returncode": run["returncode"],
         "forced_fail_check": "passed" if forced_fail_ok else "not reached / failed",
-        "log": str((ws / "mutmut-run.log").relative_to(REPO)),
+        "log": os.path.relpath(ws / "mutmut-run.log", REPO),
     }
     problems = []
-    if not total:
+    if "failed to collect stats" in log_text or "Failed to run clean test" in log_text:
+        problems.append(
+            "the selected tests fail on the UNMUTATED code (see the log); fix them or deselect "
+            "the failing ones with --pytest-arg=--deselect=... -- no mutant was tried"
+        )
+    elif not total:
         problems.append("mutmut produced no mutants (see the log)")
     elif not forced_fail_ok:
         problems.append("mutmut's forced-fail check did not pass: tests may import the unmutated package")
@@ -320,6 +333,8 @@ def summarise(key: str, source: str, tests: list[str], ws: Path, run: dict) -> d
         problems.append("no mutant was killed: tests are probably not importing the mutated copy")
     if run["returncode"] not in (0, None) and not run["budget_hit"]:
         problems.append(f"mutmut exited with {run['returncode']}")
+    if problems and not killed:
+        entry["score"] = None  # nothing was actually tested: a 0% would be misleading
     entry["problems"] = problems
     return entry
 
@@ -351,6 +366,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--output", type=Path, default=DEFAULT_OUTPUT)
     ap.add_argument("--workdir", type=Path, default=DEFAULT_WORKDIR, help="workspaces root (git-ignored)")
     ap.add_argument("--keep", action="store_true", help="reuse existing workspaces (mutmut resumes)")
+    ap.add_argument(
+        "--pytest-arg", action="append", default=[], metavar="ARG",
+        help="extra pytest argument for every run, repeatable (e.g. --pytest-arg=--deselect=tests/x.py::test_y)",
+    )  # fmt: skip
     ap.add_argument("--list", action="store_true", help="list the module -> tests mapping and exit")
     args = ap.parse_args(argv)
 
@@ -373,9 +392,9 @@ def main(argv: list[str] | None = None) -> int:
         source, tests = MODULES[key]
         ws = args.workdir.resolve() / key
         print(f"[{key}] mutmut on {source} with {' '.join(tests)} (budget {args.budget:.0f}s) ...", flush=True)
-        prepare_workspace(ws, source, tests, args.keep)
+        prepare_workspace(ws, source, tests, args.keep, args.pytest_arg)
         run = run_mutmut(ws, args.budget, args.max_children, ws / "mutmut-run.log")
-        entry = summarise(key, source, tests, ws, run)
+        entry = summarise(key, source, tests, ws, run, args.pytest_arg)
         results[key] = entry
         entries.append(entry)
         print(
