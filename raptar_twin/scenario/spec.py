@@ -10,12 +10,20 @@ from __future__ import annotations
 import hashlib
 import math
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from collections.abc import Mapping
 from typing import Any
 
+from raptar_twin.analyzer_limits import (
+    MIXER_BANDS_HZ,
+    RBW_RANGE_HZ,
+    REFERENCE_LEVEL_RANGE_DBM,
+    SPAN_RANGE_HZ,
+    SWEEP_POINTS_RANGE,
+    VBW_RANGE_HZ,
+)
 from raptar_twin.arm import HOME_Q_RAD
 from raptar_twin.arm import PROFILES as ROBOT_PROFILES
 from raptar_twin.errors import ScenarioError, unknown_choice
@@ -28,6 +36,9 @@ def scenario_text_hash(text: str) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
+# The DUT is measured through an external harmonic mixer: its centre lies in one of their bands.
+MIXED_RANGE_HZ = (min(lo for lo, _ in MIXER_BANDS_HZ.values()),
+                  max(hi for _, hi in MIXER_BANDS_HZ.values()))
 _REQUIRED = object()
 
 SCAN_ORDERS = ("rows", "serpentine")
@@ -431,13 +442,16 @@ def _acquisition(t: _Table) -> AcquisitionSpec:
     d = AcquisitionSpec()
     spec = AcquisitionSpec(
         dwell_s=t.number("dwell_s", d.dwell_s, ge=0.0, le=3600.0),
-        center_freq_hz=t.number("center_freq_hz", d.center_freq_hz, gt=1e9, le=110e9),
-        span_hz=t.number("span_hz", d.span_hz, gt=0.0),
-        rbw_hz=t.number("rbw_hz", d.rbw_hz, gt=0.0),
-        vbw_hz=t.number("vbw_hz", d.vbw_hz, gt=0.0),
-        sweep_points=t.number("sweep_points", d.sweep_points, integer=True, ge=1, le=100001),
+        center_freq_hz=t.number("center_freq_hz", d.center_freq_hz, ge=MIXED_RANGE_HZ[0],
+                                 le=MIXED_RANGE_HZ[1]),
+        span_hz=t.number("span_hz", d.span_hz, ge=SPAN_RANGE_HZ[0], le=SPAN_RANGE_HZ[1]),
+        rbw_hz=t.number("rbw_hz", d.rbw_hz, ge=RBW_RANGE_HZ[0], le=RBW_RANGE_HZ[1]),
+        vbw_hz=t.number("vbw_hz", d.vbw_hz, ge=VBW_RANGE_HZ[0], le=VBW_RANGE_HZ[1]),
+        sweep_points=t.number("sweep_points", d.sweep_points, integer=True,
+                              ge=SWEEP_POINTS_RANGE[0], le=SWEEP_POINTS_RANGE[1]),
         reference_level_dbm=t.number("reference_level_dbm", d.reference_level_dbm,
-                                     ge=-170.0, le=30.0),
+                                     ge=REFERENCE_LEVEL_RANGE_DBM[0],
+                                     le=REFERENCE_LEVEL_RANGE_DBM[1]),
         power_min_dbm=t.number("power_min_dbm", d.power_min_dbm),
         power_max_dbm=t.number("power_max_dbm", d.power_max_dbm),
         timeout_s=t.number("timeout_s", d.timeout_s, gt=0.0, le=600.0),

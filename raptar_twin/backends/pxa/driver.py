@@ -30,8 +30,7 @@ import pyvisa
 from pyvisa import constants
 from pyvisa.errors import VisaIOError
 
-from raptar_twin.backends.protocols import Clock
-from raptar_twin.backends.pxa.scpi import (
+from raptar_twin.analyzer_limits import (
     BYTE_ORDERS,
     CENTER_RANGE_HZ,
     DATA_FORMATS,
@@ -39,13 +38,16 @@ from raptar_twin.backends.pxa.scpi import (
     HOLD_COUNT_RANGE,
     INPUT_PORTS,
     MIXER_BANDS_HZ,
-    POWER_EXTRACTIONS,
     RBW_RANGE_HZ,
     REFERENCE_LEVEL_RANGE_DBM,
     SPAN_RANGE_HZ,
     SWEEP_POINTS_RANGE,
     TRACE_TYPES,
     VBW_RANGE_HZ,
+)
+from raptar_twin.backends.protocols import Clock
+from raptar_twin.backends.pxa.scpi import (
+    POWER_EXTRACTIONS,
     Acquisition,
     AnalyzerSettings,
     analyze_trace,

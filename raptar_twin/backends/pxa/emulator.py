@@ -41,8 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from raptar_twin.backends.protocols import Clock, ProbePoseSource
-from raptar_twin.backends.pxa.scpi import (
+from raptar_twin.analyzer_limits import (
     CENTER_RANGE_HZ,
     HOLD_COUNT_RANGE,
     MIXER_BANDS_HZ,
@@ -51,6 +50,9 @@ from raptar_twin.backends.pxa.scpi import (
     SPAN_RANGE_HZ,
     SWEEP_POINTS_RANGE,
     VBW_RANGE_HZ,
+)
+from raptar_twin.backends.protocols import Clock, ProbePoseSource
+from raptar_twin.backends.pxa.scpi import (
     auto_sweep_time_s,
     parse_bool,
     trace_frequencies_hz,

@@ -16,33 +16,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
-# --- instrument limits (Keysight X-series PXA N9030B / N9040B; swept SA mode) -------------------
-CENTER_RANGE_HZ = (10.0, 1.1e12)  # external mixing reaches 1.1 THz
-SPAN_RANGE_HZ = (10.0, 1.1e12)  # zero span is excluded: the acquisition needs a swept trace
-RBW_RANGE_HZ = (1.0, 8e6)
-VBW_RANGE_HZ = (1.0, 50e6)
-SWEEP_POINTS_RANGE = (1, 100001)
-REFERENCE_LEVEL_RANGE_DBM = (-170.0, 30.0)
-HOLD_COUNT_RANGE = (1, 10000)  # "average/hold number"; averaging and MAX HOLD share it
-DETECTORS = ("AVER", "EAV", "NEG", "NORM", "POS", "QPE", "RAV", "SAMP")
-TRACE_TYPES = ("AVER", "MAXH", "MINH", "WRIT")
-DATA_FORMATS = ("ASC", "REAL,32")
-BYTE_ORDERS = ("NORM", "SWAP")  # NORM = big-endian (the X-series default)
-INPUT_PORTS = ("EMIX", "RF")  # EMIX = external (harmonic) mixer input, option EXM
-# Waveguide bands of Keysight's external mixers (Hz); the WR-15 M1971V covers V band.
-MIXER_BANDS_HZ: dict[str, tuple[float, float]] = {
-    "A": (26.5e9, 40e9),
-    "Q": (33e9, 50e9),
-    "U": (40e9, 60e9),
-    "V": (50e9, 75e9),
-    "E": (60e9, 90e9),
-    "W": (75e9, 110e9),
-    "F": (90e9, 140e9),
-    "D": (110e9, 170e9),
-    "G": (140e9, 220e9),
-    "Y": (170e9, 260e9),
-    "J": (220e9, 325e9),
-}
+# --- instrument limits: one home below the scenario layer, which validates acquisitions with them
+from raptar_twin.analyzer_limits import (  # noqa: E402
+    CENTER_RANGE_HZ,
+    DATA_FORMATS,
+    DETECTORS,
+    INPUT_PORTS,
+    MIXER_BANDS_HZ,
+    RBW_RANGE_HZ,
+    REFERENCE_LEVEL_RANGE_DBM,
+    SPAN_RANGE_HZ,
+    SWEEP_POINTS_RANGE,
+    TRACE_TYPES,
+    VBW_RANGE_HZ,
+)
+
 # A SCPI instrument answers 9.91E37 for "not a number".
 SCPI_NAN = 9.91e37
 # Any trace value outside this window is not a power an analyzer can display: malformed data.
