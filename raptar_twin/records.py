@@ -78,7 +78,10 @@ def _as_float(name: str, value: Any, *, allow_none: bool = False) -> float | Non
         raise ValueError(f"{name}: required, got None")
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ValueError(f"{name}: expected a number, got {value!r}")
-    out = float(value)
+    try:
+        out = float(value)
+    except OverflowError:  # an integer too large for a float (a hand-edited journal)
+        raise ValueError(f"{name}: must be finite, got an integer of {value.bit_length()} bits") from None
     if not math.isfinite(out):
         raise ValueError(f"{name}: must be finite, got {out!r}")
     return out

@@ -24,6 +24,7 @@ from raptar_twin.errors import ScenarioError
 from raptar_twin.files import write_json_atomic
 from raptar_twin.records import (
     WALL_CLOCK_FIELDS,
+    Completeness,
     PointRecord,
     check_completeness,
     done_indices,
@@ -479,3 +480,257 @@ def test_same_inputs_give_identical_journals_apart_from_wall_time(tmp_path):
     assert a != b
     strip = [PointRecord.from_json(x).deterministic_dict() for x in a]
     assert strip == [PointRecord.from_json(x).deterministic_dict() for x in b]
+
+
+# -- decisions pinned down by mutation testing (records.py) ---------------------------------
+
+
+MEASURED_KWARGS = {"index": 0, "phi_deg": 0.0, "theta_deg": 10.0, "radius_m": 0.05,
+                   "status": "measured", "power_dbm": -30.0, "valid": True}
+
+
+def completeness_of(**problems) -> Completeness:
+    fields = {"expected": 3, "missing": (), "duplicated": (), "invalid": (), "unreachable": (),
+              "unexpected": ()}
+    return Completeness(**(fields | problems))
+
+
+@pytest.mark.parametrize("problem, accounted", [
+    ("missing", False), ("duplicated", False), ("unexpected", False),
+    ("invalid", True), ("unreachable", True),
+])
+def test_each_problem_alone_decides_accounted_and_complete(problem, accounted):
+    c = completeness_of(**{problem: (1,)})
+    assert c.accounted is accounted
+    assert c.complete is False
+    assert completeness_of().complete is True and completeness_of().accounted is True
+
+
+def test_journal_with_only_missing_points_is_neither_accounted_nor_complete():
+    c = check_completeness([measured(0)], range(3))
+    assert (c.missing, c.duplicated, c.unexpected) == ((1, 2), (), ())
+    assert not c.accounted and not c.complete
+
+
+def test_journal_with_only_a_duplicated_point_is_neither_accounted_nor_complete():
+    c = check_completeness([measured(0), measured(1), measured(1)], range(2))
+    assert (c.missing, c.duplicated, c.unexpected) == ((), (1,), ())
+    assert not c.accounted and not c.complete
+
+
+def test_journal_with_only_an_unexpected_point_is_neither_accounted_nor_complete():
+    c = check_completeness([measured(0), measured(1), measured(5)], range(2))
+    assert (c.missing, c.duplicated, c.unexpected) == ((), (), (5,))
+    assert not c.accounted and not c.complete
+
+
+def test_journal_with_only_an_invalid_point_is_accounted_but_not_complete():
+    c = check_completeness([measured(0), failed(1, "invalid")], range(2))
+    assert c.invalid == (1,) and c.accounted and not c.complete
+
+
+def test_completeness_json_dict_has_exactly_the_documented_keys():
+    c = completeness_of(expected=4, missing=(3,), duplicated=(2,), invalid=(1,),
+                        unreachable=(0,), unexpected=(9,))
+    assert c.to_json_dict() == {"expected": 4, "complete": False, "accounted": False,
+                                "missing": [3], "duplicated": [2], "invalid": [1],
+                                "unreachable": [0], "unexpected": [9]}
+    assert completeness_of().to_json_dict() == {
+        "expected": 3, "complete": True, "accounted": True, "missing": [], "duplicated": [],
+        "invalid": [], "unreachable": [], "unexpected": []}
+
+
+def test_summary_lists_at_most_ten_indices_then_the_count_of_the_rest():
+    c = completeness_of(expected=20, missing=tuple(range(12)), invalid=(15,))
+    assert c.summary() == ("incomplete (20 expected): 12 missing "
+                           "[0, 1, 2, 3, 4, 5, 6, 7, 8, 9, ... (+2)]; 1 invalid [15]")
+
+
+def test_summary_with_exactly_ten_or_eleven_indices():
+    ten = completeness_of(expected=10, missing=tuple(range(10)))
+    assert ten.summary() == "incomplete (10 expected): 10 missing [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]"
+    eleven = completeness_of(expected=11, unexpected=tuple(range(20, 31)))
+    assert eleven.summary() == ("incomplete (11 expected): 11 unexpected "
+                                "[20, 21, 22, 23, 24, 25, 26, 27, 28, 29, ... (+1)]")
+    assert completeness_of(expected=7).summary() == (
+        "complete: all 7 points measured once and valid")
+
+
+def test_point_key_keeps_sub_degree_points_apart_at_the_declared_decimals():
+    # 3 decimals for angles: 1e-2 deg apart -> distinct, 4e-4 deg apart -> the same key
+    assert point_key(10.0004, 20.0, 0.05) == point_key(10.0, 20.0, 0.05)
+    assert point_key(10.01, 20.0, 0.05) != point_key(10.0, 20.0, 0.05)
+    assert point_key(10.01, 20.0, 0.05)[0] == 10.01
+    assert point_key(10.4, 20.0, 0.05)[0] == 10.4
+    assert point_key(10.0, 20.0004, 0.05) == point_key(10.0, 20.0, 0.05)
+    assert point_key(10.0, 20.01, 0.05)[1] == 20.01
+    assert point_key(10.0, 20.4, 0.05)[1] == 20.4
+    # 5 decimals for the radius: 1e-5 m apart -> distinct, 4e-6 m apart -> the same key
+    assert point_key(0.0, 20.0, 0.050004) == point_key(0.0, 20.0, 0.05)
+    assert point_key(0.0, 20.0, 0.05001)[2] == 0.05001
+
+
+def test_point_key_radius_negative_zero_prints_as_zero():
+    key = point_key(0.0, 10.0, -1e-9)  # rounds to -0.0
+    assert str(key) == "(0.0, 10.0, 0.0)"
+    assert math.copysign(1.0, key[2]) == 1.0
+
+
+@pytest.mark.parametrize("field_name, value", [
+    ("phi_deg", True), ("phi_deg", "10.0"), ("theta_deg", "20"), ("radius_m", False),
+    ("lab_time_s", "1.5"), ("motion_s", True), ("power_dbm", "-30"),
+    ("noise_floor_dbm", True),
+])
+def test_numbers_given_as_bool_or_string_are_rejected(field_name, value):
+    kwargs = MEASURED_KWARGS | {field_name: value}
+    with pytest.raises(ValueError, match=rf"^{field_name}: expected a number, got "):
+        PointRecord(**kwargs)
+
+
+@pytest.mark.parametrize("field_name", ["phi_deg", "lab_time_s", "dwell_s", "path_length_rad"])
+def test_required_number_given_as_none_is_rejected(field_name):
+    kwargs = MEASURED_KWARGS | {field_name: None}
+    with pytest.raises(ValueError, match=rf"^{field_name}: required, got None$"):
+        PointRecord(**kwargs)
+
+
+def test_optional_numbers_accept_none():
+    rec = PointRecord(index=0, phi_deg=0.0, theta_deg=10.0, radius_m=0.05,
+                      status="unreachable", reason="ik", power_dbm=None, noise_floor_dbm=None)
+    assert rec.power_dbm is None and rec.noise_floor_dbm is None
+
+
+@pytest.mark.parametrize("field_name, value", [("valid", "yes"), ("valid", 1),
+                                               ("home_fallback", "no"), ("home_fallback", 0)])
+def test_flags_must_be_real_booleans(field_name, value):
+    kwargs = MEASURED_KWARGS | {field_name: value}
+    with pytest.raises(ValueError, match=rf"^{field_name}: expected true/false, got "):
+        PointRecord(**kwargs)
+
+
+@pytest.mark.parametrize("field_name, value", [("reason", 5), ("wall_time_utc", 1.0),
+                                               ("planner", ["RRTConnect"])])
+def test_text_fields_must_be_strings(field_name, value):
+    kwargs = MEASURED_KWARGS | {"status": "invalid", "valid": False, "reason": "out of bounds",
+                                field_name: value}
+    with pytest.raises(ValueError, match=rf"^{field_name}: expected a string, got "):
+        PointRecord(**kwargs)
+
+
+def test_vector_errors_name_the_vector_and_the_element():
+    with pytest.raises(ValueError, match=r"^q_rad: expected a list of 7 numbers, got 5$"):
+        measured(0, q_rad=5)
+    with pytest.raises(ValueError, match=r"^q_rad\[6\]: expected a number, got 'x'$"):
+        measured(0, q_rad=[0.0] * 6 + ["x"])
+    with pytest.raises(ValueError, match=r"^probe_position_true_m: expected 3 numbers, got 2$"):
+        measured(0, probe_position_true_m=[0.1, 0.2])
+    with pytest.raises(ValueError, match=r"^probe_position_true_m\[1\]: required, got None$"):
+        measured(0, probe_position_true_m=[0.1, None, 0.2])
+
+
+def test_probe_position_is_kept_as_a_tuple_and_none_stays_none():
+    rec = measured(0, probe_position_true_m=[0.44, 0.17, 0.175])
+    assert rec.probe_position_true_m == (0.44, 0.17, 0.175)
+    assert measured(0).probe_position_true_m is None
+    assert measured(0).q_rad is None
+
+
+def test_to_dict_turns_vectors_into_lists():
+    d = full_record(1).to_dict()
+    assert d["q_rad"] == [0.1, -0.2, 0.3, -2.0, 0.1, 2.2, 0.6]
+    assert d["probe_position_true_m"] == [0.44, 0.17, 0.175]
+    assert type(d["q_rad"]) is list and type(d["probe_position_true_m"]) is list
+
+
+def test_to_json_keeps_non_ascii_text_unescaped():
+    rec = failed(0, "invalid", reason="Überlast µW")
+    assert '"reason":"Überlast µW"' in rec.to_json()
+
+
+def test_to_json_refuses_a_non_finite_value_that_bypassed_validation():
+    rec = measured(0)
+    object.__setattr__(rec, "power_dbm", math.nan)  # simulate a corrupted record
+    with pytest.raises(ValueError):
+        rec.to_json()
+
+
+def test_error_messages_name_the_expected_value():
+    with pytest.raises(ValueError) as exc:
+        PointRecord(index=0, phi_deg=0.0, theta_deg=10.0, radius_m=0.05, status="done")
+    assert str(exc.value) == ("status: unknown 'done'; valid choices: measured, invalid, "
+                              "unreachable, fault")
+    with pytest.raises(ValueError) as exc:
+        PointRecord(index=0, phi_deg=0.0, theta_deg=10.0, radius_m=0.05, status="measured",
+                    power_dbm=-30.0, valid=False)
+    assert str(exc.value) == "valid: must be True for status 'measured'"
+    with pytest.raises(ValueError) as exc:
+        PointRecord(index=0, phi_deg=0.0, theta_deg=10.0, radius_m=0.05, status="invalid",
+                    power_dbm=-30.0, reason="x", valid=True)
+    assert str(exc.value) == "valid: must be False for status 'invalid'"
+
+
+def test_from_dict_errors_carry_source_field_and_problem():
+    with pytest.raises(ScenarioError) as exc:
+        PointRecord.from_dict([1, 2], source="j.jsonl")
+    assert (exc.value.file, exc.value.field) == ("j.jsonl", "record")
+    assert exc.value.problem == "expected a JSON object, got [1, 2]"
+    with pytest.raises(ScenarioError) as exc:
+        PointRecord.from_json("[1, 2]", source="j.jsonl")
+    assert (exc.value.file, exc.value.field) == ("j.jsonl", "record")
+
+    data = measured(0).to_dict() | {"extra": 1}
+    with pytest.raises(ScenarioError) as exc:
+        PointRecord.from_dict(data, source="j.jsonl")
+    assert (exc.value.file, exc.value.field) == ("j.jsonl", "extra")
+    names = ("index, phi_deg, theta_deg, radius_m, status, power_dbm, reason, valid, "
+             "lab_time_s, wall_time_utc, motion_s, settle_s, dwell_s, acquire_s, planning_ms, "
+             "planner, path_length_rad, home_fallback, q_rad, probe_position_true_m, "
+             "noise_floor_dbm")
+    assert exc.value.problem == "unknown record field; valid fields: " + names
+
+    with pytest.raises(ScenarioError) as exc:
+        PointRecord.from_dict({"index": 0, "phi_deg": 0.0}, source="j.jsonl")
+    assert (exc.value.file, exc.value.field, exc.value.problem) == (
+        "j.jsonl", "theta_deg", "missing required field")
+
+    data = measured(0).to_dict() | {"dwell_s": -1.0}
+    with pytest.raises(ScenarioError) as exc:
+        PointRecord.from_dict(data, source="j.jsonl")
+    assert (exc.value.file, exc.value.field, exc.value.problem) == (
+        "j.jsonl", "dwell_s", "must be >= 0, got -1.0")
+
+
+def test_from_dict_and_from_json_default_sources():
+    with pytest.raises(ScenarioError) as exc:
+        PointRecord.from_dict({"index": 0})
+    assert exc.value.file == "<record>"
+    with pytest.raises(ScenarioError) as exc:
+        PointRecord.from_json("{not json")
+    assert (exc.value.file, exc.value.field) == ("<json>", "record")
+    assert exc.value.problem.startswith("invalid JSON: ")
+    with pytest.raises(ScenarioError) as exc:
+        PointRecord.from_json('{"index": 0}')
+    assert (exc.value.file, exc.value.field) == ("<json>", "phi_deg")
+
+
+def test_utc_now_iso_is_utc_with_milliseconds():
+    import re
+    from datetime import UTC, datetime, timedelta
+
+    from raptar_twin.records import utc_now_iso
+
+    before = datetime.now(UTC)
+    stamp = utc_now_iso()
+    after = datetime.now(UTC)
+    assert re.fullmatch(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d\.\d{3}\+00:00", stamp)
+    parsed = datetime.fromisoformat(stamp)
+    assert parsed.utcoffset() == timedelta(0)
+    assert before - timedelta(milliseconds=1) <= parsed <= after
+
+
+def test_integer_too_large_for_a_float_is_a_scenario_error_naming_the_field():
+    line = measured(0).to_json().replace('"phi_deg":0.0', '"phi_deg":1' + "0" * 400)
+    assert '"phi_deg":1000' in line
+    with pytest.raises(ScenarioError) as exc:
+        PointRecord.from_json(line, source="j.jsonl")
+    assert (exc.value.file, exc.value.field) == ("j.jsonl", "phi_deg")

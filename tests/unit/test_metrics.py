@@ -281,3 +281,259 @@ def test_metrics_are_invariant_to_record_order(values, seed):
     a = compute_scan_metrics(records, ref).to_json_dict()
     b = compute_scan_metrics(shuffled, ref).to_json_dict()
     assert a == b
+
+
+# -- decisions pinned down by mutation testing (metrics.py) ---------------------------------
+
+
+def timed(index: int, power: float | None, *, planning_ms: float, **kw) -> PointRecord:
+    return rec(index, power, motion_s=2.0, settle_s=0.5, dwell_s=20.0, acquire_s=0.5,
+               planner="RRTConnect", planning_ms=planning_ms, **kw)
+
+
+def peak_scan() -> list[PointRecord]:
+    """Measured peak at (phi 120, theta 30); reference peak at (phi 240, theta 60)."""
+    return [timed(0, -40.0, phi=0.0, theta=10.0, noise_floor_dbm=-70.0, planning_ms=10.0),
+            timed(1, -20.0, phi=120.0, theta=30.0, noise_floor_dbm=-72.0, planning_ms=30.0),
+            timed(2, -21.0, phi=240.0, theta=60.0, noise_floor_dbm=-74.0, planning_ms=20.0),
+            timed(3, -50.0, phi=0.0, theta=90.0, planning_ms=40.0)]
+
+
+PEAK_REFERENCE = {0: -41.0, 1: -22.0, 2: -18.0}  # index 3 has no reference value
+
+
+def test_scan_metrics_with_an_explicit_iterable_of_expected_indices():
+    records = [rec(0, -30.0), rec(1, -31.0, phi=10.0), rec(2, -32.0, phi=20.0),
+               rec(3, None, phi=30.0)]
+    for expected in ([0, 1, 5], (i for i in (0, 1, 5)), np.array([0, 1, 5])):
+        m = compute_scan_metrics(records, expected=expected)
+        assert m.points == 3
+        assert m.measured == 3
+        assert m.coverage == pytest.approx(2 / 3)
+
+
+def test_scan_metrics_report_peak_phi_and_theta_of_measured_and_reference_peaks():
+    m = compute_scan_metrics(peak_scan(), PEAK_REFERENCE)
+    assert (m.max_prx_dbm, m.peak_phi_deg, m.peak_theta_deg) == (-20.0, 120.0, 30.0)
+    assert (m.reference_peak_phi_deg, m.reference_peak_theta_deg) == (240.0, 60.0)
+
+
+def test_scan_metrics_without_any_valid_point_have_no_peak():
+    m = compute_scan_metrics([rec(0, None), rec(1, None, phi=10.0)], {0: -30.0, 1: -31.0})
+    assert m.measured == 0 and m.coverage == 0.0
+    assert m.max_prx_dbm is None and m.peak_phi_deg is None and m.peak_theta_deg is None
+    assert m.reference_peak_phi_deg is None and m.reference_peak_theta_deg is None
+    assert m.snr_db is None
+
+
+def test_peak_direction_skips_points_the_reference_lacks_and_keeps_looking():
+    records = [rec(0, -10.0, phi=0.0, theta=10.0), rec(1, -30.0, phi=90.0, theta=20.0),
+               rec(2, -40.0, phi=180.0, theta=40.0)]
+    # index 0 (the measured peak) has no reference value; the reference peak is index 2
+    assert peak_direction(records, {1: -25.0, 2: -15.0}) == (-15.0, 180.0, 40.0)
+    m = compute_scan_metrics(records, {1: -25.0, 2: -15.0})
+    assert (m.reference_peak_phi_deg, m.reference_peak_theta_deg) == (180.0, 40.0)
+    assert (m.peak_phi_deg, m.peak_theta_deg) == (0.0, 10.0)
+
+
+def repeat_runs() -> tuple[list[PointRecord], list[PointRecord]]:
+    a = [rec(0, -29.0, phi=0.0), rec(1, -30.0, phi=10.0), rec(2, -31.0, phi=20.0),
+         rec(3, -33.0, phi=30.0)]
+    b = [rec(1, -30.5, phi=10.0), rec(2, -30.0, phi=20.0), rec(3, -33.0, phi=30.0),
+         rec(4, -40.0, phi=40.0)]
+    return a, b
+
+
+def test_repeat_scan_compares_only_the_points_common_to_both_runs():
+    a, b = repeat_runs()
+    cmp = repeat_scan_mae(a, b)
+    # common indices 1, 2, 3: differences a - b = 0.5, -1.0, 0.0
+    assert cmp.points_compared == 3
+    assert cmp.mae_db == pytest.approx(0.5, abs=EXACT_DB)
+    assert cmp.rmse_db == pytest.approx(math.sqrt(1.25 / 3), abs=EXACT_DB)
+    assert cmp.max_abs_db == pytest.approx(1.0, abs=EXACT_DB)
+    # da = (4, 1, -5)/3, db = (4, 7, -11)/6 -> rho = 13 / sqrt(217)
+    assert cmp.pearson == pytest.approx(13 / math.sqrt(217), abs=1e-12)
+    assert cmp.pearson == pytest.approx(stats.pearsonr([-30, -31, -33], [-30.5, -30, -33])[0])
+    assert repeat_scan_mae(b, a).points_compared == 3
+
+
+def test_repeat_comparison_json_dict_key_by_key():
+    a, b = repeat_runs()
+    d = repeat_scan_mae(a, b).to_json_dict()
+    assert d == pytest.approx({"mae_db": 0.5, "points_compared": 3,
+                               "rmse_db": math.sqrt(1.25 / 3), "max_abs_db": 1.0,
+                               "pearson": 13 / math.sqrt(217)}, abs=1e-12)
+    assert type(d["points_compared"]) is int
+
+
+def test_repeat_scan_error_names_the_default_run_labels():
+    with pytest.raises(ScenarioError) as exc:
+        repeat_scan_mae([rec(0, -30.0)], [rec(0, -30.0, phi=15.0)])
+    assert (exc.value.file, exc.value.field) == ("run B", "index 0")
+    assert exc.value.problem == ("point (phi, theta, r) = (15.0, 10.0, 0.05) differs from "
+                                 "run A's (0.0, 10.0, 0.05); the runs do not share a grid")
+
+
+def timing_records() -> list[PointRecord]:
+    return [
+        rec(0, -30.0, motion_s=2.0, settle_s=0.5, dwell_s=20.0, acquire_s=0.5,
+            planner="RRTConnect", planning_ms=10.0, path_length_rad=0.5, lab_time_s=23.0),
+        rec(1, -20.0, status="invalid", phi=10.0, motion_s=1.0, settle_s=0.25, dwell_s=10.0,
+            acquire_s=0.25, planner="RRTConnect", planning_ms=30.0, path_length_rad=0.25,
+            lab_time_s=40.0, home_fallback=True),
+        rec(2, None, phi=20.0, lab_time_s=12.0),  # unreachable, never planned
+        rec(3, None, status="fault", phi=30.0, motion_s=0.5, planner="RRTConnect",
+            planning_ms=20.0, path_length_rad=0.75, lab_time_s=30.0),
+    ]
+
+
+def test_timing_metrics_totals_and_per_point_values_by_hand():
+    t = timing_metrics(timing_records())
+    assert (t.motion_s_total, t.settle_s_total, t.dwell_s_total, t.acquire_s_total) == (
+        3.5, 0.75, 30.0, 0.75)
+    assert t.estimated_lab_s == 35.0
+    assert t.lab_timeline_s == 40.0
+    assert t.lab_s_per_point == 35.0 / 4  # over all 4 records
+    assert t.dwell_s_per_point == 15.0  # measured + invalid were acquired: (20 + 10) / 2
+    assert t.planning_median_ms == 20.0  # planned: 10, 30, 20
+    assert t.planning_p95_ms == pytest.approx(29.0)  # 20 + 0.9 * (30 - 20)
+    assert t.path_length_rad_mean == pytest.approx(0.5)  # (0.5 + 0.25 + 0.75) / 3
+    assert t.home_fallbacks == 1
+
+
+def test_timing_metrics_json_dict_key_by_key():
+    d = timing_metrics(timing_records()).to_json_dict()
+    assert d == pytest.approx({
+        "estimated_lab_s": 35.0, "lab_timeline_s": 40.0, "motion_s_total": 3.5,
+        "settle_s_total": 0.75, "dwell_s_total": 30.0, "acquire_s_total": 0.75,
+        "dwell_s_per_point": 15.0, "lab_s_per_point": 8.75, "planning_median_ms": 20.0,
+        "planning_p95_ms": 29.0, "path_length_rad_mean": 0.5, "home_fallbacks": 1})
+    assert type(d["home_fallbacks"]) is int
+    assert type(d["estimated_lab_s"]) is float
+
+
+def test_timing_metrics_of_nothing_acquired_or_planned():
+    t = timing_metrics([rec(0, None, lab_time_s=5.0, motion_s=1.0)])
+    assert t.dwell_s_per_point is None
+    assert t.planning_median_ms is None and t.planning_p95_ms is None
+    assert t.path_length_rad_mean is None
+    assert t.lab_s_per_point == 1.0 and t.lab_timeline_s == 5.0
+    empty = timing_metrics([])
+    assert empty.lab_timeline_s == 0.0 and empty.estimated_lab_s == 0
+    assert empty.lab_s_per_point is None and empty.dwell_s_per_point is None
+    assert empty.home_fallbacks == 0
+
+
+def test_pearson_of_an_all_zero_series_is_none():
+    assert pearson_rho([0.0, 0.0, 0.0], [1.0, 2.0, 4.0]) is None
+    assert pearson_rho([1.0, 2.0, 4.0], [0.0, 0.0, 0.0]) is None
+
+
+def test_pearson_of_a_series_constant_up_to_float_noise_is_none():
+    flat = [-30.0, -30.0 + 1e-12, -30.0]  # relative spread ~3e-14: noise, not signal
+    assert pearson_rho(flat, [1.0, 2.0, 4.0]) is None
+    assert pearson_rho([1.0, 2.0, 4.0], flat) is None
+
+
+def test_pearson_of_tiny_scale_data_is_computed():
+    # linear powers in W of weak signals (-100 dBm = 1e-13 W): perfectly correlated
+    tiny = [1e-13, 2e-13, 4e-13]
+    assert pearson_rho(tiny, [2e-13, 4e-13, 8e-13]) == pytest.approx(1.0, abs=1e-12)
+    assert pearson_rho([1.0, 2.0, 4.0], tiny) == pytest.approx(1.0, abs=1e-12)
+    # values around 1e-6 varying by 1e-9
+    x = [1e-6, 1e-6 + 1e-9, 1e-6 + 3e-9, 1e-6 + 2e-9]
+    y = [5e-7, 5e-7 + 2e-9, 5e-7 + 1e-9, 5e-7 + 4e-9]
+    assert pearson_rho(x, y) == pytest.approx(stats.pearsonr(x, y)[0], abs=1e-6)
+    # dx = (-1.5, -0.5, 1.5, 0.5) nW, dy = (-1.75, 0.25, -0.75, 2.25) nW:
+    # rho = 2.5 / sqrt(5 * 8.75) = 1 / sqrt(7)
+    assert pearson_rho(x, y) == pytest.approx(1 / math.sqrt(7), abs=1e-9)
+
+
+def test_pearson_is_clamped_to_plus_minus_one_despite_rounding():
+    # a linear relation for which the raw floating-point quotient rounds past +-1
+    x = [-7.0, -12.7, -6.2, 0.4]
+    up = [4.3 * v - 46.6 for v in x]
+    down = [-4.3 * v - 46.6 for v in x]
+    assert 1.0 - 1e-12 <= pearson_rho(x, up) <= 1.0
+    assert -1.0 <= pearson_rho(x, down) <= -1.0 + 1e-12
+
+
+def test_length_mismatch_messages():
+    with pytest.raises(ValueError, match=r"^pearson_rho: length mismatch 2 vs 3$"):
+        pearson_rho([1, 2], [1, 2, 3])
+    with pytest.raises(ValueError, match=r"^error_stats: length mismatch 3 vs 2$"):
+        error_stats([1, 2, 3], [1, 2])
+
+
+@pytest.mark.parametrize("key", ["abc", (0.0, 10.0), 1.5])
+def test_reference_keys_other_than_index_or_coordinate_triple_are_refused(key):
+    with pytest.raises(TypeError, match=r"^reference keys must be point indices \(int\) or "
+                                        r"\(phi_deg, theta_deg, radius_m\) tuples, got "):
+        resolve_reference([rec(0, -30.0)], {key: -30.0})
+
+
+def test_ring_without_valid_point_has_no_mean_or_max():
+    rings = ring_breakdown([rec(0, None, theta=10.0), rec(1, -30.0, theta=20.0)])
+    assert (rings[0].theta_deg, rings[0].measured) == (10.0, 0)
+    assert rings[0].mean_prx_dbm is None and rings[0].max_prx_dbm is None
+    assert rings[0].coverage == 0.0
+
+
+def test_ring_metrics_json_dict_key_by_key():
+    records = [rec(0, -30.0, phi=0.0), rec(1, -31.0, phi=90.0), rec(2, -33.0, phi=180.0),
+               rec(3, None, phi=270.0), rec(4, None, theta=40.0)]
+    ref = {0: -30.5, 1: -30.0, 2: -33.0}
+    ring10, ring40 = ring_breakdown(records, ref)
+    assert ring10.to_json_dict() == pytest.approx({
+        "radius_m": 0.05, "theta_deg": 10.0, "points": 4, "measured": 3, "coverage": 0.75,
+        "mean_prx_dbm": -94.0 / 3, "max_prx_dbm": -30.0, "compared": 3, "mae_db": 0.5,
+        "rmse_db": math.sqrt(1.25 / 3), "max_abs_db": 1.0,
+        "pearson": 13 / math.sqrt(217)}, abs=1e-12)
+    assert ring40.to_json_dict() == {
+        "radius_m": 0.05, "theta_deg": 40.0, "points": 1, "measured": 0, "coverage": 0.0,
+        "mean_prx_dbm": None, "max_prx_dbm": None, "compared": 0, "mae_db": None,
+        "rmse_db": None, "max_abs_db": None, "pearson": None}
+
+
+def test_scan_metrics_json_dict_key_by_key():
+    m = compute_scan_metrics(peak_scan(), PEAK_REFERENCE, expected=5)
+    d = m.to_json_dict()
+    timing = d.pop("timing")
+    rings = d.pop("rings")
+    # errors e = m - ref over indices 0..2: +1, +2, -3
+    # rho(m, ref): dm = (-13, 7, 6), dr = (-14, 5, 9) -> 271 / sqrt(254 * 302)
+    assert d == pytest.approx({
+        "points": 5, "measured": 4, "coverage": 0.8, "compared": 3, "reference_missing": 1,
+        "mae_db": 2.0, "rmse_db": math.sqrt(14 / 3), "std_db": math.sqrt(14 / 3),
+        "bias_db": 0.0, "pearson": 271 / math.sqrt(254 * 302), "snr_db": 52.0,
+        "noise_floor_dbm": -72.0, "max_prx_dbm": -20.0, "peak_theta_deg": 30.0,
+        "peak_phi_deg": 120.0, "reference_peak_theta_deg": 60.0,
+        "reference_peak_phi_deg": 240.0, "min_abs_db": 1.0, "median_abs_db": 2.0,
+        "std_abs_db": math.sqrt(2 / 3), "max_abs_db": 3.0, "planning_median_ms": 25.0,
+        "planning_p95_ms": 38.5, "estimated_lab_s": 92.0}, abs=1e-12)
+    assert timing == pytest.approx({
+        "estimated_lab_s": 92.0, "lab_timeline_s": 0.0, "motion_s_total": 8.0,
+        "settle_s_total": 2.0, "dwell_s_total": 80.0, "acquire_s_total": 2.0,
+        "dwell_s_per_point": 20.0, "lab_s_per_point": 23.0, "planning_median_ms": 25.0,
+        "planning_p95_ms": 38.5, "path_length_rad_mean": 0.0, "home_fallbacks": 0})
+    assert [(r["theta_deg"], r["compared"], r["mae_db"], r["max_prx_dbm"]) for r in rings] == [
+        (10.0, 1, 1.0, -40.0), (30.0, 1, 2.0, -20.0), (60.0, 1, 3.0, -21.0),
+        (90.0, 0, None, -50.0)]
+    json.dumps(m.to_json_dict(), allow_nan=False)
+
+
+def test_json_dicts_turn_non_finite_values_into_none():
+    from raptar_twin.analysis.metrics import ErrorStats, RepeatComparison, RingMetrics
+
+    nan, inf = math.nan, math.inf
+    errors = ErrorStats(2, nan, inf, -inf, nan, nan, nan, nan, nan, inf)
+    ring = RingMetrics(radius_m=0.05, theta_deg=10.0, points=2, measured=2, coverage=1.0,
+                       mean_prx_dbm=nan, max_prx_dbm=inf, errors=errors)
+    d = ring.to_json_dict()
+    for key in ("mean_prx_dbm", "max_prx_dbm", "mae_db", "rmse_db", "max_abs_db", "pearson"):
+        assert d[key] is None, key
+    cmp = RepeatComparison(points_compared=2, mae_db=nan, rmse_db=inf, max_abs_db=inf,
+                           pearson=nan)
+    assert cmp.to_json_dict() == {"mae_db": None, "points_compared": 2, "rmse_db": None,
+                                  "max_abs_db": None, "pearson": None}

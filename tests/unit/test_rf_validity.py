@@ -25,3 +25,18 @@ def test_out_of_range_power_is_flagged_with_a_reason(power, word):
 def test_inverted_bounds_are_a_programming_error():
     with pytest.raises(ValueError):
         check_power(-30.0, -10.0, -60.0)
+
+
+def test_equal_bounds_are_a_programming_error():
+    with pytest.raises(ValueError, match=r"^lower_dbm \(-30.0\) must be below upper_dbm \(-30.0\)$"):
+        check_power(-30.0, -30.0, -30.0)
+
+
+def test_power_exactly_at_either_bound_is_valid():
+    assert check_power(-10.0, -60.0, -10.0) == (True, None)
+    assert check_power(-60.0, -60.0, -10.0) == (True, None)
+
+
+def test_power_just_outside_the_bounds_is_invalid():
+    assert check_power(-9.99, -60.0, -10.0).valid is False
+    assert check_power(-60.01, -60.0, -10.0).valid is False

@@ -8,7 +8,11 @@ import numpy as np
 import pytest
 
 from raptar_twin.arm import PANDA
-from raptar_twin.motion.trajectory import TimedTrajectory, scaled_limits, time_parameterize
+from raptar_twin.motion.trajectory import (
+    TimedTrajectory,
+    scaled_limits,
+    time_parameterize,
+)
 
 LIMIT_REL_TOL = 1e-6  # ruckig reaches the limits up to float round-off
 ON_LINE_TOL_RAD = 1e-9
