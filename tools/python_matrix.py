@@ -35,15 +35,25 @@ def _step(cmd: list[str], cwd: Path, timeout_s: float) -> tuple[bool, str, float
     return proc.returncode == 0, out, time.perf_counter() - t0
 
 
+def _interpreters(python: str) -> list[str]:
+    """``python`` on PATH, then pyenv's installed versions (shims answer only for the active ones)."""
+    found = [p for p in (shutil.which(python),) if p]
+    minor = python.removeprefix("python")
+    found += sorted(str(p) for p in (Path.home() / ".pyenv" / "versions").glob(f"{minor}.*/bin/{python}"))
+    return found
+
+
 def try_python(python: str, work: Path) -> dict:
-    exe = shutil.which(python)
+    version, exe = "", None
+    for candidate in _interpreters(python):
+        version = subprocess.run([candidate, "-c", "import sys; print(sys.version.split()[0])"],
+                                 capture_output=True, text=True).stdout.strip()
+        if version:
+            exe = candidate
+            break
     if exe is None:
         return {"python": python, "found": False}
-    version = subprocess.run([exe, "-c", "import sys; print(sys.version.split()[0])"],
-                             capture_output=True, text=True).stdout.strip()
-    if not version:  # a pyenv shim for a version that is not installed
-        return {"python": python, "found": False}
-    result: dict = {"python": python, "version": version, "found": True}
+    result: dict = {"python": python, "version": version, "found": True, "executable": exe}
     venv = work / f"venv-{version}"
     steps = [("venv", [exe, "-m", "venv", str(venv)], 120),
              ("install", [str(venv / "bin" / "pip"), "install", "-q", str(REPO)], 1800),
