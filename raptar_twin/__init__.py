@@ -33,6 +33,7 @@ _EXPORTS: dict[str, str] = {
     "plan": "raptar_twin.campaign.dry_run",
     "run_campaign": "raptar_twin.campaign.run",
     "open_run": "raptar_twin.campaign.run",
+    "report_run": "raptar_twin.campaign.run",
     "RunResult": "raptar_twin.campaign.run",
     "PointRecord": "raptar_twin.records",
     "run_preflight": "raptar_twin.campaign.preflight",

@@ -135,15 +135,10 @@ def cmd_bench_planners(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    from raptar_twin.analysis.reference_csv import load_reference_csv
-    from raptar_twin.campaign.journal import SCENARIO_NAME
-    from raptar_twin.campaign.rundir import finish_run
-    from raptar_twin.scenario.spec import load_scenario
+    from raptar_twin.campaign.run import report_run
 
     run_dir = Path(args.run_dir)
-    scenario = load_scenario(run_dir / SCENARIO_NAME)
-    reference = load_reference_csv(args.reference) if args.reference else None
-    metrics = finish_run(run_dir, scenario, reference=reference, external=reference is not None)
+    metrics = report_run(run_dir, args.reference).metrics
     print(f"{run_dir / 'report.md'}: mae {_fmt(metrics.get('mae_db'))} dB, "
           f"rho {_fmt(metrics.get('pearson'))}, coverage {_fmt(metrics.get('coverage'))}")
     return EXIT_OK

@@ -56,6 +56,10 @@ def _read_text(path: Path) -> str:
         return path.read_text(encoding="utf-8-sig")
     except FileNotFoundError:
         raise ScenarioError(str(path), "-", "file not found") from None
+    except IsADirectoryError:
+        raise ScenarioError(str(path), "-", "is a directory, not a reference CSV file") from None
+    except OSError as exc:
+        raise ScenarioError(str(path), "-", f"cannot read: {exc.strerror}") from None
     except UnicodeDecodeError as exc:
         raise ScenarioError(str(path), "-", f"not UTF-8 text: {exc.reason}") from None
 

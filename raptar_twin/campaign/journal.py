@@ -137,10 +137,7 @@ class Journal:
         directory that already holds a journal (resume it instead).
         """
         run_dir = Path(run_dir)
-        if (run_dir / JOURNAL_NAME).exists() or (run_dir / META_NAME).exists():
-            raise ScenarioError(str(run_dir), JOURNAL_NAME,
-                                "run directory already holds a run; resume it or pick a new "
-                                "run directory")
+        check_new_run(run_dir)
         if scenario_text_hash(scenario_text) != scenario_hash:
             raise ScenarioError(str(run_dir / SCENARIO_NAME), "scenario_hash",
                                 "does not match the scenario text given")
@@ -167,25 +164,7 @@ class Journal:
         already settled (latest record terminal; "fault" points are retried).
         """
         run_dir = Path(run_dir)
-        meta_path = run_dir / META_NAME
-        meta = load_meta(run_dir)
-        stored = meta.get("scenario_hash")
-        if stored != scenario_hash:
-            raise ScenarioError(str(meta_path), "scenario_hash",
-                                f"run was made from scenario {str(stored)[:12]}..., this "
-                                f"scenario is {scenario_hash[:12]}...; resume with the "
-                                "original scenario or start a new run")
-        version = meta.get("journal_schema_version", JOURNAL_SCHEMA_VERSION)
-        if version != JOURNAL_SCHEMA_VERSION:
-            raise ScenarioError(str(meta_path), "journal_schema_version",
-                                f"is {version!r}, this version reads "
-                                f"{JOURNAL_SCHEMA_VERSION}")
-        scenario_copy = run_dir / SCENARIO_NAME
-        if scenario_copy.exists():
-            copy_hash = scenario_text_hash(scenario_copy.read_bytes().decode("utf-8"))
-            if copy_hash != stored:
-                raise ScenarioError(str(scenario_copy), "scenario_hash",
-                                    "the scenario copy does not match meta.json")
+        check_resumable(run_dir, scenario_hash)
         fh = cls._open_locked(run_dir)
         try:
             contents = read_journal(run_dir / JOURNAL_NAME)
@@ -237,6 +216,65 @@ class Journal:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def check_new_run(run_dir: str | os.PathLike[str]) -> None:
+    """Refuse (before anything is written) a new run into a directory that holds one."""
+    run_dir = Path(run_dir)
+    if (run_dir / JOURNAL_NAME).exists() or (run_dir / META_NAME).exists():
+        raise ScenarioError(str(run_dir), JOURNAL_NAME,
+                            "run directory already holds a run; resume it or pick a new "
+                            "run directory")
+
+
+def check_resumable(run_dir: str | os.PathLike[str], scenario_hash: str) -> dict[str, Any]:
+    """Refuse (before anything is written) to resume a run of another scenario, of another
+    journal version, with a tampered scenario copy, or that another process is writing.
+    Returns its meta."""
+    run_dir = Path(run_dir)
+    meta_path = run_dir / META_NAME
+    meta = load_meta(run_dir)
+    stored = meta.get("scenario_hash")
+    if stored != scenario_hash:
+        raise ScenarioError(str(meta_path), "scenario_hash",
+                            f"run was made from scenario {str(stored)[:12]}..., this "
+                            f"scenario is {scenario_hash[:12]}...; resume with the "
+                            "original scenario or start a new run")
+    version = meta.get("journal_schema_version", JOURNAL_SCHEMA_VERSION)
+    if version != JOURNAL_SCHEMA_VERSION:
+        raise ScenarioError(str(meta_path), "journal_schema_version",
+                            f"is {version!r}, this version reads {JOURNAL_SCHEMA_VERSION}")
+    check_scenario_copy(run_dir, stored)
+    check_not_in_use(run_dir)
+    return meta
+
+
+def check_scenario_copy(run_dir: str | os.PathLike[str], scenario_hash: str | None) -> None:
+    """The run directory's scenario.toml is the text meta.json was made from."""
+    scenario_copy = Path(run_dir) / SCENARIO_NAME
+    if not scenario_copy.exists():
+        return
+    try:
+        copy_hash = scenario_text_hash(scenario_copy.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError:
+        copy_hash = None
+    if copy_hash != scenario_hash:
+        raise ScenarioError(str(scenario_copy), "scenario_hash",
+                            "the scenario copy does not match meta.json")
+
+
+def check_not_in_use(run_dir: str | os.PathLike[str]) -> None:
+    """No other process holds the journal's lock (a run in progress)."""
+    path = Path(run_dir) / JOURNAL_NAME
+    if not path.exists():
+        return
+    with open(path, "rb") as fh:
+        try:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise ScenarioError(str(run_dir), JOURNAL_NAME,
+                                "in use by another running raptar-twin process") from None
+        fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
 
 
 def load_meta(run_dir: str | os.PathLike[str]) -> dict[str, Any]:

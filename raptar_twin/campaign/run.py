@@ -22,6 +22,8 @@ from raptar_twin.campaign import rundir
 from raptar_twin.campaign.journal import (
     JOURNAL_NAME,
     SCENARIO_NAME,
+    check_new_run,
+    check_resumable,
     load_meta,
     read_journal,
 )
@@ -108,6 +110,19 @@ def open_run(run_dir: str | Path) -> RunResult:
     return RunResult(run_dir, scenario, records, metrics, meta, _lab_end_s(records))
 
 
+def report_run(run_dir: str | Path, reference_csv: str | Path | None = None) -> RunResult:
+    """Recompute scan.csv, metrics.json, the plots and report.md of a run directory, optionally
+    against an external reference CSV. Everything is checked (meta, the scenario copy's hash,
+    the reference file) before anything is rewritten."""
+    from raptar_twin.analysis.reference_csv import load_reference_csv
+
+    run = open_run(run_dir)
+    reference = load_reference_csv(reference_csv) if reference_csv is not None else None
+    metrics = rundir.finish_run(run.run_dir, run.scenario, reference=reference,
+                                external=reference is not None)
+    return RunResult(run.run_dir, run.scenario, run.records, metrics, run.meta, run.lab_s)
+
+
 def _lab_end_s(records: Iterable[PointRecord]) -> float:
     return max((r.lab_time_s for r in records), default=0.0)
 
@@ -170,6 +185,13 @@ def _scan(scenario: Scenario, bench: Bench, run_dir: Path, *, resume: bool, seed
             "backends": bench.description, "rig": bench.rig, "versions": rundir.versions(),
             "started_utc": utc_now_iso()}
     reference = rundir.reference_powers(scenario)
+    # Every refusal (a finished run, another scenario, a run in progress) before any file is
+    # touched; the recorder then comes before the journal, so that a viewer that cannot start
+    # leaves no half-made run directory.
+    if resume:
+        check_resumable(run_dir, scenario.hash)
+    else:
+        check_new_run(run_dir)
     recorder = _recorder(bench, run_dir, view, reference) if rrd else None
     opened = rundir.open_journal(scenario, run_dir, meta, resume)
     notes = (f"{run_dir}: {opened.note}",) if opened.note else ()

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import re
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -40,6 +41,11 @@ def scenario_text_hash(text: str) -> str:
 MIXED_RANGE_HZ = (min(lo for lo, _ in MIXER_BANDS_HZ.values()),
                   max(hi for _, hi in MIXER_BANDS_HZ.values()))
 _REQUIRED = object()
+#: A scenario name becomes a path component (runs/<name>-<UTC>, baselines): no separators,
+#: no leading dot, no whitespace or control characters.
+SCENARIO_NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,79}")
+#: The largest grid a scenario may declare (the 13-radius campaign has 1440 points).
+MAX_POINTS = 100_000
 
 SCAN_ORDERS = ("rows", "serpentine")
 IK_SELECTIONS = ("least_motion", "max_clearance")
@@ -164,7 +170,8 @@ class AcquisitionSpec:
 
 
 #: Metrics of a run summary that ``[expect]`` may bound two-sided: ``metric = [low, high]``.
-BAND_METRICS = ("mae_db", "rmse_db", "pearson", "max_prx_dbm", "peak_theta_deg", "peak_phi_deg")
+BAND_METRICS = ("mae_db", "rmse_db", "pearson", "max_prx_dbm", "peak_theta_deg", "peak_phi_deg",
+                "estimated_lab_s")
 
 
 @dataclass(frozen=True)
@@ -361,6 +368,10 @@ def _shell(t: _Table) -> Shell:
 
 def _grid(t: _Table) -> GridSpec:
     shells = tuple(_shell(s) for s in t.tables("shells"))
+    points = sum(round(360.0 / s.dphi_deg) * len(s.theta_deg) for s in shells)
+    if points > MAX_POINTS:
+        raise t.error("shells", f"{points} grid points; at most {MAX_POINTS} per scenario "
+                      "(split the campaign into scenarios)")
     spec = GridSpec(shells, t.string("order", "serpentine", choices=SCAN_ORDERS),
                     t.number("phi_start_deg", 0.0, ge=0.0, lt=360.0))
     t.finish()
@@ -441,7 +452,7 @@ def _planning(t: _Table) -> PlanningSpec:
 def _acquisition(t: _Table) -> AcquisitionSpec:
     d = AcquisitionSpec()
     spec = AcquisitionSpec(
-        dwell_s=t.number("dwell_s", d.dwell_s, ge=0.0, le=3600.0),
+        dwell_s=t.number("dwell_s", d.dwell_s, gt=0.0, le=3600.0),
         center_freq_hz=t.number("center_freq_hz", d.center_freq_hz, ge=MIXED_RANGE_HZ[0],
                                  le=MIXED_RANGE_HZ[1]),
         span_hz=t.number("span_hz", d.span_hz, ge=SPAN_RANGE_HZ[0], le=SPAN_RANGE_HZ[1]),
@@ -507,8 +518,10 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
         raise ScenarioError(source, "<toml>", f"not valid TOML: {exc}") from None
     root = _Table(source, "", data)
     name = root.string("name")
-    if not name.strip():
-        raise root.error("name", "must not be empty")
+    if not SCENARIO_NAME_RE.fullmatch(name):
+        raise root.error("name", f"{name!r} is not a usable name (it names the run directory): "
+                         "1-80 characters of letters, digits, '.', '_' or '-', starting with a "
+                         "letter or digit")
     robot = _robot(root.table("robot"))
     ik = _ik(root.table("ik"))
     if robot.safety_clearance_m > ik.min_clearance_m:

@@ -2,7 +2,7 @@
 
 A band must hold for every seed of the twin and still catch a regression of a tenth of a dB, so
 it is the observed range over seeds widened by a margin: ``max(2 sigma, floor)`` on each side
-for continuous metrics (MAE, RMSE, rho, max P_rx), the observed set for peak directions (grid
+for continuous metrics (MAE, RMSE, rho, max P_rx, estimated lab time), the observed set for peak directions (grid
 values). Pure functions over run summaries; running the seeds is the caller's business.
 """
 
@@ -15,7 +15,8 @@ from collections.abc import Mapping, Sequence
 from raptar_twin.scenario.spec import BAND_METRICS
 
 #: Smallest half-margin per metric (dB, or 1 for rho): measurement resolution of the twin.
-MARGIN_FLOOR = {"mae_db": 0.05, "rmse_db": 0.05, "pearson": 0.001, "max_prx_dbm": 0.2}
+MARGIN_FLOOR = {"mae_db": 0.05, "rmse_db": 0.05, "pearson": 0.001, "max_prx_dbm": 0.2,
+                "estimated_lab_s": 10.0}
 SIGMA_FACTOR = 2.0
 DIRECTION_METRICS = ("peak_theta_deg", "peak_phi_deg")
 assert set(BAND_METRICS) == {*MARGIN_FLOOR, *DIRECTION_METRICS}
@@ -44,7 +45,7 @@ def suggest_bands(summaries: Sequence[Mapping[str, float | None]],
 
 
 def _round(value: float, metric: str, *, down: bool) -> float:
-    """Outward rounding to a readable step (0.01 dB, 0.0001 for rho)."""
-    step = 1e-4 if metric == "pearson" else 1e-2
+    """Outward rounding to a readable step (0.01 dB, 0.0001 for rho, 1 s of lab time)."""
+    step = {"pearson": 1e-4, "estimated_lab_s": 1.0}.get(metric, 1e-2)
     n = math.floor(value / step) if down else math.ceil(value / step)
     return round(n * step, 6)

@@ -1,0 +1,99 @@
+"""A refused command leaves every existing file byte-identical, and input that cannot make a
+sensible run is refused in one line (exit 2) before anything is written."""
+
+from __future__ import annotations
+
+import fcntl
+import shutil
+
+import pytest
+
+from ..cli_helpers import run_cli
+from ..conftest import scenario_path
+
+SCENARIO = "table4_8cm_20deg"
+
+
+def _snapshot(run_dir) -> dict[str, bytes]:
+    return {p.relative_to(run_dir).as_posix(): p.read_bytes()
+            for p in sorted(run_dir.rglob("*")) if p.is_file()}
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("refusals") / "run"
+    result = run_cli("run", SCENARIO, "--out", run_dir)
+    assert result.returncode == 0, result.stderr
+    assert (run_dir / "run.rrd").is_file()
+    return run_dir
+
+
+@pytest.fixture
+def run_copy(finished, tmp_path):
+    copy = tmp_path / "run"
+    shutil.copytree(finished, copy)
+    return copy
+
+
+def _refused(result, *needles: str) -> None:
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert result.stderr.count("\n") == 1 and "Traceback" not in result.stderr
+    for needle in needles:
+        assert needle in result.stderr, result.stderr
+
+
+def test_a_run_into_a_finished_run_directory_touches_nothing(run_copy):
+    before = _snapshot(run_copy)
+    _refused(run_cli("run", SCENARIO, "--out", run_copy), "already holds a run")
+    assert _snapshot(run_copy) == before  # run.rrd included
+
+
+def test_resuming_with_another_scenario_touches_nothing(run_copy, tmp_path):
+    other = tmp_path / "other.toml"
+    other.write_text(scenario_path(SCENARIO).read_text().replace("[0, 20, 40, 60]", "[0, 20]"))
+    before = _snapshot(run_copy)
+    _refused(run_cli("run", other, "--resume", run_copy), "scenario_hash")
+    assert _snapshot(run_copy) == before
+
+
+def test_a_second_run_while_one_is_in_progress_touches_nothing(run_copy):
+    before = _snapshot(run_copy)
+    with open(run_copy / "journal.jsonl", "rb") as fh:  # what a running raptar-twin holds
+        fcntl.flock(fh.fileno(), fcntl.LOCK_EX)
+        _refused(run_cli("run", SCENARIO, "--resume", run_copy), "in use")
+    assert _snapshot(run_copy) == before
+
+
+def test_report_refuses_an_edited_scenario_copy_and_a_missing_meta(run_copy):
+    (run_copy / "scenario.toml").write_text(
+        (run_copy / "scenario.toml").read_text().replace("[0, 20, 40, 60]", "[0, 20]"))
+    before = _snapshot(run_copy)
+    _refused(run_cli("report", run_copy), "scenario_hash")
+    assert _snapshot(run_copy) == before
+    (run_copy / "meta.json").unlink()
+    before = _snapshot(run_copy)
+    _refused(run_cli("report", run_copy), "meta.json")
+    assert _snapshot(run_copy) == before
+
+
+def test_report_refuses_a_reference_that_is_a_directory(run_copy, tmp_path):
+    before = _snapshot(run_copy)
+    result = run_cli("report", run_copy, "--reference", tmp_path)
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert _snapshot(run_copy) == before
+
+
+@pytest.mark.parametrize("edit,field", [
+    (('name = "table4_8cm_20deg"', 'name = "../../x"'), "name"),
+    (('name = "table4_8cm_20deg"', 'name = "two\\nlines"'), "name"),
+    (("dphi_deg = 20", "dphi_deg = 3.3527612686157227e-07"), "grid.shells"),  # 2^30 steps
+    (("[rig]", "[acquisition]\ndwell_s = 0\n\n[rig]"), "acquisition.dwell_s"),
+])
+def test_unusable_scenarios_are_refused_before_any_run(tmp_path, edit, field):
+    text = scenario_path(SCENARIO).read_text()
+    assert edit[0] in text
+    path = tmp_path / "bad.toml"
+    path.write_text(text.replace(*edit))
+    _refused(run_cli("validate", path), f"{path}: {field}")
+    _refused(run_cli("run", path, "--out", tmp_path / "run"), field)
+    assert not (tmp_path / "run").exists() and not (tmp_path / "runs").exists()
