@@ -65,6 +65,7 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     ),
     "geometry": ("raptar_twin/geometry.py", ["tests/unit/test_geometry.py"]),
     "trajectory": ("raptar_twin/motion/trajectory.py", ["tests/unit/test_trajectory.py"]),
+    "journal": ("raptar_twin/campaign/journal.py", ["tests/unit/test_journal.py"]),
 }
 
 # Linked into each workspace. tests/conftest.py resolves REPO_ROOT from its own (copied) location,

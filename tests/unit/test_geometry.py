@@ -129,3 +129,179 @@ def test_quaternion_matches_matrix():
         out = np.zeros(9)
         mujoco.mju_quat2Mat(out, q)
         np.testing.assert_allclose(out.reshape(3, 3), R, atol=1e-12)
+
+
+# --- Added to pin down behaviours that mutation testing showed unchecked -------------------------
+
+def _random_rotations(n: int, seed: int) -> list[np.ndarray]:
+    """Uniform random rotations from unit quaternions, built here by Rodrigues' formula."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        angle = rng.uniform(-math.pi, math.pi)
+        out.append(_axis_angle_matrix(axis, angle))
+    return out
+
+
+def _axis_angle_matrix(axis, angle: float) -> np.ndarray:
+    k = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * K @ K
+
+
+def _quat_rotate(q, v) -> np.ndarray:
+    """Rotate v by the unit quaternion q = (w, x, y, z): v' = v + 2w (u x v) + 2 u x (u x v)."""
+    w, u = q[0], np.asarray(q[1:])
+    return v + 2 * w * np.cross(u, v) + 2 * np.cross(u, np.cross(u, v))
+
+
+def _dominant_component(R) -> int:
+    """0..3 = w, x, y, z: which quaternion component is largest in magnitude (trace formulas)."""
+    tr = np.trace(R)
+    return int(np.argmax([1 + tr, 1 + 2 * R[0, 0] - tr, 1 + 2 * R[1, 1] - tr, 1 + 2 * R[2, 2] - tr]))
+
+
+def _branch_cases() -> list[np.ndarray]:
+    """Random rotations, plus near-pi rotations about axes close to x, y and z (every branch)."""
+    rng = np.random.default_rng(20261215)
+    cases = _random_rotations(400, seed=7)
+    for axis in np.eye(3):
+        for _ in range(20):
+            n = axis + 0.2 * rng.normal(size=3)
+            cases.append(_axis_angle_matrix(n, rng.uniform(0.7, 1.0) * math.pi * rng.choice([-1, 1])))
+    for angle in (math.pi, 2 * math.pi / 3, math.pi / 2):  # exact trace boundaries
+        cases += [_axis_angle_matrix(a, angle) for a in np.eye(3)]
+        cases.append(_axis_angle_matrix([1.0, 1.0, 1.0], angle))
+    return cases
+
+
+def test_quaternion_matches_mujoco_and_rotates_vectors_for_every_branch():
+    import mujoco
+
+    cases = _branch_cases()
+    assert {_dominant_component(R) for R in cases} == {0, 1, 2, 3}
+    rng = np.random.default_rng(3)
+    for R in cases:
+        q = g.quat_wxyz_from_matrix(R)
+        assert float(np.linalg.norm(q)) == pytest.approx(1.0, abs=1e-15)
+        out = np.zeros(9)
+        mujoco.mju_quat2Mat(out, q)
+        np.testing.assert_allclose(out.reshape(3, 3), R, atol=1e-12)
+        v = rng.normal(size=3)
+        np.testing.assert_allclose(_quat_rotate(q, v), R @ v, atol=1e-12)
+
+
+def test_quaternion_of_a_slightly_non_orthonormal_matrix_is_still_unit():
+    rng = np.random.default_rng(11)
+    for R in _random_rotations(50, seed=12):
+        noisy = R + 1e-6 * rng.normal(size=(3, 3))
+        q = g.quat_wxyz_from_matrix(noisy)
+        assert float(np.linalg.norm(q)) == pytest.approx(1.0, abs=1e-14)
+        out = np.zeros(9)
+        import mujoco
+
+        mujoco.mju_quat2Mat(out, q)
+        np.testing.assert_allclose(out.reshape(3, 3), R, atol=1e-5)
+
+
+def test_rotation_angle_about_arbitrary_axes_matches_the_trace_formula():
+    rng = np.random.default_rng(5)
+    for _ in range(300):
+        axis = rng.normal(size=3)
+        angle = rng.uniform(0.0, math.pi)
+        R = _axis_angle_matrix(axis, angle)
+        expected = math.acos(max(-1.0, min(1.0, (np.trace(R) - 1) / 2)))
+        assert g.rotation_angle_rad(R) == pytest.approx(angle, abs=1e-9)
+        assert g.rotation_angle_rad(R) == pytest.approx(expected, abs=1e-7)
+        assert g.rotation_angle_rad(R.T) == pytest.approx(angle, abs=1e-9)
+
+
+@pytest.mark.parametrize("beta_deg", [90.0, -90.0])
+@pytest.mark.parametrize("gamma_deg,alpha_deg", [(30.0, 0.0), (-120.0, 45.0), (10.0, -170.0),
+                                                  (179.0, 179.0)])
+def test_zyx_euler_round_trip_at_gimbal_lock(gamma_deg, beta_deg, alpha_deg):
+    R = g.euler_zyx_matrix(*map(math.radians, (gamma_deg, beta_deg, alpha_deg)))
+    gamma, beta, alpha = g.euler_zyx_angles(R)
+    assert beta == pytest.approx(math.radians(beta_deg), abs=1e-12)
+    assert alpha == 0.0  # the convention: all of the free angle goes into gamma
+    np.testing.assert_allclose(g.euler_zyx_matrix(gamma, beta, alpha), R, atol=1e-12)
+    # Only gamma -/+ alpha is defined there; hand-computed: sin(beta) = +1 -> gamma - alpha.
+    combined = gamma_deg - alpha_deg if beta_deg > 0 else gamma_deg + alpha_deg
+    assert math.cos(gamma - math.radians(combined)) == pytest.approx(1.0, abs=1e-12)
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_zyx_euler_angles_tolerate_round_off_past_gimbal_lock(sign):
+    R = g.euler_zyx_matrix(0.3, sign * math.pi / 2, 0.0)
+    R[2, 0] = -sign * (1.0 + 2.2e-16)  # |sin(beta)| one ulp above 1, as from a composed product
+    gamma, beta, alpha = g.euler_zyx_angles(R)
+    assert beta == sign * math.pi / 2
+    np.testing.assert_allclose(g.euler_zyx_matrix(gamma, beta, alpha), R, atol=1e-12)
+
+
+def test_offset_transform_matches_a_hand_built_matrix():
+    gamma, beta, alpha = 90.0, 90.0, 90.0  # each a quarter turn: the product is a permutation
+    t = (0.01, -0.02, 0.03)
+    T = g.offset_transform(gamma, beta, alpha, t)
+    # Rz(90) Ry(90) Rx(90), multiplied out by hand: flange x -> -z, y -> y, z -> x.
+    expected = np.eye(4)
+    expected[:3, :3] = [[0, 0, 1], [0, 1, 0], [-1, 0, 0]]
+    expected[:3, 3] = t
+    np.testing.assert_allclose(T, expected, atol=1e-15)
+    # A general one, checked by its action on the flange axes and the origin.
+    T = g.offset_transform(-100.0, 0.5, -0.5, (0.035, -0.035, 0.05))
+    np.testing.assert_allclose(T[:3, 3], [0.035, -0.035, 0.05], atol=0)
+    np.testing.assert_allclose(T[3], [0, 0, 0, 1], atol=0)
+    gm, bt, al = map(math.radians, (-100.0, 0.5, -0.5))
+    x_axis = np.array([math.cos(gm) * math.cos(bt), math.sin(gm) * math.cos(bt), -math.sin(bt)])
+    np.testing.assert_allclose(T[:3, 0], x_axis, atol=1e-15)
+    assert _is_rotation(T[:3, :3])
+
+
+def test_pose_error_on_known_perturbations():
+    rng = np.random.default_rng(9)
+    for R in _random_rotations(30, seed=10):
+        base = g.make_transform(R, rng.normal(size=3))
+        axis = rng.normal(size=3)
+        angle = rng.uniform(0.0, 3.0)
+        shift = rng.normal(size=3) * 0.01
+        moved = g.make_transform(R @ _axis_angle_matrix(axis, angle), base[:3, 3] + shift)
+        dp, dr = g.pose_error(base, moved)
+        assert dp == pytest.approx(float(np.linalg.norm(shift)), abs=1e-15)
+        assert dr == pytest.approx(angle, abs=1e-9)
+        assert g.pose_error(moved, base) == pytest.approx((dp, dr), abs=1e-9)
+
+
+def _matrix_from_quat(q) -> np.ndarray:
+    """Standard unit-quaternion (w, x, y, z) -> rotation matrix, written out here."""
+    w, x, y, z = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def _near_degenerate_quaternions() -> list[np.ndarray]:
+    """One dominant component, the others small (but above round-off), mixed or zero, in every
+    position: a branch picked for a small component divides by ~0 and loses precision."""
+    import itertools
+
+    out = []
+    for values in ([1.0, 1e-6, 3e-7, 0.0], [1.0, 0.4, 1e-6, 2e-7], [0.9, 0.3, 0.3, 1e-5],
+                   [0.7, 0.6, 1e-6, 0.0], [0.55, 0.5, 0.45, 1e-6], [1.0, 1e-4, 1e-4, 1e-4]):
+        for perm in set(itertools.permutations(values)):
+            for signs in ([1, 1, 1, 1], [1, -1, 1, -1], [-1, 1, -1, -1]):
+                q = np.array(perm) * signs
+                out.append(q / np.linalg.norm(q))
+    return out
+
+
+def test_quaternion_is_exact_for_nearly_degenerate_rotations_in_every_branch():
+    for q in _near_degenerate_quaternions():
+        got = g.quat_wxyz_from_matrix(_matrix_from_quat(q))
+        sign = 1.0 if float(np.dot(got, q)) >= 0 else -1.0
+        np.testing.assert_allclose(sign * got, q, rtol=0, atol=1e-12,
+                                   err_msg=f"quaternion {q}")

@@ -734,3 +734,35 @@ def test_integer_too_large_for_a_float_is_a_scenario_error_naming_the_field():
     with pytest.raises(ScenarioError) as exc:
         PointRecord.from_json(line, source="j.jsonl")
     assert (exc.value.file, exc.value.field) == ("j.jsonl", "phi_deg")
+
+
+# -- added: journal decisions pinned down by mutation testing ------------------------------
+
+
+def test_corrupt_line_in_the_middle_is_refused_with_its_own_line_number(tmp_path):
+    run_dir = make_run(tmp_path, [measured(i, phi=10.0 * i) for i in range(4)])
+    path = run_dir / "journal.jsonl"
+    lines = path.read_bytes().split(b"\n")
+    lines[2] = b'{"index": 2, broken'
+    path.write_bytes(b"\n".join(lines))
+    with pytest.raises(ScenarioError) as exc:
+        read_journal(path)
+    assert exc.value.field == "line 3"
+    assert exc.value.file == str(path)
+    with pytest.raises(ScenarioError) as exc:
+        Journal.resume(run_dir, scenario_hash(SCENARIO_TEXT))
+    assert exc.value.field == "line 3"
+    assert path.read_bytes() == b"\n".join(lines)  # nothing truncated on refusal
+
+
+def test_resume_refuses_another_journal_schema_version_and_accepts_a_missing_one(tmp_path):
+    run_dir = make_run(tmp_path)
+    meta = json.loads((run_dir / "meta.json").read_text())
+    write_json_atomic(run_dir / "meta.json", {**meta, "journal_schema_version": 99})
+    with pytest.raises(ScenarioError) as exc:
+        Journal.resume(run_dir, scenario_hash(SCENARIO_TEXT))
+    assert exc.value.field == "journal_schema_version"
+    assert exc.value.file == str(run_dir / "meta.json")
+    del meta["journal_schema_version"]  # older runs: the current version is assumed
+    write_json_atomic(run_dir / "meta.json", meta)
+    Journal.resume(run_dir, scenario_hash(SCENARIO_TEXT)).journal.close()
