@@ -106,6 +106,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     for note in result.notes:
         print(f"note: {note}", file=sys.stderr)
     summary = result.summary
+    if not summary["measured"]:
+        print(f"error: {scenario.source}: the run measured no valid point "
+              f"({result.completeness.summary()}); see {result.run_dir / 'report.md'}",
+              file=sys.stderr)
+        return EXIT_OTHER
     if args.json:
         _emit_json(summary)
     else:

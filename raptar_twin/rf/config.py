@@ -142,6 +142,9 @@ def _problems(c: RfConfig):
         v = getattr(c, f.name)
         if isinstance(v, float) and not math.isfinite(v):
             yield f"{f.name} must be finite, got {v!r}"
+    if c.near_field_enabled and c.probe_pattern_file:
+        yield ("near_field_enabled needs the built-in aperture probe; probe_pattern_file describes "
+               "only a far-field pattern")
     if not c.freq_hz > 0:
         yield f"freq_hz must be > 0, got {c.freq_hz!r}"
     for name in ("dut_hpbw_e_deg", "dut_hpbw_h_deg"):
@@ -185,6 +188,9 @@ def rf_config_from_mapping(values: Mapping[str, object], file: str = "<rf>", pat
             ok = isinstance(value, (int, float)) and not isinstance(value, bool)
         if not ok:
             raise ScenarioError(file, f"{path}.{key}", f"must be {type(default).__name__}, got {value!r}")
+        if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 64:
+            raise ScenarioError(file, f"{path}.{key}", "must be a number of sensible size, got an "
+                                f"integer of {value.bit_length()} bits")
         clean[key] = float(value) if isinstance(default, float) else value
     try:
         return RfConfig(**clean)

@@ -46,6 +46,10 @@ _REQUIRED = object()
 SCENARIO_NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,79}")
 #: The largest grid a scenario may declare (the 13-radius campaign has 1440 points).
 MAX_POINTS = 100_000
+#: Integers beyond this many bits are no physical quantity (and overflow a float).
+MAX_INTEGER_BITS = 64
+#: A scenario file is a few kB; anything larger (or endless, like /dev/zero) is refused unread.
+MAX_SCENARIO_BYTES = 1_000_000
 
 SCAN_ORDERS = ("rows", "serpentine")
 IK_SELECTIONS = ("least_motion", "max_clearance")
@@ -288,6 +292,9 @@ class _Table:
         ok_types = (int,) if integer else (int, float)
         if isinstance(value, bool) or not isinstance(value, ok_types):
             raise self.error(key, f"must be {kind}, got {_type(value)} {value!r}")
+        if isinstance(value, int) and value.bit_length() > MAX_INTEGER_BITS:
+            raise self.error(key, f"must be a number of sensible size, got an integer of "
+                             f"{value.bit_length()} bits")
         if not integer and not math.isfinite(value):
             raise self.error(key, f"must be finite, got {value!r}")
         for bound, test, word in ((gt, lambda v, b: v > b, ">"), (ge, lambda v, b: v >= b, ">="),
@@ -573,9 +580,18 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     """Read and validate a scenario file, or a shipped scenario by name."""
     p = resolve_scenario_path(name_or_path)
     try:
-        text = p.read_text(encoding="utf-8")
+        with open(p, "rb") as fh:
+            data = fh.read(MAX_SCENARIO_BYTES + 1)
     except FileNotFoundError:
         raise ScenarioError(str(p), "<file>", "no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(str(p), "<file>", f"cannot read: {exc}") from None
+    except OSError as exc:
+        raise ScenarioError(str(p), "<file>", f"cannot read: {exc.strerror or exc}") from None
+    if len(data) > MAX_SCENARIO_BYTES:
+        raise ScenarioError(str(p), "<file>", f"larger than {MAX_SCENARIO_BYTES} bytes; not a "
+                            "scenario file")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(str(p), "<file>", f"not UTF-8 text: {exc.reason} at byte "
+                            f"{exc.start}") from None
     return parse_scenario(text, str(p))

@@ -97,3 +97,33 @@ def test_unusable_scenarios_are_refused_before_any_run(tmp_path, edit, field):
     _refused(run_cli("validate", path), f"{path}: {field}")
     _refused(run_cli("run", path, "--out", tmp_path / "run"), field)
     assert not (tmp_path / "run").exists() and not (tmp_path / "runs").exists()
+
+
+@pytest.mark.parametrize("edit,field", [
+    (("radius_m = 0.08", "radius_m = 1" + "0" * 400), "grid.shells[0].radius_m: must be a number "
+                                                       "of sensible size"),
+    (("[rig]", "[rf]\ntx_power_dbm = 1" + "0" * 400 + "\n\n[rig]"), "rf.tx_power_dbm"),
+    (("[rig]", '[rf]\nnear_field_enabled = true\nprobe_pattern_file = "horn.csv"\n\n[rig]'),
+     "near_field_enabled needs the built-in aperture probe"),
+])
+def test_oversized_numbers_and_contradictory_rf_are_one_line_errors(tmp_path, edit, field):
+    text = scenario_path(SCENARIO).read_text()
+    path = tmp_path / "bad.toml"
+    path.write_text(text.replace(*edit))
+    _refused(run_cli("validate", path), field)
+
+
+def test_validate_refuses_an_endless_file_unread():
+    _refused(run_cli("validate", "/dev/zero"), "/dev/zero: <file>: larger than")
+
+
+def test_a_run_that_measures_nothing_exits_1_and_keeps_its_journal(tmp_path):
+    text = scenario_path(SCENARIO).read_text().replace(
+        "[rig]", "[acquisition]\npower_min_dbm = 0.0\npower_max_dbm = 10.0\n\n[rig]")
+    path = tmp_path / "deaf.toml"
+    path.write_text(text)
+    result = run_cli("run", path, "--out", tmp_path / "run", "--no-rrd")
+    assert result.returncode == 1, result.stdout + result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "measured no valid point" in lines[0] and "72 invalid" in lines[0]
+    assert (tmp_path / "run" / "journal.jsonl").read_bytes().count(b"\n") == 72
