@@ -143,7 +143,14 @@ def cmd_report(args: argparse.Namespace) -> int:
     from raptar_twin.campaign.run import report_run
 
     run_dir = Path(args.run_dir)
-    metrics = report_run(run_dir, args.reference).metrics
+    run = report_run(run_dir, args.reference, min_reference_coverage=args.min_reference_coverage)
+    metrics = run.metrics
+    if args.reference:
+        from raptar_twin.analysis.reference_csv import load_reference_csv
+        from raptar_twin.campaign.run import reference_coverage
+
+        matched, measured = reference_coverage(run.records, load_reference_csv(args.reference))
+        print(f"{args.reference}: covers {matched} of {measured} measured points")
     print(f"{run_dir / 'report.md'}: mae {_fmt(metrics.get('mae_db'))} dB, "
           f"rho {_fmt(metrics.get('pearson'))}, coverage {_fmt(metrics.get('coverage'))}")
     return EXIT_OK
@@ -349,6 +356,8 @@ def _campaign_commands(sub) -> None:
              json_flag=False)
     p.add_argument("run_dir")
     p.add_argument("--reference", default=None, help="CSV phi_deg,theta_deg,radius_m,power_dbm")
+    p.add_argument("--min-reference-coverage", type=float, default=1.0, metavar="FRACTION",
+                   help="least fraction of the measured points the reference must cover (1.0)")
 
     p = _add(sub, "compare", cmd_compare, "repeat-scan MAE between two runs")
     p.add_argument("run_a")

@@ -16,6 +16,10 @@ from raptar_twin.errors import ScenarioError
 from raptar_twin.files import write_text_atomic
 from raptar_twin.records import point_key
 
+#: Received powers a reference may hold (dBm): below any analyzer's floor to above any mmWave
+#: radar's EIRP at a few centimetres.
+PLAUSIBLE_POWER_DBM = (-250.0, 60.0)
+
 REFERENCE_COLUMNS: tuple[str, ...] = ("phi_deg", "theta_deg", "radius_m", "power_dbm")
 
 
@@ -100,6 +104,11 @@ def _row_values(name: str, row_no: int, line_no: int, row: list[str],
     if values["radius_m"] <= 0.0:
         raise ScenarioError(name, f"row {row_no}.radius_m",
                             f"must be > 0, got {values['radius_m']}")
+    low, high = PLAUSIBLE_POWER_DBM
+    if not low <= values["power_dbm"] <= high:
+        raise ScenarioError(name, f"row {row_no}.power_dbm",
+                            f"{values['power_dbm']:g} dBm is no received power; must be in "
+                            f"[{low:g}, {high:g}] dBm")
     return values
 
 

@@ -110,17 +110,41 @@ def open_run(run_dir: str | Path) -> RunResult:
     return RunResult(run_dir, scenario, records, metrics, meta, _lab_end_s(records))
 
 
-def report_run(run_dir: str | Path, reference_csv: str | Path | None = None) -> RunResult:
+def report_run(run_dir: str | Path, reference_csv: str | Path | None = None, *,
+               min_reference_coverage: float = 1.0) -> RunResult:
     """Recompute scan.csv, metrics.json, the plots and report.md of a run directory, optionally
-    against an external reference CSV. Everything is checked (meta, the scenario copy's hash,
-    the reference file) before anything is rewritten."""
+    against an external reference CSV, which must cover at least ``min_reference_coverage`` of
+    the measured points. Everything is checked (meta, the scenario copy's hash, the reference
+    file and its coverage) before anything is rewritten."""
     from raptar_twin.analysis.reference_csv import load_reference_csv
 
     run = open_run(run_dir)
-    reference = load_reference_csv(reference_csv) if reference_csv is not None else None
+    reference = None
+    if reference_csv is not None:
+        reference = load_reference_csv(reference_csv)
+        _check_reference_coverage(run.records, reference, str(reference_csv),
+                                  min_reference_coverage)
     metrics = rundir.finish_run(run.run_dir, run.scenario, reference=reference,
                                 external=reference is not None)
     return RunResult(run.run_dir, run.scenario, run.records, metrics, run.meta, run.lab_s)
+
+
+def reference_coverage(records: Iterable[PointRecord],
+                       reference: dict[tuple[float, float, float], float]) -> tuple[int, int]:
+    """(measured points the reference has a power for, measured points)."""
+    measured = [r for r in records if r.valid]
+    return sum(r.key in reference for r in measured), len(measured)
+
+
+def _check_reference_coverage(records, reference, source: str, minimum: float) -> None:
+    if not 0.0 <= minimum <= 1.0:
+        raise ScenarioError("<report>", "min_reference_coverage",
+                            f"must be in [0, 1], got {minimum!r}")
+    matched, measured = reference_coverage(records, reference)
+    if measured == 0 or matched / measured < minimum or matched == 0:
+        raise ScenarioError(source, "rows", f"covers {matched} of the run's {measured} measured "
+                            f"points; at least {minimum:.0%} of them needed "
+                            "(min_reference_coverage)")
 
 
 def _lab_end_s(records: Iterable[PointRecord]) -> float:

@@ -127,3 +127,35 @@ def test_a_run_that_measures_nothing_exits_1_and_keeps_its_journal(tmp_path):
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "measured no valid point" in lines[0] and "72 invalid" in lines[0]
     assert (tmp_path / "run" / "journal.jsonl").read_bytes().count(b"\n") == 72
+
+
+def _reference_rows(run_dir, keep: int, power_dbm: float | None = None) -> str:
+    lines = (run_dir / "reference.csv").read_text().splitlines()
+    rows = lines[1:1 + keep]
+    if power_dbm is not None:
+        rows = [",".join(row.split(",")[:3] + [repr(power_dbm)]) for row in rows]
+    return "\n".join([lines[0], *rows]) + "\n"
+
+
+def test_a_reference_covering_few_points_is_refused_unless_allowed(run_copy, tmp_path):
+    partial = tmp_path / "partial.csv"
+    partial.write_text(_reference_rows(run_copy, 4))
+    before = _snapshot(run_copy)
+    _refused(run_cli("report", run_copy, "--reference", partial), "covers 4 of the run's 72")
+    assert _snapshot(run_copy) == before
+    allowed = run_cli("report", run_copy, "--reference", partial,
+                      "--min-reference-coverage", "0.05")
+    assert allowed.returncode == 0, allowed.stderr
+    assert "covers 4 of 72 measured points" in allowed.stdout
+    unrelated = tmp_path / "unrelated.csv"
+    unrelated.write_text("phi_deg,theta_deg,radius_m,power_dbm\n7,7,0.5,-30\n")
+    _refused(run_cli("report", run_copy, "--reference", unrelated, "--min-reference-coverage",
+                     "0"), "covers 0 of the run's 72")
+
+
+def test_implausible_reference_powers_are_refused(run_copy, tmp_path):
+    absurd = tmp_path / "absurd.csv"
+    absurd.write_text(_reference_rows(run_copy, 72, power_dbm=1e9))
+    before = _snapshot(run_copy)
+    _refused(run_cli("report", run_copy, "--reference", absurd), "row 1.power_dbm")
+    assert _snapshot(run_copy) == before
