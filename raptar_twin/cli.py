@@ -1,7 +1,7 @@
 """``raptar-twin`` command line: parses arguments, calls the library, prints, maps exit codes.
 
 Exit codes: 0 ok, 2 bad input, 3 robot/instrument fault, 4 a regression band violated (``check``),
-1 anything else. Bad input is one line
+130 / 143 stopped by SIGINT / SIGTERM, 1 anything else. Bad input is one line
 on stderr, ``error: <file>: <field.path>: <problem>``, never a traceback. Results go to stdout
 (``--json``: one JSON object as the last line); progress and notes go to stderr.
 """
@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 import threading
 from collections.abc import Callable, Sequence
@@ -19,6 +20,7 @@ from pathlib import Path
 from raptar_twin.errors import InstrumentError, RaptarError, RobotFault, ScenarioError
 
 EXIT_OK, EXIT_OTHER, EXIT_BAD_INPUT, EXIT_FAULT, EXIT_BANDS = 0, 1, 2, 3, 4
+EXIT_SIGINT, EXIT_SIGTERM = 128 + signal.SIGINT, 128 + signal.SIGTERM  # 130, 143
 CLI = "<command line>"
 SELFTEST_SCENARIO = "selftest_corner_reflector"
 
@@ -93,16 +95,18 @@ def cmd_run(args: argparse.Namespace) -> int:
     from raptar_twin.campaign.run import run_campaign
     from raptar_twin.scenario.spec import load_scenario
 
+    from raptar_twin.campaign.run import default_run_dir
+
     scenario = load_scenario(args.scenario)
     resume = args.resume is not None
-    out = args.resume if resume else args.out
+    out = args.resume if resume else (args.out or default_run_dir(scenario.name))
+    args.resume_hint = f"raptar-twin run {args.scenario} --resume {out}"
     try:
         result = run_campaign(scenario, out=out, resume=resume, seed=args.seed, day=args.day,
                               robot=args.robot, analyzer=args.analyzer, rrd=not args.no_rrd,
                               view=args.view, progress=False if args.json else None)
     except (RobotFault, InstrumentError) as exc:
-        run_dir = out or "RUN_DIR"
-        raise type(exc)(f"{exc} (raptar-twin run {args.scenario} --resume {run_dir})") from exc
+        raise type(exc)(f"{exc} ({args.resume_hint})") from exc
     for note in result.notes:
         print(f"note: {note}", file=sys.stderr)
     summary = result.summary
@@ -439,8 +443,27 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(Exception):
+    """SIGTERM, turned into an exception so the run unwinds (journal closed, servers stopped)."""
+
+
+def _raise_terminated(signum, frame) -> None:
+    raise Terminated()
+
+
+def _interrupted(args: argparse.Namespace, what: str, code: int) -> int:
+    hint = getattr(args, "resume_hint", None)
+    tail = f"; the journal is intact: resume with {hint}" if hint else ""
+    print(f"\nerror: interrupted by {what}{tail}", file=sys.stderr)
+    return code
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    try:
+        signal.signal(signal.SIGTERM, _raise_terminated)
+    except ValueError:  # not the main thread (an embedding application): leave SIGTERM alone
+        pass
     try:
         return args.func(args)
     except ScenarioError as exc:
@@ -453,8 +476,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return EXIT_OTHER
     except KeyboardInterrupt:
-        print("error: interrupted", file=sys.stderr)
-        return EXIT_OTHER
+        return _interrupted(args, "SIGINT", EXIT_SIGINT)
+    except Terminated:
+        return _interrupted(args, "SIGTERM", EXIT_SIGTERM)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,55 @@
+"""SIGINT and SIGTERM during a run: one line naming the resume command, exit 130 / 143, and the
+journal resumes to every point exactly once, as the uninterrupted run would have measured them."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from raptar_twin.campaign.journal import JOURNAL_NAME, read_journal
+
+from ..cli_helpers import run_cli
+
+pytestmark = pytest.mark.slow  # three campaigns
+
+SCENARIO = "table4_8cm_20deg"
+STOP_AFTER_POINTS = 10
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("signals") / "whole"
+    result = run_cli("run", SCENARIO, "--out", run_dir, "--no-rrd")
+    assert result.returncode == 0, result.stderr
+    return [r.deterministic_dict() for r in read_journal(run_dir / JOURNAL_NAME).records]
+
+
+@pytest.mark.parametrize("signum,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_a_signal_stops_the_run_naming_the_resume_command(tmp_path, uninterrupted, signum, code):
+    run_dir = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "raptar_twin", "run", SCENARIO, "--out",
+                             str(run_dir), "--no-rrd"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    journal = run_dir / JOURNAL_NAME
+    deadline = time.monotonic() + 120.0
+    while time.monotonic() < deadline and proc.poll() is None:
+        if journal.exists() and journal.read_bytes().count(b"\n") >= STOP_AFTER_POINTS:
+            proc.send_signal(signum)
+            break
+        time.sleep(0.005)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == code, stderr
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in stderr
+    assert signal.Signals(signum).name in lines[0]
+    assert f"raptar-twin run {SCENARIO} --resume {run_dir}" in lines[0]
+    resumed = run_cli("run", SCENARIO, "--resume", run_dir, "--no-rrd")
+    assert resumed.returncode == 0, resumed.stderr
+    records = read_journal(journal).records
+    assert sorted(r.index for r in records) == list(range(72))
+    assert [r.deterministic_dict() for r in sorted(records, key=lambda r: r.index)] == \
+        sorted(uninterrupted, key=lambda r: r["index"])
