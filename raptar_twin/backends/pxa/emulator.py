@@ -64,6 +64,8 @@ IDN = "Keysight Technologies,N9030B,VIRTUAL0001,raptar-twin virtual PXA"
 ERROR_QUEUE_LENGTH = 100
 SCREEN_DEPTH_DB = 100.0  # 10 divisions x 10 dB/div: "bottom of the screen" below the reference level
 TRACE_FAULTS = ("garbage", "truncated", "nan", "huge")
+#: Largest reply to one message (bytes): a 100001-point ASCII trace is ~1.6 MB.
+MAX_REPLY_BYTES = 16 << 20
 RF_INPUT_MAX_HZ = 50e9  # N9030B option 550; beyond it only the external mixer input tunes
 _LN2 = math.log(2.0)
 
@@ -280,6 +282,11 @@ class VirtualPXA:
     def sweep_time_s(self) -> float:
         s = self.state
         return auto_sweep_time_s(s.span_hz, s.rbw_hz, s.vbw_hz, s.sweep_points)
+
+    def queue_error(self, code: int, message: str) -> None:
+        """Queue an SCPI error from outside a command (the transport: a line too long)."""
+        with self._lock:
+            self._push_error(code, message)
 
     def _push_error(self, code: int, message: str) -> None:
         if len(self.errors) >= ERROR_QUEUE_LENGTH - 1:
@@ -508,6 +515,7 @@ class VirtualPXA:
     def handle(self, message: str) -> bytes | None:
         """Process one message (';'-separated units); return the reply (no terminator) or None."""
         replies: list[bytes] = []
+        size = 0
         with self._lock:
             for unit in message.split(";"):
                 if not unit.strip():
@@ -517,8 +525,14 @@ class VirtualPXA:
                 except ScpiError as exc:
                     self._push_error(exc.code, exc.message)
                     continue
-                if r is not None:
-                    replies.append(r if isinstance(r, bytes) else r.encode())
+                if r is None:
+                    continue
+                r = r if isinstance(r, bytes) else r.encode()
+                size += len(r) + 1
+                if size > MAX_REPLY_BYTES:  # the rest of the message is not executed
+                    self._push_error(-223, "Too much data;reply too long, message aborted")
+                    break
+                replies.append(r)
         return b";".join(replies) if replies else None
 
 

@@ -10,6 +10,16 @@ import threading
 from raptar_twin.backends.pxa.emulator import VirtualPXA
 
 
+#: Longest message line accepted (bytes); the driver's longest command is well under 1 kB. A longer
+#: line is discarded up to its newline and queues -223 "Too much data" (memory stays bounded).
+MAX_LINE_BYTES = 1 << 20
+#: A client that sends nothing for this long is disconnected (a crashed script's socket).
+IDLE_TIMEOUT_S = 600.0
+#: Concurrent clients served; more are refused at accept (one thread each otherwise).
+MAX_CONNECTIONS = 32
+_RECV_BYTES = 65536
+
+
 class _Handler(socketserver.BaseRequestHandler):
     def handle(self) -> None:
         server: _Server = self.server  # type: ignore[assignment]
@@ -17,44 +27,78 @@ class _Handler(socketserver.BaseRequestHandler):
         # Small, latency-bound messages: a client's Nagle waiting for our delayed ACK after
         # unanswered writes stalls ~40 ms per acquisition, so ACK at once (Linux re-arms per recv).
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        sock.settimeout(server.idle_timeout_s)
         quickack = getattr(socket, "TCP_QUICKACK", None)
-        server.track(sock, add=True)
-        buf = b""
+        buf = bytearray()
+        discarding = False  # inside a line that exceeded MAX_LINE_BYTES
         try:
             while True:
                 if quickack is not None:
                     sock.setsockopt(socket.IPPROTO_TCP, quickack, 1)
-                chunk = sock.recv(65536)
+                chunk = sock.recv(_RECV_BYTES)
                 if not chunk:
                     return
-                buf += chunk
-                while b"\n" in buf:
-                    line, buf = buf.split(b"\n", 1)
-                    emulator = server.emulator
-                    if not emulator.answering:
-                        continue
-                    reply = emulator.handle(line.decode("ascii", errors="replace").rstrip("\r"))
-                    if reply is not None and emulator.answering:
-                        sock.sendall(reply + b"\n")
-        except OSError:
+                start = 0
+                while True:
+                    newline = chunk.find(b"\n", start)
+                    if newline < 0:
+                        break
+                    if not discarding:
+                        buf += chunk[start:newline]
+                        self._answer(server, sock, bytes(buf))
+                    buf.clear()
+                    discarding = False
+                    start = newline + 1
+                if not discarding:
+                    buf += chunk[start:]
+                    if len(buf) > MAX_LINE_BYTES:
+                        buf.clear()
+                        discarding = True
+                        server.emulator.queue_error(-223, "Too much data;message line too long")
+        except OSError:  # includes the idle timeout
             return
-        finally:
-            server.track(sock, add=False)
+
+    @staticmethod
+    def _answer(server: _Server, sock: socket.socket, line: bytes) -> None:
+        emulator = server.emulator
+        if not emulator.answering:
+            return
+        reply = emulator.handle(line.decode("ascii", errors="replace").rstrip("\r"))
+        if reply is not None and emulator.answering:
+            sock.sendall(reply + b"\n")
 
 
 class _Server(socketserver.ThreadingTCPServer):
     daemon_threads = True
     allow_reuse_address = True
+    request_queue_size = 128  # listen backlog: a burst of clients is accepted (or refused) fast
 
-    def __init__(self, address, emulator: VirtualPXA) -> None:
+    def __init__(self, address, emulator: VirtualPXA, *, max_connections: int = MAX_CONNECTIONS,
+                 idle_timeout_s: float = IDLE_TIMEOUT_S) -> None:
         self.emulator = emulator
+        self.max_connections = max_connections
+        self.idle_timeout_s = idle_timeout_s
         self._clients: set[socket.socket] = set()
         self._clients_lock = threading.Lock()
         super().__init__(address, _Handler)
 
-    def track(self, sock: socket.socket, add: bool) -> None:
+    def verify_request(self, request, client_address) -> bool:
+        """Admit a client only below the connection cap (a refused one is closed at once)."""
         with self._clients_lock:
-            (self._clients.add if add else self._clients.discard)(sock)
+            if len(self._clients) >= self.max_connections:
+                return False
+            self._clients.add(request)
+            return True
+
+    def shutdown_request(self, request) -> None:
+        with self._clients_lock:
+            self._clients.discard(request)
+        super().shutdown_request(request)
+
+    @property
+    def client_count(self) -> int:
+        with self._clients_lock:
+            return len(self._clients)
 
     def drop_clients(self) -> None:
         with self._clients_lock:
@@ -71,6 +115,7 @@ class AnalyzerServer:
     def __init__(self, emulator: VirtualPXA, host: str = "127.0.0.1", port: int = 0) -> None:
         self.emulator = emulator
         self._server = _Server((host, port), emulator)
+        self.max_connections = self._server.max_connections
         self.host = host
         self.port = int(self._server.server_address[1])
         self._thread = threading.Thread(target=self._server.serve_forever, kwargs={"poll_interval": 0.05},
