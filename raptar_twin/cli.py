@@ -92,10 +92,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from raptar_twin.campaign.run import run_campaign
+    from raptar_twin.campaign.run import default_run_dir, run_campaign
     from raptar_twin.scenario.spec import load_scenario
-
-    from raptar_twin.campaign.run import default_run_dir
 
     scenario = load_scenario(args.scenario)
     resume = args.resume is not None

@@ -8,7 +8,7 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
-from raptar_twin.scenario.spec import load_scenario
+from raptar_twin.scenario.spec import BAND_METRICS, load_scenario
 
 from ..cli_helpers import run_cli
 from ..conftest import scenario_path
@@ -98,10 +98,9 @@ def test_suggested_bands_hold_for_three_new_seeds(tmp_path):
                         "--workers", "2")
     assert suggested.returncode == 0, suggested.stderr
     lines = [line for line in suggested.stdout.splitlines() if " = [" in line]
-    assert {line.split(" = ")[0] for line in lines} >= {"mae_db", "rmse_db", "pearson"}
+    assert {line.split(" = ")[0] for line in lines} == set(BAND_METRICS)
     text = scenario_path(SCENARIO).read_text()
-    text = re.sub(r"^(mae_db|rmse_db|pearson|max_prx_dbm|peak_theta_deg|peak_phi_deg) = .*\n",
-                  "", text, flags=re.M)
+    text = re.sub(rf"^({'|'.join(BAND_METRICS)}) = .*\n", "", text, flags=re.M)
     pasted = tmp_path / "pasted.toml"
     pasted.write_text(text.rstrip("\n") + "\n" + "\n".join(lines) + "\n")
     for seed in (11, 12, 13):

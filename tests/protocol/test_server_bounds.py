@@ -12,8 +12,16 @@ import numpy as np
 import pytest
 
 from raptar_twin.backends.clock import SimClock
-from raptar_twin.backends.pxa.emulator import MAX_REPLY_BYTES, StaticPoseSource, VirtualPXA
-from raptar_twin.backends.pxa.server import MAX_CONNECTIONS, MAX_LINE_BYTES, serve_analyzer
+from raptar_twin.backends.pxa.emulator import (
+    MAX_REPLY_BYTES,
+    StaticPoseSource,
+    VirtualPXA,
+)
+from raptar_twin.backends.pxa.server import (
+    MAX_CONNECTIONS,
+    MAX_LINE_BYTES,
+    serve_analyzer,
+)
 from raptar_twin.rf import build_rf_model
 
 from .conftest import probe_on_boresight

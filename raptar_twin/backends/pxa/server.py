@@ -9,7 +9,6 @@ import threading
 
 from raptar_twin.backends.pxa.emulator import VirtualPXA
 
-
 #: Longest message line accepted (bytes); the driver's longest command is well under 1 kB. A longer
 #: line is discarded up to its newline and queues -223 "Too much data" (memory stays bounded).
 MAX_LINE_BYTES = 1 << 20
