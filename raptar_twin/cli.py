@@ -182,7 +182,13 @@ def cmd_serve_analyzer(args: argparse.Namespace,
     from raptar_twin.backends.pxa.emulator import standalone_emulator
     from raptar_twin.backends.pxa.server import serve_analyzer
 
-    server = serve_analyzer(standalone_emulator(args.seed), args.host, args.port)
+    if not 0 <= args.port <= 65535:
+        raise ScenarioError(CLI, "--port", f"must be in 0..65535, got {args.port}")
+    try:
+        server = serve_analyzer(standalone_emulator(args.seed), args.host, args.port)
+    except OSError as exc:  # busy port, unknown host, no permission
+        raise ScenarioError(CLI, "--host/--port", f"cannot listen on {args.host}:{args.port}: "
+                            f"{exc.strerror or exc}") from None
     print(server.resource_string, flush=True)
     stop = stop_event if stop_event is not None else threading.Event()
     try:
@@ -473,6 +479,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except RaptarError as exc:
         print(f"error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return EXIT_OTHER
+    except OSError as exc:  # e.g. a read-only or full run directory: input the tool cannot use
+        where = exc.filename or "<file system>"
+        print(f"error: {where}: -: {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         return _interrupted(args, "SIGINT", EXIT_SIGINT)
     except Terminated:

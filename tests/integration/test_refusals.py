@@ -159,3 +159,24 @@ def test_implausible_reference_powers_are_refused(run_copy, tmp_path):
     before = _snapshot(run_copy)
     _refused(run_cli("report", run_copy, "--reference", absurd), "row 1.power_dbm")
     assert _snapshot(run_copy) == before
+
+
+def test_serve_analyzer_on_a_busy_or_impossible_port_is_one_line(tmp_path):
+    import socket
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        _refused(run_cli("serve-analyzer", "--port", str(port), timeout_s=30), "cannot listen")
+    _refused(run_cli("serve-analyzer", "--port", "70000", timeout_s=30), "--port: must be in")
+    _refused(run_cli("serve-analyzer", "--host", "no.such.host.invalid", timeout_s=30),
+             "cannot listen")
+
+
+def test_a_run_directory_the_file_system_refuses_is_one_line(tmp_path):
+    """(A read-only directory is refused the same way for a normal user; root writes anyway.)"""
+    blocker = tmp_path / "not_a_directory"
+    blocker.write_text("a file where the run directory's parent should be\n")
+    _refused(run_cli("run", SCENARIO, "--out", blocker / "run", "--no-rrd"), str(blocker))
+    assert blocker.read_text() == "a file where the run directory's parent should be\n"
