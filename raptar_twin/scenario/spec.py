@@ -46,6 +46,12 @@ _REQUIRED = object()
 SCENARIO_NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,79}")
 #: The largest grid a scenario may declare (the 13-radius campaign has 1440 points).
 MAX_POINTS = 100_000
+#: Cell geometry bounds (robot base frame, m): Panda's published 855 mm reach from the shoulder
+#: (joint 2, 0.333 m above the base), plus bracket and horn; no point of the cell beyond 2 m.
+SHOULDER_M = (0.0, 0.0, 0.333)
+PANDA_REACH_M = 0.855
+TOOL_REACH_M = 0.25
+CELL_EXTENT_M = 2.0
 #: Integers beyond this many bits are no physical quantity (and overflow a float).
 MAX_INTEGER_BITS = 64
 #: A scenario file is a few kB; anything larger (or endless, like /dev/zero) is refused unread.
@@ -391,8 +397,8 @@ def _rig(t: _Table) -> RigSpec:
     spec = RigSpec(
         riser=t.boolean("riser", d.riser),
         riser_height_m=t.number("riser_height_m", d.riser_height_m, gt=0.0, le=0.5),
-        dut_fixture_center_m=t.numbers("dut_fixture_center_m", d.dut_fixture_center_m, length=3),
-        antenna_reference_m=t.numbers("antenna_reference_m", d.antenna_reference_m, length=3),
+        dut_fixture_center_m=_within_reach(t, "dut_fixture_center_m", d.dut_fixture_center_m),
+        antenna_reference_m=_within_reach(t, "antenna_reference_m", d.antenna_reference_m),
         bracket_euler_deg=euler,
         bracket_translation_m=t.numbers("bracket_translation_m", d.bracket_translation_m,
                                         length=3, ge=-0.2, le=0.2),
@@ -401,6 +407,17 @@ def _rig(t: _Table) -> RigSpec:
     )
     t.finish()
     return spec
+
+
+def _within_reach(t: _Table, key: str, default: tuple[float, float, float]) -> tuple[float, ...]:
+    """A point of the cell (robot base frame) the probe can get near: within the Panda's reach
+    from its shoulder plus the bracket and horn, and above the floor."""
+    point = t.numbers(key, default, length=3, ge=-CELL_EXTENT_M, le=CELL_EXTENT_M)
+    distance = math.dist(point, SHOULDER_M)
+    if distance > PANDA_REACH_M + TOOL_REACH_M:
+        raise t.error(key, f"{list(point)} is {distance:.2f} m from the robot's shoulder; the "
+                      f"probe reaches at most {PANDA_REACH_M + TOOL_REACH_M:.2f} m")
+    return point
 
 
 def _placement(t: _Table) -> PlacementSpec:

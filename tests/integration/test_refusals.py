@@ -180,3 +180,13 @@ def test_a_run_directory_the_file_system_refuses_is_one_line(tmp_path):
     blocker.write_text("a file where the run directory's parent should be\n")
     _refused(run_cli("run", SCENARIO, "--out", blocker / "run", "--no-rrd"), str(blocker))
     assert blocker.read_text() == "a file where the run directory's parent should be\n"
+
+
+@pytest.mark.parametrize("line", ["antenna_reference_m = [5.0, 5.0, 5.0]",
+                                  "dut_fixture_center_m = [1e300, 0.17, 0.07]",
+                                  "antenna_reference_m = [1.2, 0.0, 0.125]"])
+def test_cell_geometry_out_of_the_robots_reach_is_refused(tmp_path, line):
+    text = scenario_path(SCENARIO).read_text().replace("riser = false", f"riser = false\n{line}")
+    path = tmp_path / "far.toml"
+    path.write_text(text)
+    _refused(run_cli("validate", path), f"{path}: rig.{line.split(' = ')[0]}")
