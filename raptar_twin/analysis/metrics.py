@@ -118,7 +118,9 @@ def pearson_rho(x: Iterable[float], y: Iterable[float]) -> float | None:
     scale_b = max(float(np.dot(b, b)), 1e-300)
     if va <= _CONSTANT_REL_VAR * scale_a or vb <= _CONSTANT_REL_VAR * scale_b:
         return None
-    rho = float(np.dot(da, db) / math.sqrt(va * vb))
+    # Normalized deviations: for tiny (still non-constant) series va * vb underflows to 0.
+    ua, ub = da / np.max(np.abs(da)), db / np.max(np.abs(db))
+    rho = float(np.dot(ua, ub) / math.sqrt(float(np.dot(ua, ua)) * float(np.dot(ub, ub))))
     return max(-1.0, min(1.0, rho))
 
 

@@ -537,3 +537,11 @@ def test_json_dicts_turn_non_finite_values_into_none():
                            pearson=nan)
     assert cmp.to_json_dict() == {"mae_db": None, "points_compared": 2, "rmse_db": None,
                                   "max_abs_db": None, "pearson": None}
+
+
+def test_rho_of_tiny_but_varying_series_does_not_underflow():
+    """va * vb would underflow to 0 here (each ~1e-170); rho is still exactly defined."""
+    x = [1e-160, 2e-160, 4e-160]
+    with np.errstate(divide="raise", invalid="raise"):
+        assert pearson_rho(x, x) == pytest.approx(1.0, abs=1e-12)
+        assert pearson_rho(x, [-v for v in x]) == pytest.approx(-1.0, abs=1e-12)
