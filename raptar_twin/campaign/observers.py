@@ -8,7 +8,6 @@ runs in a notebook kernel; piped or captured output stays clean.
 from __future__ import annotations
 
 import sys
-import time
 from typing import Any
 
 from raptar_twin.backends.protocols import Clock, ScanObserverBase
@@ -68,7 +67,6 @@ class ScanProgress(ScanObserverBase):
         self.lab_started_s = clock.now_s()
         self.session_done = 0
         self.bar = ProgressBar(total, initial=done, desc=desc, enabled=enabled)
-        self._started = time.perf_counter()
 
     def on_point(self, record: PointRecord, motion: Any) -> None:
         self.done += 1
