@@ -42,16 +42,14 @@ def _out_dir(given: str | None, prefix: str) -> Path:
 
 
 def _checked_planner(name: str | None) -> str | None:
-    from raptar_twin.scenario.spec import PLANNER_NAMES
+    from raptar_twin.scenario.spec import resolve_planner_name
 
     if name is None:
         return None
-    by_lower = {n.lower(): n for n in PLANNER_NAMES}
-    if name.lower() not in by_lower:
-        from raptar_twin.errors import unknown_choice
-
-        raise ScenarioError(CLI, "--planner", unknown_choice("planner", name, PLANNER_NAMES))
-    return by_lower[name.lower()]
+    try:
+        return resolve_planner_name(name)
+    except ValueError as exc:
+        raise ScenarioError(CLI, "--planner", str(exc)) from None
 
 
 def _progress_callback(desc: str, quiet: bool):

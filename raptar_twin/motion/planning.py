@@ -62,6 +62,7 @@ from ompl import util as ou
 
 from raptar_twin.errors import PlanningFailure, unknown_choice
 from raptar_twin.scenario.spec import PLANNER_NAMES
+from raptar_twin.scenario.spec import resolve_planner_name as scenario_planner_name
 
 if TYPE_CHECKING:
     from raptar_twin.arm import RobotProfile
@@ -87,13 +88,12 @@ _FULL_SHORTCUT_PROBABILITY = 0.3
 
 
 def resolve_planner_name(name: str) -> str:
-    """Return the canonical planner name (case-insensitive match) or raise ValueError."""
-    if name in PLANNERS:
-        return name
-    by_lower = {k.lower(): k for k in PLANNERS}
-    if name.lower() in by_lower:
-        return by_lower[name.lower()]
-    raise ValueError(unknown_choice("planner", name, PLANNERS))
+    """The canonical planner name (case-insensitive match) of a planner this OMPL wheel binds,
+    or ValueError listing the choices."""
+    canonical = scenario_planner_name(name)
+    if canonical not in PLANNERS:
+        raise ValueError(unknown_choice("planner", name, PLANNERS))
+    return canonical
 
 
 @dataclass(frozen=True, eq=False)

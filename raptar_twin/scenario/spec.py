@@ -66,6 +66,14 @@ PLANNER_NAMES = (
     "PRM", "PRMstar", "FMT", "BFMT", "KPIECE1", "BKPIECE1", "LBKPIECE1",
 )
 
+def resolve_planner_name(name: str) -> str:
+    """The canonical planner name (case-insensitive match) or ValueError listing the choices."""
+    by_lower = {n.lower(): n for n in PLANNER_NAMES}
+    if name.lower() not in by_lower:
+        raise ValueError(unknown_choice("planner", name, PLANNER_NAMES))
+    return by_lower[name.lower()]
+
+
 # Released lab script facts (robot base frame, metres).
 # The sphere centre is the home flange (x, y) at z = 0.125 m (DUT on the table).
 HOME_FLANGE_XY_M = (0.43712, 0.17257)
