@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from raptar_twin.backends.clock import SimClock, WallClock
-from raptar_twin.backends.netcheck import tcp_connect_problem
+from raptar_twin.backends.netcheck import CONNECT_TIMEOUT_S, tcp_connect_problem
 from raptar_twin.backends.protocols import (
     Clock,
     PhysicsStateSource,
@@ -45,8 +45,6 @@ if TYPE_CHECKING:
 
 TWIN = "twin"
 FRANKA_SCHEME = "franka://"
-#: Default time to reach the robot controller or the instrument (s).
-CONNECT_TIMEOUT_S = 5.0
 
 
 @dataclass

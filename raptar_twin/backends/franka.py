@@ -50,7 +50,7 @@ import numpy as np
 
 from raptar_twin.arm import N_JOINTS, RobotProfile
 from raptar_twin.backends.clock import WallClock
-from raptar_twin.backends.netcheck import tcp_connect_problem
+from raptar_twin.backends.netcheck import CONNECT_TIMEOUT_S, tcp_connect_problem
 from raptar_twin.errors import RobotFault, SafetyViolation, ScenarioError
 
 if TYPE_CHECKING:
@@ -67,7 +67,6 @@ else:
 
 URL_SCHEME = "franka"
 FCI_COMMAND_PORT = 1337  # libfranka's fixed command port (TCP); state/commands go over UDP
-CONNECT_TIMEOUT_S = 5.0
 
 # Joint-space tolerance franky reaches at the end of a motion, as ``wait_settled`` declares the arm
 # settled (every joint < SETTLE_SPEED_RAD_S for SETTLE_HOLD_S). Measured on franky-sim's FR3 over

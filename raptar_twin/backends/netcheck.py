@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import socket
 
+#: Default time to reach the robot controller or the instrument (s).
+CONNECT_TIMEOUT_S = 5.0
+
 
 def tcp_connect_problem(host: str, port: int, timeout_s: float) -> tuple[bool, str] | None:
     """None when something accepts a TCP connection on host:port within ``timeout_s``; else
