@@ -145,12 +145,8 @@ def cmd_report(args: argparse.Namespace) -> int:
     run_dir = Path(args.run_dir)
     run = report_run(run_dir, args.reference, min_reference_coverage=args.min_reference_coverage)
     metrics = run.metrics
-    if args.reference:
-        from raptar_twin.analysis.reference_csv import load_reference_csv
-        from raptar_twin.campaign.run import reference_coverage
-
-        matched, measured = reference_coverage(run.records, load_reference_csv(args.reference))
-        print(f"{args.reference}: covers {matched} of {measured} measured points")
+    for note in run.notes:
+        print(note)
     print(f"{run_dir / 'report.md'}: mae {_fmt(metrics.get('mae_db'))} dB, "
           f"rho {_fmt(metrics.get('pearson'))}, coverage {_fmt(metrics.get('coverage'))}")
     return EXIT_OK

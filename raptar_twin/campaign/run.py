@@ -119,14 +119,16 @@ def report_run(run_dir: str | Path, reference_csv: str | Path | None = None, *,
     from raptar_twin.analysis.reference_csv import load_reference_csv
 
     run = open_run(run_dir)
-    reference = None
+    reference, notes = None, ()
     if reference_csv is not None:
         reference = load_reference_csv(reference_csv)
-        _check_reference_coverage(run.records, reference, str(reference_csv),
-                                  min_reference_coverage)
+        matched, measured = _check_reference_coverage(run.records, reference, str(reference_csv),
+                                                      min_reference_coverage)
+        notes = (f"{reference_csv}: covers {matched} of {measured} measured points",)
     metrics = rundir.finish_run(run.run_dir, run.scenario, reference=reference,
                                 external=reference is not None)
-    return RunResult(run.run_dir, run.scenario, run.records, metrics, run.meta, run.lab_s)
+    return RunResult(run.run_dir, run.scenario, run.records, metrics, run.meta, run.lab_s,
+                     notes=notes)
 
 
 def reference_coverage(records: Iterable[PointRecord],
@@ -136,7 +138,9 @@ def reference_coverage(records: Iterable[PointRecord],
     return sum(r.key in reference for r in measured), len(measured)
 
 
-def _check_reference_coverage(records, reference, source: str, minimum: float) -> None:
+def _check_reference_coverage(records, reference, source: str,
+                              minimum: float) -> tuple[int, int]:
+    """(matched, measured) when the reference covers enough of the measured points."""
     if not 0.0 <= minimum <= 1.0:
         raise ScenarioError("<report>", "min_reference_coverage",
                             f"must be in [0, 1], got {minimum!r}")
@@ -145,6 +149,7 @@ def _check_reference_coverage(records, reference, source: str, minimum: float) -
         raise ScenarioError(source, "rows", f"covers {matched} of the run's {measured} measured "
                             f"points; at least {minimum:.0%} of them needed "
                             "(min_reference_coverage)")
+    return matched, measured
 
 
 def _lab_end_s(records: Iterable[PointRecord]) -> float:
