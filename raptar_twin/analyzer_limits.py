@@ -16,6 +16,9 @@ TRACE_TYPES = ("AVER", "MAXH", "MINH", "WRIT")
 DATA_FORMATS = ("ASC", "REAL,32")
 BYTE_ORDERS = ("NORM", "SWAP")  # NORM = big-endian (the X-series default)
 INPUT_PORTS = ("EMIX", "RF")  # EMIX = external (harmonic) mixer input, option EXM
+# Where the driver reads P_rx: the fetched trace (analyzed on the host) or marker 1 after a
+# peak search on the instrument (what the lab's manual scripts read).
+POWER_SOURCES = ("trace", "marker")
 # Waveguide bands of Keysight's external mixers (Hz); the WR-15 M1971V covers V band.
 MIXER_BANDS_HZ: dict[str, tuple[float, float]] = {
     "A": (26.5e9, 40e9),

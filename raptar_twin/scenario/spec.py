@@ -19,6 +19,7 @@ from typing import Any
 
 from raptar_twin.analyzer_limits import (
     MIXER_BANDS_HZ,
+    POWER_SOURCES,
     RBW_RANGE_HZ,
     REFERENCE_LEVEL_RANGE_DBM,
     SPAN_RANGE_HZ,
@@ -185,6 +186,7 @@ class AcquisitionSpec:
     power_min_dbm: float = -90.0  # link-budget bounds for the validity check
     power_max_dbm: float = -10.0
     timeout_s: float = 10.0
+    power_from: str = "trace"  # "trace": the fetched trace's peak; "marker": marker 1 peak search
 
 
 #: Metrics of a run summary that ``[expect]`` may bound two-sided: ``metric = [low, high]``.
@@ -498,6 +500,7 @@ def _acquisition(t: _Table) -> AcquisitionSpec:
         power_min_dbm=t.number("power_min_dbm", d.power_min_dbm),
         power_max_dbm=t.number("power_max_dbm", d.power_max_dbm),
         timeout_s=t.number("timeout_s", d.timeout_s, gt=0.0, le=600.0),
+        power_from=t.string("power_from", d.power_from, choices=POWER_SOURCES),
     )
     if spec.power_min_dbm >= spec.power_max_dbm:
         raise t.error("power_min_dbm", "must be below acquisition.power_max_dbm")

@@ -17,6 +17,7 @@ from raptar_twin.backends.pxa.emulator import (
     SCREEN_DEPTH_DB,
     StaticPoseSource,
     VirtualPXA,
+    find_peaks,
 )
 from raptar_twin.backends.pxa.scpi import auto_sweep_time_s
 from raptar_twin.cli import cmd_serve_analyzer
@@ -255,3 +256,142 @@ def test_random_draws_per_acquisition_do_not_depend_on_resent_settings():
     resumed.handle(":SENS:AVER:COUN 7")  # settings changes restart the hold: no draw may happen
     resumed.handle(":SENS:AVER:COUN 100")
     np.testing.assert_array_equal(sweep(first, 100), sweep(resumed, 100))
+
+
+# --- markers ---------------------------------------------------------------------------------
+def test_peak_search_is_the_trace_maximum_and_y_follows_the_live_trace():
+    e = emulator(noise=False)
+    t = sweep(e, 10)
+    e.handle(":CALC:MARK3:MAX")
+    assert ask(e, ":CALC:MARK3:STAT?") == "1" and ask(e, ":CALC:MARK3:MODE?") == "POS"
+    assert float(ask(e, ":CALC:MARK3:X?")) == pytest.approx(60.5e9)
+    assert float(ask(e, ":CALC:MARK3:Y?")) == pytest.approx(t.max(), abs=1e-6)  # ASCII: 10 digits
+    e.handle(":TRAC:CLE TRACE1")  # the marker reads the trace as it is now
+    assert float(ask(e, ":CALC:MARK3:Y?")) == pytest.approx(-10.0 - SCREEN_DEPTH_DB)
+
+
+def test_next_peak_is_the_highest_lower_peak_with_the_excursion():
+    e = emulator(seed=2)
+    e.handle(":TRAC1:TYPE WRIT")  # one noisy sweep: plenty of noise peaks
+    t = sweep(e, 1)
+    e.handle(":CALC:MARK1:MAX")
+    e.handle(":CALC:MARK1:MAX:NEXT")
+    assert ask(e, ":SYST:ERR?") == '+0,"No error"'
+    peaks = find_peaks(t)
+    below = [i for i in peaks if t[i] < t.max()]
+    expected = max(below, key=lambda i: t[i])
+    assert float(ask(e, ":CALC:MARK1:Y?")) == pytest.approx(t[expected], abs=1e-6)
+    assert float(ask(e, ":CALC:MARK1:X?")) == pytest.approx(60.49e9 + 20e3 * expected)
+
+
+def test_next_peak_without_a_lower_peak_queues_202_and_keeps_the_marker():
+    e = emulator(noise=False)  # one tone on a flat floor: no second peak
+    sweep(e, 1)
+    e.handle(":CALC:MARK1:MAX;:CALC:MARK1:MAX:NEXT")
+    assert ask(e, ":SYST:ERR?") == '+202,"No peak found"'
+    assert float(ask(e, ":CALC:MARK1:X?")) == pytest.approx(60.5e9)
+    assert int(ask(e, "*ESR?")) & 8  # a device-dependent error
+
+
+def test_find_peaks_applies_the_excursion_on_both_sides():
+    t = np.full(101, -70.0)
+    t[20], t[60], t[61], t[90] = -20.0, -40.0, -41.0, -66.0  # -66 rises only 4 dB: no peak
+    t[99], t[100] = -35.0, -30.0  # rising into the edge: no fall on the right
+    assert list(find_peaks(t)) == [20, 60]
+
+
+def test_marker_x_snaps_to_a_trace_point_and_off_markers_answer_nan():
+    e = emulator(noise=False)
+    assert ask(e, ":CALC:MARK2:Y?") == ask(e, ":CALC:MARK2:X?") == "+9.91000000000000E+037"
+    e.handle(":CALC:MARK2:X 60.500011 GHz")  # points every 20 kHz
+    assert float(ask(e, ":CALC:MARK2:X?")) == pytest.approx(60.50002e9)
+    e.handle(":CALC:MARK2:X 70 GHz")  # beyond the sweep: clipped to its end
+    assert float(ask(e, ":CALC:MARK2:X?")) == pytest.approx(60.51e9)
+    assert ask(e, ":SYST:ERR?") == '-222,"Data out of range"'
+    e.handle(":CALC:MARK2:STAT OFF;:CALC:MARK4:STAT ON")
+    assert ask(e, ":CALC:MARK2:MODE?") == "OFF"
+    assert float(ask(e, ":CALC:MARK4:X?")) == pytest.approx(60.5e9)  # a new marker: center of the screen
+    e.handle(":CALC:MARK:AOFF")
+    assert ask(e, ":CALC:MARK4:STAT?") == "0"
+    e.handle(":CALC:MARK1:MODE DELTa")
+    e.handle(":CALC:MARK1:TRAC 2")
+    assert ask(e, ":SYST:ERR?").startswith("-224,") and ask(e, ":SYST:ERR?").startswith("-224,")
+    e.handle(":CALC:MARK13:MAX")
+    assert ask(e, ":SYST:ERR?") == '-114,"Header suffix out of range"'
+
+
+# --- status reporting --------------------------------------------------------------------------
+@pytest.mark.parametrize("command,bit", [
+    (":FOO", 32),  # -113 command error
+    (":SENS:BAND:RES fast", 32),  # -104 data type error is a command error too
+    (":SENS:BAND:RES 1e9", 16),  # -222 execution error
+    (":SWE:TIME 1", 16),  # -221
+    (":CALC:MARK1:MAX;:CALC:MARK1:MAX:NEXT", 8),  # +202 device-dependent (noise-free: no next peak)
+])
+def test_errors_set_their_event_status_bit_and_esr_reads_and_clears(command, bit):
+    e = emulator(noise=False)
+    sweep(e, 1)
+    e.handle("*CLS")
+    assert ask(e, "*ESR?") == "0" and ask(e, "*STB?") == "0"
+    e.handle(command)
+    assert int(ask(e, "*STB?")) & 4  # error queue not empty
+    assert int(ask(e, "*ESR?")) == bit
+    assert ask(e, "*ESR?") == "0"
+    e.handle(":SYST:ERR:ALL?")
+    assert ask(e, "*STB?") == "0"
+
+
+def test_status_byte_summaries_and_enable_masks():
+    e = emulator()
+    assert int(ask(e, "*ESR?")) & 128  # power on
+    e.handle("*ESE 32;*SRE 32")
+    e.handle("*RST")  # the enable registers survive a reset
+    assert ask(e, "*ESE?;*SRE?") == "32;32"
+    e.handle(":FOO")
+    assert int(ask(e, "*STB?")) == 4 | 32 | 64  # error queue, ESB, MSS
+    assert ask(e, "*IDN?;*STB?").endswith(";" + str(4 | 16 | 32 | 64))  # a reply waits: MAV
+    e.handle("*CLS")
+    assert ask(e, "*STB?") == "0"
+    e.handle("*ESE 300")
+    assert ask(e, ":SYST:ERR?") == '-222,"Data out of range"' and ask(e, "*ESE?") == "32"
+
+
+def test_opc_sets_the_operation_complete_bit_when_the_sweeps_are_done():
+    e = emulator()
+    e.handle("*CLS;:SENS:AVER:COUN 10;:INIT:IMM;*OPC")
+    assert ask(e, "*ESR?") == "0"  # sweeping
+    e.clock.sleep(10 * e.sweep_time_s)
+    assert ask(e, "*ESR?") == "1"
+    assert ask(e, "*ESR?") == "0"
+
+
+def test_abort_ends_a_single_sequence_early():
+    e = emulator()
+    e.handle(":SENS:AVER:COUN 100;:INIT:IMM")
+    e.clock.sleep(3.5 * e.sweep_time_s)
+    e.handle(":ABOR")
+    t0 = e.clock.now_s()
+    assert ask(e, "*OPC?") == "1" and e.clock.now_s() == t0  # nothing left to wait for
+
+
+def test_syst_err_all_drains_the_queue_in_order():
+    e = emulator()
+    e.handle(":FOO;:SENS:BAND:RES 1e9")
+    assert ask(e, ":SYST:ERR:ALL?") == '-113,"Undefined header",-222,"Data out of range"'
+    assert ask(e, ":SYST:ERR:ALL?") == '+0,"No error"'
+
+
+def test_binary_blocks_carry_the_ascii_values_in_either_byte_order():
+    e = emulator(noise=False)
+    sweep(e, 1)
+    text = trace(e)
+    e.handle(":FORM REAL,32")
+    for order, fmt in (("NORMal", ">"), ("SWAPped", "<")):
+        e.handle(f":FORM:BORD {order}")
+        block = e.handle(":TRAC? TRACE1")
+        assert block[:6] == b"#44004"  # 4 digits of length, 1001 floats
+        np.testing.assert_allclose(struct.unpack(f"{fmt}1001f", block[6:]), text, atol=1e-4)
+    e.handle(":FORM ASCii")
+    assert ask(e, ":FORM?") == "ASC,8"
+    e.handle(":FORM REAL,64")
+    assert ask(e, ":SYST:ERR?") == '-224,"Illegal parameter value"'

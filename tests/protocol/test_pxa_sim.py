@@ -5,7 +5,11 @@ from __future__ import annotations
 import pytest
 
 from raptar_twin.backends.clock import SimClock
-from raptar_twin.backends.pxa.driver import SIM_MALFORMED_RESOURCE, PxaAnalyzer
+from raptar_twin.backends.pxa.driver import (
+    SIM_MALFORMED_RESOURCE,
+    SIM_RESOURCE,
+    PxaAnalyzer,
+)
 from raptar_twin.backends.pxa.scpi import AnalyzerSettings
 from raptar_twin.errors import InstrumentError
 
@@ -174,3 +178,30 @@ def test_expected_protocol_fails_on_unused_and_unexpected_exchanges(sim_pxa):
     with pytest.raises(AssertionError, match="exchange 0"):
         with expected_protocol(sim_pxa, [("*IDN?", "someone else")]):
             sim_pxa.identify()
+
+
+MARKER_SETTINGS = AnalyzerSettings(sweep_points=11, power_from="marker")
+MARKER_CONFIGURE = CONFIGURE_SCRIPT[:-2] + [(":CALC:MARK1:MODE POS", None), (":CALC:MARK1:TRAC 1", None),
+                                            *CONFIGURE_SCRIPT[-2:]]
+MARKER_READ = [(":CALC:MARK1:X?", "+6.05000000000000E+010"), (":CALC:MARK1:Y?", "-2.77800000000000E+001")]
+
+
+def test_marker_power_configure_and_acquire_exact_script(sim_pxa):
+    """power_from = "marker": configure puts a normal marker 1 on trace 1; acquire fetches the
+    trace as before (noise floor, record) and reads P_rx from marker 1 after a peak search."""
+    with expected_protocol(sim_pxa, MARKER_CONFIGURE):
+        sim_pxa.configure(MARKER_SETTINGS)
+    acquire = [(":SENS:AVER:COUN 20", None), (":TRAC:CLE TRACE1", None), (":INIT:IMM", None), NO_ERROR,
+               ("*OPC?", "1"), (":TRAC:DATA? TRACE1", SIM_TRACE), (":CALC:MARK1:MAX", None), *MARKER_READ]
+    with expected_protocol(sim_pxa, acquire):
+        a = sim_pxa.acquire(0.02, SimClock())
+    assert (a.power_dbm, a.freq_hz, a.hold_count) == (-27.78, 60.5e9, 20)
+    assert a.noise_floor_dbm == pytest.approx(-69.99)
+    assert sim_pxa.read_settings() == MARKER_SETTINGS  # the extraction reads back as configured
+
+
+def test_marker_at_fc_places_the_marker_instead_of_searching():
+    with PxaAnalyzer(SIM_RESOURCE, timeout_s=SIM_TIMEOUT_S, power_extraction="center") as pxa:
+        pxa.configure(MARKER_SETTINGS)
+        with expected_protocol(pxa, [(":CALC:MARK1:X 60500000000.0", None), *MARKER_READ]):
+            assert pxa.read_marker(MARKER_SETTINGS) == (-27.78, 60.5e9)

@@ -98,3 +98,38 @@ def test_peak_extraction_finds_an_off_centre_tone(bench_quiet, offset_hz):
     assert a.power_dbm == pytest.approx(expected, abs=NOISE_OFF_TOL_DB)
     centre_bin = a.trace_dbm[settings.sweep_points // 2]
     assert a.power_dbm - centre_bin > 3.0  # the centre bin is well down the RBW skirt
+
+
+@pytest.mark.parametrize("fmt", ["ASC", "REAL,32"])
+@pytest.mark.parametrize("offset_hz", [0.0, 1.37e6])
+def test_marker_and_trace_power_agree_noise_off(bench_quiet, fmt, offset_hz):
+    """power_from = "marker" (peak search on the instrument) reads what the trace analysis reads,
+    within 0.01 dB, at the same frequency, over pyvisa-py and the real socket."""
+    b = bench_quiet
+    center_hz = b.model.config.freq_hz - offset_hz
+    readings = {}
+    for source in ("trace", "marker"):
+        settings = AnalyzerSettings(center_hz=center_hz, data_format=fmt, power_from=source)
+        b.pxa.configure(settings)
+        assert b.pxa.read_settings() == settings
+        readings[source] = b.pxa.acquire(1.0, b.clock)
+    trace, marker = readings["trace"], readings["marker"]
+    expected = b.model.received_power_dbm(*probe_on_boresight(0.05), None)
+    assert marker.power_dbm == pytest.approx(trace.power_dbm, abs=NOISE_OFF_TOL_DB)
+    assert marker.power_dbm == pytest.approx(expected, abs=NOISE_OFF_TOL_DB)
+    assert marker.freq_hz == pytest.approx(trace.freq_hz, abs=1.0)
+    assert marker.noise_floor_dbm == pytest.approx(trace.noise_floor_dbm, abs=NOISE_OFF_TOL_DB)
+    assert b.pxa.pop_errors() == []
+
+
+def test_marker_at_fc_agrees_with_the_trace_point_at_fc(bench_quiet):
+    from raptar_twin.backends.pxa.driver import PxaAnalyzer
+
+    b = bench_quiet
+    readings = {}
+    with PxaAnalyzer(b.server.resource_string, timeout_s=2.0, power_extraction="center") as pxa:
+        for source in ("trace", "marker"):
+            pxa.configure(AnalyzerSettings(center_hz=60.501e9, power_from=source))
+            readings[source] = pxa.acquire(1.0, b.clock)
+    assert readings["marker"].freq_hz == pytest.approx(60.501e9)
+    assert readings["marker"].power_dbm == pytest.approx(readings["trace"].power_dbm, abs=NOISE_OFF_TOL_DB)

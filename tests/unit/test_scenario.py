@@ -56,6 +56,8 @@ BAD_CASES = {
     "bad_toml": ("name = [", "<toml>", "not valid TOML"),
     "dphi_not_dividing": (GOOD.replace("dphi_deg = 10", "dphi_deg = 7"),
                           "grid.shells[0].dphi_deg", "divide 360"),
+    "unknown_power_from": (GOOD + '[acquisition]\npower_from = "peak"\n', "acquisition.power_from",
+                           "unknown value 'peak'; valid choices: marker, trace"),
 }
 
 
@@ -71,6 +73,14 @@ def test_bad_scenario_exits_2_with_one_line_naming_the_field(case, tmp_path):
     assert lines[0].startswith(f"error: {path}: {field}: ")
     assert problem in lines[0]
     assert "Traceback" not in result.stderr and result.stdout == ""
+
+
+def test_power_from_defaults_to_the_trace_and_reaches_the_analyzer_settings():
+    from raptar_twin.campaign.controller import analyzer_settings
+
+    assert parse_scenario(GOOD).acquisition.power_from == "trace"
+    marker = parse_scenario(GOOD + '[acquisition]\npower_from = "marker"\n')
+    assert analyzer_settings(marker).power_from == "marker"
 
 
 def test_missing_file_is_bad_input(tmp_path):

@@ -15,7 +15,9 @@ Acquisition (Algorithm 2, single-sweep mode): ``:TRAC:CLE TRACE1`` (restart MAX 
 ``:INIT:IMM`` (a sequence of ``:AVER:COUN`` sweeps covering the dwell, at most 10000),
 ``:SYST:ERR?`` (sync point: the trigger was processed and accepted), dwell on the caller's clock,
 ``*OPC?`` (sequence done), ``:TRAC:DATA? TRACE1``, then P_rx = trace peak (or the point at fc) —
-see :func:`analyzer_types.analyze_trace`.
+see :func:`analyzer_types.analyze_trace`. With ``AnalyzerSettings.power_from = "marker"`` P_rx and
+its frequency come from marker 1 instead (``:CALC:MARK1:MAX``, ``:CALC:MARK1:X?``, ``:CALC:MARK1:Y?``,
+as the lab's manual scripts read it); the trace is still fetched, for the noise floor and the record.
 """
 
 from __future__ import annotations
@@ -47,6 +49,7 @@ from raptar_twin.analyzer_limits import (
 )
 from raptar_twin.backends.protocols import Clock
 from raptar_twin.backends.pxa.scpi import (
+    PLAUSIBLE_TRACE_DBM,
     POWER_EXTRACTIONS,
     Acquisition,
     AnalyzerSettings,
@@ -296,6 +299,9 @@ class PxaAnalyzer:
         self.reference_level_dbm = s.reference_level_dbm
         self.data_format = s.data_format
         self.byte_order = "NORM"
+        if s.power_from == "marker":
+            self._write(":CALC:MARK1:MODE POS")  # a normal marker ...
+            self._write(":CALC:MARK1:TRAC 1")  # ... on the MAX-HOLD trace
         errors = self.pop_errors()
         if errors:
             raise InstrumentError(f"analyzer {self.resource!r} rejected the configuration: {'; '.join(errors)}")
@@ -312,6 +318,8 @@ class PxaAnalyzer:
             center_hz=self.center_hz, span_hz=self.span_hz, rbw_hz=self.rbw_hz, vbw_hz=self.vbw_hz,
             detector=self.detector, trace_type=self.trace_type, sweep_points=self.sweep_points,
             reference_level_dbm=self.reference_level_dbm, data_format=self.data_format,
+            # how the driver extracts P_rx, not an instrument state: as configured
+            power_from=self._settings.power_from if self._settings else AnalyzerSettings().power_from,
         )
         try:
             return AnalyzerSettings(**values)
@@ -355,8 +363,25 @@ class PxaAnalyzer:
                                                           self.power_extraction)
         except ValueError as exc:
             raise InstrumentError(f"analyzer {self.resource!r}: malformed trace: {exc}") from None
+        if s.power_from == "marker":
+            power_dbm, freq_hz = self.read_marker(s)
         return Acquisition(power_dbm, freq_hz, tuple(float(v) for v in trace), self._sweep_time, count,
                            s.center_hz, s.span_hz, s.rbw_hz, floor_dbm, started_s, clock.now_s())
+
+    def read_marker(self, settings: AnalyzerSettings) -> tuple[float, float]:
+        """(power_dbm, freq_hz) of marker 1 after a peak search (or placed at fc for the "center"
+        extraction); InstrumentError unless both are finite and the level is displayable."""
+        if self.power_extraction == "peak":
+            self._write(":CALC:MARK1:MAX")
+        else:
+            self._write(f":CALC:MARK1:X {format_number(settings.center_hz)}")
+        freq_hz = self._query_parsed(":CALC:MARK1:X?", parse_number, "marker 1 frequency")
+        power_dbm = self._query_parsed(":CALC:MARK1:Y?", parse_number, "marker 1 level")
+        low, high = PLAUSIBLE_TRACE_DBM
+        if not low <= power_dbm <= high:
+            raise InstrumentError(f"analyzer {self.resource!r}: marker 1 level {power_dbm:g} dBm is "
+                                  f"outside [{low:g}, {high:g}] dBm")
+        return float(power_dbm), float(freq_hz)
 
     def fetch_trace(self) -> np.ndarray:
         """Trace 1 in dBm; InstrumentError unless it has exactly ``sweep_points`` finite values."""

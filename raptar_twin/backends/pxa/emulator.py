@@ -3,13 +3,18 @@
 The same driver (``backends.pxa.driver``) talks to it over pyvisa-py as to the real instrument. What is
 modeled, and how:
 
-* **Command subset** (long or short SCPI forms, case-insensitive, optional ``[:SENSe]``):
-  ``*IDN? *RST *CLS *OPC? *WAI :SYST:ERR?``, ``:INIT:CONT :INIT:IMM :INIT:REST``,
-  ``:FREQ:CENT :FREQ:SPAN :BAND:RES :BAND:VID :DET:TRAC<n> :TRAC<n>:TYPE :SWE:POIN :SWE:TIME?
-  :AVER:COUN :DISP:WIND:TRAC:Y:RLEV :FORM:DATA :FORM:BORD :FEED :MIX:BAND``,
-  ``:TRAC:CLE TRACE<n>``, ``:TRAC:DATA? TRACE<n>``. Unknown headers queue -113 "Undefined
-  header"; bad values -104/-109/-224; out-of-range numbers are clipped and queue -222 (the
-  center frequency is limited to the mixer band with ``:FEED EMIX``, to 50 GHz on the RF input).
+* **Command subset**: every header of ``VirtualPXA.commands``, listed in ``docs/scpi.md`` (the
+  conformance test parses that table). Headers are in manual notation (``[:SENSe]:BANDwidth|BWIDth
+  [:RESolution]``): long or short forms, case-insensitive, optional nodes, aliases, numeric
+  suffixes (``MARKer<n>``, 1..12); a compound message's header without a leading colon continues
+  the previous header's path (SCPI-1999 Vol. 1, program headers). Unknown headers queue -113
+  "Undefined header", a suffix out of range -114; bad values -104/-109/-224; out-of-range numbers
+  are clipped and queue -222 (the center frequency is limited to the mixer band with ``:FEED
+  EMIX``, to 50 GHz on the RF input). Errors set the IEEE 488.2 event status bits (-1xx command,
+  -2xx execution, -3xx and positive device-dependent, -4xx query) that ``*ESR?`` reads and clears.
+* **Markers 1..12** on trace 1: peak search (highest point), next peak (the highest peak below the
+  marker that falls by the 6 dB peak excursion on both sides, else +202 "No peak found"), X set
+  (snapped to the nearest trace point) and query, Y = the trace at the marker, live.
 * **Sweeps on the twin clock.** Sweep time is ``K * span / (RBW * min(RBW, VBW))`` (swept-filter
   settling, K = 2) but at least 1 us per trace point. Single mode (``:INIT:CONT 0``): ``:INIT:IMM``
   starts a sequence of ``:AVER:COUN`` sweeps (1 for a WRITE trace); ``*OPC?`` returns when it is
@@ -31,6 +36,7 @@ modeled, and how:
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 import struct
@@ -94,25 +100,44 @@ class ScpiError(Exception):
         self.code, self.message = code, message
 
 
+SUFFIX = "<n>"  # a node that takes a numeric suffix ('MARKer<n>': MARK, MARK1 .. MARKER12)
+
+
+def _keyword_forms(keyword: str) -> set[str]:
+    """'FREQuency' -> {'FREQUENCY', 'FREQ'}: the long form and the short form (its capitals)."""
+    return {keyword.upper(), "".join(ch for ch in keyword if ch.isupper() or ch.isdigit())}
+
+
 def _node_regex(node: str) -> str:
-    """'FREQuency' -> (?:FREQUENCY|FREQ); a trailing '#' allows a numeric suffix (captured)."""
-    suffix = node.endswith("#")
-    node = node.rstrip("#")
-    short = "".join(ch for ch in node if ch.isupper() or ch.isdigit() or ch == "*")
-    alts = sorted({node.upper(), short}, key=len, reverse=True)
+    """'BANDwidth|BWIDth' -> (?:BANDWIDTH|BWIDTH|BAND|BWID); a trailing '<n>' takes a numeric
+    suffix (captured)."""
+    suffix = node.endswith(SUFFIX)
+    node = node.removesuffix(SUFFIX)
+    alts = sorted(set().union(*(_keyword_forms(k) for k in node.split("|"))), key=len, reverse=True)
     rx = "(?:" + "|".join(re.escape(a) for a in alts) + ")"
     return rx + r"(\d*)" if suffix else rx
 
 
 def compile_header(pattern: str) -> re.Pattern[str]:
-    """Compile a manual-style header like '[:SENSe]:DETector:TRACe#' to an anchored regex."""
+    """Compile a manual-style header like '[:SENSe]:DETector:TRACe<n>' to an anchored regex."""
     if pattern.startswith("*"):
         return re.compile("^" + re.escape(pattern.upper()) + "$")
     pieces = []
-    for optional, node in re.findall(r"(\[?):([A-Za-z#]+)\]?", pattern):
+    for optional, node in re.findall(r"(\[?):([A-Za-z|<>]+)\]?", pattern):
         piece = ":" + _node_regex(node)
         pieces.append(f"(?:{piece})?" if optional else piece)
     return re.compile("^" + "".join(pieces) + "$")
+
+
+@dataclass(frozen=True)
+class ScpiCommand:
+    """One supported header in manual notation (as ``docs/scpi.md`` lists it) and its handler:
+    ``handler(arg, query)``, or ``handler(suffix, arg, query)`` when ``per_suffix``."""
+
+    header: str
+    handler: Callable[..., bytes | str | None]
+    suffixes: tuple[int, int] = (1, 1)  # valid numeric suffixes of the '<n>' node (none = 1)
+    per_suffix: bool = False
 
 
 _NUMBER = re.compile(r"^([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*([A-Za-z]*)$")
@@ -164,6 +189,77 @@ def _bool(arg: str) -> bool:
         raise ScpiError(-224, "Illegal parameter value") from None
 
 
+def _data_format(arg: str) -> str:
+    """ASCii (the ",8" the instrument answers may be sent back) or REAL,32; REAL,64 and INTeger,32
+    exist on the X-series but are not modeled."""
+    key = arg.strip().upper().replace(" ", "")
+    if not key:
+        raise ScpiError(-109, "Missing parameter")
+    if key in ("ASC", "ASCII", "ASC,8", "ASCII,8"):
+        return "ASC"
+    if key == "REAL,32":
+        return "REAL,32"
+    raise ScpiError(-224, "Illegal parameter value")
+
+
+def _mask(arg: str) -> int:
+    """An IEEE 488.2 register mask: a number rounded to an integer, 0..255 (else -222)."""
+    v = round(_parse_number(arg))
+    if not 0 <= v <= 255:
+        raise ScpiError(-222, "Data out of range")
+    return int(v)
+
+
+# IEEE 488.2 (11.5.1) standard event status register bits.
+ESR_OPC, ESR_QUERY_ERROR, ESR_DEVICE_ERROR = 1, 4, 8
+ESR_EXECUTION_ERROR, ESR_COMMAND_ERROR, ESR_PON = 16, 32, 128
+# Status byte (IEEE 488.2 11.2; Keysight X-series: bit 2 = error/event queue not empty).
+STB_ERROR_QUEUE, STB_MAV, STB_ESB, STB_MSS = 4, 16, 32, 64
+MARKERS = 12
+PEAK_EXCURSION_DB = 6.0  # X-series preset peak excursion, the criterion of next-peak searches
+SCPI_NAN_REPLY = "+9.91000000000000E+037"  # what an off marker's X/Y answers
+
+
+def esr_bit(code: int) -> int:
+    """The event status bit an error code sets: -1xx command, -2xx execution, -4xx query,
+    -3xx and positive (device-specific) device-dependent."""
+    if -199 <= code <= -100:
+        return ESR_COMMAND_ERROR
+    if -299 <= code <= -200:
+        return ESR_EXECUTION_ERROR
+    if -499 <= code <= -400:
+        return ESR_QUERY_ERROR
+    return ESR_DEVICE_ERROR if code != 0 else 0
+
+
+def find_peaks(trace_db: np.ndarray, excursion_db: float = PEAK_EXCURSION_DB) -> np.ndarray:
+    """Indices of the peaks of a trace: local maxima that fall by at least ``excursion_db`` on
+    both sides before the trace rises above them again (a trace edge is no fall)."""
+    t = np.asarray(trace_db, dtype=float)
+    if t.size < 3:
+        return np.zeros(0, dtype=int)
+    candidates = np.flatnonzero((t[1:-1] > t[:-2]) & (t[1:-1] >= t[2:])) + 1
+
+    def falls(i: int, step: int) -> bool:
+        j = i + step
+        while 0 <= j < t.size:
+            if t[j] > t[i]:
+                return False
+            if t[i] - t[j] >= excursion_db:
+                return True
+            j += step
+        return False
+
+    return np.array([i for i in candidates if falls(i, -1) and falls(i, 1)], dtype=int)
+
+
+@dataclass
+class _Marker:
+    mode: str = "OFF"  # "POS" (normal) or "OFF"
+    x_hz: float = 0.0
+    trace: int = 1
+
+
 @dataclass
 class _State:
     center_hz: float = 13.255e9  # X-series preset values
@@ -195,18 +291,16 @@ class _Param:
 _PARAMS: dict[str, _Param] = {
     "[:SENSe]:FREQuency:CENTer": _Param("center_hz", _parse_number, _format_nr3, *CENTER_RANGE_HZ, True),
     "[:SENSe]:FREQuency:SPAN": _Param("span_hz", _parse_number, _format_nr3, *SPAN_RANGE_HZ, True),
-    "[:SENSe]:BANDwidth:RESolution": _Param("rbw_hz", _parse_number, _format_nr3, *RBW_RANGE_HZ),
-    "[:SENSe]:BWIDth:RESolution": _Param("rbw_hz", _parse_number, _format_nr3, *RBW_RANGE_HZ),
-    "[:SENSe]:BANDwidth:VIDeo": _Param("vbw_hz", _parse_number, _format_nr3, *VBW_RANGE_HZ),
-    "[:SENSe]:BWIDth:VIDeo": _Param("vbw_hz", _parse_number, _format_nr3, *VBW_RANGE_HZ),
-    "[:SENSe]:DETector:TRACe#": _Param("detector", _enum(("AVERage", "NEGative", "NORMal", "POSitive",
-                                                          "SAMPle", "QPEak", "EAVerage", "RAVerage")), str),
-    ":TRACe#:TYPE": _Param("trace_type", _enum(("WRITe", "AVERage", "MAXHold", "MINHold")), str),
+    "[:SENSe]:BANDwidth|BWIDth[:RESolution]": _Param("rbw_hz", _parse_number, _format_nr3, *RBW_RANGE_HZ),
+    "[:SENSe]:BANDwidth|BWIDth:VIDeo": _Param("vbw_hz", _parse_number, _format_nr3, *VBW_RANGE_HZ),
+    "[:SENSe]:DETector:TRACe<n>": _Param("detector", _enum(("AVERage", "NEGative", "NORMal", "POSitive",
+                                                            "SAMPle", "QPEak", "EAVerage", "RAVerage")), str),
+    ":TRACe<n>:TYPE": _Param("trace_type", _enum(("WRITe", "AVERage", "MAXHold", "MINHold")), str),
     "[:SENSe]:SWEep:POINts": _Param("sweep_points", _parse_number, lambda v: str(int(v)), *SWEEP_POINTS_RANGE, True),
     "[:SENSe]:AVERage:COUNt": _Param("hold_count", _parse_number, lambda v: str(int(v)), *HOLD_COUNT_RANGE),
-    ":DISPlay:WINDow#:TRACe:Y[:SCALe]:RLEVel": _Param("reference_level_dbm", _parse_number, _format_nr3,
-                                                       *REFERENCE_LEVEL_RANGE_DBM),
-    ":FORMat[:TRACe][:DATA]": _Param("data_format", _enum(("ASCii", "REAL,32")),
+    ":DISPlay:WINDow<n>:TRACe:Y[:SCALe]:RLEVel": _Param("reference_level_dbm", _parse_number, _format_nr3,
+                                                         *REFERENCE_LEVEL_RANGE_DBM),
+    ":FORMat[:TRACe][:DATA]": _Param("data_format", _data_format,
                                      lambda v: "ASC,8" if v == "ASC" else str(v)),
     ":FORMat:BORDer": _Param("byte_order", _enum(("NORMal", "SWAPped")), str),
     "[:SENSe]:FEED": _Param("input_port", _enum(("RF", "EMIXer")), str),
@@ -214,6 +308,7 @@ _PARAMS: dict[str, _Param] = {
     ":INITiate:CONTinuous": _Param("continuous", _bool, lambda v: "1" if v else "0"),
 }
 _INT_ATTRS = {"sweep_points", "hold_count"}
+_TRANSFER_ATTRS = {"data_format", "byte_order"}
 
 
 class VirtualPXA:
@@ -227,22 +322,53 @@ class VirtualPXA:
         self._drift = OuDrift(model.config.dut_drift_sigma_db, model.config.dut_drift_tau_s, rng)
         self._answering = True
         self._trace_fault: str | None = None
-        self._params = [(compile_header(p), spec) for p, spec in _PARAMS.items()]
-        self._commands: list[tuple[re.Pattern[str], Callable[[str, bool], bytes | str | None]]] = [
-            (compile_header("*IDN"), self._idn),
-            (compile_header("*RST"), self._rst),
-            (compile_header("*CLS"), self._cls),
-            (compile_header("*OPC"), self._opc),
-            (compile_header("*WAI"), self._wai),
-            (compile_header(":SYSTem:ERRor[:NEXT]"), self._syst_err),
-            (compile_header(":INITiate[:IMMediate]"), self._init_imm),
-            (compile_header(":INITiate:RESTart"), self._init_imm),
-            (compile_header("[:SENSe]:SWEep:TIME"), self._sweep_time),
-            (compile_header(":TRACe:CLEar"), self._trace_clear),
-            (compile_header(":TRACe[:DATA]"), self._trace_data),
+        markers = (1, MARKERS)
+        commands = [
+            ScpiCommand("*IDN", self._idn),
+            ScpiCommand("*RST", self._rst),
+            ScpiCommand("*CLS", self._cls),
+            ScpiCommand("*OPC", self._opc),
+            ScpiCommand("*WAI", self._wai),
+            ScpiCommand("*ESR", self._esr_query),
+            ScpiCommand("*ESE", self._ese_cmd),
+            ScpiCommand("*SRE", self._sre_cmd),
+            ScpiCommand("*STB", self._stb_query),
+            ScpiCommand(":ABORt", self._abort),
+            ScpiCommand(":SYSTem:ERRor[:NEXT]", self._syst_err),
+            ScpiCommand(":SYSTem:ERRor:ALL", self._syst_err_all),
+            ScpiCommand(":INITiate[:IMMediate]", self._init_imm),
+            ScpiCommand(":INITiate:RESTart", self._init_imm),
+            ScpiCommand("[:SENSe]:SWEep:TIME", self._sweep_time),
+            ScpiCommand(":TRACe:CLEar", self._trace_clear),
+            ScpiCommand(":TRACe[:DATA]", self._trace_data),
+            ScpiCommand(":CALCulate:MARKer<n>:MAXimum", self._marker_max, markers, True),
+            ScpiCommand(":CALCulate:MARKer<n>:MAXimum:NEXT", self._marker_next, markers, True),
+            ScpiCommand(":CALCulate:MARKer<n>:X", self._marker_x, markers, True),
+            ScpiCommand(":CALCulate:MARKer<n>:Y", self._marker_y, markers, True),
+            ScpiCommand(":CALCulate:MARKer<n>:STATe", self._marker_state, markers, True),
+            ScpiCommand(":CALCulate:MARKer<n>:MODE", self._marker_mode, markers, True),
+            ScpiCommand(":CALCulate:MARKer<n>:TRACe", self._marker_trace, markers, True),
+            ScpiCommand(":CALCulate:MARKer:AOFF", self._marker_aoff),
         ]
+        commands += [ScpiCommand(header, functools.partial(self._set_or_query, spec))
+                     for header, spec in _PARAMS.items()]
+        self._table = [(compile_header(c.header), c) for c in commands]
         self.errors: deque[str] = deque()
+        self._esr = ESR_PON  # power on; *ESE/*SRE survive *RST (IEEE 488.2 10.32)
+        self._ese = 0
+        self._sre = 0
+        self._opc_armed = False
+        self._mav = False
         self._reset()
+
+    @property
+    def commands(self) -> tuple[ScpiCommand, ...]:
+        """Every supported header (the rows of docs/scpi.md)."""
+        return tuple(c for _, c in self._table)
+
+    def commands_for(self, header: str) -> list[ScpiCommand]:
+        """The commands an absolute header (no '?', no argument) resolves to (one, or none)."""
+        return [c for rx, c in self._table if rx.match(header.strip().upper())]
 
     # --- fault injection (test API of the emulator itself) -----------------------------------
     @property
@@ -272,6 +398,8 @@ class VirtualPXA:
         self._hold_done = 0
         self._jitter_db: float | None = None
         self._trace_mw = self._bottom_trace()
+        self._markers = [_Marker() for _ in range(MARKERS)]
+        self._opc_armed = False  # *RST idles the operation-complete detection (IEEE 488.2 10.32)
         if self.state.continuous:
             self._start_sequence()
 
@@ -289,11 +417,13 @@ class VirtualPXA:
             self._push_error(code, message)
 
     def _push_error(self, code: int, message: str) -> None:
+        self._esr |= esr_bit(code)
         if len(self.errors) >= ERROR_QUEUE_LENGTH - 1:
             if len(self.errors) == ERROR_QUEUE_LENGTH - 1:
                 self.errors.append('-350,"Queue overflow"')
+                self._esr |= esr_bit(-350)
             return
-        self.errors.append(f'{code},"{message}"')
+        self.errors.append(f'{code:+d},"{message}"' if code > 0 else f'{code},"{message}"')
 
     def _restart_hold(self) -> None:
         # The jitter of the new hold is drawn when its first sweep materializes, so only sweeps
@@ -374,6 +504,8 @@ class VirtualPXA:
         if query:
             return self._undefined()
         self.errors.clear()
+        self._esr = 0
+        self._opc_armed = False
         return None
 
     def _wait_sequence(self) -> None:
@@ -384,11 +516,61 @@ class VirtualPXA:
                 self.clock.sleep(remaining)
             self._materialize()
 
+    def _sequence_pending(self) -> bool:
+        """A single-sweep sequence still running (continuous sweeping is never 'pending')."""
+        self._materialize()
+        return self._seq_active and math.isfinite(self._seq_total)
+
     def _opc(self, arg: str, query: bool):
-        if not query:
-            return None  # *OPC (set the OPC bit): accepted, no status model
+        if not query:  # set ESR bit 0 once the pending sweeps are done (checked when status is read)
+            self._opc_armed = True
+            self._update_opc()
+            return None
         self._wait_sequence()
         return "1"
+
+    def _update_opc(self) -> None:
+        if self._opc_armed and not self._sequence_pending():
+            self._esr |= ESR_OPC
+            self._opc_armed = False
+
+    def _esr_query(self, arg: str, query: bool):
+        if not query:
+            return self._undefined()
+        self._update_opc()
+        value, self._esr = self._esr, 0  # reading clears the register
+        return str(value)
+
+    def _ese_cmd(self, arg: str, query: bool):
+        if query:
+            return str(self._ese)
+        self._ese = _mask(arg)
+        return None
+
+    def _sre_cmd(self, arg: str, query: bool):
+        if query:
+            return str(self._sre)
+        self._sre = _mask(arg) & ~STB_MSS  # bit 6 of the enable register is ignored
+        return None
+
+    def _stb_query(self, arg: str, query: bool):
+        if not query:
+            return self._undefined()
+        self._update_opc()
+        stb = (STB_ERROR_QUEUE if self.errors else 0) | (STB_MAV if self._mav else 0)
+        stb |= STB_ESB if self._esr & self._ese else 0
+        stb |= STB_MSS if stb & self._sre else 0
+        return str(stb)
+
+    def _abort(self, arg: str, query: bool):
+        if query:
+            return self._undefined()
+        self._materialize()  # sweeps already done stay in the trace
+        if self.state.continuous:
+            self._start_sequence()  # a continuous sweep restarts at once
+        else:
+            self._seq_active = False
+        return None
 
     def _wai(self, arg: str, query: bool):
         if query:
@@ -400,6 +582,13 @@ class VirtualPXA:
         if not query:
             return self._undefined()
         return self.errors.popleft() if self.errors else '+0,"No error"'
+
+    def _syst_err_all(self, arg: str, query: bool):
+        if not query:
+            return self._undefined()
+        entries = list(self.errors) or ['+0,"No error"']
+        self.errors.clear()
+        return ",".join(entries)
 
     def _init_imm(self, arg: str, query: bool):
         if query:
@@ -453,6 +642,100 @@ class VirtualPXA:
         n = str(len(data))
         return b"#" + str(len(n)).encode() + n.encode() + data
 
+    # --- markers (on trace 1; Y reads the live trace at the marker's trace point) -------------
+    def _freqs_hz(self) -> np.ndarray:
+        s = self.state
+        return trace_frequencies_hz(s.center_hz, s.span_hz, s.sweep_points)
+
+    def _point_of(self, marker: _Marker) -> int:
+        return int(np.argmin(np.abs(self._freqs_hz() - marker.x_hz)))
+
+    def _place(self, marker: _Marker, index: int) -> None:
+        marker.mode = "POS"
+        marker.x_hz = float(self._freqs_hz()[index])
+
+    def _turn_on(self, marker: _Marker) -> None:
+        """An off marker turned on appears at the center of the screen."""
+        if marker.mode == "OFF":
+            self._place(marker, self.state.sweep_points // 2)
+
+    def _marker_max(self, n: int, arg: str, query: bool):
+        if query:
+            return self._undefined()
+        self._materialize()
+        self._place(self._markers[n - 1], int(np.argmax(self._trace_mw)))
+        return None
+
+    def _marker_next(self, n: int, arg: str, query: bool):
+        if query:
+            return self._undefined()
+        marker = self._markers[n - 1]
+        if marker.mode == "OFF":  # X-series: an off marker is turned on by a peak search
+            return self._marker_max(n, arg, query)
+        self._materialize()
+        trace_db = 10.0 * np.log10(self._trace_mw)
+        here_db = trace_db[self._point_of(marker)]
+        lower = [i for i in find_peaks(trace_db) if trace_db[i] < here_db]
+        if not lower:
+            raise ScpiError(202, "No peak found")  # the marker stays where it is
+        self._place(marker, max(lower, key=lambda i: trace_db[i]))
+        return None
+
+    def _marker_x(self, n: int, arg: str, query: bool):
+        marker = self._markers[n - 1]
+        if query:
+            return _format_nr3(marker.x_hz) if marker.mode != "OFF" else SCPI_NAN_REPLY
+        x_hz = _parse_number(arg)
+        freqs = self._freqs_hz()
+        if not freqs[0] <= x_hz <= freqs[-1]:
+            self._push_error(-222, "Data out of range")
+        self._place(marker, int(np.argmin(np.abs(freqs - x_hz))))
+        return None
+
+    def _marker_y(self, n: int, arg: str, query: bool):
+        if not query:
+            return self._undefined()
+        marker = self._markers[n - 1]
+        if marker.mode == "OFF":
+            return SCPI_NAN_REPLY
+        self._materialize()
+        return _format_nr3(float(10.0 * np.log10(self._trace_mw[self._point_of(marker)])))
+
+    def _marker_state(self, n: int, arg: str, query: bool):
+        marker = self._markers[n - 1]
+        if query:
+            return "0" if marker.mode == "OFF" else "1"
+        if _bool(arg):
+            self._turn_on(marker)
+        else:
+            marker.mode = "OFF"
+        return None
+
+    def _marker_mode(self, n: int, arg: str, query: bool):
+        marker = self._markers[n - 1]
+        if query:
+            return marker.mode
+        if _enum(("POSition", "OFF"))(arg) == "POS":  # DELTa and FIXed are not modeled
+            self._turn_on(marker)
+        else:
+            marker.mode = "OFF"
+        return None
+
+    def _marker_trace(self, n: int, arg: str, query: bool):
+        marker = self._markers[n - 1]
+        if query:
+            return str(marker.trace)
+        if _parse_number(arg) != 1:
+            raise ScpiError(-224, "Illegal parameter value;only TRACE1 is modeled")
+        return None
+
+    def _marker_aoff(self, arg: str, query: bool):
+        if query:
+            return self._undefined()
+        for marker in self._markers:
+            marker.mode = "OFF"
+        return None
+
     def _undefined(self):
         raise ScpiError(-113, "Undefined header")
 
@@ -475,6 +758,8 @@ class VirtualPXA:
             return None
         self._materialize()
         setattr(s, spec.attr, value)
+        if spec.attr in _TRANSFER_ATTRS:
+            return None  # how traces are sent, not how they are measured
         if spec.attr == "continuous":
             if value:
                 self._start_sequence()
@@ -491,37 +776,40 @@ class VirtualPXA:
         return None
 
     # --- dispatch -------------------------------------------------------------------------
-    def _dispatch(self, unit: str) -> bytes | str | None:
-        head, _, arg = unit.strip().partition(" ")
-        head = head.strip().upper()
-        arg = arg.strip()
+    def _dispatch(self, head: str, arg: str) -> bytes | str | None:
+        """Run one absolute header (upper case, '?' for a query) with its argument."""
         query = head.endswith("?")
         if query:
             head = head[:-1]
-        if not head.startswith("*") and not head.startswith(":"):
-            head = ":" + head
-        for rx, handler in self._commands:
-            if rx.match(head):
-                return handler(arg, query)
-        for rx, spec in self._params:
+        for rx, command in self._table:
             m = rx.match(head)
             if m:
-                suffix = next((g for g in m.groups() if g), "")
-                if suffix not in ("", "1") and spec.attr in ("detector", "trace_type"):
-                    raise ScpiError(-113, "Undefined header;only TRACE1 is modeled")
-                return self._set_or_query(spec, arg, query)
-        return self._undefined()
+                break
+        else:
+            return self._undefined()
+        n = next((int(g) for g in m.groups() if g), 1)
+        if not command.suffixes[0] <= n <= command.suffixes[1]:
+            raise ScpiError(-114, "Header suffix out of range")
+        return command.handler(n, arg, query) if command.per_suffix else command.handler(arg, query)
 
     def handle(self, message: str) -> bytes | None:
         """Process one message (';'-separated units); return the reply (no terminator) or None."""
         replies: list[bytes] = []
         size = 0
+        path = ""  # a header without a leading ':' continues the previous header's path
         with self._lock:
             for unit in message.split(";"):
-                if not unit.strip():
+                unit = unit.strip()
+                if not unit:
                     continue
+                head, _, arg = unit.replace("\t", " ").partition(" ")
+                head = head.upper()
+                if not head.startswith("*"):  # common commands do not change the path
+                    head = head if head.startswith(":") else f"{path}:{head}"
+                    path = head.rstrip("?").rsplit(":", 1)[0]
+                self._mav = bool(replies)
                 try:
-                    r = self._dispatch(unit)
+                    r = self._dispatch(head, arg.strip())
                 except ScpiError as exc:
                     self._push_error(exc.code, exc.message)
                     continue

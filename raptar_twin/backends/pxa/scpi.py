@@ -23,6 +23,7 @@ from raptar_twin.analyzer_limits import (  # noqa: E402
     DETECTORS,
     INPUT_PORTS,
     MIXER_BANDS_HZ,
+    POWER_SOURCES,
     RBW_RANGE_HZ,
     REFERENCE_LEVEL_RANGE_DBM,
     SPAN_RANGE_HZ,
@@ -173,6 +174,7 @@ _CHECKS: dict[str, Validator] = {
     "data_format": strict_discrete_set(DATA_FORMATS),
     "input_port": strict_discrete_set(INPUT_PORTS),
     "mixer_band": strict_discrete_set(tuple(MIXER_BANDS_HZ)),
+    "power_from": strict_discrete_set(POWER_SOURCES),
 }
 
 
@@ -183,6 +185,8 @@ class AnalyzerSettings:
     Defaults: a CW tone of the DUT at 60.5 GHz seen through the WR-15 harmonic mixer (V band);
     20 MHz span and 1 MHz RBW keep the tone well inside the trace even with a few MHz of DUT
     frequency error; positive-peak detector + MAX HOLD as in the published method.
+    ``power_from`` is how the driver extracts P_rx, not an instrument setting: "trace" analyzes
+    the fetched trace, "marker" reads marker 1 after a peak search (``:CALC:MARK1:MAX``).
     """
 
     center_hz: float = 60.5e9
@@ -196,6 +200,7 @@ class AnalyzerSettings:
     data_format: str = "ASC"
     input_port: str = "EMIX"  # RF = the analyzer's own RF input; then mixer_band is not sent
     mixer_band: str = "V"
+    power_from: str = "trace"
 
     def __post_init__(self) -> None:
         for name, check in _CHECKS.items():

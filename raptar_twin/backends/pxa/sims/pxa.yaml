@@ -5,6 +5,7 @@
 # sends (format_number: "%.12g"); getters answer in NR3 like the instrument.
 # Differences from the real PXA / the virtual PXA (pyvisa-sim limits, by design of the tool):
 #   * the trace is canned (11 points, tone at the centre point) and does not follow the settings;
+#     marker 1 answers that tone's frequency and level whatever was searched or placed;
 #   * :FORM:DATA? answers "ASC" (the real instrument says "ASC,8"; the driver accepts both);
 #   * every rejected or unknown message queues -113 "Undefined header" (no -222/-224 split);
 #   * *CLS does not clear the simulated error queue.
@@ -40,6 +41,15 @@ devices:
         r: "+1.00000000000000E-003"
       - q: ":TRAC:DATA? TRACE1"
         r: "-7.012000000E+001,-6.988000000E+001,-7.031000000E+001,-6.954000000E+001,-6.102000000E+001,-2.778000000E+001,-6.097000000E+001,-6.991000000E+001,-7.007000000E+001,-6.979000000E+001,-7.015000000E+001"
+      # marker 1 (AnalyzerSettings.power_from = "marker"): on the canned trace's tone
+      - q: ":CALC:MARK1:MODE POS"
+      - q: ":CALC:MARK1:TRAC 1"
+      - q: ":CALC:MARK1:MAX"
+      - q: ":CALC:MARK1:X 60500000000.0"
+      - q: ":CALC:MARK1:X?"
+        r: "+6.05000000000000E+010"
+      - q: ":CALC:MARK1:Y?"
+        r: "-2.77800000000000E+001"
     properties: &pxa_properties
       center_hz:
         default: 13255000000.0
