@@ -4,15 +4,19 @@
 against the expected grid. Duplicate indices: the **last record for an index wins**
 (:func:`latest_by_index`); a ``"fault"`` record is not terminal (resume retries that point),
 which is the only legitimate way an index appears twice. Two terminal records for one index are
-reported as ``duplicated`` and the run is then not complete.
+reported as ``duplicated`` and the run is then not complete (a journal file holding them is
+refused on read, see :mod:`raptar_twin.campaign.journal`).
 
 Serialization is canonical (fixed field order, shortest float repr, no NaN) so two runs with the
-same seed give identical records except for :data:`WALL_CLOCK_FIELDS`. Standard library only.
+same seed give identical records except for :data:`WALL_CLOCK_FIELDS`. Each line ends with the
+:data:`CHECKSUM_FIELD` member, a digest of the record's canonical JSON, so a hand edit of a
+written line is detected on read. Standard library only.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import math
 from collections.abc import Iterable, Mapping
@@ -35,6 +39,13 @@ WALL_CLOCK_FIELDS: tuple[str, ...] = ("wall_time_utc", "planning_ms")
 # 1e-3 deg and 1e-5 m are far below any grid step and far above float noise.
 KEY_ANGLE_DECIMALS = 3
 KEY_RADIUS_DECIMALS = 5
+
+#: Member of a journal line holding :meth:`PointRecord.checksum`; not a record field (it is
+#: derived from them), so it is in neither ``to_dict`` nor equality.
+CHECKSUM_FIELD = "sha256"
+# 64 bits catch any accidental edit; the digest is evidence of tampering, not a signature.
+CHECKSUM_HEX_DIGITS = 16
+_HEX_DIGITS = frozenset("0123456789abcdef")
 
 Q_LEN = 7  # joints of q_rad
 POS_LEN = 3  # coordinates of probe_position_true_m
@@ -203,41 +214,79 @@ class PointRecord:
             out.pop(name, None)
         return out
 
+    def _canonical_json(self, extra: Mapping[str, Any] | None = None) -> str:
+        out = self.to_dict() if extra is None else self.to_dict() | dict(extra)
+        return json.dumps(out, separators=(",", ":"), allow_nan=False, ensure_ascii=False)
+
+    def checksum(self) -> str:
+        """First :data:`CHECKSUM_HEX_DIGITS` hex digits of the SHA-256 of the record's canonical
+        JSON (:meth:`to_json` without the checksum member), UTF-8 encoded."""
+        digest = hashlib.sha256(self._canonical_json().encode("utf-8")).hexdigest()
+        return digest[:CHECKSUM_HEX_DIGITS]
+
     def to_json(self) -> str:
-        """One canonical JSON line (no trailing newline; strict JSON, no NaN)."""
-        return json.dumps(self.to_dict(), separators=(",", ":"), allow_nan=False,
-                          ensure_ascii=False)
+        """One canonical JSON line ending with the :data:`CHECKSUM_FIELD` member (no trailing
+        newline; strict JSON, no NaN)."""
+        return self._canonical_json({CHECKSUM_FIELD: self.checksum()})
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any], source: str = "<record>") -> PointRecord:
-        """Build from a dict; any problem raises ScenarioError(source, field, problem)."""
+    def from_dict(cls, data: Mapping[str, Any], source: str = "<record>", *,
+                  require_checksum: bool = False) -> PointRecord:
+        """Build from a dict; any problem raises ScenarioError(source, field, problem).
+
+        A :data:`CHECKSUM_FIELD` member is verified against the record's content whenever it is
+        present (:func:`verify_checksum`); ``require_checksum`` also refuses a dict without one.
+        """
         if not isinstance(data, Mapping):
             raise ScenarioError(source, "record", f"expected a JSON object, got {data!r}")
         names = [f.name for f in dataclasses.fields(cls)]
-        unknown = sorted(set(data) - set(names))
+        unknown = sorted(set(data) - set(names) - {CHECKSUM_FIELD})
         if unknown:
-            raise ScenarioError(source, unknown[0],
-                                "unknown record field; valid fields: " + ", ".join(names))
+            raise ScenarioError(source, unknown[0], "unknown record field; valid fields: "
+                                + ", ".join([*names, CHECKSUM_FIELD]))
         for required in ("index", "phi_deg", "theta_deg", "radius_m", "status"):
             if required not in data:
                 raise ScenarioError(source, required, "missing required field")
         try:
-            return cls(**dict(data))
+            record = cls(**{k: v for k, v in data.items() if k != CHECKSUM_FIELD})
         except ValueError as exc:
             name, _, problem = str(exc).partition(": ")
             raise ScenarioError(source, name, problem or str(exc)) from None
         except TypeError as exc:
             raise ScenarioError(source, "record", str(exc)) from None
+        verify_checksum(data, record, source, required=require_checksum)
+        return record
 
     @classmethod
-    def from_json(cls, text: str, source: str = "<json>") -> PointRecord:
+    def from_json(cls, text: str, source: str = "<json>", *,
+                  require_checksum: bool = False) -> PointRecord:
         """Parse one journal line; errors raise ScenarioError(source, field, problem)."""
         try:
             data = json.loads(text)
         except json.JSONDecodeError as exc:
             raise ScenarioError(source, "record", f"invalid JSON: {exc.msg} at column "
                                 f"{exc.colno}") from None
-        return cls.from_dict(data, source)
+        return cls.from_dict(data, source, require_checksum=require_checksum)
+
+
+def verify_checksum(data: Mapping[str, Any], record: PointRecord, source: str = "<record>", *,
+                    required: bool = False) -> None:
+    """The :data:`CHECKSUM_FIELD` member of ``data`` (the dict ``record`` was built from) is the
+    record's :meth:`~PointRecord.checksum`; a missing one is refused only when ``required``."""
+    if CHECKSUM_FIELD not in data:
+        if required:
+            raise ScenarioError(source, CHECKSUM_FIELD, "missing: every record of this journal "
+                                "layout carries the checksum of its content")
+        return
+    stated = data[CHECKSUM_FIELD]
+    if not (isinstance(stated, str) and len(stated) == CHECKSUM_HEX_DIGITS
+            and set(stated) <= _HEX_DIGITS):
+        raise ScenarioError(source, CHECKSUM_FIELD, f"expected {CHECKSUM_HEX_DIGITS} lowercase "
+                            f"hex digits, got {stated!r}")
+    if stated != record.checksum():
+        raise ScenarioError(source, CHECKSUM_FIELD, f"{stated} does not match the record's "
+                            f"content ({record.checksum()}): the line was changed after it was "
+                            "written")
 
 
 def latest_by_index(records: Iterable[PointRecord]) -> dict[int, PointRecord]:

@@ -4,8 +4,13 @@ A run directory holds ``scenario.toml`` (exact copy of the scenario text), ``met
 ``journal.jsonl``. Each :class:`~raptar_twin.records.PointRecord` is written as one line with a
 single ``write`` and then flushed and ``fsync``'d, so a crash can at worst leave one torn *last*
 line, which :meth:`Journal.resume` drops. Whole files go through :mod:`raptar_twin.files`.
-The journal does not refuse a second terminal record for an index (it is a log, not a judge);
-:func:`~raptar_twin.records.check_completeness` reports it. Standard library only.
+
+Reading checks what a hand edit or a stray paste would break, each refusal naming the line and
+the field: the checksum each line carries (layout version 2; version 1 journals predate it), the
+coordinates against the grid point the index names (the grid of the run's scenario copy), and
+that only a ``"fault"`` record is followed by another record for its point (what resume does).
+Blank lines are skipped. The writer refuses the same second record: what it writes, the reader
+accepts.
 """
 
 from __future__ import annotations
@@ -18,25 +23,35 @@ import os
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from raptar_twin.errors import ScenarioError
 from raptar_twin.files import fsync_dir, write_json_atomic, write_text_atomic
 from raptar_twin.records import (
+    CHECKSUM_FIELD,
     POS_LEN,
     Q_LEN,
+    TERMINAL_STATUSES,
     PointRecord,
     done_indices,
     latest_by_index,
+    point_key,
+    verify_checksum,
 )
 from raptar_twin.scenario.spec import scenario_text_hash
+
+if TYPE_CHECKING:
+    from raptar_twin.scenario.grid import ScanPoint
 
 JOURNAL_NAME = "journal.jsonl"
 META_NAME = "meta.json"
 SCENARIO_NAME = "scenario.toml"
 SCAN_CSV_NAME = "scan.csv"
-#: Bumped when the record layout changes incompatibly; stored in meta.json.
-JOURNAL_SCHEMA_VERSION = 1
+#: Bumped when the record layout changes incompatibly; stored in meta.json. 2: every line
+#: carries its checksum (``records.CHECKSUM_FIELD``).
+JOURNAL_SCHEMA_VERSION = 2
+#: Layouts this version reads (report, compare); only the current one is resumed (appended to).
+READABLE_JOURNAL_SCHEMA_VERSIONS: frozenset[int] = frozenset({1, 2})
 
 # --------------------------------------------------------------------------------------------
 # Reading journals
@@ -52,15 +67,25 @@ class JournalContents:
     torn_tail: str | None
 
 
-def read_journal(path: str | os.PathLike[str]) -> JournalContents:
-    """Parse ``journal.jsonl`` without modifying it.
+def read_journal(path: str | os.PathLike[str],
+                 points: Sequence[ScanPoint] | None = None) -> JournalContents:
+    """Parse ``journal.jsonl`` without modifying it, as part of its run directory.
 
-    Only the last line may be torn; a bad line anywhere else is corruption and raises
-    ScenarioError(path, "line N...", problem).
+    The layout is the one the ``meta.json`` beside it declares (none: the current one). Only
+    the last line may be torn; a bad line anywhere else raises ScenarioError(path,
+    "line N[.field]", problem), and so does a record that fails a check of the module doc.
+    ``points``: the grid to check each record's index and coordinates against; by default
+    the grid of the run directory's scenario copy (unchecked when there is none).
     """
     path = Path(path)
+    require_checksum = _layout_version(path.parent) >= 2
+    if points is None:
+        points = _copy_grid(path.parent)
+    expected = None if points is None else {
+        p.index: point_key(p.phi_deg, p.theta_deg, p.radius_m) for p in points}
     data = path.read_bytes() if path.exists() else b""
     records: list[PointRecord] = []
+    settled_at: dict[int, int] = {}  # index -> line of its terminal record
     pos = 0
     line_no = 0
     while pos < len(data):
@@ -70,20 +95,82 @@ def read_journal(path: str | os.PathLike[str]) -> JournalContents:
             return JournalContents(tuple(records), pos, data[pos:].decode("utf-8", "replace"))
         raw = data[pos:newline]
         is_last = newline == len(data) - 1
+        if not raw.strip():  # a blank line carries nothing (a hand edit, a concatenation)
+            pos = newline + 1
+            continue
         try:
-            text = raw.decode("utf-8")
-            json.loads(text)
+            parsed = json.loads(raw.decode("utf-8"))
         except (UnicodeDecodeError, json.JSONDecodeError) as exc:
             if is_last:  # newline-terminated garbage at the end: still a torn tail
                 return JournalContents(tuple(records), pos, raw.decode("utf-8", "replace"))
             raise ScenarioError(str(path), f"line {line_no}",
                                 f"corrupt journal line (not the last line): {exc}") from None
         try:
-            records.append(PointRecord.from_json(text, str(path)))
+            # The checksum last: an edited coordinate is named by its field, not the digest.
+            content = parsed
+            if isinstance(parsed, dict):
+                content = {k: v for k, v in parsed.items() if k != CHECKSUM_FIELD}
+            record = PointRecord.from_dict(content, str(path))
+            if expected is not None:
+                _check_grid_point(record, expected)
+            verify_checksum(parsed, record, str(path), required=require_checksum)
         except ScenarioError as exc:
             raise ScenarioError(str(path), f"line {line_no}.{exc.field}", exc.problem) from None
+        if record.index in settled_at:
+            raise ScenarioError(str(path), f"line {line_no}.index", f"point {record.index} was "
+                                f"already settled (line {settled_at[record.index]}); only a "
+                                "fault record is followed by another record for its point")
+        if record.status in TERMINAL_STATUSES:
+            settled_at[record.index] = line_no
+        records.append(record)
         pos = newline + 1
     return JournalContents(tuple(records), pos, None)
+
+
+def _copy_grid(run_dir: Path) -> tuple[ScanPoint, ...] | None:
+    """The grid of the run's scenario copy, once the copy is known to be the one meta.json was
+    made from; None without a copy or a meta.json."""
+    from raptar_twin.scenario.grid import scan_points
+    from raptar_twin.scenario.spec import parse_scenario
+
+    copy = run_dir / SCENARIO_NAME
+    if not (copy.exists() and (run_dir / META_NAME).exists()):
+        return None
+    check_scenario_copy(run_dir, load_meta(run_dir).get("scenario_hash"))
+    return scan_points(parse_scenario(copy.read_bytes().decode("utf-8"), str(copy)).grid)
+
+
+def _layout_version(run_dir: Path) -> int:
+    """journal_schema_version of the run in ``run_dir`` (meta.json or its key missing: the
+    current one); one this version cannot read is refused."""
+    if not (run_dir / META_NAME).exists():
+        return JOURNAL_SCHEMA_VERSION
+    version = load_meta(run_dir).get("journal_schema_version", JOURNAL_SCHEMA_VERSION)
+    if not _readable(version):
+        raise ScenarioError(str(run_dir / META_NAME), "journal_schema_version",
+                            f"is {version!r}, this version reads {_READABLE_TEXT}")
+    return version
+
+
+_READABLE_TEXT = ", ".join(str(v) for v in sorted(READABLE_JOURNAL_SCHEMA_VERSIONS))
+
+
+def _readable(version: Any) -> bool:
+    return (isinstance(version, int) and not isinstance(version, bool)
+            and version in READABLE_JOURNAL_SCHEMA_VERSIONS)
+
+
+def _check_grid_point(record: PointRecord,
+                      expected: Mapping[int, tuple[float, float, float]]) -> None:
+    """The record's coordinates are those of the grid point its index names (point_key)."""
+    key = expected.get(record.index)
+    if key is None:
+        raise ScenarioError("<record>", "index", f"{record.index} is not a point of the run's "
+                            f"grid (indices 0..{len(expected) - 1})")
+    for name, got, want in zip(("phi_deg", "theta_deg", "radius_m"), record.key, key):
+        if got != want:
+            raise ScenarioError("<record>", name, f"{getattr(record, name)!r} is not grid point "
+                                f"{record.index}'s {name} ({want!r})")
 
 
 # --------------------------------------------------------------------------------------------
@@ -114,6 +201,7 @@ class Journal:
         self.path = run_dir / JOURNAL_NAME
         self._fh = fh
         self._records: list[PointRecord] = list(records)
+        self._settled = set(done_indices(records))
 
     # -- construction --------------------------------------------------------------------
 
@@ -159,9 +247,10 @@ class Journal:
     def resume(cls, run_dir: str | os.PathLike[str], scenario_hash: str) -> ResumeState:
         """Reopen a run for appending.
 
-        Checks that meta.json (and the scenario.toml copy) belong to ``scenario_hash``, drops a
-        torn last line by truncating the file to the last good line, and returns the indices
-        already settled (latest record terminal; "fault" points are retried).
+        Checks that meta.json (and the scenario.toml copy) belong to ``scenario_hash`` and
+        that every record passes the reader's checks, drops a torn last line by truncating the
+        file to the last good line, and returns the indices already settled (latest record
+        terminal; "fault" points are retried).
         """
         run_dir = Path(run_dir)
         check_resumable(run_dir, scenario_hash)
@@ -192,10 +281,15 @@ class Journal:
         """Append one record as one line; returns only after the line is on disk (fsync)."""
         if self._fh.closed:
             raise ValueError(f"{self.path}: journal is closed")
+        if record.index in self._settled:  # the reader would refuse the journal from here on
+            raise ValueError(f"{self.path}: point {record.index} is already settled; only a "
+                             "fault record is followed by another record for its point")
         self._fh.write((record.to_json() + "\n").encode("utf-8"))
         self._fh.flush()
         os.fsync(self._fh.fileno())
         self._records.append(record)
+        if record.status in TERMINAL_STATUSES:
+            self._settled.add(record.index)
 
     def update_meta(self, updates: Mapping[str, Any]) -> dict[str, Any]:
         """Merge ``updates`` into meta.json (atomically); the scenario hash cannot change."""
@@ -229,8 +323,8 @@ def check_new_run(run_dir: str | os.PathLike[str]) -> None:
 
 def check_resumable(run_dir: str | os.PathLike[str], scenario_hash: str) -> dict[str, Any]:
     """Refuse (before anything is written) to resume a run of another scenario, of another
-    journal version, with a tampered scenario copy, or that another process is writing.
-    Returns its meta."""
+    journal version, with a tampered scenario copy or journal, or that another process is
+    writing. Returns its meta."""
     run_dir = Path(run_dir)
     meta_path = run_dir / META_NAME
     meta = load_meta(run_dir)
@@ -243,9 +337,12 @@ def check_resumable(run_dir: str | os.PathLike[str], scenario_hash: str) -> dict
     version = meta.get("journal_schema_version", JOURNAL_SCHEMA_VERSION)
     if version != JOURNAL_SCHEMA_VERSION:
         raise ScenarioError(str(meta_path), "journal_schema_version",
-                            f"is {version!r}, this version reads {JOURNAL_SCHEMA_VERSION}")
+                            f"is {version!r}, this version appends only to version "
+                            f"{JOURNAL_SCHEMA_VERSION} journals (report and compare read "
+                            f"versions {_READABLE_TEXT}); start a new run")
     check_scenario_copy(run_dir, stored)
     check_not_in_use(run_dir)
+    read_journal(run_dir / JOURNAL_NAME)
     return meta
 
 

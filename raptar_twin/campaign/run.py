@@ -97,14 +97,15 @@ def default_run_dir(scenario_name: str, root: str | Path = RUNS_ROOT) -> Path:
 
 
 def open_run(run_dir: str | Path) -> RunResult:
-    """Read a run directory (finished or not) without changing it."""
+    """Read a run directory (finished or not) without changing it; a journal that fails the
+    reader's checks (checksums, coordinates against the grid) is refused."""
     run_dir = Path(run_dir)
     meta = load_meta(run_dir)
     scenario = load_scenario(run_dir / SCENARIO_NAME)
     if meta.get("scenario_hash") != scenario.hash:
         raise ScenarioError(str(run_dir / SCENARIO_NAME), "scenario_hash",
                             "the scenario copy does not match meta.json")
-    records = read_journal(run_dir / JOURNAL_NAME).records
+    records = read_journal(run_dir / JOURNAL_NAME, scan_points(scenario.grid)).records
     metrics_path = run_dir / rundir.METRICS_NAME
     metrics = rundir.load_metrics(run_dir) if metrics_path.exists() else {}
     return RunResult(run_dir, scenario, records, metrics, meta, _lab_end_s(records))
@@ -114,8 +115,8 @@ def report_run(run_dir: str | Path, reference_csv: str | Path | None = None, *,
                min_reference_coverage: float = 1.0) -> RunResult:
     """Recompute scan.csv, metrics.json, the plots and report.md of a run directory, optionally
     against an external reference CSV, which must cover at least ``min_reference_coverage`` of
-    the measured points. Everything is checked (meta, the scenario copy's hash, the reference
-    file and its coverage) before anything is rewritten."""
+    the measured points. Everything is checked (meta, the scenario copy's hash, the journal,
+    the reference file and its coverage) before anything is rewritten."""
     from raptar_twin.analysis.reference_csv import load_reference_csv
 
     run = open_run(run_dir)

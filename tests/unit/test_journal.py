@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -31,9 +32,23 @@ from raptar_twin.records import (
     latest_by_index,
     point_key,
 )
+from raptar_twin.scenario.grid import scan_points
+from raptar_twin.scenario.spec import parse_scenario
 from raptar_twin.scenario.spec import scenario_text_hash as scenario_hash
 
-SCENARIO_TEXT = '[scan]\nname = "unit"\nradius_m = 0.05\n'
+# A real scenario: resume checks each record against the grid of the run's scenario copy.
+# Index i < 36 is the point phi 10 i deg, theta 10 deg, radius 0.05 m (what measured() makes).
+SCENARIO_TEXT = textwrap.dedent("""\
+    name = "unit"
+
+    [grid]
+    order = "rows"
+
+    [[grid.shells]]
+    radius_m = 0.05
+    dphi_deg = 10
+    theta_deg = [10, 20]
+""")
 SHA256_OF_EMPTY = "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855"
 
 
@@ -299,8 +314,9 @@ def test_corrupt_middle_line_is_an_error_not_silently_dropped(tmp_path):
 
 
 def test_fault_points_are_retried_on_resume(tmp_path):
-    run_dir = make_run(tmp_path, [measured(0), failed(1, "fault"), failed(2, "unreachable"),
-                                  failed(3, "invalid")])
+    run_dir = make_run(tmp_path, [measured(0), failed(1, "fault", phi=10.0),
+                                  failed(2, "unreachable", phi=20.0),
+                                  failed(3, "invalid", phi=30.0)])
     state = Journal.resume(run_dir, scenario_hash(SCENARIO_TEXT))
     state.journal.close()
     assert state.done_indices == {0, 2, 3}
@@ -318,26 +334,31 @@ def test_update_meta_merges_and_protects_hash(tmp_path):
 
 WRITER_SCRIPT = textwrap.dedent("""
     import sys
+    import time
     from raptar_twin.campaign.journal import Journal
     from raptar_twin.records import PointRecord
-    from raptar_twin.scenario.spec import scenario_text_hash as scenario_hash
+    from raptar_twin.scenario.grid import scan_points
+    from raptar_twin.scenario.spec import parse_scenario, scenario_text_hash as scenario_hash
     text = sys.argv[2]
     j = Journal.create(sys.argv[1], text, scenario_hash(text), {})
-    i = 0
-    while True:
-        j.append(PointRecord(index=i, phi_deg=float(i % 360), theta_deg=10.0, radius_m=0.05,
-                             status="measured", power_dbm=-30.0 - i * 1e-3, valid=True,
-                             reason="x" * 200))
-        i += 1
-        if i == 20:
+    for p in scan_points(parse_scenario(text).grid):
+        j.append(PointRecord(index=p.index, phi_deg=p.phi_deg, theta_deg=p.theta_deg,
+                             radius_m=p.radius_m, status="measured",
+                             power_dbm=-30.0 - p.index * 1e-3, valid=True, reason="x" * 200))
+        if p.index == 19:
             print("ready", flush=True)
+    time.sleep(60)  # the grid is far larger than what 0.2 s of fsync'd appends write
 """)
+# 0.5 deg rings from theta 1 to 90 deg: 64800 points, the writer is killed mid-grid.
+WRITER_SCENARIO_TEXT = SCENARIO_TEXT.replace("dphi_deg = 10", "dphi_deg = 0.5").replace(
+    "theta_deg = [10, 20]", "theta_deg = [" + ", ".join(str(t) for t in range(1, 91)) + "]")
 KILL_AFTER_S = 0.2
 
 
 def test_sigkilled_writer_leaves_a_resumable_journal(tmp_path):
     run_dir = tmp_path / "killed"
-    proc = subprocess.Popen([sys.executable, "-c", WRITER_SCRIPT, str(run_dir), SCENARIO_TEXT],
+    proc = subprocess.Popen([sys.executable, "-c", WRITER_SCRIPT, str(run_dir),
+                             WRITER_SCENARIO_TEXT],
                             stdout=subprocess.PIPE, text=True)
     try:
         assert proc.stdout.readline().strip() == "ready"
@@ -345,13 +366,14 @@ def test_sigkilled_writer_leaves_a_resumable_journal(tmp_path):
     finally:
         proc.send_signal(signal.SIGKILL)
         proc.wait()
-    state = Journal.resume(run_dir, scenario_hash(SCENARIO_TEXT))
+    state = Journal.resume(run_dir, scenario_hash(WRITER_SCENARIO_TEXT))
     with state.journal as j:
         n = len(state.records)
         assert n >= 20
         assert [r.index for r in state.records] == list(range(n))
         assert state.done_indices == set(range(n))
-        j.append(measured(n, phi=1.0))
+        following = scan_points(parse_scenario(WRITER_SCENARIO_TEXT).grid)[n]
+        j.append(measured(n, phi=following.phi_deg, theta=following.theta_deg))
     data = (run_dir / "journal.jsonl").read_bytes()
     assert data.endswith(b"\n")
     assert len(read_journal(run_dir / "journal.jsonl").records) == n + 1
@@ -685,7 +707,7 @@ def test_from_dict_errors_carry_source_field_and_problem():
     names = ("index, phi_deg, theta_deg, radius_m, status, power_dbm, reason, valid, "
              "lab_time_s, wall_time_utc, motion_s, settle_s, dwell_s, acquire_s, planning_ms, "
              "planner, path_length_rad, home_fallback, q_rad, probe_position_true_m, "
-             "noise_floor_dbm")
+             "noise_floor_dbm, sha256")
     assert exc.value.problem == "unknown record field; valid fields: " + names
 
     with pytest.raises(ScenarioError) as exc:
@@ -766,3 +788,248 @@ def test_resume_refuses_another_journal_schema_version_and_accepts_a_missing_one
     del meta["journal_schema_version"]  # older runs: the current version is assumed
     write_json_atomic(run_dir / "meta.json", meta)
     Journal.resume(run_dir, scenario_hash(SCENARIO_TEXT)).journal.close()
+
+
+# -- tamper evidence: checksums, coordinates against the grid, second records --------------
+
+
+def _lines(run_dir: Path) -> list[bytes]:
+    return (run_dir / "journal.jsonl").read_bytes().splitlines(keepends=True)
+
+
+def _write_lines(run_dir: Path, lines: list[bytes]) -> Path:
+    path = run_dir / "journal.jsonl"
+    path.write_bytes(b"".join(lines))
+    return path
+
+
+def _refusal(run_dir: Path, grid=None) -> ScenarioError:
+    with pytest.raises(ScenarioError) as exc:
+        read_journal(run_dir / "journal.jsonl", grid)
+    return exc.value
+
+
+def _grid():
+    return scan_points(parse_scenario(SCENARIO_TEXT).grid)
+
+
+def _resume_refused(run_dir: Path) -> ScenarioError:
+    before = {p.name: p.read_bytes() for p in run_dir.iterdir()}
+    with pytest.raises(ScenarioError) as exc:
+        Journal.resume(run_dir, scenario_hash(SCENARIO_TEXT))
+    assert {p.name: p.read_bytes() for p in run_dir.iterdir()} == before
+    return exc.value
+
+
+def test_each_line_ends_with_the_checksum_of_its_canonical_content():
+    rec = full_record(3)
+    line = rec.to_json()
+    body, _, tail = line.rpartition(',"sha256":')
+    assert tail == f'"{rec.checksum()}"}}' and len(rec.checksum()) == 16
+    assert rec.checksum() == hashlib.sha256((body + "}").encode()).hexdigest()[:16]
+    assert "sha256" not in rec.to_dict() and "sha256" not in rec.deterministic_dict()
+    assert json.loads(line) == rec.to_dict() | {"sha256": rec.checksum()}
+    assert PointRecord.from_json(line) == rec  # not a field: equality and hash ignore it
+    assert full_record(3).checksum() != full_record(4).checksum()
+
+
+@pytest.mark.parametrize("old, new", [
+    ('"power_dbm":-31.25', '"power_dbm":-31.75'),
+    ('"phi_deg":30.0', '"phi_deg":40.0'),
+    ('"planner":"RRTConnect"', '"planner":"PRM"'),
+    ('"wall_time_utc":"2026-01-01T00:00:00.000+00:00"',
+     '"wall_time_utc":"2026-01-01T00:00:01.000+00:00"'),
+])
+def test_an_edited_field_fails_the_checksum(old, new):
+    line = full_record(3).to_json()
+    assert old in line
+    with pytest.raises(ScenarioError) as exc:
+        PointRecord.from_json(line.replace(old, new), source="j.jsonl")
+    assert (exc.value.file, exc.value.field) == ("j.jsonl", "sha256")
+    assert "does not match the record's content" in exc.value.problem
+
+
+def test_the_checksum_covers_content_not_spelling():
+    rec = measured(1, phi=10.0)
+    respelled = json.dumps(json.loads(rec.to_json()), indent=1).replace("10.0", "10")
+    assert PointRecord.from_json(respelled) == rec
+
+
+@pytest.mark.parametrize("value", ["ABCDEF0123456789", "abc", "0123456789abcdefg", 12, None])
+def test_a_malformed_checksum_is_refused(value):
+    data = json.loads(measured(0).to_json()) | {"sha256": value}
+    with pytest.raises(ScenarioError) as exc:
+        PointRecord.from_dict(data)
+    assert exc.value.field == "sha256" and "16 lowercase hex digits" in exc.value.problem
+
+
+def test_a_record_without_checksum_is_accepted_unless_required():
+    data = measured(0).to_dict()  # what version 1 journals (and the test fixture) hold
+    assert PointRecord.from_dict(data) == measured(0)
+    with pytest.raises(ScenarioError) as exc:
+        PointRecord.from_dict(data, source="j.jsonl", require_checksum=True)
+    assert (exc.value.field, exc.value.problem.split(":")[0]) == ("sha256", "missing")
+
+
+@pytest.mark.parametrize("old, new, field", [
+    (b'"power_dbm":-30.0', b'"power_dbm":-30.1', "line 3.sha256"),  # one power digit
+    (b'"phi_deg":20.0', b'"phi_deg":25.0', "line 3.phi_deg"),  # named by the grid check
+])
+def test_an_edited_middle_line_is_refused_with_its_line_and_field(tmp_path, old, new, field):
+    run_dir = make_run(tmp_path, [measured(i, phi=10.0 * i) for i in range(5)])
+    lines = _lines(run_dir)
+    assert old in lines[2]
+    lines[2] = lines[2].replace(old, new)
+    path = _write_lines(run_dir, lines)
+    exc = _refusal(run_dir, _grid())
+    assert (exc.file, exc.field) == (str(path), field)
+    assert str(exc).startswith(f"{path}: {field}: ") and "\n" not in str(exc)
+    assert _resume_refused(run_dir).field == field
+
+
+@pytest.mark.parametrize("kwargs, field, words", [
+    (dict(phi=15.0), "phi_deg", "15.0 is not grid point 2's phi_deg (20.0)"),
+    (dict(phi=20.0, theta=20.0), "theta_deg", "(10.0)"),
+    (dict(phi=20.0, radius=0.06), "radius_m", "(0.05)"),
+])
+def test_coordinates_that_are_not_the_grid_point_of_the_index_are_refused(
+        tmp_path, kwargs, field, words):
+    # A consistent checksum: the record was written so (a bug, or an edit that re-hashed).
+    run_dir = make_run(tmp_path, [measured(0), measured(1, phi=10.0), measured(2, **kwargs)])
+    assert PointRecord.from_json(_lines(run_dir)[2].decode(), require_checksum=True).index == 2
+    exc = _refusal(run_dir, _grid())
+    assert exc.field == f"line 3.{field}" and words in exc.problem
+    assert _resume_refused(run_dir).field == f"line 3.{field}"
+
+
+def test_an_index_outside_the_grid_is_refused(tmp_path):
+    run_dir = make_run(tmp_path, [measured(0), measured(72, phi=0.0)])
+    exc = _refusal(run_dir, _grid())
+    assert exc.field == "line 2.index" and exc.problem == (
+        "72 is not a point of the run's grid (indices 0..71)")
+
+
+def test_coordinates_match_by_point_key():
+    grid = _grid()
+    within = [measured(0, phi=360.0), measured(1, phi=10.0 + 4e-4, radius=0.05 + 4e-6),
+              measured(36, phi=0.0, theta=20.0)]
+    for rec in within:
+        jr._check_grid_point(rec, {p.index: point_key(p.phi_deg, p.theta_deg, p.radius_m)
+                                   for p in grid})
+
+
+def test_a_duplicated_line_is_refused_naming_both_lines(tmp_path):
+    run_dir = make_run(tmp_path, [measured(i, phi=10.0 * i) for i in range(5)])
+    lines = _lines(run_dir)
+    lines.insert(4, lines[1])  # a stray paste: index 1 again, checksum and coordinates fine
+    _write_lines(run_dir, lines)
+    for grid in (None, _grid()):
+        exc = _refusal(run_dir, grid)
+        assert exc.field == "line 5.index"
+        assert exc.problem.startswith("point 1 was already settled (line 2)")
+    assert _resume_refused(run_dir).field == "line 5.index"
+
+
+@pytest.mark.parametrize("second", [measured(1, phi=10.0, power=-31.0),
+                                    failed(1, "fault", phi=10.0),
+                                    failed(1, "invalid", phi=10.0)])
+def test_nothing_follows_a_settled_record_of_its_point(tmp_path, second):
+    run_dir = make_run(tmp_path, [measured(0), measured(1, phi=10.0)])
+    with Journal.resume(run_dir, scenario_hash(SCENARIO_TEXT)).journal as j:
+        with pytest.raises(ValueError, match="point 1 is already settled"):
+            j.append(second)  # the writer refuses what the reader would
+    assert len(_lines(run_dir)) == 2
+
+
+def test_faults_then_a_retry_are_a_legitimate_journal(tmp_path):
+    records = [measured(0), failed(1, "fault", phi=10.0), failed(1, "fault", phi=10.0),
+               measured(1, phi=10.0), failed(2, "fault", phi=20.0)]
+    run_dir = make_run(tmp_path, records)
+    assert read_journal(run_dir / "journal.jsonl", _grid()).records == tuple(records)
+    state = Journal.resume(run_dir, scenario_hash(SCENARIO_TEXT))
+    with state.journal as j:
+        assert state.done_indices == {0, 1}
+        j.append(measured(2, phi=20.0))
+    contents = read_journal(run_dir / "journal.jsonl", _grid())
+    assert check_completeness(contents.records, range(3)).complete
+
+
+def test_blank_lines_are_skipped_anywhere_and_still_count_as_lines(tmp_path):
+    records = [measured(i, phi=10.0 * i) for i in range(3)]
+    run_dir = make_run(tmp_path, records)
+    lines = _lines(run_dir)
+    blank = [b"\n", lines[0], b"   \n", lines[1], b"\r\n", b"\t\n", lines[2], b"\n"]
+    path = _write_lines(run_dir, blank)
+    contents = read_journal(path, _grid())
+    assert contents.records == tuple(records) and contents.torn_tail is None
+    assert contents.good_bytes == len(path.read_bytes())
+    state = Journal.resume(run_dir, scenario_hash(SCENARIO_TEXT))
+    with state.journal as j:
+        assert state.dropped_bytes == 0
+        j.append(measured(3, phi=30.0))
+    assert [r.index for r in read_journal(path).records] == [0, 1, 2, 3]
+    blank[6] = blank[6].replace(b'"power_dbm":-30.0', b'"power_dbm":-30.5')
+    _write_lines(run_dir, blank)
+    assert _refusal(run_dir).field == "line 7.sha256"  # blank lines are counted
+
+
+def test_a_torn_last_line_after_blank_lines_is_still_dropped(tmp_path):
+    run_dir = make_run(tmp_path, [measured(0)])
+    good = (run_dir / "journal.jsonl").read_bytes() + b"\n"
+    (run_dir / "journal.jsonl").write_bytes(good + measured(1, phi=10.0).to_json()[:40].encode())
+    state = Journal.resume(run_dir, scenario_hash(SCENARIO_TEXT))
+    state.journal.close()
+    assert state.dropped_bytes == 40 and (run_dir / "journal.jsonl").read_bytes() == good
+
+
+def _strip_checksums(run_dir: Path) -> None:
+    lines = [json.loads(line) for line in _lines(run_dir) if line.strip()]
+    _write_lines(run_dir, [(json.dumps({k: v for k, v in d.items() if k != "sha256"})
+                            + "\n").encode() for d in lines])
+
+
+def _set_version(run_dir: Path, version) -> None:
+    meta = json.loads((run_dir / "meta.json").read_text())
+    write_json_atomic(run_dir / "meta.json", {**meta, "journal_schema_version": version})
+
+
+def test_current_layout_requires_the_checksum_and_version_1_runs_stay_readable(tmp_path):
+    records = [measured(i, phi=10.0 * i) for i in range(3)]
+    run_dir = make_run(tmp_path, records)
+    _strip_checksums(run_dir)
+    assert jr.JOURNAL_SCHEMA_VERSION == 2
+    exc = _refusal(run_dir)
+    assert exc.field == "line 1.sha256" and exc.problem.startswith("missing")
+    _set_version(run_dir, 1)  # a run made before the checksums: read, still grid-checked
+    assert read_journal(run_dir / "journal.jsonl", _grid()).records == tuple(records)
+    lines = _lines(run_dir)
+    lines[1] = lines[1].replace(b'"phi_deg": 10.0', b'"phi_deg": 15.0')
+    _write_lines(run_dir, lines)
+    assert _refusal(run_dir, _grid()).field == "line 2.phi_deg"
+    exc = _resume_refused(run_dir)  # but not appended to: it would mix two layouts
+    assert exc.field == "journal_schema_version" and exc.file == str(run_dir / "meta.json")
+    assert "appends only to version 2 journals (report and compare read versions 1, 2)" in \
+        exc.problem
+
+
+@pytest.mark.parametrize("version", [3, 0, "2", True, [2]])
+def test_a_layout_this_version_cannot_read_is_refused_on_read(tmp_path, version):
+    run_dir = make_run(tmp_path, [measured(0)])
+    _set_version(run_dir, version)
+    exc = _refusal(run_dir)
+    assert (exc.file, exc.field) == (str(run_dir / "meta.json"), "journal_schema_version")
+    assert exc.problem == f"is {version!r}, this version reads 1, 2"
+
+
+def test_by_default_the_grid_is_that_of_the_run_directory_scenario_copy(tmp_path):
+    run_dir = make_run(tmp_path, [measured(0), measured(1, phi=15.0)])
+    assert _refusal(run_dir).field == "line 2.phi_deg"
+    (run_dir / "scenario.toml").write_text(SCENARIO_TEXT.replace("[10, 20]", "[10]"))
+    exc = _refusal(run_dir)  # a copy that is not the run's scenario gives no grid to trust
+    assert (exc.file, exc.field) == (str(run_dir / "scenario.toml"), "scenario_hash")
+    (run_dir / "scenario.toml").unlink()  # no copy: the grid is unknown, checksums still hold
+    assert len(read_journal(run_dir / "journal.jsonl").records) == 2
+    lines = _lines(run_dir)
+    lines[1] = lines[1].replace(b'"phi_deg":15.0', b'"phi_deg":10.0')
+    _write_lines(run_dir, lines)
+    assert _refusal(run_dir).field == "line 2.sha256"
