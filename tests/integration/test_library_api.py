@@ -21,6 +21,9 @@ from ..conftest import REPO_ROOT
 FIXTURE = REPO_ROOT / "tests" / "fixtures" / "journal_table4_8cm_seed0.jsonl"
 SCENARIO = "table4_8cm_20deg"  # 72 points
 UMASK = 0o022
+# Joint angles and positions may differ in the last bit between CPUs (numpy's and MuJoCo's SIMD
+# and FMA paths): 1e-12 is far below any physical meaning and far above that float noise.
+FLOAT_NOISE_ABS = 1e-12
 
 
 def _readme_python_block() -> str:
@@ -71,7 +74,17 @@ def test_records_are_identical_to_the_pre_library_pipeline(seed0_run):
     run, _ = seed0_run
     expected = [PointRecord.from_json(line).deterministic_dict()
                 for line in FIXTURE.read_text().splitlines()]
-    assert [r.deterministic_dict() for r in run.records] == expected
+    actual = [r.deterministic_dict() for r in run.records]
+    assert len(actual) == len(expected)
+    for got, want in zip(actual, expected):
+        assert got.keys() == want.keys()
+        for key, value in want.items():
+            if isinstance(value, float) or (isinstance(value, list) and value
+                                            and isinstance(value[0], float)):
+                assert got[key] == pytest.approx(value, rel=0, abs=FLOAT_NOISE_ABS), \
+                    (want["index"], key)
+            else:
+                assert got[key] == value, (want["index"], key)
 
 
 def test_observers_see_every_point_start_and_finish(seed0_run):
