@@ -9,6 +9,7 @@ on stderr, ``error: <file>: <field.path>: <problem>``, never a traceback. Result
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import signal
 import sys
@@ -17,7 +18,13 @@ from collections.abc import Callable, Sequence
 from dataclasses import asdict
 from pathlib import Path
 
-from raptar_twin.errors import InstrumentError, RaptarError, RobotFault, ScenarioError
+from raptar_twin.errors import (
+    InstrumentError,
+    RaptarError,
+    RobotFault,
+    ScanStopped,
+    ScenarioError,
+)
 
 EXIT_OK, EXIT_OTHER, EXIT_BAD_INPUT, EXIT_FAULT, EXIT_BANDS = 0, 1, 2, 3, 4
 EXIT_SIGINT, EXIT_SIGTERM = 128 + signal.SIGINT, 128 + signal.SIGTERM  # 130, 143
@@ -89,20 +96,32 @@ def cmd_plan(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _announce(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from raptar_twin.campaign.run import default_run_dir, run_campaign
     from raptar_twin.scenario.spec import load_scenario
 
+    station = _station(args)
     scenario = load_scenario(args.scenario)
     resume = args.resume is not None
-    out = args.resume if resume else (args.out or default_run_dir(scenario.name))
+    out = args.resume if resume else (args.out or default_run_dir(scenario.name,
+                                                                  station.runs_root))
     args.resume_hint = f"raptar-twin run {args.scenario} --resume {out}"
+    stop = _StopBetweenPoints()
     try:
-        result = run_campaign(scenario, out=out, resume=resume, seed=args.seed, day=args.day,
-                              robot=args.robot, analyzer=args.analyzer, rrd=not args.no_rrd,
-                              view=args.view, progress=False if args.json else None)
+        with stop.installed():
+            result = run_campaign(scenario, out=out, resume=resume, seed=args.seed, day=args.day,
+                                  robot=station.robot, analyzer=station.analyzer,
+                                  rrd=not args.no_rrd, view=args.view,
+                                  serve_viewer=args.serve_viewer, announce=_announce,
+                                  progress=False if args.json else None, stop=stop.event)
     except (RobotFault, InstrumentError) as exc:
         raise type(exc)(f"{exc} ({args.resume_hint})") from exc
+    except ScanStopped as exc:
+        return _interrupted(args, f"{stop.signal_name} ({exc})", stop.exit_code)
     for note in result.notes:
         print(f"note: {note}", file=sys.stderr)
     summary = result.summary
@@ -171,6 +190,48 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _duration(seconds: float | None) -> str:
+    if seconds is None:
+        return "-"
+    minutes, secs = divmod(int(round(seconds)), 60)
+    hours, minutes = divmod(minutes, 60)
+    return f"{hours}h{minutes:02d}m" if hours else f"{minutes}m{secs:02d}s"
+
+
+def cmd_station(args: argparse.Namespace) -> int:
+    station = _station(args)
+    if args.json:
+        _emit_json(station.to_json_dict())
+        return EXIT_OK
+    print(f"station file: {station.file or '(none: --station FILE or $RAPTAR_STATION)'}")
+    for key, source in station.sources.items():
+        print(f"  {key:<10} {getattr(station, key):<40} ({source})")
+    return EXIT_OK
+
+
+def cmd_status(args: argparse.Namespace) -> int:
+    from raptar_twin.campaign.status import run_status
+
+    st = run_status(args.run_dir)
+    if args.json:
+        _emit_json(st.to_json_dict())
+        return EXIT_OK
+    state = "running" if st.running else "finished" if st.finished else "stopped (resume it)"
+    print(f"{st.run_dir}: {st.scenario}: {state}")
+    print(f"  points   {st.settled} of {st.points} settled, {st.measured} measured valid")
+    print(f"  lab time {_duration(st.lab_elapsed_s)} elapsed, about {_duration(st.lab_left_s)} "
+          f"left (wall about {_duration(st.wall_left_s)})")
+    if st.last is not None:
+        r = st.last
+        power = "-" if r.power_dbm is None else f"{r.power_dbm:.2f} dBm"
+        print(f"  last     point {r.index} (phi {r.phi_deg:g}, theta {r.theta_deg:g} deg): "
+              f"{r.status}, {power}, {r.wall_time_utc}")
+    print(f"  faults   {len(st.faults)}")
+    for r in st.faults[-5:]:
+        print(f"    point {r.index} at lab {r.lab_time_s:.0f} s: {r.reason}")
+    return EXIT_OK
+
+
 def cmd_serve_analyzer(args: argparse.Namespace,
                        stop_event: threading.Event | None = None) -> int:
     from raptar_twin.backends.pxa.emulator import standalone_emulator
@@ -199,10 +260,11 @@ def cmd_preflight(args: argparse.Namespace) -> int:
     from raptar_twin.campaign.preflight import run_preflight
     from raptar_twin.scenario.spec import load_scenario
 
+    station = _station(args)
     scenario = load_scenario(args.scenario)
     progress, bar = _progress_callback("plan", args.json)
     with bar:
-        report = run_preflight(scenario, args.robot, args.analyzer, timeout_s=args.timeout,
+        report = run_preflight(scenario, station.robot, station.analyzer, timeout_s=args.timeout,
                                progress=progress)
     if args.json:
         _emit_json(report.to_json_dict())
@@ -325,9 +387,24 @@ def _add(sub, name: str, func: Callable[[argparse.Namespace], int], help: str,
     return p
 
 
+def _add_station(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--station", default=None, metavar="FILE",
+                   help="station file (robot, analyzer, runs_root); default $RAPTAR_STATION")
+
+
 def _add_backends(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--robot", default="twin", help="twin | franka://HOST")
-    p.add_argument("--analyzer", default="twin", help="twin | VISA resource string")
+    p.add_argument("--robot", default=None, help="twin | franka://HOST (default: the station's, "
+                   "else twin)")
+    p.add_argument("--analyzer", default=None, help="twin | VISA resource string (default: the "
+                   "station's, else twin)")
+    _add_station(p)
+
+
+def _station(args: argparse.Namespace):
+    from raptar_twin.campaign.station import resolve_station
+
+    return resolve_station(args.station, {k: getattr(args, k, None)
+                                          for k in ("robot", "analyzer")})
 
 
 def _add_dask(p: argparse.ArgumentParser) -> None:
@@ -352,6 +429,9 @@ def _campaign_commands(sub) -> None:
     p.add_argument("--resume", default=None, metavar="RUN_DIR")
     _add_backends(p)
     p.add_argument("--view", action="store_true", help="open the rerun viewer live")
+    p.add_argument("--serve-viewer", action="store_true",
+                   help="serve the live recording to a browser or `rerun --connect` elsewhere "
+                   "(a lab PC without a display); prints the URLs")
     p.add_argument("--no-rrd", action="store_true", help="skip the rerun recording")
 
     p = _add(sub, "report", cmd_report, "metrics, plots and report.md of a run directory",
@@ -360,6 +440,14 @@ def _campaign_commands(sub) -> None:
     p.add_argument("--reference", default=None, help="CSV phi_deg,theta_deg,radius_m,power_dbm")
     p.add_argument("--min-reference-coverage", type=float, default=1.0, metavar="FRACTION",
                    help="least fraction of the measured points the reference must cover (1.0)")
+
+    p = _add(sub, "station", cmd_station, "the effective robot, analyzer and runs root (and "
+             "where each comes from)")
+    _add_station(p)
+
+    p = _add(sub, "status", cmd_status, "progress, ETA, last point and faults of a run "
+             "(also while it runs)")
+    p.add_argument("run_dir")
 
     p = _add(sub, "compare", cmd_compare, "repeat-scan MAE between two runs")
     p.add_argument("run_a")
@@ -439,6 +527,37 @@ def build_parser() -> argparse.ArgumentParser:
     _tool_commands(sub)
     _study_commands(sub)
     return parser
+
+
+class _StopBetweenPoints:
+    """SIGINT / SIGTERM during a scan: the first one lets the point in progress finish and stops
+    before the next (a half-measured point is never journaled); a second one stops at once."""
+
+    def __init__(self) -> None:
+        self.event = threading.Event()
+        self.signal_name, self.exit_code = "", EXIT_OTHER
+
+    def _handle(self, signum, frame) -> None:
+        if self.event.is_set():  # asked twice: do not wait for the point
+            raise KeyboardInterrupt() if signum == signal.SIGINT else Terminated()
+        self.signal_name = signal.Signals(signum).name
+        self.exit_code = EXIT_SIGINT if signum == signal.SIGINT else EXIT_SIGTERM
+        self.event.set()
+        print(f"\n{self.signal_name}: stopping after the point in progress (again: at once)",
+              file=sys.stderr)
+
+    @contextlib.contextmanager
+    def installed(self):
+        try:
+            previous = {s: signal.signal(s, self._handle) for s in (signal.SIGINT, signal.SIGTERM)}
+        except ValueError:  # not the main thread (an embedding application): no handlers
+            yield
+            return
+        try:
+            yield
+        finally:
+            for s, handler in previous.items():
+                signal.signal(s, handler)
 
 
 class Terminated(Exception):

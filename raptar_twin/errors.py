@@ -29,11 +29,28 @@ class PlanningFailure(RaptarError):
 
 
 class InstrumentError(RaptarError):
-    """The spectrum analyzer did not answer, answered malformed data, or reported an error."""
+    """The spectrum analyzer did not answer, answered malformed data, or reported an error.
+
+    The scan controller retries the point after the analyzer's ``recover()`` (a new connection,
+    the settings sent again); when that fails too the scan stops.
+    """
 
 
 class RobotFault(RaptarError):
-    """The robot (real or twin) stopped: reflex, contact in the as-built world, lost connection."""
+    """The robot (real or twin) stopped: reflex, contact in the as-built world, lost connection.
+
+    ``recoverable``: the backend's automatic error recovery may clear it and the point can be
+    tried again (a reflex). A contact, a safety stop or a lost link stops the scan: someone has
+    to look at the cell before it moves again.
+    """
+
+    def __init__(self, message: str, *, recoverable: bool = False) -> None:
+        super().__init__(message)
+        self.recoverable = recoverable
+
+
+class ScanStopped(RaptarError):
+    """The scan was asked to stop (a signal) and stopped between two points; resume continues it."""
 
 
 class SafetyViolation(RobotFault):

@@ -265,10 +265,24 @@ def _escape(text: str) -> str:
     return text.replace("|", "\\|").replace("\n", " ")
 
 
+def _faults_section(faults: Sequence[PointRecord]) -> list[str]:
+    if not faults:
+        return ["", "## Faults", "", "None: no point needed a recovery or a second attempt."]
+    retried = {r.index for r in faults}
+    lines = ["", "## Faults", "",
+             f"{len(faults)} faults at {len(retried)} points; every point after a fault was "
+             "tried again (after recovery, or in a resumed run).", ""]
+    return lines + _table(["point", "phi (deg)", "theta (deg)", "lab time (s)", "what happened"],
+                          [[str(r.index), f"{r.phi_deg:g}", f"{r.theta_deg:g}",
+                            fmt_num(r.lab_time_s), _escape(r.reason or "")] for r in faults])
+
+
 def render_report_md(scenario_name: str, metrics: ScanMetrics, completeness: Completeness,
                      meta: Mapping[str, Any], plot_names: Sequence[str],
-                     repeat: RepeatComparison | None = None) -> str:
-    """report.md text (pure; :func:`write_report` writes it)."""
+                     repeat: RepeatComparison | None = None,
+                     faults: Sequence[PointRecord] = ()) -> str:
+    """report.md text (pure; :func:`write_report` writes it). ``faults``: the journal's fault
+    records (robot or instrument stopped, a reading taken again), in journal order."""
     m, e, t = metrics, metrics.errors, metrics.timing
     name = _escape(scenario_name)
     lines = [f"# Scan report: {name}", ""]
@@ -280,6 +294,7 @@ def render_report_md(scenario_name: str, metrics: ScanMetrics, completeness: Com
           str(len(completeness.invalid)), str(len(completeness.unreachable)),
           str(len(completeness.missing)), str(len(completeness.duplicated)),
           "yes" if completeness.complete else "no"]])
+    lines += _faults_section(faults)
     lines += ["", "## Table V: timing and repeatability", ""]
     minutes = t.estimated_lab_s / 60.0
     lines += _table(
@@ -366,6 +381,7 @@ def write_report(run_dir: str | Path, records: Iterable[PointRecord],
     figures = report_figures(latest, reference, metrics, cut_thetas_deg)
     written = [_save(fig, plots / f"{stem}.png") for stem, fig in figures.items()]
     text = render_report_md(scenario_name, metrics, completeness, meta,
-                            [p.name for p in written], repeat)
+                            [p.name for p in written], repeat,
+                            faults=[r for r in records if r.status == "fault"])
     return write_text_atomic(run_dir / REPORT_NAME, text)
 

@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from raptar_twin.backends.clock import SimClock, WallClock
+from raptar_twin.backends.faults import FaultInjector
 from raptar_twin.backends.netcheck import CONNECT_TIMEOUT_S, tcp_connect_problem
 from raptar_twin.backends.protocols import (
     Clock,
@@ -54,7 +55,8 @@ class Bench:
     ``pose_source`` gives the probe's true pose (physics on the twin, measured joints through the
     nominal kinematics on a real arm); ``physics`` is set when the robot is simulated (the rerun
     recorder streams its state); ``observers`` are scan observers the backends need (per-point
-    seeding of the twin's random draws). ``description`` and ``rig`` go into ``meta.json``.
+    seeding of the twin's random draws, the scenario's injected ``faults``). ``description`` and
+    ``rig`` go into ``meta.json``.
     """
 
     robot: RobotBackend
@@ -63,6 +65,7 @@ class Bench:
     pose_source: ProbePoseSource | None = None
     physics: PhysicsStateSource | None = None
     observers: tuple[ScanObserver, ...] = ()
+    faults: FaultInjector | None = None
     description: dict[str, Any] = field(default_factory=dict)
     rig: dict[str, Any] = field(default_factory=dict)
     closers: list[Callable[[], None]] = field(default_factory=list)
@@ -110,6 +113,7 @@ def build_bench(scenario: Scenario, *, robot: str = TWIN, analyzer: str = TWIN, 
     if hardware_robot and not robot.startswith(FRANKA_SCHEME):
         raise ScenarioError("<backends>", "robot", f"unknown robot backend {robot!r}; valid "
                             f"choices: {TWIN}, {FRANKA_SCHEME}HOST")
+    _check_faults_injectable(scenario, hardware_robot, analyzer != TWIN)
     clock: Clock = SimClock(lab_start_s) if (analyzer == TWIN and not hardware_robot) \
         else WallClock()
     bench = Bench(robot=None, analyzer=None, clock=clock)  # type: ignore[arg-type]
@@ -118,12 +122,29 @@ def build_bench(scenario: Scenario, *, robot: str = TWIN, analyzer: str = TWIN, 
             _add_franka(bench, scenario, robot)
         else:
             _add_twin_robot(bench, scenario, seed, day, q_init_rad)
-        emulator = _add_analyzer(bench, scenario, analyzer, seed)
-        bench.observers = (TwinSeeding(seed, None if hardware_robot else bench.robot, emulator),)
+        emulator, server = _add_analyzer(bench, scenario, analyzer, seed)
+        twin_robot = None if hardware_robot else bench.robot
+        bench.observers = (TwinSeeding(seed, twin_robot, emulator),)
+        if scenario.faults.any:
+            bench.faults = FaultInjector(scenario.faults, seed, robot=twin_robot,
+                                         emulator=emulator, server=server)
+            bench.observers += (bench.faults,)
     except BaseException:
         bench.close()
         raise
     return bench
+
+
+def _check_faults_injectable(scenario: Scenario, hardware_robot: bool,
+                             hardware_analyzer: bool) -> None:
+    """Injected faults rehearse the lab on the twin; real hardware has faults of its own."""
+    faults = scenario.faults
+    for hardware, has, what in ((hardware_robot, faults.robot_faults, "robot"),
+                                (hardware_analyzer, faults.analyzer_faults, "analyzer")):
+        if hardware and has:
+            raise ScenarioError(scenario.source, "faults",
+                                f"injected {what} faults need the twin {what} (--{what} twin); "
+                                f"remove them from [faults] to use the real {what}")
 
 
 def _add_franka(bench: Bench, scenario: Scenario, url: str) -> None:
@@ -155,10 +176,10 @@ def _add_twin_robot(bench: Bench, scenario: Scenario, seed: int, day: int,
 
 def _add_analyzer(bench: Bench, scenario: Scenario, analyzer: str, seed: int):
     """The PXA driver on ``analyzer``; for ``twin``, a virtual PXA served over TCP first.
-    Returns the virtual PXA (or None)."""
+    Returns the virtual PXA and its server (or None, None)."""
     from raptar_twin.backends.pxa.driver import PxaAnalyzer
 
-    emulator = None
+    emulator = server = None
     resource = analyzer
     if analyzer == TWIN:
         from raptar_twin.backends.pxa.emulator import VirtualPXA
@@ -176,7 +197,7 @@ def _add_analyzer(bench: Bench, scenario: Scenario, analyzer: str, seed: int):
     bench.description.update({"analyzer": "virtual PXA over TCP" if emulator else resource,
                               "analyzer_resource": resource,
                               "clock": type(bench.clock).__name__})
-    return emulator
+    return emulator, server
 
 
 def connect_franka(url: str, scenario: Scenario, *, clock: Clock | None = None,

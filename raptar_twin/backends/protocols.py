@@ -58,6 +58,10 @@ class SpectrumAnalyzer(Protocol):
         """Restart MAX HOLD, trigger, dwell on ``clock``, wait (*OPC?), fetch, extract P_rx."""
         ...
 
+    def recover(self) -> None:
+        """After an InstrumentError: reconnect and re-apply the settings, or raise InstrumentError."""
+        ...
+
     def close(self) -> None:
         ...
 

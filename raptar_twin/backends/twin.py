@@ -45,6 +45,7 @@ LISTENER_EVERY_STEPS = 25  # state-listener cadence (50 ms of sim time at 2 ms s
 # Panda pose repeatability is +-0.1 mm (ISO 9283, ~3 sigma); spread over the joints through a
 # ~0.6 m lever arm this is a per-joint sigma of about 0.1e-3 / 3 / 0.6 rad.
 _REPEATABILITY_LEVER_M = 0.6
+INJECTABLE_FAULTS = ("reflex", "lost_link")
 # The rig has one bracket: when its error is not redrawn daily it is drawn once, from this seed.
 BRACKET_BUILD_SEED = 0
 
@@ -172,6 +173,10 @@ class TwinRobot:
         self.data.ctrl[:] = q0
         mujoco.mj_forward(self.model, self.data)
         self._fault: str | None = None
+        # An injected fault for the next motion (rehearsal): (kind, message, recovery_s).
+        self._pending_fault: tuple[str, str, float] | None = None
+        self._recovery_s = 0.0  # lab time the next recover() takes (a reflex's recovery)
+        self._link_lost = False
         # Manual probe station: this point's placement error (probe frame), drawn per motion.
         self._placement = np.eye(4)
         # Observers of the physics state (the rerun recorder): (sim time s, MjData).
@@ -197,10 +202,29 @@ class TwinRobot:
         T_probe = self.scene.site_pose(self.data, self.scene.probe_site) @ self._placement
         return T_probe, self.world.T_world_dut.copy()
 
+    # --- injected faults (rehearsing a lab day) ---------------------------------------------
+    def inject_fault(self, kind: str, message: str, recovery_s: float = 0.0) -> None:
+        """Make the next motion fail like the real arm would: ``"reflex"`` stops it half-way
+        (a recoverable fault whose ``recover()`` takes ``recovery_s`` of lab time),
+        ``"lost_link"`` fails it before it moves and every later call too (the link is gone
+        until a new backend connects)."""
+        if kind not in INJECTABLE_FAULTS:
+            raise ValueError(f"unknown robot fault {kind!r}; valid: {', '.join(INJECTABLE_FAULTS)}")
+        self._pending_fault = (kind, message, float(recovery_s))
+
+    def _check_link(self) -> None:
+        if self._link_lost:
+            raise RobotFault(f"robot link lost ({self._fault}); reconnect and resume the run")
+
     # --- motion --------------------------------------------------------------------------
     def execute(self, trajectory: TimedTrajectory) -> ExecutionResult:
+        self._check_link()
         if self._fault:
             raise RobotFault(f"robot is in fault state ({self._fault}); call recover() first")
+        pending, self._pending_fault = self._pending_fault, None
+        if pending is not None and pending[0] == "lost_link":
+            self._fault, self._link_lost = pending[1], True
+            raise RobotFault(pending[1])
         q_now = self.joint_positions()
         if np.max(np.abs(trajectory.q_rad[0] - q_now)) > 1e-3:
             raise RobotFault("trajectory does not start at the current joint state "
@@ -214,6 +238,8 @@ class TwinRobot:
         qadr, dadr = self._qadr, self._dadr
         q_log = np.empty((n, len(qadr)))
         dq_log = np.empty((n, len(dadr)))
+        if pending is not None:  # a reflex: the motion stops half-way
+            self._run_until_reflex(ref[: n // 2], t0, pending)
         for k in range(n):
             d.ctrl[:] = ref[k]
             mujoco.mj_step(m, d)
@@ -232,6 +258,22 @@ class TwinRobot:
                                float(np.max(np.abs(dq_log) / self.dq_max_rad_s)) if n else 0.0,
                                float(margin.min()) if n else math.inf,
                                float(np.max(np.abs(ddq) / self.ddq_max_rad_s2)) if n else 0.0)
+
+    def _run_until_reflex(self, ref: np.ndarray, t0: float, fault: tuple[str, str, float]) -> None:
+        m, d = self.model, self.data
+        for k in range(len(ref)):
+            d.ctrl[:] = ref[k]
+            mujoco.mj_step(m, d)
+            if d.ncon:
+                self._on_contact(k * self.dt_s)
+        self.clock.sleep(len(ref) * self.dt_s)
+        self._hold_here()
+        for listener in self._state_listeners:
+            listener(t0 + len(ref) * self.dt_s, d)
+        _, message, self._recovery_s = fault
+        self._fault = message
+        raise RobotFault(f"{message} at t = {len(ref) * self.dt_s:.3f} s into the motion",
+                         recoverable=True)
 
     def _draw_placement(self) -> np.ndarray:
         """Manual probe station: where the operator actually put the probe, relative to the
@@ -290,8 +332,11 @@ class TwinRobot:
         self._hold_here()
 
     def recover(self) -> None:
-        """Clear a fault (the twin's analogue of franky's automatic error recovery)."""
-        self._fault = None
+        """Clear a fault (the twin's analogue of franky's automatic error recovery); a reflex's
+        recovery takes its lab time, a lost link cannot be recovered."""
+        self._check_link()
+        self.clock.sleep(self._recovery_s)
+        self._fault, self._recovery_s = None, 0.0
         self._hold_here()
 
     def close(self) -> None:

@@ -3,8 +3,14 @@
 Per point: plan from the robot's measured joint state, execute, wait until settled, then the
 analyzer restarts MAX HOLD, dwells on the clock, fetches and extracts P_rx; the power is checked
 against the scenario's link-budget bounds and the record is appended (fsync'd) to the journal
-before observers hear of it. Unreachable points are journaled with their reason. A robot or
-instrument fault stops the scan with the journal intact; a resumed run continues it.
+before observers hear of it. Unreachable points are journaled with their reason.
+
+Faults are journaled as ``"fault"`` records where they happen. A recoverable one (a reflex the
+robot's automatic error recovery clears, an analyzer timeout or malformed trace a new connection
+clears) is recovered and the point tried again, up to ``[recovery] point_attempts``; a reading
+outside the link-budget bounds is taken again after a wait when ``reacquire_invalid`` allows (a
+DUT that dropped out). Anything else, or a failed recovery, stops the scan with the journal
+intact; a resumed run continues it.
 
 It never learns whether it drives the twin or the lab: everything it touches comes in through
 ``raptar_twin.backends.protocols``.
@@ -12,6 +18,7 @@ It never learns whether it drives the twin or the lab: everything it touches com
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
@@ -26,7 +33,7 @@ from raptar_twin.backends.protocols import (
     SpectrumAnalyzer,
 )
 from raptar_twin.campaign.journal import Journal
-from raptar_twin.errors import InstrumentError, RobotFault
+from raptar_twin.errors import InstrumentError, RobotFault, ScanStopped
 from raptar_twin.motion.planner import MotionPlanner, PointMotion
 from raptar_twin.records import PointRecord, check_completeness, utc_now_iso
 from raptar_twin.rf.validity import check_power
@@ -54,7 +61,8 @@ class ScanController:
     def __init__(self, scenario: Scenario, points: Sequence[ScanPoint], planner: MotionPlanner,
                  robot: RobotBackend, analyzer: SpectrumAnalyzer, clock: Clock,
                  journal: Journal, observers: Iterable[ScanObserver] = (),
-                 probe_position: Callable[[], np.ndarray] | None = None) -> None:
+                 probe_position: Callable[[], np.ndarray] | None = None,
+                 stop: threading.Event | None = None) -> None:
         self.scenario = scenario
         self.points = tuple(points)
         self.planner = planner
@@ -64,6 +72,7 @@ class ScanController:
         self.journal = journal
         self.observers = tuple(observers)
         self.probe_position = probe_position
+        self.stop = stop  # set by another thread or a signal handler: stop before the next point
 
     def run(self, skip: frozenset[int] = frozenset(), configure: bool = True) -> ScanOutcome:
         t_wall = time.perf_counter()
@@ -72,16 +81,73 @@ class ScanController:
         for point in self.points:
             if point.index in skip:
                 continue
-            for obs in self.observers:
-                obs.on_point_start(point)
-            record, motion = self._measure(point)
-            self.journal.append(record)
-            for obs in self.observers:
-                obs.on_point(record, motion)
+            if self.stop is not None and self.stop.is_set():
+                raise ScanStopped(f"stopped before point {point.index} on request")
+            record, motion = self._measure_with_recovery(point)
+            self._journal(record, motion)
         records = self.journal.records
         completeness = check_completeness(records, [p.index for p in self.points])
         return ScanOutcome(records, completeness.complete, completeness.summary(),
                            self.clock.now_s(), time.perf_counter() - t_wall)
+
+    def _journal(self, record: PointRecord, motion: PointMotion | None) -> None:
+        self.journal.append(record)
+        for obs in self.observers:
+            obs.on_point(record, motion)
+
+    def _measure_with_recovery(self, point: ScanPoint) -> tuple[PointRecord, PointMotion | None]:
+        attempts = self.scenario.recovery.point_attempts
+        for attempt in range(1, attempts + 1):
+            for obs in self.observers:
+                obs.on_point_start(point)
+            try:
+                return self._measure(point)
+            except (RobotFault, InstrumentError) as exc:
+                self._journal(self._fault_record(point, str(exc)), None)
+                if attempt == attempts or not self._recover(exc):
+                    raise
+        raise AssertionError("unreachable: the last attempt returns or raises")
+
+    def _recover(self, exc: RobotFault | InstrumentError) -> bool:
+        """Clear ``exc`` so the point can be tried again; False when it must stop the scan."""
+        if isinstance(exc, RobotFault):
+            if not exc.recoverable:
+                return False
+            self.robot.recover()
+            self.robot.wait_settled()  # a reflex leaves the arm coasting to a stop
+        else:
+            self.analyzer.recover()
+        return True
+
+    def _fault_record(self, point: ScanPoint, reason: str) -> PointRecord:
+        try:
+            q = tuple(self.robot.joint_positions())
+        except RobotFault:  # the link is gone: where the arm stopped is unknown
+            q = None
+        return PointRecord(index=point.index, phi_deg=point.phi_deg, theta_deg=point.theta_deg,
+                           radius_m=point.radius_m, status="fault", reason=reason,
+                           lab_time_s=self.clock.now_s(), wall_time_utc=utc_now_iso(), q_rad=q)
+
+    def _acquire(self, point: ScanPoint):
+        """(acquisition, valid, reason) at the settled pose. A reading outside the link-budget
+        bounds is journaled as a fault and taken again after a wait, as often as
+        ``reacquire_invalid`` allows; the last reading stands."""
+        acq_cfg, policy = self.scenario.acquisition, self.scenario.recovery
+        for retry in range(policy.reacquire_invalid + 1):
+            try:
+                acq = self.analyzer.acquire(acq_cfg.dwell_s, self.clock)
+            except InstrumentError as exc:
+                raise InstrumentError(f"point {point.index}: {exc}") from exc
+            valid, reason = check_power(acq.power_dbm, acq_cfg.power_min_dbm,
+                                        acq_cfg.power_max_dbm,
+                                        noise_floor_dbm=acq.noise_floor_dbm,
+                                        min_snr_db=acq_cfg.min_snr_db)
+            if valid or retry == policy.reacquire_invalid:
+                return acq, valid, reason
+            self._journal(self._fault_record(
+                point, f"{reason}; acquiring again in {policy.reacquire_wait_s:g} s"), None)
+            self.clock.sleep(policy.reacquire_wait_s)
+        raise AssertionError("unreachable: the last reading returns")
 
     def _measure(self, point: ScanPoint) -> tuple[PointRecord, PointMotion | None]:
         base = {"index": point.index, "phi_deg": point.phi_deg, "theta_deg": point.theta_deg,
@@ -101,14 +167,11 @@ class ScanController:
             t2 = self.clock.now_s()
         except RobotFault as exc:
             raise RobotFault(f"point {point.index} (phi {point.phi_deg:g}, theta "
-                             f"{point.theta_deg:g} deg): {exc}") from exc
-        try:
-            acq = self.analyzer.acquire(self.scenario.acquisition.dwell_s, self.clock)
-        except InstrumentError as exc:
-            raise InstrumentError(f"point {point.index}: {exc}") from exc
+                             f"{point.theta_deg:g} deg): {exc}",
+                             recoverable=exc.recoverable) from exc
+        acq, valid, reason = self._acquire(point)
         t3 = self.clock.now_s()
         acq_cfg = self.scenario.acquisition
-        valid, reason = check_power(acq.power_dbm, acq_cfg.power_min_dbm, acq_cfg.power_max_dbm)
         probe = None if self.probe_position is None else tuple(self.probe_position())
         record = PointRecord(
             **base,

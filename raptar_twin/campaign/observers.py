@@ -11,7 +11,7 @@ import sys
 from typing import Any
 
 from raptar_twin.backends.protocols import Clock, ScanObserverBase
-from raptar_twin.records import PointRecord
+from raptar_twin.records import TERMINAL_STATUSES, PointRecord
 
 
 def progress_wanted() -> bool:
@@ -69,6 +69,9 @@ class ScanProgress(ScanObserverBase):
         self.bar = ProgressBar(total, initial=done, desc=desc, enabled=enabled)
 
     def on_point(self, record: PointRecord, motion: Any) -> None:
+        if record.status not in TERMINAL_STATUSES:  # a fault: the point is tried again
+            self.bar.update(0, status=f"fault at {record.index}")
+            return
         self.done += 1
         self.session_done += 1
         lab_s = self.clock.now_s() - self.lab_started_s

@@ -10,8 +10,9 @@ journal intact, and anything worth telling the user comes back in :attr:`RunResu
 
 from __future__ import annotations
 
+import threading
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -160,7 +161,9 @@ def _lab_end_s(records: Iterable[PointRecord]) -> float:
 def run_campaign(scenario: Scenario, bench: Bench | None = None, *, out: str | Path | None = None,
                  resume: bool = False, seed: int = 0, day: int = 0, robot: str = TWIN,
                  analyzer: str = TWIN, rrd: bool = True, view: bool = False,
-                 observers: Iterable[ScanObserver] = (), progress: bool | None = None) -> RunResult:
+                 serve_viewer: bool = False, announce: Callable[[str], None] | None = None,
+                 observers: Iterable[ScanObserver] = (), progress: bool | None = None,
+                 stop: threading.Event | None = None) -> RunResult:
     """Run ``scenario`` into ``out`` (default :func:`default_run_dir`) and return the result.
 
     ``bench``: the backends to drive; when None they are built from ``robot`` / ``analyzer``
@@ -168,8 +171,12 @@ def run_campaign(scenario: Scenario, bench: Bench | None = None, *, out: str | P
     the end (a bench passed in stays open: its owner closes it). ``resume``: continue the run in
     ``out``; its seed and day come from its meta.json, the twin restarts where the last
     measurement left the arm. ``rrd``: write ``run.rrd`` (twin only); ``view``: also stream to a
-    live rerun viewer. ``progress``: a progress bar (None: when someone watches, see
-    :mod:`raptar_twin.campaign.observers`).
+    live rerun viewer; ``serve_viewer``: serve the recording to viewers that connect over the
+    network (a gRPC server and a web viewer; twin only), whose addresses go to ``announce``
+    before the scan starts. ``progress``: a progress bar (None: when someone watches, see
+    :mod:`raptar_twin.campaign.observers`). ``stop``: when set (from another thread, a signal
+    handler), the scan stops before its next point with :class:`~raptar_twin.errors.ScanStopped`
+    and the journal intact.
     """
     run_dir = Path(out) if out is not None else default_run_dir(scenario.name)
     if resume and out is None:
@@ -182,8 +189,9 @@ def run_campaign(scenario: Scenario, bench: Bench | None = None, *, out: str | P
                             q_init_rad=q_init, lab_start_s=lab_start_s)
     try:
         wall_s, lab_s, notes = _scan(scenario, bench, run_dir, resume=resume, seed=seed, day=day,
-                                     rrd=rrd, view=view, observers=tuple(observers),
-                                     progress=progress)
+                                     rrd=rrd, view=view, serve_viewer=serve_viewer,
+                                     announce=announce, observers=tuple(observers),
+                                     progress=progress, stop=stop)
         metrics = rundir.finish_run(run_dir, scenario)
     finally:
         if owned:
@@ -204,7 +212,9 @@ def _resume_point(run_dir: Path, seed: int, day: int):
 
 
 def _scan(scenario: Scenario, bench: Bench, run_dir: Path, *, resume: bool, seed: int, day: int,
-          rrd: bool, view: bool, observers: tuple[ScanObserver, ...], progress: bool | None):
+          rrd: bool, view: bool, observers: tuple[ScanObserver, ...], progress: bool | None,
+          serve_viewer: bool = False, announce: Callable[[str], None] | None = None,
+          stop: threading.Event | None = None):
     """The scan loop inside the run directory; returns (wall_s, lab_s, notes)."""
     from raptar_twin.campaign.controller import ScanController
     from raptar_twin.campaign.observers import ScanProgress
@@ -222,8 +232,14 @@ def _scan(scenario: Scenario, bench: Bench, run_dir: Path, *, resume: bool, seed
         check_resumable(run_dir, scenario.hash)
     else:
         check_new_run(run_dir)
-    recorder = _recorder(bench, run_dir, view, reference) if rrd else None
+    recorder = _recorder(bench, run_dir, rrd, view, serve_viewer, reference) \
+        if (rrd or view or serve_viewer) else None
+    if recorder is not None and recorder.served_urls is not None and announce is not None:
+        grpc_url, web_url = recorder.served_urls
+        announce(f"viewer: open {web_url} in a browser, or run `rerun --connect {grpc_url}`")
     opened = rundir.open_journal(scenario, run_dir, meta, resume)
+    if bench.faults is not None:  # faults already met in an earlier session do not fire again
+        bench.faults.replay(opened.journal.records)
     notes = (f"{run_dir}: {opened.note}",) if opened.note else ()
     bar = ScanProgress(len(points), len(opened.done), bench.clock, enabled=progress)
     watching: list[ScanObserver] = [bar, *bench.observers, *observers]
@@ -234,7 +250,7 @@ def _scan(scenario: Scenario, bench: Bench, run_dir: Path, *, resume: bool, seed
     controller = ScanController(scenario, points, MotionPlanner(scenario, seed=seed),
                                 bench.robot, bench.analyzer, bench.clock, opened.journal,
                                 watching, probe_position=bench.probe_position_m
-                                if bench.pose_source is not None else None)
+                                if bench.pose_source is not None else None, stop=stop)
     try:
         outcome = controller.run(skip=opened.done)
     except (RobotFault, InstrumentError) as exc:
@@ -247,17 +263,22 @@ def _scan(scenario: Scenario, bench: Bench, run_dir: Path, *, resume: bool, seed
     return outcome.wall_s, outcome.lab_time_s, notes
 
 
-def _recorder(bench: Bench, run_dir: Path, view: bool, reference: dict[int, float]):
+def _recorder(bench: Bench, run_dir: Path, rrd: bool, view: bool, serve_viewer: bool,
+              reference: dict[int, float]):
     """The rerun recorder of a simulated bench (None for a real arm), created before the run
     directory's files: a viewer that cannot start must not leave a half-made run directory."""
     if bench.physics is None:
+        if serve_viewer:
+            raise ScenarioError("<run>", "serve_viewer", "the recording is made of the twin's "
+                                "physics; with a real arm there is nothing to serve")
         return None
     from raptar_twin.campaign.viz import RerunRecorder
 
     created = not run_dir.exists()
     run_dir.mkdir(parents=True, exist_ok=True)
     try:
-        recorder = RerunRecorder(bench.physics.model, run_dir / RRD_NAME, spawn_viewer=view,
+        recorder = RerunRecorder(bench.physics.model, run_dir / RRD_NAME if rrd else None,
+                                 spawn_viewer=view, serve_viewer=serve_viewer,
                                  reference=reference)
     except RaptarError:
         if created and not any(run_dir.iterdir()):

@@ -38,6 +38,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from types import TracebackType
 from typing import TYPE_CHECKING, Any
+from urllib.parse import quote
 
 import mujoco
 import numpy as np
@@ -73,6 +74,7 @@ PLANE_HALF_THICKNESS_M = 1e-4
 #: Moving-body transforms are buffered and sent as columns every this many states.
 STATE_FLUSH_EVERY = 256
 DEFAULT_VIEWER_PORT = 9876
+DEFAULT_WEB_VIEWER_PORT = 9090
 VIEWER_START_TIMEOUT_S = 10.0
 SIM_TIME = "sim_time"
 POINT_TIMELINE = "point"
@@ -127,6 +129,18 @@ def _viewer_executable() -> str | None:
         return found
     beside = Path(sys.executable).parent / "rerun"
     return str(beside) if beside.is_file() and os.access(beside, os.X_OK) else None
+
+
+def _free_port(preferred: int) -> int:
+    """``preferred`` when nothing listens there on any interface, else a free ephemeral port."""
+    for port in (preferred, 0):
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+            try:
+                sock.bind(("0.0.0.0", port))
+            except OSError:
+                continue
+            return int(sock.getsockname()[1])
+    raise RaptarError("cannot serve the rerun viewer (--serve-viewer): no free TCP port")
 
 
 def _port_open(port: int) -> bool:
@@ -196,12 +210,14 @@ class RerunRecorder(ScanObserverBase):
     """
 
     def __init__(self, model: mujoco.MjModel, rrd_path: Path | None, *,
-                 spawn_viewer: bool = False, app_id: str = "raptar_twin",
+                 spawn_viewer: bool = False, serve_viewer: bool = False,
+                 app_id: str = "raptar_twin",
                  reference: Mapping[int, float] | None = None,
                  power_range_dbm: tuple[float, float] = POWER_RANGE_DBM,
                  viewer_port: int = DEFAULT_VIEWER_PORT) -> None:
-        if rrd_path is None and not spawn_viewer:
-            raise RaptarError("rerun recording needs an .rrd path or the viewer (--view)")
+        if rrd_path is None and not (spawn_viewer or serve_viewer):
+            raise RaptarError("rerun recording needs an .rrd path or a viewer (--view, "
+                              "--serve-viewer)")
         if not power_range_dbm[0] < power_range_dbm[1]:
             raise ValueError(f"power_range_dbm: low must be < high, got {power_range_dbm}")
         self.model = model
@@ -229,12 +245,19 @@ class RerunRecorder(ScanObserverBase):
 
         self._rec = rr.RecordingStream(app_id)  # dedicated stream, never the global one
         sinks: list[Any] = []
+        #: (gRPC URL for ``rerun --connect``, web-viewer URL for a browser) with serve_viewer.
+        self.served_urls: tuple[str, str] | None = None
         if spawn_viewer:
             sinks.append(rr.GrpcSink(self._spawn_viewer(viewer_port)))
+        if serve_viewer:
+            grpc_port = _free_port(viewer_port)
+            sinks.append(rr.GrpcServerSink(bind_ip="0.0.0.0", port=grpc_port))
         if self.rrd_path is not None:
             self.rrd_path.parent.mkdir(parents=True, exist_ok=True)
             sinks.append(rr.FileSink(str(self.rrd_path)))
         self._rec.set_sinks(*sinks)
+        if serve_viewer:
+            self.served_urls = self._serve_web_viewer(grpc_port)
         self._log_static_scene()
 
     # --- viewer --------------------------------------------------------------------------
@@ -263,6 +286,21 @@ class RerunRecorder(ScanObserverBase):
                                   f"on port {port} within {VIEWER_START_TIMEOUT_S:g} s")
             time.sleep(0.1)
         return url
+
+    @staticmethod
+    def _serve_web_viewer(grpc_port: int) -> tuple[str, str]:
+        """A web viewer for a lab PC without a display: any browser on the network opens it and
+        it reads the recording from this process's gRPC server. Returns both URLs."""
+        host = socket.gethostname()
+        grpc_url = f"rerun+http://{host}:{grpc_port}/proxy"
+        web_port = _free_port(DEFAULT_WEB_VIEWER_PORT)
+        try:
+            rr.serve_web_viewer(web_port=web_port, open_browser=False, connect_to=grpc_url)
+        except Exception as exc:  # rerun raises RuntimeError with a multi-line text
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise RaptarError(f"cannot serve the rerun web viewer (--serve-viewer): {first}") \
+                from None
+        return grpc_url, f"http://{host}:{web_port}/?url={quote(grpc_url, safe='')}"
 
     # --- static scene --------------------------------------------------------------------
     @staticmethod

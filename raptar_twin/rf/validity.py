@@ -1,4 +1,5 @@
-"""Range check of a measured power against the scenario's link-budget bounds."""
+"""Range check of a measured power against the scenario's link-budget bounds, and optionally
+against the analyzer's noise floor (a reading at the floor is no signal, whatever its level)."""
 
 from __future__ import annotations
 
@@ -11,8 +12,11 @@ class PowerCheck(NamedTuple):
     reason: str | None
 
 
-def check_power(power_dbm: float, lower_dbm: float, upper_dbm: float) -> PowerCheck:
-    """Valid iff ``lower_dbm <= power_dbm <= upper_dbm`` and finite; ``reason`` says why not."""
+def check_power(power_dbm: float, lower_dbm: float, upper_dbm: float, *,
+                noise_floor_dbm: float | None = None, min_snr_db: float | None = None) -> PowerCheck:
+    """Valid iff ``lower_dbm <= power_dbm <= upper_dbm``, finite and, when both ``min_snr_db``
+    and ``noise_floor_dbm`` are given, at least ``min_snr_db`` above the floor; ``reason`` says
+    why not."""
     if not lower_dbm < upper_dbm:
         raise ValueError(f"lower_dbm ({lower_dbm}) must be below upper_dbm ({upper_dbm})")
     try:
@@ -25,4 +29,9 @@ def check_power(power_dbm: float, lower_dbm: float, upper_dbm: float) -> PowerCh
         return PowerCheck(False, f"power {p:.2f} dBm below the link-budget lower bound {lower_dbm:.2f} dBm")
     if p > upper_dbm:
         return PowerCheck(False, f"power {p:.2f} dBm above the link-budget upper bound {upper_dbm:.2f} dBm")
+    if min_snr_db is not None and noise_floor_dbm is not None \
+            and p - noise_floor_dbm < min_snr_db:
+        return PowerCheck(False, f"power {p:.2f} dBm only {p - noise_floor_dbm:.1f} dB above the "
+                          f"noise floor {noise_floor_dbm:.2f} dBm (min_snr_db {min_snr_db:g}): "
+                          "no signal")
     return PowerCheck(True, None)

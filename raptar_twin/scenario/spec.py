@@ -96,6 +96,11 @@ class GridSpec:
     order: str = "serpentine"  # "rows": phi ascending on every ring; "serpentine": alternate
     phi_start_deg: float = 0.0
 
+    @property
+    def point_count(self) -> int:
+        """Grid points over all shells (without building them)."""
+        return sum(round(360.0 / s.dphi_deg) * len(s.theta_deg) for s in self.shells)
+
 
 @dataclass(frozen=True)
 class RigSpec:
@@ -185,6 +190,9 @@ class AcquisitionSpec:
     reference_level_dbm: float = -10.0
     power_min_dbm: float = -90.0  # link-budget bounds for the validity check
     power_max_dbm: float = -10.0
+    #: A reading less than this far above the analyzer's noise-floor estimate is no signal (a
+    #: DUT that stopped transmitting); None: not checked (deep nulls sit at the floor).
+    min_snr_db: float | None = None
     timeout_s: float = 10.0
     power_from: str = "trace"  # "trace": the fetched trace's peak; "marker": marker 1 peak search
 
@@ -244,6 +252,59 @@ class ExpectSpec:
 
 
 @dataclass(frozen=True)
+class FaultSpec:
+    """Faults the twin injects to rehearse a lab day (``[faults]``); point indices in scan order.
+
+    Each fault fires once per run, on the first attempt at its point (a retried or resumed point
+    is not hit again). ``reflex_*``: the arm stops half-way through the motion to the point and
+    needs ``reflex_recovery_s`` of automatic error recovery; ``reflex_probability`` adds random
+    reflexes per point, drawn from (seed, point). ``lost_link_at``: the robot link drops before
+    the motion, which stops the scan (resume it). ``analyzer_stall_at``: the analyzer does not
+    answer for ``analyzer_stall_s`` (wall time; a stall beyond the acquisition timeout is an
+    instrument fault). ``garbled_trace_at``: one malformed trace. ``dut_off_at``: the DUT stops
+    transmitting for ``dut_off_s`` of lab time from the start of that point's acquisition.
+    """
+
+    reflex_at: tuple[int, ...] = ()
+    reflex_probability: float = 0.0
+    reflex_recovery_s: float = 3.0
+    lost_link_at: tuple[int, ...] = ()
+    analyzer_stall_at: tuple[int, ...] = ()
+    analyzer_stall_s: float = 2.0
+    garbled_trace_at: tuple[int, ...] = ()
+    dut_off_at: tuple[int, ...] = ()
+    dut_off_s: float = 60.0
+
+    @property
+    def robot_faults(self) -> bool:
+        return bool(self.reflex_at or self.reflex_probability or self.lost_link_at)
+
+    @property
+    def analyzer_faults(self) -> bool:
+        return bool(self.analyzer_stall_at or self.garbled_trace_at or self.dut_off_at)
+
+    @property
+    def any(self) -> bool:
+        return self.robot_faults or self.analyzer_faults
+
+
+@dataclass(frozen=True)
+class RecoverySpec:
+    """How the scan controller recovers (``[recovery]``).
+
+    ``point_attempts``: tries per point when a fault can be recovered (a reflex after the
+    robot's automatic error recovery, an analyzer timeout or malformed trace after a new
+    connection); then the scan stops with the journal intact. ``reacquire_invalid``: times a
+    reading outside the link-budget bounds is taken again after ``reacquire_wait_s`` (a DUT that
+    stopped transmitting for a while) before it is journaled as invalid; 0 journals it at once.
+    """
+
+    point_attempts: int = 3
+    reacquire_invalid: int = 0
+    reacquire_wait_s: float = 30.0
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str
     description: str
@@ -257,6 +318,8 @@ class Scenario:
     rf_overrides: tuple[tuple[str, Any], ...] = ()  # the [rf] table as written
     rf: RfConfig = RfConfig()  # the [rf] table, validated and typed
     expect: ExpectSpec = ExpectSpec()
+    faults: FaultSpec = FaultSpec()
+    recovery: RecoverySpec = RecoverySpec()
     source: str = "<memory>"
     text: str = field(default="", repr=False)
 
@@ -391,12 +454,11 @@ def _shell(t: _Table) -> Shell:
 
 def _grid(t: _Table) -> GridSpec:
     shells = tuple(_shell(s) for s in t.tables("shells"))
-    points = sum(round(360.0 / s.dphi_deg) * len(s.theta_deg) for s in shells)
-    if points > MAX_POINTS:
-        raise t.error("shells", f"{points} grid points; at most {MAX_POINTS} per scenario "
-                      "(split the campaign into scenarios)")
     spec = GridSpec(shells, t.string("order", "serpentine", choices=SCAN_ORDERS),
                     t.number("phi_start_deg", 0.0, ge=0.0, lt=360.0))
+    if spec.point_count > MAX_POINTS:
+        raise t.error("shells", f"{spec.point_count} grid points; at most {MAX_POINTS} per "
+                      "scenario (split the campaign into scenarios)")
     t.finish()
     return spec
 
@@ -499,6 +561,7 @@ def _acquisition(t: _Table) -> AcquisitionSpec:
                                      le=REFERENCE_LEVEL_RANGE_DBM[1]),
         power_min_dbm=t.number("power_min_dbm", d.power_min_dbm),
         power_max_dbm=t.number("power_max_dbm", d.power_max_dbm),
+        min_snr_db=t.number("min_snr_db", d.min_snr_db, ge=0.0, le=60.0),
         timeout_s=t.number("timeout_s", d.timeout_s, gt=0.0, le=600.0),
         power_from=t.string("power_from", d.power_from, choices=POWER_SOURCES),
     )
@@ -545,6 +608,46 @@ def _baseline_tolerances(t: _Table) -> BaselineTolerances:
     return spec
 
 
+def _point_indices(t: _Table, key: str, points: int) -> tuple[int, ...]:
+    value = t._get(key, [])
+    if not isinstance(value, list):
+        raise t.error(key, f"must be an array of point indices, got {_type(value)}")
+    indices = tuple(t._check_number(f"{key}[{i}]", v, integer=True, ge=0, lt=points)
+                    for i, v in enumerate(value))
+    if len(set(indices)) != len(indices):
+        raise t.error(key, "lists a point index twice")
+    return indices
+
+
+def _faults(t: _Table, points: int) -> FaultSpec:
+    d = FaultSpec()
+    spec = FaultSpec(
+        reflex_at=_point_indices(t, "reflex_at", points),
+        reflex_probability=t.number("reflex_probability", d.reflex_probability, ge=0.0, le=0.5),
+        reflex_recovery_s=t.number("reflex_recovery_s", d.reflex_recovery_s, ge=0.0, le=600.0),
+        lost_link_at=_point_indices(t, "lost_link_at", points),
+        analyzer_stall_at=_point_indices(t, "analyzer_stall_at", points),
+        analyzer_stall_s=t.number("analyzer_stall_s", d.analyzer_stall_s, gt=0.0, le=60.0),
+        garbled_trace_at=_point_indices(t, "garbled_trace_at", points),
+        dut_off_at=_point_indices(t, "dut_off_at", points),
+        dut_off_s=t.number("dut_off_s", d.dut_off_s, gt=0.0, le=3600.0),
+    )
+    t.finish()
+    return spec
+
+
+def _recovery(t: _Table) -> RecoverySpec:
+    d = RecoverySpec()
+    spec = RecoverySpec(
+        point_attempts=t.number("point_attempts", d.point_attempts, integer=True, ge=1, le=10),
+        reacquire_invalid=t.number("reacquire_invalid", d.reacquire_invalid, integer=True,
+                                   ge=0, le=10),
+        reacquire_wait_s=t.number("reacquire_wait_s", d.reacquire_wait_s, ge=0.0, le=3600.0),
+    )
+    t.finish()
+    return spec
+
+
 def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
     """Parse and validate scenario TOML text; ``source`` names the file in errors."""
     try:
@@ -564,10 +667,11 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
                             f"must not exceed ik.min_clearance_m ({ik.min_clearance_m}): the "
                             "shadow would stop motions the planner considers clear")
     rf_table = data.get("rf", {})
+    grid = _grid(root.table("grid"))
     scenario = Scenario(
         name=name,
         description=root.string("description", ""),
-        grid=_grid(root.table("grid")),
+        grid=grid,
         rig=_rig(root.table("rig")),
         placement=_placement(root.table("placement")),
         robot=robot,
@@ -577,6 +681,8 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
         rf_overrides=tuple(rf_table.items()) if isinstance(rf_table, dict) else (),
         rf=_rf(root.table("rf")),
         expect=_expect(root.table("expect")),
+        faults=_faults(root.table("faults"), grid.point_count),
+        recovery=_recovery(root.table("recovery")),
         source=source,
         text=text,
     )

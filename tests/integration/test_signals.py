@@ -1,5 +1,6 @@
-"""SIGINT and SIGTERM during a run: one line naming the resume command, exit 130 / 143, and the
-journal resumes to every point exactly once, as the uninterrupted run would have measured them."""
+"""SIGINT and SIGTERM during a run: the point in progress finishes, the run stops before the next
+with one line naming the resume command, exit 130 / 143, and the journal resumes to every point
+exactly once, as the uninterrupted run would have measured them."""
 
 from __future__ import annotations
 
@@ -43,10 +44,15 @@ def test_a_signal_stops_the_run_naming_the_resume_command(tmp_path, uninterrupte
         time.sleep(0.005)
     _, stderr = proc.communicate(timeout=60)
     assert proc.returncode == code, stderr
-    lines = stderr.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in stderr
-    assert signal.Signals(signum).name in lines[0]
-    assert f"raptar-twin run {SCENARIO} --resume {run_dir}" in lines[0]
+    lines = [line for line in stderr.strip().splitlines() if line]
+    assert "Traceback" not in stderr
+    # a notice when the signal arrives, then one error line once the point in progress is done
+    assert len(lines) == 2 and "stopping after the point in progress" in lines[0], stderr
+    assert signal.Signals(signum).name in lines[1] and "stopped before point" in lines[1]
+    assert f"raptar-twin run {SCENARIO} --resume {run_dir}" in lines[1]
+    stopped = read_journal(journal)
+    assert stopped.torn_tail is None  # stopped between points, not in the middle of a write
+    assert [r.index for r in stopped.records] == list(range(len(stopped.records)))
     resumed = run_cli("run", SCENARIO, "--resume", run_dir, "--no-rrd")
     assert resumed.returncode == 0, resumed.stderr
     records = read_journal(journal).records

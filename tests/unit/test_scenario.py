@@ -110,9 +110,11 @@ def test_safety_clearance_may_not_exceed_the_planning_clearance(tmp_path):
 
 @pytest.mark.parametrize("path", shipped_scenarios(), ids=lambda p: p.stem)
 def test_every_shipped_scenario_declares_regression_bands(path):
-    expect = load_scenario(path).expect
+    scenario = load_scenario(path)
+    expect = scenario.expect
     assert expect.coverage_min is not None
-    if not path.stem.startswith("selftest"):  # the self-test checks its peak, not an MAE
+    # The self-test checks its peak, a fault rehearsal its recovery, not an MAE.
+    if not path.stem.startswith("selftest") and not scenario.faults.any:
         assert expect.repeat_mae_db_max is not None
         assert {m for m, _, _ in expect.bands} == set(BAND_METRICS)
         for metric, low, high in expect.bands:

@@ -187,12 +187,20 @@ class PxaAnalyzer:
             name, library = resource[: -len(SIM_SUFFIX)], SIM_SUFFIX
         if library == SIM_SUFFIX:
             library = sim_yaml_path() + SIM_SUFFIX
+        self._visa_name = name
         try:
             self._rm = pyvisa.ResourceManager(library)
-            self._res = self._rm.open_resource(name, read_termination="\n", write_termination="\n",
-                                               timeout=self._timeout_ms(self.timeout_s))
         except Exception as exc:  # pyvisa raises VisaIOError, OSError or ValueError here
             raise InstrumentError(f"cannot open analyzer {resource!r}: {exc}") from None
+        self._res = self._open("open")
+
+    def _open(self, verb: str):
+        try:
+            return self._rm.open_resource(self._visa_name, read_termination="\n",
+                                          write_termination="\n",
+                                          timeout=self._timeout_ms(self.timeout_s))
+        except Exception as exc:  # pyvisa raises VisaIOError, OSError or ValueError here
+            raise InstrumentError(f"cannot {verb} analyzer {self.resource!r}: {exc}") from None
 
     # --- low-level link --------------------------------------------------------------------
     @staticmethod
@@ -421,6 +429,15 @@ class PxaAnalyzer:
                 res.close()
             except Exception:  # closing a dead socket must not mask the original error
                 pass
+
+    def recover(self) -> None:
+        """After a timeout or a malformed answer: a new connection (so a late reply cannot be
+        read as the answer to the next query), then the campaign settings sent again."""
+        self.close()
+        self._res = self._open("reopen")
+        self._out_of_step = False
+        if self._settings is not None:
+            self.configure(self._settings)
 
     def __enter__(self) -> PxaAnalyzer:
         return self

@@ -31,7 +31,8 @@ modeled, and how:
   Noise and the MAX-HOLD statistics come from ``rf.noise``. Random draws use ``self.rng`` (callers
   may replace it per scan point for resume-exact runs); the drift is fixed at construction. The tone is only visible through the external mixer
   (``:FEED EMIX``) in a band that contains it. Detector and VBW only affect the sweep time.
-* **Faults** for tests: ``stop_answering()`` (reads, never replies) and ``inject_trace_fault()``.
+* **Faults** for tests and rehearsals: ``stop_answering()`` (reads, never replies),
+  ``inject_trace_fault()`` (malformed traces) and ``silence_dut()`` (the DUT stops transmitting).
 """
 
 from __future__ import annotations
@@ -322,6 +323,9 @@ class VirtualPXA:
         self._drift = OuDrift(model.config.dut_drift_sigma_db, model.config.dut_drift_tau_s, rng)
         self._answering = True
         self._trace_fault: str | None = None
+        self._trace_faults_left: int | None = None  # None: until switched off
+        self._dut_off_pending_s: float | None = None
+        self._dut_off_until_s = -math.inf  # lab time the DUT transmits again
         markers = (1, MARKERS)
         commands = [
             ScpiCommand("*IDN", self._idn),
@@ -382,11 +386,23 @@ class VirtualPXA:
     def resume_answering(self) -> None:
         self._answering = True
 
-    def inject_trace_fault(self, kind: str | None) -> None:
-        """Corrupt every trace answer: garbage token, truncated, NaN or absurd value; None = off."""
+    def inject_trace_fault(self, kind: str | None, count: int | None = None) -> None:
+        """Corrupt trace answers: garbage token, truncated, NaN or absurd value; None = off.
+        ``count``: only that many answers, then clean again (None: every answer)."""
         if kind is not None and kind not in TRACE_FAULTS:
             raise ValueError(f"unknown trace fault {kind!r}; valid: {', '.join(TRACE_FAULTS)}")
-        self._trace_fault = kind
+        self._trace_fault, self._trace_faults_left = kind, count
+
+    def silence_dut(self, duration_s: float) -> None:
+        """The DUT stops transmitting for ``duration_s`` of lab time from the next sweep
+        sequence on (a radar module that dropped out and came back)."""
+        self._dut_off_pending_s = float(duration_s)
+
+    def _count_trace_fault(self) -> None:
+        if self._trace_faults_left is not None:
+            self._trace_faults_left -= 1
+            if self._trace_faults_left <= 0:
+                self._trace_fault, self._trace_faults_left = None, None
 
     # --- state -----------------------------------------------------------------------------
     def _reset(self) -> None:
@@ -435,6 +451,9 @@ class VirtualPXA:
         s = self.state
         self._seq_active = True
         self._seq_start_s = self.clock.now_s()
+        if self._dut_off_pending_s is not None:
+            self._dut_off_until_s = self._seq_start_s + self._dut_off_pending_s
+            self._dut_off_pending_s = None
         self._seq_done = 0
         self._seq_total = math.inf if s.continuous else (1 if s.trace_type == "WRIT" else s.hold_count)
         self._restart_hold()
@@ -447,7 +466,7 @@ class VirtualPXA:
         if s.input_port != "EMIX":
             return np.zeros_like(freqs_hz)  # the RF input does not reach 60 GHz
         low, high = MIXER_BANDS_HZ[s.mixer_band]
-        if not low <= cfg.freq_hz <= high:
+        if not low <= cfg.freq_hz <= high or self._seq_start_s < self._dut_off_until_s:
             return np.zeros_like(freqs_hz)
         if self._jitter_db is None:
             sigma = self.model.config.analyzer_jitter_sigma_db
@@ -621,7 +640,9 @@ class VirtualPXA:
         self._trace_name(arg)
         self._materialize()
         values = 10.0 * np.log10(self._trace_mw)
-        return self._encode_trace(values)
+        reply = self._encode_trace(values)
+        self._count_trace_fault()
+        return reply
 
     def _encode_trace(self, values: np.ndarray) -> bytes | str:
         fault = self._trace_fault

@@ -64,6 +64,9 @@ class _Handler(socketserver.BaseRequestHandler):
             return
         reply = emulator.handle(line.decode("ascii", errors="replace").rstrip("\r"))
         if reply is not None and emulator.answering:
+            stall_s = server.take_stall()
+            if stall_s and server.closing.wait(stall_s):
+                return
             sock.sendall(reply + b"\n")
 
 
@@ -79,7 +82,18 @@ class _Server(socketserver.ThreadingTCPServer):
         self.idle_timeout_s = idle_timeout_s
         self._clients: set[socket.socket] = set()
         self._clients_lock = threading.Lock()
+        self.closing = threading.Event()
+        self._stall_s = 0.0
         super().__init__(address, _Handler)
+
+    def stall_next_reply(self, stall_s: float) -> None:
+        with self._clients_lock:
+            self._stall_s = float(stall_s)
+
+    def take_stall(self) -> float:
+        with self._clients_lock:
+            stall_s, self._stall_s = self._stall_s, 0.0
+        return stall_s
 
     def verify_request(self, request, client_address) -> bool:
         """Admit a client only below the connection cap (a refused one is closed at once)."""
@@ -126,10 +140,16 @@ class AnalyzerServer:
     def resource_string(self) -> str:
         return f"TCPIP0::{self.host}::{self.port}::SOCKET"
 
+    def stall_next_reply(self, stall_s: float) -> None:
+        """Hold the next reply back for ``stall_s`` of wall time (a busy or hung instrument; a
+        client that times out meanwhile should reconnect, the late reply goes to the old one)."""
+        self._server.stall_next_reply(stall_s)
+
     def close(self) -> None:
         if self._closed:
             return
         self._closed = True
+        self._server.closing.set()
         self._server.shutdown()
         self._server.drop_clients()
         self._server.server_close()

@@ -1,0 +1,103 @@
+"""Where a run stands, read from its files while it may still be running in another process.
+
+:func:`run_status` only reads: meta.json, the scenario copy and the journal (a torn last line,
+a write in progress, is ignored), and asks the journal's lock whether a process holds it. The
+remaining time is extrapolated from the points settled so far: lab time per point from the
+journal's lab timeline, wall time per point from its wall-clock stamps.
+"""
+
+from __future__ import annotations
+
+import fcntl
+from dataclasses import dataclass
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+from raptar_twin.campaign.journal import JOURNAL_NAME, load_meta, read_journal
+from raptar_twin.campaign.rundir import METRICS_NAME
+from raptar_twin.records import TERMINAL_STATUSES, PointRecord, latest_by_index
+
+#: Wall-clock rate from the most recent settled points only (a resumed run restarts the clock).
+WALL_RATE_POINTS = 20
+
+
+@dataclass(frozen=True)
+class RunStatus:
+    """A run directory's progress. Times in seconds; None where the journal cannot tell yet."""
+
+    run_dir: Path
+    scenario: str
+    points: int
+    settled: int
+    measured: int
+    faults: tuple[PointRecord, ...]
+    last: PointRecord | None
+    running: bool
+    finished: bool
+    lab_elapsed_s: float
+    lab_left_s: float | None
+    wall_left_s: float | None
+
+    def to_json_dict(self) -> dict[str, Any]:
+        last = None if self.last is None else {
+            k: self.last.to_dict()[k] for k in ("index", "phi_deg", "theta_deg", "radius_m",
+                                                "status", "power_dbm", "lab_time_s",
+                                                "wall_time_utc")}
+        return {"run_dir": str(self.run_dir), "scenario": self.scenario, "points": self.points,
+                "settled": self.settled, "measured": self.measured, "running": self.running,
+                "finished": self.finished, "lab_elapsed_s": self.lab_elapsed_s,
+                "lab_left_s": self.lab_left_s, "wall_left_s": self.wall_left_s,
+                "faults": [{"index": r.index, "lab_time_s": r.lab_time_s, "reason": r.reason}
+                           for r in self.faults], "last": last}
+
+
+def _locked_by_another_process(journal: Path) -> bool:
+    if not journal.exists():
+        return False
+    with open(journal, "rb") as fh:
+        try:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except OSError:
+            return True
+        fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
+    return False
+
+
+def _wall_s(record: PointRecord) -> float | None:
+    try:
+        return datetime.fromisoformat(record.wall_time_utc).timestamp()
+    except ValueError:
+        return None
+
+
+def _wall_per_point_s(settled: list[PointRecord]) -> float | None:
+    stamps = [t for t in (_wall_s(r) for r in settled[-WALL_RATE_POINTS:]) if t is not None]
+    if len(stamps) < 2 or stamps[-1] <= stamps[0]:
+        return None
+    return (stamps[-1] - stamps[0]) / (len(stamps) - 1)
+
+
+def run_status(run_dir: str | Path) -> RunStatus:
+    """The progress of the run in ``run_dir`` (ScenarioError when it is not a run directory)."""
+    run_dir = Path(run_dir)
+    meta = load_meta(run_dir)
+    journal = run_dir / JOURNAL_NAME
+    records = list(read_journal(journal).records)
+    points = int(meta.get("points", 0))
+    settled = [r for r in records if r.status in TERMINAL_STATUSES]
+    latest = latest_by_index(records)
+    done = sum(r.status in TERMINAL_STATUSES for r in latest.values())
+    lab_elapsed_s = max((r.lab_time_s for r in records), default=0.0)
+    left = max(points - done, 0)
+    lab_left = lab_elapsed_s / done * left if done else None
+    wall_rate = _wall_per_point_s(settled)
+    return RunStatus(
+        run_dir=run_dir, scenario=str(meta.get("scenario", "?")), points=points, settled=done,
+        measured=sum(r.valid for r in latest.values()),
+        faults=tuple(r for r in records if r.status == "fault"),
+        last=records[-1] if records else None,
+        running=_locked_by_another_process(journal),
+        finished=(run_dir / METRICS_NAME).exists() and left == 0,
+        lab_elapsed_s=lab_elapsed_s, lab_left_s=lab_left,
+        wall_left_s=None if wall_rate is None else wall_rate * left)
