@@ -19,13 +19,10 @@ def _snapshot(run_dir) -> dict[str, bytes]:
             for p in sorted(run_dir.rglob("*")) if p.is_file()}
 
 
-@pytest.fixture(scope="module")
-def finished(tmp_path_factory):
-    run_dir = tmp_path_factory.mktemp("refusals") / "run"
-    result = run_cli("run", SCENARIO, "--out", run_dir)
-    assert result.returncode == 0, result.stderr
-    assert (run_dir / "run.rrd").is_file()
-    return run_dir
+@pytest.fixture
+def finished(finished_8cm):
+    """A finished run of SCENARIO, with run.rrd (shared: copy it before changing anything)."""
+    return finished_8cm
 
 
 @pytest.fixture

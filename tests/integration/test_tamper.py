@@ -24,12 +24,10 @@ SCENARIO = "table4_8cm_20deg"  # 72 points, 4 rings of 18
 EDITED = 29  # the index on line 30, mid-journal (second ring, serpentine)
 
 
-@pytest.fixture(scope="module")
-def finished(tmp_path_factory):
-    run_dir = tmp_path_factory.mktemp("tamper") / "run"
-    result = run_cli("run", SCENARIO, "--out", run_dir)  # with run.rrd: resume must keep it
-    assert result.returncode == 0, result.stderr
-    return run_dir
+@pytest.fixture
+def finished(finished_8cm):
+    """A finished run of SCENARIO, with run.rrd (shared: copy it before changing anything)."""
+    return finished_8cm
 
 
 @pytest.fixture
