@@ -1,19 +1,23 @@
 """Offline dry plan of a whole scan (the ``plan`` command): IK + planning for every point.
 
 The robot is assumed to arrive at each planned goal, so the next point plans from there, as in
-the scan loop. The estimated lab time adds the timed trajectories, the dwell per measured point
-and the analyzer sweep time; settling is measured by the twin during a run, not estimated here.
+the scan loop, in the order the scan visits the points (``campaign.order``). The estimated lab
+time adds the timed trajectories, the dwell per measured point and the analyzer sweep time;
+settling is measured by the twin during a run, not estimated here. ``motion_s`` is the motion
+part of the lab time; ``serpentine_motion_s`` the same for a serpentine scan of the grid
+(planned again when the scenario uses another order), the yardstick of ``order = "optimized"``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from raptar_twin.backends.pxa.scpi import auto_sweep_time_s
+from raptar_twin.campaign.order import serpentine_points, visiting_order
 from raptar_twin.motion.planner import MotionPlanner, PointMotion
-from raptar_twin.scenario.grid import scan_points
+from raptar_twin.scenario.grid import ScanPoint
 from raptar_twin.scenario.spec import Scenario
 
 
@@ -23,9 +27,11 @@ def percentile(values, q: float) -> float | None:
 
 def plan_motions(scenario: Scenario, *, planner: str | None = None, seed: int | None = 0,
                  progress: Callable[[int, int], None] | None = None,
-                 motion_planner: MotionPlanner | None = None) -> list[PointMotion]:
+                 motion_planner: MotionPlanner | None = None,
+                 points: Sequence[ScanPoint] | None = None) -> list[PointMotion]:
+    """Plan every point from the previous goal, in ``points``' order (default: the scan's)."""
     mp = motion_planner or MotionPlanner(scenario, planner=planner, seed=seed)
-    points = scan_points(scenario.grid)
+    points = visiting_order(scenario) if points is None else points
     q = mp.home_q
     out = []
     for i, point in enumerate(points):
@@ -45,7 +51,7 @@ def summarize(scenario: Scenario, motions: list[PointMotion]) -> dict:
     acq = scenario.acquisition
     per_point_s = acq.dwell_s + auto_sweep_time_s(acq.span_hz, acq.rbw_hz, acq.vbw_hz,
                                                   acq.sweep_points)
-    motion_s = sum(m.trajectory.duration_s for m in reachable)
+    motion_s = motion_time_s(motions)
     n = len(motions)
     return {
         "scenario": scenario.name,
@@ -59,6 +65,8 @@ def summarize(scenario: Scenario, motions: list[PointMotion]) -> dict:
         if reachable else None,
         "home_fallbacks": sum(m.plan.home_fallback for m in reachable),
         "estimated_lab_s": motion_s + len(reachable) * per_point_s,
+        "motion_s": motion_s,
+        "serpentine_motion_s": motion_s,
         "unreachable": [{"index": m.point.index, "phi_deg": m.point.phi_deg,
                          "theta_deg": m.point.theta_deg, "radius_m": m.point.radius_m,
                          "reason": m.reason} for m in motions if not m.reachable],
@@ -69,7 +77,16 @@ def plan(scenario: Scenario, *, planner: str | None = None, seed: int | None = 0
          progress: Callable[[int, int], None] | None = None,
          motion_planner: MotionPlanner | None = None) -> dict:
     """IK + planning for every point of ``scenario`` (no measurement): the ``plan --json`` keys."""
-    return summarize(scenario, plan_motions(scenario, planner=planner, seed=seed,
-                                            progress=progress, motion_planner=motion_planner))
+    mp = motion_planner or MotionPlanner(scenario, planner=planner, seed=seed)
+    summary = summarize(scenario, plan_motions(scenario, progress=progress, motion_planner=mp))
+    if scenario.grid.order != "serpentine":
+        serpentine = plan_motions(scenario, motion_planner=mp, points=serpentine_points(scenario))
+        summary["serpentine_motion_s"] = motion_time_s(serpentine)
+    return summary
+
+
+def motion_time_s(motions: Sequence[PointMotion]) -> float:
+    """Sum of the timed trajectories of the reachable points."""
+    return sum(m.trajectory.duration_s for m in motions if m.reachable)
 
 

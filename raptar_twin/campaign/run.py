@@ -22,12 +22,14 @@ from raptar_twin.backends.protocols import ScanObserver
 from raptar_twin.campaign import rundir
 from raptar_twin.campaign.journal import (
     JOURNAL_NAME,
+    META_NAME,
     SCENARIO_NAME,
     check_new_run,
     check_resumable,
     load_meta,
     read_journal,
 )
+from raptar_twin.campaign.order import order_meta, stored_order, visiting_order
 from raptar_twin.errors import InstrumentError, RaptarError, RobotFault, ScenarioError
 from raptar_twin.records import (
     Completeness,
@@ -220,18 +222,19 @@ def _scan(scenario: Scenario, bench: Bench, run_dir: Path, *, resume: bool, seed
     from raptar_twin.campaign.observers import ScanProgress
     from raptar_twin.motion.planner import MotionPlanner
 
-    points = scan_points(scenario.grid)
-    meta = {"scenario": scenario.name, "points": len(points), "seed": seed, "day": day,
-            "backends": bench.description, "rig": bench.rig, "versions": rundir.versions(),
-            "started_utc": utc_now_iso()}
     reference = rundir.reference_powers(scenario)
     # Every refusal (a finished run, another scenario, a run in progress) before any file is
     # touched; the recorder then comes before the journal, so that a viewer that cannot start
     # leaves no half-made run directory.
     if resume:
-        check_resumable(run_dir, scenario.hash)
+        previous = check_resumable(run_dir, scenario.hash)
+        points = stored_order(scenario, previous, str(run_dir / META_NAME))
     else:
         check_new_run(run_dir)
+        points = visiting_order(scenario)
+    meta = {"scenario": scenario.name, "points": len(points), "seed": seed, "day": day,
+            "backends": bench.description, "rig": bench.rig, "versions": rundir.versions(),
+            "started_utc": utc_now_iso(), **order_meta(scenario, points)}
     recorder = _recorder(bench, run_dir, rrd, view, serve_viewer, reference) \
         if (rrd or view or serve_viewer) else None
     if recorder is not None and recorder.served_urls is not None and announce is not None:

@@ -176,3 +176,36 @@ def time_parameterize(
         waypoint_times_s=np.asarray(waypoint_steps, dtype=float) * dt_s,
         dt_s=float(dt_s),
     )
+
+
+def _rest_to_rest_s(v: np.ndarray, a: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """Time-optimal jerk-limited rest-to-rest duration for s: 0 -> 1 (closed form, vectorized);
+    the profile ruckig computes in :func:`_segment_profile`, without a ruckig call per edge."""
+    # Velocity limit reached: accelerate to v (with or without a constant-acceleration phase).
+    t_acc = np.where(v * j >= a * a, v / a + a / j, 2.0 * np.sqrt(v / j))
+    cruise = 1.0 - v * t_acc  # distance left for the constant-velocity phase
+    reached = cruise >= 0.0
+    # Otherwise a peak velocity below v: with the acceleration limit reached, or jerk only.
+    vp = 0.5 * a * (-a / j + np.sqrt((a / j) ** 2 + 4.0 / a))
+    t_a = np.where(vp * j >= a * a, 2.0 * (vp / a + a / j), 4.0 * np.cbrt(1.0 / (2.0 * j)))
+    return np.where(reached, 2.0 * t_acc + np.maximum(cruise, 0.0) / v, t_a)
+
+
+def straight_duration_s(q_a_rad: np.ndarray, q_b_rad: np.ndarray, profile: RobotProfile,
+                        scaling: float = DEFAULT_SCALING,
+                        dt_s: float = DEFAULT_DT_S) -> np.ndarray:
+    """Duration of :func:`time_parameterize` on the straight edge q_a -> q_b, broadcast over
+    leading axes ((..., 7) each): the edge costs of a scan-order tour, thousands per scenario."""
+    d = np.abs(np.asarray(q_b_rad, float) - np.asarray(q_a_rad, float))
+    v, a, j = scaled_limits(profile, scaling)
+    moving = d > _DUPLICATE_TOL_RAD
+    with np.errstate(divide="ignore"):
+        v_s = np.min(np.where(moving, v / d, np.inf), axis=-1)
+        a_s = np.min(np.where(moving, a / d, np.inf), axis=-1)
+        j_s = np.min(np.where(moving, j / d, np.inf), axis=-1)
+    still = ~np.any(moving, axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = _rest_to_rest_s(np.where(still, 1.0, v_s), np.where(still, 1.0, a_s),
+                            np.where(still, 1.0, j_s))
+    steps = np.maximum(1, np.ceil(t / dt_s - _GRID_ROUNDING_TOL))
+    return np.where(still, 0.0, steps * dt_s)

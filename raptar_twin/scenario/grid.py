@@ -4,6 +4,11 @@ Order: shells in the order the scenario lists them; within a shell, theta rings 
 a ring, phi ascending ("rows") or alternating direction ring by ring ("serpentine", which saves the
 long joint-7 unwind between rings). The theta = 0 ring keeps all its phi points: the probe rolls
 in place at the pole, which the published point counts include.
+
+"optimized" lays the points out (and indexes them) as serpentine; the scan then visits them in a
+motion-optimal order (``raptar_twin.campaign.order``), which needs IK and so lives above this
+layer. The index stays the point's grid key either way: the journal names points by it, and
+reading a journal never needs the tour.
 """
 
 from __future__ import annotations
@@ -31,7 +36,8 @@ def scan_points(grid: GridSpec) -> tuple[ScanPoint, ...]:
         n_phi = round(360.0 / shell.dphi_deg)
         phis = [round((grid.phi_start_deg + k * shell.dphi_deg) % 360.0, 9) for k in range(n_phi)]
         for theta in shell.theta_deg:
-            ordered = phis[::-1] if grid.order == "serpentine" and ring % 2 == 1 else phis
+            alternate = grid.order in ("serpentine", "optimized") and ring % 2 == 1
+            ordered = phis[::-1] if alternate else phis
             start = len(points)
             points.extend([ScanPoint(start + i, phi, theta, shell.radius_m)
                            for i, phi in enumerate(ordered)])

@@ -58,7 +58,7 @@ MAX_INTEGER_BITS = 64
 #: A scenario file is a few kB; anything larger (or endless, like /dev/zero) is refused unread.
 MAX_SCENARIO_BYTES = 1_000_000
 
-SCAN_ORDERS = ("rows", "serpentine")
+SCAN_ORDERS = ("rows", "serpentine", "optimized")
 IK_SELECTIONS = ("least_motion", "max_clearance")
 # The geometric OMPL planners a scenario may name (every one the ompl 2.0.1 wheel binds; EST, SBL,
 # LazyPRM*, ... are not bound). raptar_twin.motion.planning maps the names to OMPL classes.
@@ -93,7 +93,9 @@ class Shell:
 @dataclass(frozen=True)
 class GridSpec:
     shells: tuple[Shell, ...]
-    order: str = "serpentine"  # "rows": phi ascending on every ring; "serpentine": alternate
+    # "rows": phi ascending on every ring; "serpentine": alternate; "optimized": indexed as
+    # serpentine, visited in a motion-optimal order (campaign.order)
+    order: str = "serpentine"
     phi_start_deg: float = 0.0
 
     @property
