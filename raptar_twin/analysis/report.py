@@ -16,6 +16,7 @@ from __future__ import annotations
 import io
 import math
 from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -218,6 +219,51 @@ def maps_figure(records: Sequence[PointRecord], ref: Mapping[int, float],
     return fig
 
 
+def object_effect_figure(records: Sequence[PointRecord], effect_db: Mapping[int, float],
+                         radius_m: float, names: Sequence[str]) -> Figure:
+    """theta-phi map of what the scenario objects' RF roles add: the noise-free twin with them
+    minus without them, at the nominal probe poses (dB)."""
+    fig = _new_figure(6.0, 4.4)
+    ax = fig.add_subplot(1, 1, 1)
+    phis, thetas, z = _grid_array(records, effect_db)
+    lim = max(float(np.nanmax(np.abs(z))) if np.isfinite(z).any() else 0.0, 1e-3)
+    if len(phis) > 1 and len(thetas) > 1:
+        mesh = ax.pcolormesh(phis, thetas, np.ma.masked_invalid(z), shading="nearest",
+                             cmap="RdBu_r", vmin=-lim, vmax=lim)
+    else:
+        pts = [r for r in records if r.index in effect_db]
+        mesh = ax.scatter([r.key[0] for r in pts], [r.key[1] for r in pts],
+                          c=[effect_db[r.index] for r in pts], cmap="RdBu_r", vmin=-lim,
+                          vmax=lim, s=40)
+    fig.colorbar(mesh, ax=ax)
+    ax.set_xlabel("phi (deg)")
+    ax.set_ylabel("theta (deg)")
+    ax.set_title(f"with - without RF roles of {', '.join(names)} (dB), r = {radius_m * 100:g} cm",
+                 fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def _object_effect_section(effect: ObjectEffect | None) -> list[str]:
+    if effect is None or not effect.effect_db:
+        return []
+    values = sorted(effect.effect_db.values())
+    return ["", "## RF roles of the scenario's objects", "",
+            f"The twin with minus without the RF roles of {_escape(', '.join(effect.names))} "
+            "(noise-free, nominal probe poses; `rf_objects*.png`): min "
+            f"{fmt_db(values[0])}, median {fmt_db(float(np.median(values)))}, max "
+            f"{fmt_db(values[-1])}, mean |difference| "
+            f"{fmt_db(float(np.mean(np.abs(values))))}."]
+
+
+@dataclass(frozen=True)
+class ObjectEffect:
+    """What the objects' RF roles change: dB per scan index (with minus without) and their names."""
+
+    names: tuple[str, ...]
+    effect_db: Mapping[int, float]
+
+
 def error_histogram_figure(errors: Sequence[float], metrics: ScanMetrics) -> Figure:
     """Histogram of error_db = measured - reference over every radius."""
     fig = _new_figure(6.0, 4.2)
@@ -280,7 +326,8 @@ def _faults_section(faults: Sequence[PointRecord]) -> list[str]:
 def render_report_md(scenario_name: str, metrics: ScanMetrics, completeness: Completeness,
                      meta: Mapping[str, Any], plot_names: Sequence[str],
                      repeat: RepeatComparison | None = None,
-                     faults: Sequence[PointRecord] = ()) -> str:
+                     faults: Sequence[PointRecord] = (),
+                     object_effect: ObjectEffect | None = None) -> str:
     """report.md text (pure; :func:`write_report` writes it). ``faults``: the journal's fault
     records (robot or instrument stopped, a reading taken again), in journal order."""
     m, e, t = metrics, metrics.errors, metrics.timing
@@ -295,6 +342,7 @@ def render_report_md(scenario_name: str, metrics: ScanMetrics, completeness: Com
           str(len(completeness.missing)), str(len(completeness.duplicated)),
           "yes" if completeness.complete else "no"]])
     lines += _faults_section(faults)
+    lines += _object_effect_section(object_effect)
     lines += ["", "## Table V: timing and repeatability", ""]
     minutes = t.estimated_lab_s / 60.0
     lines += _table(
@@ -341,7 +389,8 @@ def render_report_md(scenario_name: str, metrics: ScanMetrics, completeness: Com
 
 def report_figures(records: Iterable[PointRecord], reference: Reference | None,
                    metrics: ScanMetrics,
-                   cut_thetas_deg: Sequence[float] | None = None) -> dict[str, Figure]:
+                   cut_thetas_deg: Sequence[float] | None = None,
+                   object_effect: ObjectEffect | None = None) -> dict[str, Figure]:
     """Every plot of the report as a Figure, keyed by file stem (``grid_status``, ``polar_cuts``,
     ``maps`` per radius, then ``error_histogram``); :func:`write_report` saves them as PNG."""
     latest = [r for _, r in sorted(latest_by_index(records).items())]
@@ -355,6 +404,9 @@ def report_figures(records: Iterable[PointRecord], reference: Reference | None,
         figures[f"grid_status{sfx}"] = grid_status_figure(group, radius)
         figures[f"polar_cuts{sfx}"] = polar_cuts_figure(group, ref, radius, cut_thetas_deg)
         figures[f"maps{sfx}"] = maps_figure(group, ref, errors, radius)
+        if object_effect is not None and object_effect.effect_db:
+            figures[f"rf_objects{sfx}"] = object_effect_figure(group, object_effect.effect_db,
+                                                               radius, object_effect.names)
     figures["error_histogram"] = error_histogram_figure([errors[i] for i in sorted(errors)],
                                                         metrics)
     return figures
@@ -364,7 +416,8 @@ def write_report(run_dir: str | Path, records: Iterable[PointRecord],
                  reference: Reference | None, metrics: ScanMetrics, scenario_name: str,
                  meta: Mapping[str, Any], *, completeness: Completeness | None = None,
                  repeat: RepeatComparison | None = None,
-                 cut_thetas_deg: Sequence[float] | None = None) -> Path:
+                 cut_thetas_deg: Sequence[float] | None = None,
+                 object_effect: ObjectEffect | None = None) -> Path:
     """Write ``plots/*.png`` and ``report.md`` into ``run_dir``; returns the report.md path.
 
     ``completeness`` defaults to the check against indices 0..metrics.points-1 (index is the
@@ -378,10 +431,11 @@ def write_report(run_dir: str | Path, records: Iterable[PointRecord],
     latest = [r for _, r in sorted(latest_by_index(records).items())]
     if completeness is None:
         completeness = check_completeness(records, range(metrics.points))
-    figures = report_figures(latest, reference, metrics, cut_thetas_deg)
+    figures = report_figures(latest, reference, metrics, cut_thetas_deg, object_effect)
     written = [_save(fig, plots / f"{stem}.png") for stem, fig in figures.items()]
     text = render_report_md(scenario_name, metrics, completeness, meta,
                             [p.name for p in written], repeat,
-                            faults=[r for r in records if r.status == "fault"])
+                            faults=[r for r in records if r.status == "fault"],
+                            object_effect=object_effect)
     return write_text_atomic(run_dir / REPORT_NAME, text)
 

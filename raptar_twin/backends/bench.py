@@ -114,6 +114,9 @@ def build_bench(scenario: Scenario, *, robot: str = TWIN, analyzer: str = TWIN, 
         raise ScenarioError("<backends>", "robot", f"unknown robot backend {robot!r}; valid "
                             f"choices: {TWIN}, {FRANKA_SCHEME}HOST")
     _check_faults_injectable(scenario, hardware_robot, analyzer != TWIN)
+    from raptar_twin.cell.collision import check_cell_geometry
+
+    check_cell_geometry(scenario)
     clock: Clock = SimClock(lab_start_s) if (analyzer == TWIN and not hardware_robot) \
         else WallClock()
     bench = Bench(robot=None, analyzer=None, clock=clock)  # type: ignore[arg-type]
@@ -185,8 +188,10 @@ def _add_analyzer(bench: Bench, scenario: Scenario, analyzer: str, seed: int):
         from raptar_twin.backends.pxa.emulator import VirtualPXA
         from raptar_twin.backends.pxa.server import serve_analyzer
         from raptar_twin.rf import build_rf_model
+        from raptar_twin.scenario.objects import rf_plates
 
-        rf_model = build_rf_model(scenario.rf, base_dir=scenario.base_dir)
+        rf_model = build_rf_model(scenario.rf, base_dir=scenario.base_dir,
+                                  plates=rf_plates(scenario.rig, scenario.rf))
         emulator = VirtualPXA(rf_model, bench.pose_source, bench.clock,
                               np.random.default_rng([seed, 2]))
         server = serve_analyzer(emulator)

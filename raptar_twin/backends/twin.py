@@ -103,7 +103,8 @@ class TwinWorld:
         roll = make_transform(rot_z(math.radians(self.day_installation.probe_roll_deg)))
         self.T_offset = offset_transform(gamma, beta, alpha, translation) @ roll
         self.scene = Scene(scene_config(rig, T_offset=self.T_offset, obstacles=obstacles,
-                                        dut_shift_m=self.day_installation.dut_shift_m))
+                                        dut_shift_m=self.day_installation.dut_shift_m,
+                                        as_built=True))
         # As-built DUT antenna frame: the (shifted) scene site, tilted as re-seated.
         R = euler_zyx_matrix(*np.radians(self.day_installation.dut_euler_deg))
         self.T_world_dut = self.scene.dut_pose() @ make_transform(R)

@@ -54,7 +54,8 @@ def analyzer_settings(scenario: Scenario) -> AnalyzerSettings:
     acq = scenario.acquisition
     return AnalyzerSettings(center_hz=acq.center_freq_hz, span_hz=acq.span_hz, rbw_hz=acq.rbw_hz,
                             vbw_hz=acq.vbw_hz, sweep_points=acq.sweep_points,
-                            reference_level_dbm=acq.reference_level_dbm, power_from=acq.power_from)
+                            reference_level_dbm=acq.reference_level_dbm, power_from=acq.power_from,
+                            mixer_band=scenario.probe.mixer_band)
 
 
 class ScanController:

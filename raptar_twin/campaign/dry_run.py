@@ -77,6 +77,9 @@ def plan(scenario: Scenario, *, planner: str | None = None, seed: int | None = 0
          progress: Callable[[int, int], None] | None = None,
          motion_planner: MotionPlanner | None = None) -> dict:
     """IK + planning for every point of ``scenario`` (no measurement): the ``plan --json`` keys."""
+    from raptar_twin.cell.collision import check_cell_geometry
+
+    check_cell_geometry(scenario)
     mp = motion_planner or MotionPlanner(scenario, planner=planner, seed=seed)
     summary = summarize(scenario, plan_motions(scenario, progress=progress, motion_planner=mp))
     if scenario.grid.order != "serpentine":

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from raptar_twin.analysis.metrics import compute_scan_metrics
 from raptar_twin.analysis.reference_csv import write_reference_csv
-from raptar_twin.analysis.report import write_report
+from raptar_twin.analysis.report import ObjectEffect, write_report
 from raptar_twin.campaign.journal import (
     JOURNAL_NAME,
     SCAN_CSV_NAME,
@@ -24,11 +24,12 @@ from raptar_twin.campaign.journal import (
 )
 from raptar_twin.cell.scene import nominal_scene
 from raptar_twin.errors import ScenarioError
-from raptar_twin.files import write_json_atomic
+from raptar_twin.files import write_bytes_atomic, write_json_atomic
 from raptar_twin.records import check_completeness
 from raptar_twin.rf import build_rf_model
 from raptar_twin.rf.reference import free_space_reference
 from raptar_twin.scenario.grid import nominal_probe_poses, scan_points
+from raptar_twin.scenario.objects import rf_plates
 from raptar_twin.scenario.spec import Scenario
 
 REFERENCE_NAME = "reference.csv"
@@ -71,8 +72,27 @@ def open_journal(scenario: Scenario, run_dir: Path, meta: dict, resume: bool) ->
         note = (f"dropped a torn last line ({state.dropped_bytes} bytes)"
                 if state.dropped_bytes else None)
         return OpenedJournal(state.journal, state.done_indices, True, note)
-    return OpenedJournal(Journal.create(run_dir, scenario.text, scenario.hash, meta), frozenset(),
-                   False, None)
+    copies = _mesh_copies(scenario, run_dir)  # refused before the run directory is touched
+    journal = Journal.create(run_dir, scenario.text, scenario.hash, meta)
+    for source, target in copies:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        write_bytes_atomic(target, source.read_bytes())
+    return OpenedJournal(journal, frozenset(), False, None)
+
+
+def _mesh_copies(scenario: Scenario, run_dir: Path) -> list[tuple[Path, Path]]:
+    """(file, copy) for each mesh the scenario names by a relative path: the copy sits at the
+    same path beside the run's scenario.toml, so the copy loads (report, resume) on its own."""
+    copies = []
+    for ref in scenario.meshes:
+        if Path(ref.name).is_absolute():
+            continue
+        if ".." in Path(ref.name).parts:
+            raise ScenarioError(scenario.source, "rig", f"mesh {ref.name!r} lies outside the "
+                                "scenario's folder; a run directory keeps a copy beside its "
+                                "scenario.toml, so give a path inside it (or an absolute one)")
+        copies.append((Path(ref.path), run_dir / ref.name))
+    return copies
 
 
 def finish_run(run_dir: Path, scenario: Scenario, *, reference: dict | None = None,
@@ -99,8 +119,24 @@ def finish_run(run_dir: Path, scenario: Scenario, *, reference: dict | None = No
     write_json_atomic(run_dir / METRICS_NAME, result)
     if write_plots:
         write_report(run_dir, records, reference, metrics, scenario.name, load_meta(run_dir),
-                     completeness=completeness)
+                     completeness=completeness, object_effect=object_rf_effect(scenario))
     return result
+
+
+def object_rf_effect(scenario: Scenario) -> ObjectEffect | None:
+    """The noise-free twin with minus without the objects' RF roles at the nominal probe poses
+    (None when no object has one): what the report shows of a fascia or a drone arm."""
+    plates = rf_plates(scenario.rig, scenario.rf)
+    if not plates:
+        return None
+    points = scan_points(scenario.grid)
+    dut = nominal_scene(scenario.rig).dut_pose()
+    poses = nominal_probe_poses(scenario, points)
+    with_roles = build_rf_model(scenario.rf, base_dir=scenario.base_dir, plates=plates)
+    without = build_rf_model(scenario.rf, base_dir=scenario.base_dir)
+    effect = {p.index: with_roles.link_budget(T, dut).total_power_dbm
+              - without.link_budget(T, dut).total_power_dbm for p, T in zip(points, poses)}
+    return ObjectEffect(tuple(pl.name for pl in plates), effect)
 
 
 def load_metrics(run_dir: Path) -> dict:

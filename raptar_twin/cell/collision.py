@@ -178,3 +178,36 @@ class CollisionChecker:
         """Smallest distance of the robot and tool to the environment (what the clearance guards)."""
         self._collide(q_rad)
         return self.min_distance(distmax_m, self.environment_pairs)[0]
+
+
+def check_cell_geometry(scenario) -> None:
+    """Refuse, as input errors naming the object, a cell the robot cannot start in: a scenario
+    object (as-built-only ones included) or the DUT within ``ik.min_clearance_m`` of the robot
+    or its tool at the home pose, or a mesh MuJoCo cannot compile. Called before a plan or a run
+    touches anything."""
+    from raptar_twin.cell.scene import compiled_scene, scene_config
+    from raptar_twin.errors import ScenarioError
+
+    rig = scenario.rig
+    if not rig.objects and rig.dut == type(rig.dut)():
+        return  # the lab's own cell: nothing the scenario added
+    try:
+        scene = compiled_scene(scene_config(rig, as_built=True))
+    except ValueError as exc:  # MuJoCo's compiler: e.g. a degenerate mesh hull
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ScenarioError(scenario.source, "rig", f"the cell does not compile: {first}") from None
+    checker = CollisionChecker(scene, scenario.ik.min_clearance_m)
+    report = checker.check(np.asarray(scenario.robot.home_q_rad, dtype=float))
+    fields = {o.geom_name: (f"rig.objects[{i}]", f"object {o.name!r}")
+              for i, o in enumerate(rig.objects)}
+    fields["dut/fixture"] = ("rig.dut", "the DUT body")
+    for c in report.contacts:
+        for mine, other in ((c.geom_a, c.geom_b), (c.geom_b, c.geom_a)):
+            if mine in fields and other.startswith("panda/"):
+                field, what = fields[mine]
+                how = (f"intersects {other} by {-c.distance_m * 1000:.1f} mm"
+                       if c.distance_m < 0 else f"is {c.distance_m * 1000:.1f} mm from {other}")
+                raise ScenarioError(scenario.source, field,
+                                    f"{what} {how} with the robot at home (needs "
+                                    f"{scenario.ik.min_clearance_m * 1000:g} mm clearance); "
+                                    "move it clear of the arm's home pose")

@@ -31,7 +31,8 @@ from raptar_twin.geometry import (
     offset_transform,
     quat_wxyz_from_matrix,
 )
-from raptar_twin.scenario.spec import RigSpec
+from raptar_twin.scenario.objects import object_pose
+from raptar_twin.scenario.spec import DutSpec, ProbeSpec, RigObject, RigSpec
 
 # dm_control imports glfw for rendering, which warns on a headless machine; we never render.
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -42,7 +43,11 @@ TABLE_TOP_Z_M = 0.02
 
 # Adjacent links touch by construction at their joints: never a collision.
 ADJACENT_LINK_PAIRS = tuple((f"link{i}", f"link{i + 1}") for i in range(7))
-STATIC_BODIES = ("table/", "dut/", "riser/", "absorbers/", "corner_reflector/")
+STATIC_BODIES = ("table/", "dut/", "riser/", "absorbers/", "corner_reflector/", "objects/")
+# Scenario objects drawn by what they are: plain, absorber, reflector, as-built only (unplanned).
+OBJECT_RGBA = {"none": (0.75, 0.55, 0.3, 0.8), "absorber": (0.15, 0.15, 0.4, 0.9),
+               "reflector": (0.8, 0.8, 0.85, 0.9)}
+AS_BUILT_ONLY_RGBA = (0.9, 0.1, 0.1, 0.6)
 TOOL_GEOMS = ("panda/bracket/plate", "panda/bracket/arm", "panda/mixer/body", "panda/horn/flare")
 
 
@@ -68,11 +73,16 @@ class SceneConfig:
     absorbers: bool
     corner_reflector: bool
     obstacles: tuple[Obstacle, ...] = ()
+    dut: DutSpec = DutSpec()
+    probe: ProbeSpec = ProbeSpec()
+    objects: tuple[RigObject, ...] = ()  # the scenario's [[rig.objects]] this world contains
 
 
 def scene_config(rig: RigSpec, *, T_offset: np.ndarray | None = None,
-                 dut_shift_m=(0.0, 0.0, 0.0), obstacles: tuple[Obstacle, ...] = ()) -> SceneConfig:
-    """Nominal scene for a rig; pass ``T_offset`` / ``dut_shift_m`` for an as-built variant."""
+                 dut_shift_m=(0.0, 0.0, 0.0), obstacles: tuple[Obstacle, ...] = (),
+                 as_built: bool = False) -> SceneConfig:
+    """Nominal scene for a rig; pass ``T_offset`` / ``dut_shift_m`` for an as-built variant and
+    ``as_built`` to include the objects only the as-built world has."""
     if T_offset is None:
         T_offset = nominal_offset(rig)
     shift = np.asarray(dut_shift_m, dtype=float)
@@ -86,6 +96,9 @@ def scene_config(rig: RigSpec, *, T_offset: np.ndarray | None = None,
         absorbers=rig.absorbers,
         corner_reflector=rig.corner_reflector,
         obstacles=tuple(obstacles),
+        dut=rig.dut,
+        probe=rig.probe,
+        objects=tuple(o for o in rig.objects if as_built or not o.as_built_only),
     )
 
 
@@ -120,19 +133,33 @@ def build_mjcf(config: SceneConfig):
     flange = panda.find("body", "flange")
     tool_root = flange.add("site", name="tool_root")
     tool_root.attach(_fixture("bracket"))
-    tool_root.attach(_fixture("mixer"))
+    probe = config.probe
+    mixer = _fixture("mixer")
+    mixer_body = mixer.find("geom", "body")
+    mixer_body.size = [s / 2.0 for s in probe.mixer_size_m]
+    mixer_body.pos = list(probe.mixer_position_m)
+    tool_root.attach(mixer)
     T_offset = np.array(config.T_offset)
-    flange.add("site", name="probe_mount", **_pose_attrs(T_offset)).attach(_fixture("horn"))
+    horn = _fixture("horn")
+    horn.find("mesh", "flare").vertex = horn_vertices_m(probe).ravel().tolist()
+    flange.add("site", name="probe_mount", **_pose_attrs(T_offset)).attach(horn)
     root.worldbody.attach(panda)
 
     root.worldbody.attach(_fixture("table"))
     dut_center = np.array(config.dut_fixture_center_m)
     dut = _fixture("dut")
+    _shape_dut(dut, config.dut)
     dut.find("site", "antenna").pos = (np.array(config.sphere_centre_m) - dut_center).tolist()
     root.worldbody.add("site", name="dut_mount", pos=dut_center.tolist()).attach(dut)
     if config.riser:
         base = [dut_center[0], dut_center[1], TABLE_TOP_Z_M]
-        root.worldbody.add("site", name="riser_mount", pos=base).attach(_fixture("riser"))
+        riser = _fixture("riser")
+        block = riser.find("geom", "block")
+        block.size = [block.size[0], block.size[1], config.riser_height_m / 2.0]
+        block.pos = [0.0, 0.0, config.riser_height_m / 2.0]
+        root.worldbody.add("site", name="riser_mount", pos=base).attach(riser)
+    if config.objects:
+        root.worldbody.attach(_objects_model(config))
     if config.absorbers:
         root.worldbody.attach(_fixture("absorbers"))
     if config.corner_reflector:
@@ -147,6 +174,53 @@ def build_mjcf(config: SceneConfig):
     for a, b in ADJACENT_LINK_PAIRS:
         root.contact.add("exclude", body1=panda.find("body", a), body2=panda.find("body", b))
     return root
+
+
+def horn_vertices_m(probe: ProbeSpec) -> np.ndarray:
+    """The horn's convex frustum (aperture frame): the aperture rectangle at z = 0 (E along x, H
+    along y) and the square waveguide throat ``length_m`` behind it."""
+    e, h, t = probe.aperture_e_m / 2.0, probe.aperture_h_m / 2.0, probe.throat_m / 2.0
+    z = -probe.length_m
+    return np.array([[-e, -h, 0.0], [e, -h, 0.0], [e, h, 0.0], [-e, h, 0.0],
+                     [-t, -t, z], [t, -t, z], [t, t, z], [-t, t, z]])
+
+
+def _shape_dut(dut, spec: DutSpec) -> None:
+    """The DUT body from ``[rig.dut]``: the fixture box resized, or the mesh in its place."""
+    fixture = dut.find("geom", "fixture")
+    if spec.shape == "box":
+        fixture.size = [s / 2.0 for s in spec.size_m]
+        return
+    mesh = spec.mesh.load()
+    dut.asset.add("mesh", name="body", vertex=mesh.vertices_m.ravel().tolist(),
+                  face=mesh.faces.ravel().tolist(), inertia="convex")
+    rgba = fixture.rgba
+    fixture.remove()
+    dut.worldbody.add("geom", name="fixture", type="mesh", mesh="body", rgba=rgba, group=1,
+                      contype=1, conaffinity=1)
+
+
+def _objects_model(config: SceneConfig):
+    """The scenario's objects as one static sub-model: geoms ``objects/<name>``."""
+    mjcf = _mjcf()
+    model = mjcf.RootElement(model="objects")
+    for obj in config.objects:
+        rgba = AS_BUILT_ONLY_RGBA if obj.as_built_only else OBJECT_RGBA[obj.rf_role]
+        attrs = dict(name=obj.name, rgba=list(rgba), group=1, contype=1, conaffinity=1,
+                     **_pose_attrs(object_pose(obj, config.sphere_centre_m)))
+        if obj.shape == "box":
+            model.worldbody.add("geom", type="box", size=[s / 2.0 for s in obj.size_m], **attrs)
+        elif obj.shape == "cylinder":
+            model.worldbody.add("geom", type="cylinder", size=[obj.radius_m, obj.length_m / 2.0],
+                                **attrs)
+        elif obj.shape == "sphere":
+            model.worldbody.add("geom", type="sphere", size=[obj.radius_m], **attrs)
+        else:
+            mesh = obj.mesh.load()
+            model.asset.add("mesh", name=obj.name, vertex=mesh.vertices_m.ravel().tolist(),
+                            face=mesh.faces.ravel().tolist(), inertia="convex")
+            model.worldbody.add("geom", type="mesh", mesh=obj.name, **attrs)
+    return model
 
 
 class Scene:

@@ -3,6 +3,7 @@ installation scatterers."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 from raptar_twin.rf.config import RfConfig
@@ -14,8 +15,9 @@ from raptar_twin.rf.patterns import DutPattern, HornPattern
 
 
 def build_rf_model(config: RfConfig | None = None, table_top_z_m: float = TABLE_TOP_Z_M,
-                   base_dir: str | Path | None = None) -> RfModel:
-    """RfModel of the rig: built-in or file patterns (relative to ``base_dir``) + rig reflectors."""
+                   base_dir: str | Path | None = None, plates: Sequence = ()) -> RfModel:
+    """RfModel of the rig: built-in or file patterns (relative to ``base_dir``) + rig reflectors;
+    ``plates``: the scenario objects' RF roles (``rf.objects``), part of multipath."""
     from raptar_twin.rf.pattern_io import load_pattern
 
     config = config or RfConfig()
@@ -34,5 +36,6 @@ def build_rf_model(config: RfConfig | None = None, table_top_z_m: float = TABLE_
             raise ValueError("near_field_enabled needs the built-in aperture probe; "
                              "probe_pattern_file only describes a far-field pattern")
         aperture = ApertureProbe.from_config(config)
+    objects = tuple(plates) if config.multipath_enabled else ()
     return RfModel(config, dut, probe, rig_reflectors(config, table_top_z_m), aperture=aperture,
-                   secondary_sources=installation_sources(config))
+                   secondary_sources=installation_sources(config) + objects)

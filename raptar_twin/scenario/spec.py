@@ -12,7 +12,7 @@ import math
 import re
 import tomllib
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -104,6 +104,81 @@ class GridSpec:
         return sum(round(360.0 / s.dphi_deg) * len(s.theta_deg) for s in self.shells)
 
 
+OBJECT_SHAPES = ("box", "cylinder", "sphere", "mesh")
+#: Where an object's position and roll-pitch-yaw are given: the robot base frame, or the DUT
+#: antenna frame (the sphere centre, axes parallel to the base; such an object moves with the DUT).
+OBJECT_FRAMES = ("base", "dut")
+#: What an object is to the RF model: nothing, an absorber (a low reflection coefficient) or a
+#: reflector with its own coefficient.
+RF_ROLES = ("none", "absorber", "reflector")
+#: A typical 60-110 GHz pyramidal absorber reflects -26 dB (the cell's own sheets use it too).
+ABSORBER_REFLECTION_COEFFICIENT = -0.05
+DUT_SHAPES = ("box", "mesh")
+#: How the DUT is held: on the table, on the riser (any height), or by a declared rig object.
+DUT_MOUNTS = ("table", "riser", "object")
+DUT_SIZE_M = (0.04, 0.035, 0.105)  # released lab script: the DUT fixture box
+
+
+@dataclass(frozen=True)
+class MeshRef:
+    """A mesh file a scenario names: resolved path, unit scale and content hash (the hash keys the
+    compiled-scene cache, so an edited file is never served stale)."""
+
+    path: str
+    scale: float = 1.0
+    sha256: str = ""
+    name: str = ""  # as the scenario writes it (a run directory copies relative ones beside it)
+
+    def load(self):
+        from raptar_twin.scenario.meshes import read_mesh
+
+        return read_mesh(Path(self.path), self.scale)
+
+
+@dataclass(frozen=True)
+class RigObject:
+    """One ``[[rig.objects]]`` entry: extra collision geometry of the cell (a bumper fascia, a
+    drone arm, a cable tray, a second fixture).
+
+    Sizes are full extents (box ``size_m``), cylinder ``radius_m`` and ``length_m`` along its own
+    z, sphere ``radius_m``; a mesh is ``mesh`` (STL or OBJ) scaled by ``mesh_scale`` (0.001 for a
+    file in mm) with its own origin at ``position_m``. ``as_built_only``: the object exists in the
+    twin's as-built world only (something the lab did not know about): the planner does not see
+    it, the twin's physics does.
+    """
+
+    name: str
+    shape: str
+    size_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    radius_m: float = 0.0
+    length_m: float = 0.0
+    mesh: MeshRef | None = None
+    position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rpy_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)  # roll (x), pitch (y), yaw (z)
+    frame: str = "base"
+    as_built_only: bool = False
+    rf_role: str = "none"
+    reflection_coefficient: float = 0.0
+
+    @property
+    def geom_name(self) -> str:
+        """The geom's name in the compiled cell (collision messages name it)."""
+        return f"objects/{self.name}"
+
+
+@dataclass(frozen=True)
+class DutSpec:
+    """The DUT's body (``[rig.dut]``): a box of ``size_m`` (full extents) or a mesh, centred on the
+    rig's ``dut_fixture_center_m``; ``mount`` says what holds it (``object``: the rig object
+    named ``mount_object``)."""
+
+    shape: str = "box"
+    size_m: tuple[float, float, float] = DUT_SIZE_M
+    mesh: MeshRef | None = None
+    mount: str = "table"
+    mount_object: str = ""
+
+
 @dataclass(frozen=True)
 class RigSpec:
     """Nominal rig: what the lab believes was built."""
@@ -117,6 +192,9 @@ class RigSpec:
     bracket_translation_m: tuple[float, float, float] = (0.035, -0.035, 0.05)
     absorbers: bool = True
     corner_reflector: bool = False
+    dut: DutSpec = DutSpec()
+    objects: tuple[RigObject, ...] = ()
+    probe: ProbeSpec = field(default_factory=lambda: ProbeSpec())  # the [probe] table
 
     @property
     def lift_m(self) -> float:
@@ -197,6 +275,38 @@ class AcquisitionSpec:
     min_snr_db: float | None = None
     timeout_s: float = 10.0
     power_from: str = "trace"  # "trace": the fetched trace's peak; "marker": marker 1 peak search
+
+@dataclass(frozen=True)
+class ProbeSpec:
+    """The probe (``[probe]``): a pyramidal horn on a rectangular waveguide and its external
+    harmonic mixer.
+
+    Horn: aperture ``aperture_e_m`` (along the E-field, probe x) by ``aperture_h_m`` (H-plane,
+    probe y), flaring back over ``length_m`` to a square ``throat_m`` (the waveguide flange);
+    the aperture centre is the probe frame. ``band_hz``: the waveguide's operating band;
+    ``mixer_band``: the PXA external-mixer band (analyzer_limits.MIXER_BANDS_HZ). The mixer body is
+    a box of ``mixer_size_m`` (full extents) at ``mixer_position_m`` in the flange frame, yawed
+    like the bracket arm it sits on.
+    """
+
+    band: str = "WR-15"
+    band_hz: tuple[float, float] = (50e9, 75e9)
+    mixer_band: str = "V"
+    aperture_e_m: float = 0.030
+    aperture_h_m: float = 0.040
+    length_m: float = 0.040
+    throat_m: float = 0.019
+    mixer_size_m: tuple[float, float, float] = (0.03, 0.02, 0.025)
+    mixer_position_m: tuple[float, float, float] = (0.067, -0.067, 0.0225)
+
+
+#: Shipped horn + mixer presets by waveguide: the lab's Quinstar WR-15 / M1971V (V band), and
+#: E- and W-band standard-gain horns (~25 dBi at mid band) with the M1971E / M1971W mixers.
+PROBE_PRESETS: dict[str, ProbeSpec] = {
+    "WR-15": ProbeSpec(),
+    "WR-12": ProbeSpec("WR-12", (60e9, 90e9), "E", 0.024, 0.032, 0.036, 0.015),
+    "WR-10": ProbeSpec("WR-10", (75e9, 110e9), "W", 0.020, 0.026, 0.030, 0.013),
+}
 
 
 #: Metrics of a run summary that ``[expect]`` may bound two-sided: ``metric = [low, high]``.
@@ -328,6 +438,17 @@ class Scenario:
     @property
     def hash(self) -> str:
         return scenario_text_hash(self.text)
+
+    @property
+    def probe(self) -> ProbeSpec:
+        """The probe (``[probe]``); it rides on the rig, so every scene built from the rig has it."""
+        return self.rig.probe
+
+    @property
+    def meshes(self) -> tuple[MeshRef, ...]:
+        """Every mesh file the scenario names (DUT body and objects)."""
+        refs = [self.rig.dut.mesh] + [o.mesh for o in self.rig.objects]
+        return tuple(r for r in refs if r is not None)
 
     @property
     def base_dir(self) -> Path:
@@ -465,22 +586,162 @@ def _grid(t: _Table) -> GridSpec:
     return spec
 
 
+_DUT_PLACEMENT_KEYS = ("riser", "riser_height_m", "dut_fixture_center_m", "antenna_reference_m")
+#: An object's name becomes part of a geom name (``objects/<name>``) and of rerun entity paths.
+OBJECT_NAME_RE = re.compile(r"[A-Za-z][A-Za-z0-9_-]{0,39}")
+#: The antenna reference sits this far above the top of a DUT body by default (the lab's board).
+ANTENNA_ABOVE_TOP_M = 0.0025
+
+
 def _rig(t: _Table) -> RigSpec:
     d = RigSpec()
     euler = t.numbers("bracket_euler_deg", d.bracket_euler_deg, length=3, ge=-360.0, le=360.0)
+    objects = _objects(t) if t.has("objects") else ()
+    if t.has("dut"):
+        given = next((k for k in _DUT_PLACEMENT_KEYS if t.has(k)), None)
+        if given is not None:
+            raise t.error(given, "this scenario has a [rig.dut] table: the DUT's position, "
+                          "mounting and antenna reference are set there (center_m, mount, "
+                          "riser_height_m, antenna_m)")
+        t.seen.update(_DUT_PLACEMENT_KEYS)
+        dut, riser, riser_height_m, centre, antenna = _dut(t.table("dut"), objects)
+    else:
+        dut = d.dut
+        riser = t.boolean("riser", d.riser)
+        riser_height_m = t.number("riser_height_m", d.riser_height_m, gt=0.0, le=0.5)
+        centre = _within_reach(t, "dut_fixture_center_m", d.dut_fixture_center_m)
+        antenna = _within_reach(t, "antenna_reference_m", d.antenna_reference_m)
     spec = RigSpec(
-        riser=t.boolean("riser", d.riser),
-        riser_height_m=t.number("riser_height_m", d.riser_height_m, gt=0.0, le=0.5),
-        dut_fixture_center_m=_within_reach(t, "dut_fixture_center_m", d.dut_fixture_center_m),
-        antenna_reference_m=_within_reach(t, "antenna_reference_m", d.antenna_reference_m),
+        riser=riser,
+        riser_height_m=riser_height_m,
+        dut_fixture_center_m=centre,
+        antenna_reference_m=antenna,
         bracket_euler_deg=euler,
         bracket_translation_m=t.numbers("bracket_translation_m", d.bracket_translation_m,
                                         length=3, ge=-0.2, le=0.2),
         absorbers=t.boolean("absorbers", d.absorbers),
         corner_reflector=t.boolean("corner_reflector", d.corner_reflector),
+        dut=dut,
+        objects=objects,
     )
     t.finish()
     return spec
+
+
+def _mesh_ref(t: _Table, what: str) -> MeshRef:
+    """``mesh`` (a path relative to the scenario file) and ``mesh_scale``, read and checked now:
+    a missing, unreadable or flat mesh is an input error before anything is built."""
+    from raptar_twin.scenario.meshes import MIN_THICKNESS_M, read_mesh
+
+    name = t.string("mesh")
+    scale = t.number("mesh_scale", 1.0, gt=0.0, le=10.0)
+    path = Path(name) if Path(name).is_absolute() else Path(t.file).parent / name
+    try:
+        data = path.read_bytes()
+        mesh = read_mesh(path, scale)
+    except FileNotFoundError:
+        raise t.error("mesh", f"{what}: no such mesh file {str(path)!r}") from None
+    except IsADirectoryError:
+        raise t.error("mesh", f"{what}: {str(path)!r} is a directory, not a mesh file") from None
+    except OSError as exc:
+        raise t.error("mesh", f"{what}: cannot read {str(path)!r}: "
+                      f"{exc.strerror or exc}") from None
+    except ValueError as exc:
+        raise t.error("mesh", f"{what}: {str(path)!r} is not a usable mesh: {exc}") from None
+    thickness = mesh.thickness_m()
+    if thickness < MIN_THICKNESS_M:
+        raise t.error("mesh", f"{what}: {str(path)!r} has no volume (its vertices lie in one "
+                      f"plane, {thickness * 1000:.3f} mm thick after mesh_scale {scale:g}); "
+                      "give the part its thickness")
+    return MeshRef(str(path.resolve()), scale, hashlib.sha256(data).hexdigest(), name)
+
+
+def _objects(t: _Table) -> tuple[RigObject, ...]:
+    out: list[RigObject] = []
+    for o in t.tables("objects"):
+        name = o.string("name")
+        if not OBJECT_NAME_RE.fullmatch(name):
+            raise o.error("name", f"{name!r} is not a usable object name: 1-40 letters, digits, "
+                          "'_' or '-', starting with a letter")
+        if any(prev.name == name for prev in out):
+            raise o.error("name", f"a second object named {name!r}; object names are unique")
+        what = f"object {name!r}"
+        shape = o.string("shape", choices=OBJECT_SHAPES)
+        size, radius, length, mesh = (0.0, 0.0, 0.0), 0.0, 0.0, None
+        if shape == "box":
+            size = o.numbers("size_m", length=3, gt=0.0, le=CELL_EXTENT_M)
+        elif shape in ("cylinder", "sphere"):
+            radius = o.number("radius_m", gt=0.0, le=CELL_EXTENT_M / 2)
+            if shape == "cylinder":
+                length = o.number("length_m", gt=0.0, le=CELL_EXTENT_M)
+        else:
+            mesh = _mesh_ref(o, what)
+        role = o.string("rf_role", "none", choices=RF_ROLES)
+        if role == "none":
+            if o.has("reflection_coefficient"):
+                raise o.error("reflection_coefficient", f"{what} has rf_role \"none\"; a "
+                              "reflection coefficient needs rf_role \"reflector\" or \"absorber\"")
+            gamma = 0.0
+        else:
+            gamma = o.number("reflection_coefficient",
+                             ABSORBER_REFLECTION_COEFFICIENT if role == "absorber" else _REQUIRED,
+                             ge=-1.0, le=1.0)
+        out.append(RigObject(
+            name=name, shape=shape, size_m=size, radius_m=radius, length_m=length, mesh=mesh,
+            position_m=o.numbers("position_m", length=3, ge=-CELL_EXTENT_M, le=CELL_EXTENT_M),
+            rpy_deg=o.numbers("rpy_deg", (0.0, 0.0, 0.0), length=3, ge=-360.0, le=360.0),
+            frame=o.string("frame", "base", choices=OBJECT_FRAMES),
+            as_built_only=o.boolean("as_built_only", False),
+            rf_role=role, reflection_coefficient=gamma))
+        o.finish()
+    return tuple(out)
+
+
+def _dut(t: _Table, objects: tuple[RigObject, ...]):
+    """(DutSpec, riser, riser_height_m, fixture centre, antenna reference) from ``[rig.dut]``."""
+    shape = t.string("shape", "box", choices=DUT_SHAPES)
+    size, mesh = DUT_SIZE_M, None
+    if shape == "box":
+        size = t.numbers("size_m", DUT_SIZE_M, length=3, gt=0.0, le=1.0)
+        top_m = size[2] / 2.0
+    else:
+        mesh = _mesh_ref(t, "the DUT")
+        top_m = float(mesh.load().bounds_m[1][2])
+    mount = t.string("mount", "table", choices=DUT_MOUNTS)
+    riser_height_m, mount_object = RigSpec().riser_height_m, ""
+    if mount == "riser":
+        riser_height_m = t.number("riser_height_m", riser_height_m, gt=0.0, le=0.5)
+    elif mount == "object":
+        mount_object = t.string("object", choices=tuple(o.name for o in objects) or ("(none)",))
+    centre = _within_reach(t, "center_m", DUT_FIXTURE_CENTER_M)
+    antenna_local = t.numbers("antenna_m", (0.0, 0.0, top_m + ANTENNA_ABOVE_TOP_M), length=3,
+                              ge=-0.5, le=0.5)
+    antenna = tuple(c + a for c, a in zip(centre, antenna_local))
+    lift = riser_height_m if mount == "riser" else 0.0
+    distance = math.dist((antenna[0], antenna[1], antenna[2] + lift), SHOULDER_M)
+    if distance > PANDA_REACH_M + TOOL_REACH_M:
+        raise t.error("antenna_m" if t.has("antenna_m") else "center_m",
+                      f"the DUT's antenna reference is {distance:.2f} m from the robot's "
+                      f"shoulder; the probe reaches at most {PANDA_REACH_M + TOOL_REACH_M:.2f} m")
+    t.finish()
+    return DutSpec(shape, size, mesh, mount, mount_object), mount == "riser", riser_height_m, \
+        centre, antenna
+
+
+def dut_clearance_radius_m(rig: RigSpec) -> float:
+    """The smallest scan radius that keeps the probe aperture outside the DUT body: the farthest
+    point of the body above the antenna reference's horizontal plane (0 when, as in the lab, the
+    whole body lies below it)."""
+    centre, antenna = rig.dut_fixture_center_m, rig.antenna_reference_m
+    if rig.dut.shape == "mesh":
+        points = rig.dut.mesh.load().vertices_m
+    else:
+        hx, hy, hz = (s / 2.0 for s in rig.dut.size_m)
+        points = [(x, y, z) for x in (-hx, hx) for y in (-hy, hy) for z in (-hz, hz)]
+    offset = [c - a for c, a in zip(centre, antenna)]
+    reach = [math.dist((0.0, 0.0, 0.0), (px + offset[0], py + offset[1], pz + offset[2]))
+             for px, py, pz in points if pz + offset[2] > 0.0]
+    return max(reach, default=0.0)
 
 
 def _within_reach(t: _Table, key: str, default: tuple[float, float, float]) -> tuple[float, ...]:
@@ -573,9 +834,59 @@ def _acquisition(t: _Table) -> AcquisitionSpec:
     return spec
 
 
-def _rf(t: _Table) -> RfConfig:
-    """The typed RF model configuration; names, types and ranges are validated by rf.config."""
-    return rf_config_from_mapping(t.data, t.file, t.path) if t.data else RfConfig()
+def _rf(t: _Table, probe: ProbeSpec | None = None) -> RfConfig:
+    """The typed RF model configuration; names, types and ranges are validated by rf.config.
+    A declared ``[probe]`` sets the horn aperture the RF model uses (and ``[rf]`` may not)."""
+    if probe is None:
+        return rf_config_from_mapping(t.data, t.file, t.path) if t.data else RfConfig()
+    for key in ("horn_aperture_e_m", "horn_aperture_h_m"):
+        if key in t.data:
+            raise t.error(key, "this scenario has a [probe] table: the horn aperture is set "
+                          "there (aperture_e_m, aperture_h_m)")
+    values = {"horn_aperture_e_m": probe.aperture_e_m, "horn_aperture_h_m": probe.aperture_h_m,
+              **t.data}
+    return rf_config_from_mapping(values, t.file, t.path)
+
+
+def _probe(t: _Table) -> ProbeSpec:
+    band = t.string("band", ProbeSpec().band, choices=tuple(PROBE_PRESETS))
+    p = PROBE_PRESETS[band]
+    spec = ProbeSpec(
+        band=band,
+        band_hz=p.band_hz,
+        mixer_band=t.string("mixer_band", p.mixer_band, choices=tuple(MIXER_BANDS_HZ)),
+        aperture_e_m=t.number("aperture_e_m", p.aperture_e_m, gt=0.0, le=0.3),
+        aperture_h_m=t.number("aperture_h_m", p.aperture_h_m, gt=0.0, le=0.3),
+        length_m=t.number("length_m", p.length_m, gt=0.0, le=0.3),
+        throat_m=t.number("throat_m", p.throat_m, gt=0.0, le=0.1),
+        mixer_size_m=t.numbers("mixer_size_m", p.mixer_size_m, length=3, gt=0.0, le=0.3),
+        mixer_position_m=t.numbers("mixer_position_m", p.mixer_position_m, length=3,
+                                   ge=-0.3, le=0.3),
+    )
+    if spec.throat_m > min(spec.aperture_e_m, spec.aperture_h_m):
+        raise t.error("throat_m", f"{spec.throat_m} m is wider than the aperture "
+                      f"({spec.aperture_e_m} x {spec.aperture_h_m} m); a horn flares out")
+    t.finish()
+    return spec
+
+
+def _check_band(source: str, probe: ProbeSpec, acquisition: AcquisitionSpec,
+                rf: RfConfig) -> None:
+    """The DUT's tone and the analyzer's centre lie in the probe's waveguide band and its mixer's
+    band; else one line naming the field, the bands and the presets that would cover it."""
+    mixer_hz = MIXER_BANDS_HZ[probe.mixer_band]
+    for field_name, freq in (("acquisition.center_freq_hz", acquisition.center_freq_hz),
+                             ("rf.freq_hz", rf.freq_hz)):
+        for what, (lo, hi) in ((f"the {probe.band} probe's waveguide band", probe.band_hz),
+                               (f"the {probe.mixer_band}-band mixer's band", mixer_hz)):
+            if not lo <= freq <= hi:
+                fits = [n for n, pr in PROBE_PRESETS.items()
+                        if pr.band_hz[0] <= freq <= pr.band_hz[1]]
+                hint = (f"set [probe] band = one of {', '.join(fits)}" if fits
+                        else "no shipped probe preset covers it")
+                raise ScenarioError(source, field_name,
+                                    f"{freq / 1e9:g} GHz is outside {what} {lo / 1e9:g}-"
+                                    f"{hi / 1e9:g} GHz; {hint}")
 
 
 def _expect(t: _Table) -> ExpectSpec:
@@ -670,18 +981,25 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
                             "shadow would stop motions the planner considers clear")
     rf_table = data.get("rf", {})
     grid = _grid(root.table("grid"))
+    rig = _rig(root.table("rig"))
+    _check_clear_of_dut(source, grid, rig)
+    probe = _probe(root.table("probe")) if "probe" in data else None
+    acquisition = _acquisition(root.table("acquisition"))
+    rf = _rf(root.table("rf"), probe)
+    probe = probe or ProbeSpec()
+    _check_band(source, probe, acquisition, rf)
     scenario = Scenario(
         name=name,
         description=root.string("description", ""),
         grid=grid,
-        rig=_rig(root.table("rig")),
+        rig=replace(rig, probe=probe),
         placement=_placement(root.table("placement")),
         robot=robot,
         ik=ik,
         planning=_planning(root.table("planning")),
-        acquisition=_acquisition(root.table("acquisition")),
+        acquisition=acquisition,
         rf_overrides=tuple(rf_table.items()) if isinstance(rf_table, dict) else (),
-        rf=_rf(root.table("rf")),
+        rf=rf,
         expect=_expect(root.table("expect")),
         faults=_faults(root.table("faults"), grid.point_count),
         recovery=_recovery(root.table("recovery")),
@@ -690,6 +1008,16 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
     )
     root.finish()
     return scenario
+
+
+def _check_clear_of_dut(source: str, grid: GridSpec, rig: RigSpec) -> None:
+    floor_m = dut_clearance_radius_m(rig)
+    for i, shell in enumerate(grid.shells):
+        if shell.radius_m <= floor_m:
+            raise ScenarioError(source, f"grid.shells[{i}].radius_m",
+                                f"{shell.radius_m} m would put the probe inside the DUT body: "
+                                f"the scan radius must exceed {floor_m:.3f} m (the body's "
+                                "farthest point above the antenna reference)")
 
 
 def shipped_scenario_names() -> tuple[str, ...]:
