@@ -47,6 +47,12 @@ CHECKSUM_FIELD = "sha256"
 CHECKSUM_HEX_DIGITS = 16
 _HEX_DIGITS = frozenset("0123456789abcdef")
 
+#: Optional fields written only when set (a record without them serializes, and so checksums,
+#: exactly as before they existed: older journals stay readable and compare equal).
+OPTIONAL_FIELDS: tuple[str, ...] = ("dwell_increments_db",)
+#: Most convergence increments a record keeps (the dwell rule's last consecutive reads).
+MAX_DWELL_INCREMENTS = 1000
+
 Q_LEN = 7  # joints of q_rad
 POS_LEN = 3  # coordinates of probe_position_true_m
 
@@ -117,6 +123,21 @@ def _as_vector(name: str, value: Any, length: int) -> tuple[float, ...] | None:
     return tuple(_as_float(f"{name}[{i}]", v) for i, v in enumerate(items))  # type: ignore[misc]
 
 
+def _as_series(name: str, value: Any, max_length: int) -> tuple[float, ...] | None:
+    """A list of 0..``max_length`` finite numbers (None stays None)."""
+    if value is None:
+        return None
+    if isinstance(value, (str, bytes, Mapping)):
+        raise ValueError(f"{name}: expected a list of numbers, got {value!r}")
+    try:
+        items = list(value)
+    except TypeError:
+        raise ValueError(f"{name}: expected a list of numbers, got {value!r}") from None
+    if len(items) > max_length:
+        raise ValueError(f"{name}: at most {max_length} numbers, got {len(items)}")
+    return tuple(_as_float(f"{name}[{i}]", v) for i, v in enumerate(items))  # type: ignore[misc]
+
+
 @dataclass(frozen=True)
 class PointRecord:
     """What happened at one grid point; one journal line.
@@ -127,6 +148,8 @@ class PointRecord:
     ``q_rad`` is the executed joint configuration (7), ``probe_position_true_m`` the true
     aperture position (3, world frame) after settling, when known. ``noise_floor_dbm`` is the
     analyzer's noise-floor estimate for this acquisition, when known (used for SNR).
+    ``dwell_s`` is the dwell actually used; with a convergence-based dwell
+    ``dwell_increments_db`` holds the growth of P_rx over its last trace reads (None: fixed dwell).
     ``valid`` is True exactly when ``status == "measured"`` (kept explicit for readers).
     Vectors are stored as tuples (hashable); JSON writes them as lists.
     """
@@ -152,6 +175,7 @@ class PointRecord:
     q_rad: tuple[float, ...] | None = None
     probe_position_true_m: tuple[float, ...] | None = None
     noise_floor_dbm: float | None = None
+    dwell_increments_db: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -169,6 +193,9 @@ class PointRecord:
         set_(self, "q_rad", _as_vector("q_rad", self.q_rad, Q_LEN))
         set_(self, "probe_position_true_m",
              _as_vector("probe_position_true_m", self.probe_position_true_m, POS_LEN))
+        set_(self, "dwell_increments_db", _as_series("dwell_increments_db",
+                                                     self.dwell_increments_db,
+                                                     MAX_DWELL_INCREMENTS))
         if self.status not in STATUSES:
             raise ValueError(f"status: unknown {self.status!r}; valid choices: "
                              + ", ".join(STATUSES))
@@ -200,10 +227,13 @@ class PointRecord:
         return point_key(self.phi_deg, self.theta_deg, self.radius_m)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain JSON-ready dict in field order (tuples become lists)."""
+        """Plain JSON-ready dict in field order (tuples become lists; unset
+        :data:`OPTIONAL_FIELDS` left out)."""
         out: dict[str, Any] = {}
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
+            if value is None and f.name in OPTIONAL_FIELDS:
+                continue
             out[f.name] = list(value) if isinstance(value, tuple) else value
         return out
 

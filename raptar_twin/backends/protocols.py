@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from raptar_twin.backends.pxa.scpi import Acquisition, AnalyzerSettings
+from raptar_twin.backends.pxa.scpi import Acquisition, AnalyzerSettings, ConvergedDwell
 from raptar_twin.records import PointRecord
 from raptar_twin.scenario.grid import ScanPoint
 
@@ -21,8 +21,9 @@ if TYPE_CHECKING:
     from raptar_twin.motion.planner import PointMotion
     from raptar_twin.motion.trajectory import TimedTrajectory
 
-__all__ = ["Acquisition", "AnalyzerSettings", "Clock", "PhysicsStateSource", "ProbePoseSource",
-           "RobotBackend", "ScanObserver", "ScanObserverBase", "SpectrumAnalyzer"]
+__all__ = ["Acquisition", "AnalyzerSettings", "Clock", "ConvergedDwell", "PhysicsStateSource",
+           "ProbePoseSource", "RobotBackend", "ScanObserver", "ScanObserverBase",
+           "SpectrumAnalyzer"]
 
 
 @runtime_checkable
@@ -56,6 +57,11 @@ class SpectrumAnalyzer(Protocol):
 
     def acquire(self, dwell_s: float, clock: Clock) -> Acquisition:
         """Restart MAX HOLD, trigger, dwell on ``clock``, wait (*OPC?), fetch, extract P_rx."""
+        ...
+
+    def acquire_converged(self, dwell: ConvergedDwell, clock: Clock) -> Acquisition:
+        """Restart MAX HOLD, trigger, read the held trace until P_rx stops growing (or
+        ``dwell.max_s``), stop the sweeps; the acquisition names the dwell used."""
         ...
 
     def recover(self) -> None:

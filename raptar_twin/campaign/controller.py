@@ -28,6 +28,7 @@ import numpy as np
 from raptar_twin.backends.protocols import (
     AnalyzerSettings,
     Clock,
+    ConvergedDwell,
     RobotBackend,
     ScanObserver,
     SpectrumAnalyzer,
@@ -56,6 +57,14 @@ def analyzer_settings(scenario: Scenario) -> AnalyzerSettings:
                             vbw_hz=acq.vbw_hz, sweep_points=acq.sweep_points,
                             reference_level_dbm=acq.reference_level_dbm, power_from=acq.power_from,
                             mixer_band=scenario.probe.mixer_band)
+
+
+def converged_dwell(scenario: Scenario) -> ConvergedDwell:
+    """The scenario's convergence-based dwell rule (``[acquisition] dwell = "adaptive"``)."""
+    acq = scenario.acquisition
+    return ConvergedDwell(min_s=acq.dwell_min_s, max_s=acq.dwell_max_s,
+                          tolerance_db=acq.dwell_tolerance_db,
+                          stable_reads=acq.dwell_stable_reads, poll_s=acq.dwell_poll_s)
 
 
 class ScanController:
@@ -136,7 +145,10 @@ class ScanController:
         acq_cfg, policy = self.scenario.acquisition, self.scenario.recovery
         for retry in range(policy.reacquire_invalid + 1):
             try:
-                acq = self.analyzer.acquire(acq_cfg.dwell_s, self.clock)
+                if acq_cfg.adaptive:
+                    acq = self.analyzer.acquire_converged(converged_dwell(self.scenario), self.clock)
+                else:
+                    acq = self.analyzer.acquire(acq_cfg.dwell_s, self.clock)
             except InstrumentError as exc:
                 raise InstrumentError(f"point {point.index}: {exc}") from exc
             valid, reason = check_power(acq.power_dbm, acq_cfg.power_min_dbm,
@@ -173,6 +185,7 @@ class ScanController:
         acq, valid, reason = self._acquire(point)
         t3 = self.clock.now_s()
         acq_cfg = self.scenario.acquisition
+        dwell_s = acq.dwell_s if acq_cfg.adaptive else acq_cfg.dwell_s  # the dwell actually used
         probe = None if self.probe_position is None else tuple(self.probe_position())
         record = PointRecord(
             **base,
@@ -184,11 +197,12 @@ class ScanController:
             wall_time_utc=utc_now_iso(),
             motion_s=t1 - t0,
             settle_s=t2 - t1,
-            dwell_s=acq_cfg.dwell_s,
-            acquire_s=max(t3 - t2 - acq_cfg.dwell_s, 0.0),
+            dwell_s=dwell_s,
+            acquire_s=max(t3 - t2 - dwell_s, 0.0),
             q_rad=tuple(self.robot.joint_positions()),
             probe_position_true_m=probe,
             noise_floor_dbm=acq.noise_floor_dbm,
+            dwell_increments_db=acq.increments_db if acq_cfg.adaptive else None,
             **timing,
         )
         return record, motion

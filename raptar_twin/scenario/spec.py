@@ -259,9 +259,23 @@ class PlanningSpec:
     timeout_s: float = 2.0
 
 
+#: How long the analyzer holds at a point: "fixed" = ``dwell_s``; "adaptive" = until the MAX-HOLD
+#: reading has converged (``dwell_min_s`` .. ``dwell_max_s``, see ``ConvergedDwell``).
+DWELL_MODES = ("fixed", "adaptive")
+#: The fields only an adaptive dwell reads (refused with a fixed one: they would be ignored).
+ADAPTIVE_DWELL_FIELDS = ("dwell_min_s", "dwell_max_s", "dwell_tolerance_db", "dwell_stable_reads",
+                         "dwell_poll_s")
+
+
 @dataclass(frozen=True)
 class AcquisitionSpec:
     dwell_s: float = 20.0
+    dwell: str = "fixed"
+    dwell_min_s: float = 1.0
+    dwell_max_s: float = 20.0
+    dwell_tolerance_db: float = 0.05  # largest growth of P_rx per trace read that counts as flat
+    dwell_stable_reads: int = 3  # consecutive flat trace reads that end the dwell
+    dwell_poll_s: float = 0.25  # trace read interval (a 1001-point trace transfer takes ~10 ms)
     center_freq_hz: float = 60.5e9
     span_hz: float = 20e6
     rbw_hz: float = 1e6
@@ -275,6 +289,11 @@ class AcquisitionSpec:
     min_snr_db: float | None = None
     timeout_s: float = 10.0
     power_from: str = "trace"  # "trace": the fetched trace's peak; "marker": marker 1 peak search
+
+    @property
+    def adaptive(self) -> bool:
+        return self.dwell == "adaptive"
+
 
 @dataclass(frozen=True)
 class ProbeSpec:
@@ -810,8 +829,24 @@ def _planning(t: _Table) -> PlanningSpec:
 
 def _acquisition(t: _Table) -> AcquisitionSpec:
     d = AcquisitionSpec()
+    dwell = t.string("dwell", d.dwell, choices=DWELL_MODES)
+    if dwell == "fixed":
+        stray = next((k for k in ADAPTIVE_DWELL_FIELDS if t.has(k)), None)
+        if stray is not None:
+            raise t.error(stray, 'only read with dwell = "adaptive"; with a fixed dwell set '
+                          'dwell_s')
+    elif t.has("dwell_s"):
+        raise t.error("dwell_s", 'not read with dwell = "adaptive"; dwell_min_s and dwell_max_s '
+                      'bound the dwell')
     spec = AcquisitionSpec(
         dwell_s=t.number("dwell_s", d.dwell_s, gt=0.0, le=3600.0),
+        dwell=dwell,
+        dwell_min_s=t.number("dwell_min_s", d.dwell_min_s, gt=0.0, le=3600.0),
+        dwell_max_s=t.number("dwell_max_s", d.dwell_max_s, gt=0.0, le=3600.0),
+        dwell_tolerance_db=t.number("dwell_tolerance_db", d.dwell_tolerance_db, gt=0.0, le=10.0),
+        dwell_stable_reads=t.number("dwell_stable_reads", d.dwell_stable_reads, integer=True,
+                                    ge=1, le=1000),
+        dwell_poll_s=t.number("dwell_poll_s", d.dwell_poll_s, ge=0.01, le=60.0),
         center_freq_hz=t.number("center_freq_hz", d.center_freq_hz, ge=MIXED_RANGE_HZ[0],
                                  le=MIXED_RANGE_HZ[1]),
         span_hz=t.number("span_hz", d.span_hz, ge=SPAN_RANGE_HZ[0], le=SPAN_RANGE_HZ[1]),
@@ -830,6 +865,9 @@ def _acquisition(t: _Table) -> AcquisitionSpec:
     )
     if spec.power_min_dbm >= spec.power_max_dbm:
         raise t.error("power_min_dbm", "must be below acquisition.power_max_dbm")
+    if spec.dwell_max_s < spec.dwell_min_s:
+        raise t.error("dwell_max_s", f"must not be below acquisition.dwell_min_s "
+                      f"({spec.dwell_min_s:g})")
     t.finish()
     return spec
 

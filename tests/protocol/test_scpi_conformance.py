@@ -19,7 +19,7 @@ import pytest
 from raptar_twin.backends.clock import SimClock
 from raptar_twin.backends.pxa.driver import PxaAnalyzer
 from raptar_twin.backends.pxa.emulator import StaticPoseSource, VirtualPXA
-from raptar_twin.backends.pxa.scpi import AnalyzerSettings
+from raptar_twin.backends.pxa.scpi import AnalyzerSettings, ConvergedDwell
 from raptar_twin.rf import RfConfig, build_rf_model
 
 from .conftest import TCP_TIMEOUT_S, probe_on_boresight
@@ -220,8 +220,8 @@ def test_driver_spellings_resolve_to_their_rows(model):
 
 
 def test_the_driver_sends_exactly_the_documented_driver_commands(bench_quiet):
-    """Over pyvisa-py and the socket: identify, configure, read back and acquire in both trace
-    formats and both power sources, and the marker placed at fc."""
+    """Over pyvisa-py and the socket: identify, configure, read back and acquire (fixed and
+    converged dwell) in both trace formats and both power sources, and the marker placed at fc."""
     b = bench_quiet
     sent: list[str] = []
 
@@ -235,6 +235,7 @@ def test_the_driver_sends_exactly_the_documented_driver_commands(bench_quiet):
         b.pxa.configure(settings)
         assert b.pxa.read_settings() == settings
         b.pxa.acquire(1.0, b.clock)
+        b.pxa.acquire_converged(ConvergedDwell(min_s=0.5, max_s=1.0), b.clock)
     with PxaAnalyzer(b.server.resource_string, timeout_s=TCP_TIMEOUT_S, power_extraction="center",
                      observer=record) as centered:
         centered.configure(AnalyzerSettings(power_from="marker"))

@@ -124,7 +124,8 @@ def test_controller_imports_only_the_backend_protocols():
     backend = {m for m in imports if m.startswith("raptar_twin.backends")}
     assert backend <= {"raptar_twin.backends.protocols"} | {
         f"raptar_twin.backends.protocols.{n}" for n in
-        ("AnalyzerSettings", "Clock", "RobotBackend", "ScanObserver", "SpectrumAnalyzer")}, backend
+        ("AnalyzerSettings", "Clock", "ConvergedDwell", "RobotBackend", "ScanObserver",
+         "SpectrumAnalyzer")}, backend
     assert not any(m.split(".")[0] in {"mujoco", "pyvisa", "franky", "ompl", "rerun", "dask"}
                    for m in imports)
 

@@ -15,7 +15,8 @@ Acquisition (Algorithm 2, single-sweep mode): ``:TRAC:CLE TRACE1`` (restart MAX 
 ``:INIT:IMM`` (a sequence of ``:AVER:COUN`` sweeps covering the dwell, at most 10000),
 ``:SYST:ERR?`` (sync point: the trigger was processed and accepted), dwell on the caller's clock,
 ``*OPC?`` (sequence done), ``:TRAC:DATA? TRACE1``, then P_rx = trace peak (or the point at fc) —
-see :func:`analyzer_types.analyze_trace`. With ``AnalyzerSettings.power_from = "marker"`` P_rx and
+see :func:`analyzer_types.analyze_trace`. :meth:`PxaAnalyzer.acquire_converged` instead reads
+the held trace while the sequence runs and stops it (``:ABOR``) once P_rx has stopped growing. With ``AnalyzerSettings.power_from = "marker"`` P_rx and
 its frequency come from marker 1 instead (``:CALC:MARK1:MAX``, ``:CALC:MARK1:X?``, ``:CALC:MARK1:Y?``,
 as the lab's manual scripts read it); the trace is still fetched, for the noise floor and the record.
 """
@@ -53,6 +54,7 @@ from raptar_twin.backends.pxa.scpi import (
     POWER_EXTRACTIONS,
     Acquisition,
     AnalyzerSettings,
+    ConvergedDwell,
     analyze_trace,
     format_number,
     parse_bool,
@@ -374,7 +376,60 @@ class PxaAnalyzer:
         if s.power_from == "marker":
             power_dbm, freq_hz = self.read_marker(s)
         return Acquisition(power_dbm, freq_hz, tuple(float(v) for v in trace), self._sweep_time, count,
-                           s.center_hz, s.span_hz, s.rbw_hz, floor_dbm, started_s, clock.now_s())
+                           s.center_hz, s.span_hz, s.rbw_hz, floor_dbm, started_s, clock.now_s(),
+                           dwell_s=float(dwell_s))
+
+    def acquire_converged(self, dwell: ConvergedDwell, clock: Clock) -> Acquisition:
+        """Acquire with a convergence-based dwell (:class:`ConvergedDwell`): one MAX-HOLD sequence
+        long enough for ``dwell.max_s``, the trace read every ``dwell.poll_s`` until the extracted
+        power has stopped growing, then ``:ABOR`` (the held sweeps stay in the trace). Plain
+        SCPI: the same commands as :meth:`acquire` plus the abort, so it runs unchanged on the
+        real PXA; the last read is the result."""
+        s = self._settings
+        if s is None or self._sweep_time is None:
+            raise InstrumentError("configure() the analyzer before acquiring")
+        count = self.hold_count_for(dwell.max_s)
+        if count != self._hold_count:
+            self.hold_count = count
+            self._hold_count = count
+        self._write(":TRAC:CLE TRACE1")
+        self._write(":INIT:IMM")
+        errors = self.pop_errors()  # the sync point of acquire(): the trigger was accepted
+        if errors:
+            raise InstrumentError(f"analyzer {self.resource!r} rejected the trigger: {'; '.join(errors)}")
+        started_s = clock.now_s()
+        increments: list[float] = []
+        previous_dbm: float | None = None
+        while True:
+            elapsed_s = clock.now_s() - started_s
+            # Fixed read times from the trigger, so the stop time does not drift with I/O time.
+            next_s = min(dwell.max_s, (math.floor(elapsed_s / dwell.poll_s + 1e-9) + 1) * dwell.poll_s)
+            clock.sleep(max(0.0, next_s - elapsed_s))
+            trace, power_dbm, freq_hz, floor_dbm = self._read_power(s)
+            if previous_dbm is not None:
+                increments.append(power_dbm - previous_dbm)
+            previous_dbm = power_dbm
+            elapsed_s = clock.now_s() - started_s
+            if elapsed_s >= dwell.max_s - 1e-9 or (elapsed_s >= dwell.min_s - 1e-9
+                                                   and dwell.converged(increments)):
+                break
+        self._write(":ABOR")
+        return Acquisition(power_dbm, freq_hz, tuple(float(v) for v in trace), self._sweep_time, count,
+                           s.center_hz, s.span_hz, s.rbw_hz, floor_dbm, started_s, clock.now_s(),
+                           dwell_s=round(elapsed_s, 6),  # clock sums leave float dust
+                           increments_db=tuple(increments[-dwell.stable_reads:]))
+
+    def _read_power(self, s: AnalyzerSettings) -> tuple[np.ndarray, float, float, float]:
+        """(trace, power_dbm, freq_hz, floor_dbm) of the trace as it is now (P_rx as configured)."""
+        trace = self.fetch_trace()
+        try:
+            power_dbm, freq_hz, floor_dbm = analyze_trace(trace, s.center_hz, s.span_hz, s.rbw_hz,
+                                                          self.power_extraction)
+        except ValueError as exc:
+            raise InstrumentError(f"analyzer {self.resource!r}: malformed trace: {exc}") from None
+        if s.power_from == "marker":
+            power_dbm, freq_hz = self.read_marker(s)
+        return trace, power_dbm, freq_hz, floor_dbm
 
     def read_marker(self, settings: AnalyzerSettings) -> tuple[float, float]:
         """(power_dbm, freq_hz) of marker 1 after a peak search (or placed at fc for the "center"

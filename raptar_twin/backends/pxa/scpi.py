@@ -237,6 +237,10 @@ class Acquisition:
     noise_floor_dbm: float
     started_s: float
     finished_s: float
+    #: The dwell the acquisition used: the requested one, or where a :class:`ConvergedDwell` stopped.
+    dwell_s: float | None = None
+    #: Growth of the extracted power (dB) between the last trace reads of a converged dwell.
+    increments_db: tuple[float, ...] | None = None
 
     @property
     def snr_db(self) -> float:
@@ -244,6 +248,39 @@ class Acquisition:
 
     def trace_frequencies_hz(self) -> np.ndarray:
         return trace_frequencies_hz(self.center_hz, self.span_hz, len(self.trace_dbm))
+
+
+@dataclass(frozen=True)
+class ConvergedDwell:
+    """A dwell that ends when MAX HOLD has converged, instead of after a fixed time.
+
+    The driver reads the held trace every ``poll_s`` from the trigger on and stops at the first
+    read at or after ``min_s`` whose last ``stable_reads`` increments of the extracted power were
+    each below ``tolerance_db``, or at ``max_s``. A tone well above the noise reaches its level in
+    the first sweep; what keeps growing is the noise maximum, whose growth is what is bounded.
+    """
+
+    min_s: float = 1.0
+    max_s: float = 20.0
+    tolerance_db: float = 0.05
+    stable_reads: int = 3
+    poll_s: float = 0.25
+
+    def __post_init__(self) -> None:
+        for name in ("min_s", "max_s", "tolerance_db", "poll_s"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise ValueError(f"{name}: must be a positive number, got {v!r}")
+        if self.max_s < self.min_s:
+            raise ValueError(f"max_s: must be >= min_s ({self.min_s:g}), got {self.max_s:g}")
+        if isinstance(self.stable_reads, bool) or not isinstance(self.stable_reads, int) \
+                or self.stable_reads < 1:
+            raise ValueError(f"stable_reads: must be an integer >= 1, got {self.stable_reads!r}")
+
+    def converged(self, increments_db: Sequence[float]) -> bool:
+        """The last ``stable_reads`` increments are each below the tolerance."""
+        tail = list(increments_db)[-self.stable_reads:]
+        return len(tail) == self.stable_reads and all(d < self.tolerance_db for d in tail)
 
 
 def trace_frequencies_hz(center_hz: float, span_hz: float, points: int) -> np.ndarray:
