@@ -208,6 +208,19 @@ def cmd_station(args: argparse.Namespace) -> int:
         print(f"  {key:<10} {getattr(station, key):<40} ({source})")
     return EXIT_OK
 
+def cmd_export(args: argparse.Namespace) -> int:
+    from raptar_twin.analysis.export import EXPORT_FORMATS, export_dataset
+    from raptar_twin.campaign.run import open_run
+
+    run = open_run(args.run_dir)
+    out = Path(args.out) if args.out else \
+        run.run_dir / "export" / f"{run.scenario.name}{EXPORT_FORMATS.get(args.format, '')}"
+    written = export_dataset(run.dataset, args.format, out, radius_m=args.radius_m,
+                             source=str(run.run_dir))
+    print(f"{written}: {args.format} export of {run.run_dir}")
+    return EXIT_OK
+
+
 
 def cmd_status(args: argparse.Namespace) -> int:
     from raptar_twin.campaign.status import run_status
@@ -490,6 +503,15 @@ def _study_commands(sub) -> None:
     p.add_argument("scenario")
     p.add_argument("--samples", type=int, required=True, help="campaigns per configuration")
     p.add_argument("--seed", type=int, default=0)
+    p = _add(sub, "export", cmd_export, "the measured pattern as NetCDF, power CSV or CST "
+             "far-field ASCII", json_flag=False)
+    p.add_argument("run_dir")
+    p.add_argument("--format", required=True, choices=("netcdf", "csv", "cst"))
+    p.add_argument("--out", default=None, help="file to write (default RUN_DIR/export/"
+                   "<scenario>.nc|.csv|.txt)")
+    p.add_argument("--radius-m", type=float, default=None,
+                   help="the radius to export (cst; needed when the run has several)")
+
     p.add_argument("--profile", default="semi_anechoic_lab",
                    help="semi_anechoic_lab | manual_probe_station")
     p.add_argument("--impairments", default=None,

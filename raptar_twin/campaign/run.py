@@ -90,6 +90,18 @@ class RunResult:
 
         reference = rundir.reference_powers(self.scenario)
         metrics = compute_scan_metrics(self.records, reference,
+    @property
+    def dataset(self) -> Any:
+        """``run.nc`` of the run directory as an ``xarray.Dataset``: the labelled array of every
+        grid point (see :mod:`raptar_twin.analysis.dataset`)."""
+        from raptar_twin.analysis.dataset import DATASET_NAME, open_dataset
+
+        path = self.run_dir / DATASET_NAME
+        if not path.exists():
+            raise ScenarioError(str(path), "-", "missing; run `raptar-twin report` on this run "
+                                "directory to build it")
+        return open_dataset(path)
+
                                        expected=len(scan_points(self.scenario.grid)))
         return report_figures(self.records, reference, metrics)
 

@@ -1,6 +1,6 @@
 """A campaign's run directory around the scan loop: the journal opened or resumed, the twin's
-reference, and after the scan the exports, metrics and report (``finish_run``, which ``report``
-re-runs on an existing directory)."""
+reference, and after the scan the exports, the labelled dataset (``run.nc``), metrics and report
+(``finish_run``, which ``report`` re-runs on an existing directory)."""
 
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ from raptar_twin.campaign.journal import (
 from raptar_twin.cell.scene import nominal_scene
 from raptar_twin.errors import ScenarioError
 from raptar_twin.files import write_bytes_atomic, write_json_atomic
-from raptar_twin.records import check_completeness
+from raptar_twin.records import check_completeness, point_key
 from raptar_twin.rf import build_rf_model
 from raptar_twin.rf.reference import free_space_reference
 from raptar_twin.scenario.grid import nominal_probe_poses, scan_points
@@ -118,6 +118,7 @@ def finish_run(run_dir: Path, scenario: Scenario, *, reference: dict | None = No
     result = metrics.to_json_dict() | {"completeness": completeness.to_json_dict()}
     write_json_atomic(run_dir / METRICS_NAME, result)
     if write_plots:
+    write_run_dataset(run_dir, scenario, records, points, reference, external)
         write_report(run_dir, records, reference, metrics, scenario.name, load_meta(run_dir),
                      completeness=completeness, object_effect=object_rf_effect(scenario))
     return result
@@ -142,6 +143,30 @@ def object_rf_effect(scenario: Scenario) -> ObjectEffect | None:
 def load_metrics(run_dir: Path) -> dict:
     """metrics.json of a run directory (ScenarioError if missing or malformed)."""
     path = Path(run_dir) / METRICS_NAME
+def write_run_dataset(run_dir: Path, scenario: Scenario, records, points, reference: dict,
+                      external: bool) -> Path:
+    """run.nc: the effective record per grid point as a labelled array (see analysis.dataset)."""
+    from raptar_twin.analysis.dataset import DATASET_NAME, build_dataset, write_dataset
+
+    by_index = {p.index: reference.get(p.index,
+                                     reference.get(point_key(p.phi_deg, p.theta_deg, p.radius_m)))
+                for p in points}
+    planned = {p.index: T[:3, 3].tolist()
+               for p, T in zip(points, nominal_probe_poses(scenario, points))}
+    meta = load_meta(run_dir)
+    attrs = {"title": f"raptar_twin run of {scenario.name}", "scenario": scenario.name,
+             "scenario_description": scenario.description, "scenario_hash": scenario.hash,
+             "reference": "external" if external else "twin free-space reference (nominal poses)",
+             **{k: meta.get(k) for k in ("seed", "day", "backends", "versions", "started_utc",
+                                         "journal_schema_version")},
+             "frequency_hz": scenario.rf.freq_hz, "dwell_s": scenario.acquisition.dwell_s,
+             "span_hz": scenario.acquisition.span_hz, "rbw_hz": scenario.acquisition.rbw_hz}
+    dataset = build_dataset(records, planned,
+                            {i: v for i, v in by_index.items() if v is not None}, attrs,
+                            [(p.index, p.phi_deg, p.theta_deg, p.radius_m) for p in points])
+    return write_dataset(dataset, run_dir / DATASET_NAME)
+
+
     try:
         metrics = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:

@@ -14,6 +14,8 @@ from raptar_twin.errors import InstrumentError
 from raptar_twin.rf.validity import check_power
 
 STALL_S = 1.0
+# Long enough that an unstalled loopback reply, even on a loaded CI box, is clearly shorter.
+SHORT_STALL_S = 1.5
 TIMEOUT_S = 0.4
 DWELL_S = 1.0
 NO_SIGNAL_SNR_DB = 6.0
@@ -43,13 +45,13 @@ def test_a_stall_shorter_than_the_timeout_only_delays(bench_quiet):
     b = bench_quiet
     with PxaAnalyzer(b.server.resource_string, timeout_s=2.0) as pxa:
         pxa.configure(AnalyzerSettings())
-        b.server.stall_next_reply(0.3)
+        b.server.stall_next_reply(SHORT_STALL_S)
         t0 = time.monotonic()
         assert pxa.identify().startswith("Keysight")
-        assert time.monotonic() - t0 >= 0.3
+        assert time.monotonic() - t0 >= SHORT_STALL_S
         t0 = time.monotonic()
-        pxa.identify()  # one reply only
-        assert time.monotonic() - t0 < 0.3
+        pxa.identify()  # one reply only: the next one is not held back
+        assert time.monotonic() - t0 < SHORT_STALL_S
 
 
 def test_one_garbled_trace_then_clean_again(bench_quiet):

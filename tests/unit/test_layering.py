@@ -36,6 +36,7 @@ OWNERS = {
     "franky": "backends/franka.py",
     "rerun": "campaign/viz.py",
     "dask": "studies/sweep.py",
+    "xarray": "analysis/dataset.py",
 }
 NO_MUJOCO = ("analysis", "records.py", "files.py", "campaign/journal.py", "scenario", "rf")
 
