@@ -161,9 +161,11 @@ def test_robot_lost_mid_motion_then_the_journal_resumes(scenario, franky_sim_fac
         run = run_campaign(scenario, bench, out=run_dir, resume=True, observers=[goals],
                            progress=False)
     assert run.completeness.complete, run.completeness.summary()
-    indices = [r.index for r in run.records]
-    assert sorted(indices) == [p.index for p in points]  # every point once, none repeated
+    measured = [r for r in run.records if r.status != "fault"]
+    assert sorted(r.index for r in measured) == [p.index for p in points]  # each once
+    faults = [r for r in run.records if r.status == "fault"]
+    assert [r.index for r in faults] == [lost] and sim.host in faults[0].reason  # journaled
     for i, goal in goals.goals.items():
-        q = next(r.q_rad for r in run.records if r.index == i)
+        q = next(r.q_rad for r in measured if r.index == i)
         assert np.max(np.abs(np.array(q) - goal)) <= FRANKY_JOINT_TOLERANCE_RAD
     assert min(goals.goals) == lost  # the resumed run started at the lost point

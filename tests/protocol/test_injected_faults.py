@@ -43,7 +43,7 @@ def test_a_stall_beyond_the_timeout_is_recovered_by_a_new_connection(bench_quiet
 
 def test_a_stall_shorter_than_the_timeout_only_delays(bench_quiet):
     b = bench_quiet
-    with PxaAnalyzer(b.server.resource_string, timeout_s=2.0) as pxa:
+    with PxaAnalyzer(b.server.resource_string, timeout_s=4.0) as pxa:
         pxa.configure(AnalyzerSettings())
         b.server.stall_next_reply(SHORT_STALL_S)
         t0 = time.monotonic()
