@@ -116,7 +116,8 @@ class TwinWorld:
         return {
             "nominal": {"bracket_euler_deg": list(rig.bracket_euler_deg),
                         "bracket_translation_m": list(rig.bracket_translation_m),
-                        "sphere_centre_m": list(rig.sphere_centre_m), "riser": rig.riser},
+                        "sphere_centre_m": list(rig.sphere_centre_m), "riser": rig.riser,
+                        **_cell_description(rig)},
             "as_built": {"bracket_euler_deg": [float(a) for a in angles],
                          "bracket_translation_m": self.T_offset[:3, 3].tolist(),
                          "calibration_error": {
@@ -128,6 +129,23 @@ class TwinWorld:
                              "dut_euler_deg": list(self.day_installation.dut_euler_deg)}},
             "placement": asdict(self.placement),
         }
+
+
+def _cell_description(rig) -> dict:
+    """What the scenario changed of the lab's cell (nothing for the lab's own): probe, DUT body,
+    objects by name (as-built-only ones marked), so meta.json says which cell was run."""
+    out: dict = {}
+    if rig.probe != type(rig.probe)():
+        out["probe"] = {"band": rig.probe.band, "mixer_band": rig.probe.mixer_band,
+                        "aperture_m": [rig.probe.aperture_e_m, rig.probe.aperture_h_m]}
+    if rig.dut != type(rig.dut)():
+        out["dut"] = {"shape": rig.dut.shape, "mount": rig.dut.mount,
+                      **({"size_m": list(rig.dut.size_m)} if rig.dut.shape == "box"
+                         else {"mesh": rig.dut.mesh.name})}
+    if rig.objects:
+        out["objects"] = [{"name": o.name, "shape": o.shape, "rf_role": o.rf_role,
+                           "as_built_only": o.as_built_only} for o in rig.objects]
+    return out
 
 
 def draw_calibration_error(tolerance_m: float, tolerance_deg: float,

@@ -262,3 +262,5 @@ def test_bumper_example_runs_in_its_bands_and_its_report_shows_the_fascia(tmp_pa
     assert 0.3 < max(abs(v) for v in effect.values()) < 3.0
     assert (out / "meshes" / "bumper_fascia.stl").is_file()  # the copy loads on its own
     assert open_run(out).records == run.records
+    nominal = run.meta["rig"]["nominal"]  # meta.json says which cell was run
+    assert nominal["probe"]["band"] == "WR-12" and nominal["objects"][0]["name"] == "bumper_fascia"
