@@ -107,8 +107,8 @@ def test_box_on_the_route_forces_a_detour_that_keeps_the_clearance(blocked_route
         pytest.fail("the planner found a goal whose straight route misses the box")
     assert len(waypoints) > 2 or motion.plan.home_fallback  # a detour (or the way via home)
     # Executed under physics in the as-built world (which has the box): no contact, and the
-    # arm never comes closer to the environment than the clearance less the shadow's allowance
-    # for tracking error.
+    # arm never comes closer to the environment than the planning clearance (measured: 2.34 mm
+    # to the box against 2 mm).
     world = TwinWorld(scenario, calibration_error=NO_ERROR)
     robot = TwinRobot(world, SimClock(), rng=None, q_init_rad=q_a)
     checker = CollisionChecker(world.scene, 0.0)
@@ -117,7 +117,7 @@ def test_box_on_the_route_forces_a_detour_that_keeps_the_clearance(blocked_route
         checker.environment_distance_m(d.qpos[world.scene.qpos_adr].copy())))
     robot.execute(motion.trajectory)
     robot.wait_settled()
-    assert closest and min(closest) >= scenario.ik.min_clearance_m - scenario.robot.safety_clearance_m
+    assert closest and min(closest) >= scenario.ik.min_clearance_m
 
 
 def test_the_same_box_as_built_only_stops_the_twin_naming_it(blocked_route):
