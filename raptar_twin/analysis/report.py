@@ -323,13 +323,29 @@ def _faults_section(faults: Sequence[PointRecord]) -> list[str]:
                             fmt_num(r.lab_time_s), _escape(r.reason or "")] for r in faults])
 
 
+def _refinement_section(added: Sequence[PointRecord], base_points: int | None) -> list[str]:
+    if base_points is None:
+        return []
+    lines = ["", "## Refinement", "",
+             f"{len(added)} points added after the {base_points}-point grid, in the order "
+             "measured, each where the measured pattern was least well predicted by its "
+             "neighbours:", ""]
+    return lines + _table(["index", "phi (deg)", "theta (deg)", "radius (m)", "status",
+                           "P_rx (dBm)"],
+                          [[str(r.index), fmt_num(r.phi_deg), fmt_num(r.theta_deg),
+                            fmt_num(r.radius_m, 3), r.status, fmt_num(r.power_dbm)]
+                           for r in added])
+
+
 def render_report_md(scenario_name: str, metrics: ScanMetrics, completeness: Completeness,
                      meta: Mapping[str, Any], plot_names: Sequence[str],
                      repeat: RepeatComparison | None = None,
                      faults: Sequence[PointRecord] = (),
-                     object_effect: ObjectEffect | None = None) -> str:
+                     object_effect: ObjectEffect | None = None,
+                     added: Sequence[PointRecord] = (), base_points: int | None = None) -> str:
     """report.md text (pure; :func:`write_report` writes it). ``faults``: the journal's fault
-    records (robot or instrument stopped, a reading taken again), in journal order."""
+    records (robot or instrument stopped, a reading taken again), in journal order; ``added``:
+    the effective records of the points ``[grid.refine]`` added after ``base_points``."""
     m, e, t = metrics, metrics.errors, metrics.timing
     name = _escape(scenario_name)
     lines = [f"# Scan report: {name}", ""]
@@ -342,6 +358,7 @@ def render_report_md(scenario_name: str, metrics: ScanMetrics, completeness: Com
           str(len(completeness.missing)), str(len(completeness.duplicated)),
           "yes" if completeness.complete else "no"]])
     lines += _faults_section(faults)
+    lines += _refinement_section(added, base_points)
     lines += _object_effect_section(object_effect)
     lines += ["", "## Table V: timing and repeatability", ""]
     minutes = t.estimated_lab_s / 60.0
@@ -417,8 +434,10 @@ def write_report(run_dir: str | Path, records: Iterable[PointRecord],
                  meta: Mapping[str, Any], *, completeness: Completeness | None = None,
                  repeat: RepeatComparison | None = None,
                  cut_thetas_deg: Sequence[float] | None = None,
-                 object_effect: ObjectEffect | None = None) -> Path:
+                 object_effect: ObjectEffect | None = None,
+                 base_points: int | None = None) -> Path:
     """Write ``plots/*.png`` and ``report.md`` into ``run_dir``; returns the report.md path.
+    ``base_points``: with ``[grid.refine]``, the base grid's size (higher indices were added).
 
     ``completeness`` defaults to the check against indices 0..metrics.points-1 (index is the
     scan-order position). ``cut_thetas_deg`` picks the polar-cut rings (default: up to
@@ -436,6 +455,8 @@ def write_report(run_dir: str | Path, records: Iterable[PointRecord],
     text = render_report_md(scenario_name, metrics, completeness, meta,
                             [p.name for p in written], repeat,
                             faults=[r for r in records if r.status == "fault"],
-                            object_effect=object_effect)
+                            object_effect=object_effect,
+                            added=[r for r in latest if base_points is not None
+                                   and r.index >= base_points], base_points=base_points)
     return write_text_atomic(run_dir / REPORT_NAME, text)
 

@@ -7,7 +7,8 @@ line, which :meth:`Journal.resume` drops. Whole files go through :mod:`raptar_tw
 
 Reading checks what a hand edit or a stray paste would break, each refusal naming the line and
 the field: the checksum each line carries (layout version 2; version 1 journals predate it), the
-coordinates against the grid point the index names (the grid of the run's scenario copy), and
+coordinates against the grid point the index names (the grid of the run's scenario copy; an
+index past it, with ``[grid.refine]``, against the refinement lattice), and
 that only a ``"fault"`` record is followed by another record for its point (what resume does).
 Blank lines are skipped. The writer refuses the same second record: what it writes, the reader
 accepts.
@@ -42,6 +43,7 @@ from raptar_twin.scenario.spec import scenario_text_hash
 
 if TYPE_CHECKING:
     from raptar_twin.scenario.grid import ScanPoint
+    from raptar_twin.scenario.spec import GridSpec
 
 JOURNAL_NAME = "journal.jsonl"
 META_NAME = "meta.json"
@@ -67,22 +69,28 @@ class JournalContents:
     torn_tail: str | None
 
 
-def read_journal(path: str | os.PathLike[str],
-                 points: Sequence[ScanPoint] | None = None) -> JournalContents:
+def read_journal(path: str | os.PathLike[str], points: Sequence[ScanPoint] | None = None, *,
+                 grid: GridSpec | None = None) -> JournalContents:
     """Parse ``journal.jsonl`` without modifying it, as part of its run directory.
 
     The layout is the one the ``meta.json`` beside it declares (none: the current one). Only
     the last line may be torn; a bad line anywhere else raises ScenarioError(path,
     "line N[.field]", problem), and so does a record that fails a check of the module doc.
-    ``points``: the grid to check each record's index and coordinates against; by default
-    the grid of the run directory's scenario copy (unchecked when there is none).
+    ``points``: the grid to check each record's index and coordinates against; ``grid``: the
+    same from a grid spec, which also admits its ``[grid.refine]`` points; by default the grid
+    of the run directory's scenario copy (unchecked when there is none).
     """
     path = Path(path)
     require_checksum = _layout_version(path.parent) >= 2
-    if points is None:
-        points = _copy_grid(path.parent)
+    if points is None and grid is None:
+        grid = _copy_grid(path.parent)
+    if points is None and grid is not None:
+        from raptar_twin.scenario.grid import scan_points
+
+        points = scan_points(grid)
     expected = None if points is None else {
         p.index: point_key(p.phi_deg, p.theta_deg, p.radius_m) for p in points}
+    refined = _RefinedCheck(grid, len(points)) if grid is not None and grid.refine else None
     data = path.read_bytes() if path.exists() else b""
     records: list[PointRecord] = []
     settled_at: dict[int, int] = {}  # index -> line of its terminal record
@@ -111,7 +119,9 @@ def read_journal(path: str | os.PathLike[str],
             if isinstance(parsed, dict):
                 content = {k: v for k, v in parsed.items() if k != CHECKSUM_FIELD}
             record = PointRecord.from_dict(content, str(path))
-            if expected is not None:
+            if refined is not None and record.index >= len(expected):
+                refined.check(record)
+            elif expected is not None:
                 _check_grid_point(record, expected)
             verify_checksum(parsed, record, str(path), required=require_checksum)
         except ScenarioError as exc:
@@ -127,17 +137,51 @@ def read_journal(path: str | os.PathLike[str],
     return JournalContents(tuple(records), pos, None)
 
 
-def _copy_grid(run_dir: Path) -> tuple[ScanPoint, ...] | None:
+class _RefinedCheck:
+    """Points ``[grid.refine]`` added: indices n_base, n_base + 1, ... in turn (at most the
+    budget), each on the grid's refinement lattice, each at its own coordinates."""
+
+    def __init__(self, grid: GridSpec, n_base: int) -> None:
+        from raptar_twin.scenario.grid import refinement_lattice
+
+        assert grid.refine is not None
+        self.n_base, self.budget = n_base, grid.refine.budget_points
+        self.lattice = {point_key(c.phi_deg, c.theta_deg, c.radius_m)
+                        for c in refinement_lattice(grid)}
+        self.key_of: dict[int, tuple[float, float, float]] = {}
+
+    def check(self, record: PointRecord) -> None:
+        nxt = self.n_base + len(self.key_of)
+        if record.index >= self.n_base + self.budget or record.index > nxt:
+            raise ScenarioError("<record>", "index", f"{record.index} is neither a grid point "
+                                f"(0..{self.n_base - 1}) nor the next added point ({nxt}, at "
+                                f"most {self.n_base + self.budget - 1} with the refine budget)")
+        key = self.key_of.get(record.index)
+        if key is not None:
+            if record.key != key:
+                raise ScenarioError("<record>", "phi_deg", f"added point {record.index} was at "
+                                    f"{key[:2]!r} (phi, theta) before, now {record.key[:2]!r}")
+            return
+        if record.key not in self.lattice:
+            raise ScenarioError("<record>", "phi_deg", f"({record.phi_deg!r}, "
+                                f"{record.theta_deg!r}, {record.radius_m!r}) is not on the "
+                                "grid's refinement lattice (or is a base grid point)")
+        if record.key in self.key_of.values():
+            raise ScenarioError("<record>", "phi_deg", "an earlier added point has the same "
+                                "coordinates")
+        self.key_of[record.index] = record.key
+
+
+def _copy_grid(run_dir: Path) -> GridSpec | None:
     """The grid of the run's scenario copy, once the copy is known to be the one meta.json was
     made from; None without a copy or a meta.json."""
-    from raptar_twin.scenario.grid import scan_points
     from raptar_twin.scenario.spec import parse_scenario
 
     copy = run_dir / SCENARIO_NAME
     if not (copy.exists() and (run_dir / META_NAME).exists()):
         return None
     check_scenario_copy(run_dir, load_meta(run_dir).get("scenario_hash"))
-    return scan_points(parse_scenario(copy.read_bytes().decode("utf-8"), str(copy)).grid)
+    return parse_scenario(copy.read_bytes().decode("utf-8"), str(copy)).grid
 
 
 def _layout_version(run_dir: Path) -> int:

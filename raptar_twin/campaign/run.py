@@ -30,14 +30,20 @@ from raptar_twin.campaign.journal import (
     read_journal,
 )
 from raptar_twin.campaign.order import order_meta, stored_order, visiting_order
-from raptar_twin.errors import InstrumentError, RaptarError, RobotFault, ScenarioError
+from raptar_twin.campaign.refine import expected_indices, journaled_points
+from raptar_twin.errors import (
+    InstrumentError,
+    RaptarError,
+    RobotFault,
+    ScanStopped,
+    ScenarioError,
+)
 from raptar_twin.records import (
     Completeness,
     PointRecord,
     check_completeness,
     utc_now_iso,
 )
-from raptar_twin.scenario.grid import scan_points
 from raptar_twin.scenario.spec import Scenario, load_scenario
 
 if TYPE_CHECKING:
@@ -73,7 +79,8 @@ class RunResult:
 
     @property
     def completeness(self) -> Completeness:
-        return check_completeness(self.records, [p.index for p in scan_points(self.scenario.grid)])
+        return check_completeness(self.records, expected_indices(self.scenario.grid,
+                                                                 self.records))
 
     @property
     def summary(self) -> dict[str, Any]:
@@ -102,7 +109,8 @@ class RunResult:
                                 "directory to build it")
         return open_dataset(path)
 
-                                       expected=len(scan_points(self.scenario.grid)))
+                                       expected=len(journaled_points(self.scenario.grid,
+                                                                     self.records)))
         return report_figures(self.records, reference, metrics)
 
 
@@ -120,7 +128,7 @@ def open_run(run_dir: str | Path) -> RunResult:
     if meta.get("scenario_hash") != scenario.hash:
         raise ScenarioError(str(run_dir / SCENARIO_NAME), "scenario_hash",
                             "the scenario copy does not match meta.json")
-    records = read_journal(run_dir / JOURNAL_NAME, scan_points(scenario.grid)).records
+    records = read_journal(run_dir / JOURNAL_NAME, grid=scenario.grid).records
     metrics_path = run_dir / rundir.METRICS_NAME
     metrics = rundir.load_metrics(run_dir) if metrics_path.exists() else {}
     return RunResult(run_dir, scenario, records, metrics, meta, _lab_end_s(records))
@@ -268,6 +276,8 @@ def _scan(scenario: Scenario, bench: Bench, run_dir: Path, *, resume: bool, seed
                                 if bench.pose_source is not None else None, stop=stop)
     try:
         outcome = controller.run(skip=opened.done)
+        if scenario.grid.refine is not None:
+            outcome = _refine(scenario, controller, opened.journal, stop, outcome.wall_s)
     except (RobotFault, InstrumentError) as exc:
         raise type(exc)(f"{exc}; the journal is intact: resume the run in {run_dir}") from exc
     finally:
@@ -276,6 +286,26 @@ def _scan(scenario: Scenario, bench: Bench, run_dir: Path, *, resume: bool, seed
         if recorder is not None:
             recorder.close()
     return outcome.wall_s, outcome.lab_time_s, notes
+
+
+def _refine(scenario: Scenario, base: Any, journal: Any, stop: threading.Event | None,
+            wall_before_s: float):
+    """``[grid.refine]`` after the base grid: one added point at a time, each chosen from the
+    journal so far and measured by the same controller as any grid point."""
+    from raptar_twin.campaign.controller import ScanController, ScanOutcome
+    from raptar_twin.campaign.refine import expected_indices, next_refinement
+
+    t_wall = time.perf_counter()
+    while (point := next_refinement(scenario.grid, journal.records)) is not None:
+        if stop is not None and stop.is_set():
+            raise ScanStopped(f"stopped before added point {point.index} on request")
+        ScanController(scenario, (point,), base.planner, base.robot, base.analyzer, base.clock,
+                       journal, base.observers, probe_position=base.probe_position,
+                       stop=stop).run(configure=False)
+    records = journal.records
+    completeness = check_completeness(records, expected_indices(scenario.grid, records))
+    return ScanOutcome(records, completeness.complete, completeness.summary(),
+                       base.clock.now_s(), wall_before_s + time.perf_counter() - t_wall)
 
 
 def _recorder(bench: Bench, run_dir: Path, rrd: bool, view: bool, serve_viewer: bool,

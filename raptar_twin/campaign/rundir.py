@@ -22,6 +22,7 @@ from raptar_twin.campaign.journal import (
     load_meta,
     read_journal,
 )
+from raptar_twin.campaign.refine import expected_indices, journaled_points
 from raptar_twin.cell.scene import nominal_scene
 from raptar_twin.errors import ScenarioError
 from raptar_twin.files import write_bytes_atomic, write_json_atomic
@@ -48,9 +49,10 @@ def versions() -> dict[str, str]:
     return out
 
 
-def reference_powers(scenario: Scenario) -> dict[int, float]:
-    """Idealized free-space reference at the nominal poses, keyed by scan index."""
-    points = scan_points(scenario.grid)
+def reference_powers(scenario: Scenario, points=None) -> dict[int, float]:
+    """Idealized free-space reference at the nominal poses, keyed by scan index (of the grid,
+    or of ``points``, e.g. with a run's added points)."""
+    points = scan_points(scenario.grid) if points is None else points
     model = build_rf_model(scenario.rf, base_dir=scenario.base_dir)
     dut = nominal_scene(scenario.rig).dut_pose()
     powers = free_space_reference(model, points, dut, nominal_probe_poses(scenario, points))
@@ -105,22 +107,23 @@ def finish_run(run_dir: Path, scenario: Scenario, *, reference: dict | None = No
     """
     run_dir = Path(run_dir)
     records = read_journal(run_dir / JOURNAL_NAME).records
-    points = scan_points(scenario.grid)
+    points = journaled_points(scenario.grid, records)  # the grid and any points refine added
     if reference is None:
-        reference = reference_powers(scenario)
+        reference = reference_powers(scenario, points)
     if not external:
         write_reference_csv(run_dir / REFERENCE_NAME,
                             [(p.phi_deg, p.theta_deg, p.radius_m) for p in points],
                             [reference[p.index] for p in points])
     export_scan_csv(records, run_dir / SCAN_CSV_NAME)
-    completeness = check_completeness(records, [p.index for p in points])
+    completeness = check_completeness(records, expected_indices(scenario.grid, records))
     metrics = compute_scan_metrics(records, reference, expected=len(points))
     result = metrics.to_json_dict() | {"completeness": completeness.to_json_dict()}
     write_json_atomic(run_dir / METRICS_NAME, result)
     if write_plots:
     write_run_dataset(run_dir, scenario, records, points, reference, external)
         write_report(run_dir, records, reference, metrics, scenario.name, load_meta(run_dir),
-                     completeness=completeness, object_effect=object_rf_effect(scenario))
+                     completeness=completeness, object_effect=object_rf_effect(scenario),
+                     base_points=scenario.grid.point_count if scenario.grid.refine else None)
     return result
 
 

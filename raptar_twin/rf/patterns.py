@@ -238,3 +238,18 @@ class HornPattern:
         with np.errstate(divide="ignore"):
             rel_db = 10.0 * np.log10(f**2)
         return self.peak_gain_dbi + np.maximum(rel_db, HORN_PATTERN_FLOOR_DB)
+
+
+def with_null(pattern: AntennaPattern, theta_deg: float, phi_deg: float, depth_db: float,
+              width_deg: float, step_deg: float = 1.0) -> TablePattern:
+    """``pattern`` with a Gaussian null of ``depth_db`` (1-sigma angular width ``width_deg``)
+    toward (theta, phi), tabulated every ``step_deg``: a twin DUT with a narrow feature that a
+    coarse grid can miss."""
+    theta = np.arange(0.0, 180.0 + 1e-9, step_deg)
+    phi = np.arange(0.0, 360.0 - 1e-9, step_deg)
+    T, P = np.meshgrid(np.radians(theta), np.radians(phi), indexing="ij")
+    t0, p0 = math.radians(theta_deg), math.radians(phi_deg)
+    cos_angle = (np.sin(T) * np.sin(t0) * np.cos(P - p0) + np.cos(T) * math.cos(t0))
+    angle_deg = np.degrees(np.arccos(np.clip(cos_angle, -1.0, 1.0)))
+    gain = pattern.gain_dbi(T, P) - depth_db * np.exp(-0.5 * (angle_deg / width_deg) ** 2)
+    return TablePattern(theta, phi, gain, f"{getattr(pattern, 'name', 'pattern')}+null")

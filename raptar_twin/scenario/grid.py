@@ -13,6 +13,7 @@ reading a journal never needs the tour.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,6 +44,53 @@ def scan_points(grid: GridSpec) -> tuple[ScanPoint, ...]:
                            for i, phi in enumerate(ordered)])
             ring += 1
     return tuple(points)
+
+
+@dataclass(frozen=True)
+class LatticePoint:
+    """A point ``[grid.refine]`` may add: on the grid's lattice bisected ``level`` times (the
+    coarsest bisection it appears at), never a base grid point."""
+
+    phi_deg: float
+    theta_deg: float
+    radius_m: float
+    level: int
+    shell: int
+
+
+def _level(k: int, levels: int) -> int:
+    """Bisection level at which lattice step k (of a cell split 2**levels ways) first appears."""
+    if k == 0:
+        return 0
+    return levels - ((k & -k).bit_length() - 1 if k % (1 << levels) else levels)
+
+
+def refinement_lattice(grid: GridSpec) -> tuple[LatticePoint, ...]:
+    """Every point refinement may add, shell by shell: phi at dphi / 2**levels, theta bisected
+    between adjacent rings; not the pole (theta 0 at another phi is only a roll of the probe),
+    not beyond the outer rings. Deterministic, so a journal's added points can be checked."""
+    if grid.refine is None:
+        return ()
+    levels = grid.refine.levels
+    split = 1 << levels
+    out: list[LatticePoint] = []
+    for s, shell in enumerate(grid.shells):
+        n_phi = round(360.0 / shell.dphi_deg) * split
+        step = shell.dphi_deg / split
+        phis = [(round((grid.phi_start_deg + k * step) % 360.0, 9), _level(k % split, levels))
+                for k in range(n_phi)]
+        rings = sorted(set(shell.theta_deg))
+        thetas = [(rings[0], 0)] if rings else []
+        for t_a, t_b in itertools.pairwise(rings):
+            thetas += [(round(t_a + m * (t_b - t_a) / split, 9), _level(m, levels))
+                       for m in range(1, split + 1)]
+        for theta, level_theta in thetas:
+            for phi, level_phi in phis:
+                level = max(level_theta, level_phi)
+                if level == 0 or theta == 0.0:
+                    continue
+                out.append(LatticePoint(phi, theta, shell.radius_m, level, s))
+    return tuple(out)
 
 
 def sphere_centre_transform(scenario: Scenario) -> np.ndarray:

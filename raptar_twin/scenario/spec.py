@@ -91,12 +91,26 @@ class Shell:
 
 
 @dataclass(frozen=True)
+class RefineSpec:
+    """``[grid.refine]``: after the base grid, points added one at a time by bisecting grid
+    cells where the measured pattern is least well predicted by its neighbours (leave-one-out
+    error of a smooth interpolant), until every measured point is predicted within
+    ``target_db`` or ``budget_points`` were added. Added points lie on the grid's lattice
+    bisected ``levels`` times (cell edges and centres, theta between adjacent rings)."""
+
+    budget_points: int
+    target_db: float
+    levels: int = 2
+
+
+@dataclass(frozen=True)
 class GridSpec:
     shells: tuple[Shell, ...]
     # "rows": phi ascending on every ring; "serpentine": alternate; "optimized": indexed as
     # serpentine, visited in a motion-optimal order (campaign.order)
     order: str = "serpentine"
     phi_start_deg: float = 0.0
+    refine: RefineSpec | None = None  # None: the base grid only
 
     @property
     def point_count(self) -> int:
@@ -594,13 +608,24 @@ def _shell(t: _Table) -> Shell:
     return shell
 
 
+def _refine(t: _Table) -> RefineSpec:
+    spec = RefineSpec(int(t.number("budget_points", integer=True, ge=1, le=MAX_POINTS)),
+                      t.number("target_db", gt=0.0, le=100.0),
+                      int(t.number("levels", RefineSpec.levels, integer=True, ge=1, le=4)))
+    t.finish()
+    return spec
+
+
 def _grid(t: _Table) -> GridSpec:
     shells = tuple(_shell(s) for s in t.tables("shells"))
+    refine = _refine(t.table("refine")) if t.has("refine") else None
     spec = GridSpec(shells, t.string("order", "serpentine", choices=SCAN_ORDERS),
-                    t.number("phi_start_deg", 0.0, ge=0.0, lt=360.0))
-    if spec.point_count > MAX_POINTS:
-        raise t.error("shells", f"{spec.point_count} grid points; at most {MAX_POINTS} per "
-                      "scenario (split the campaign into scenarios)")
+                    t.number("phi_start_deg", 0.0, ge=0.0, lt=360.0), refine)
+    added = refine.budget_points if refine else 0
+    if spec.point_count + added > MAX_POINTS:
+        raise t.error("shells", f"{spec.point_count + added} grid points (with refine."
+                      f"budget_points); at most {MAX_POINTS} per scenario (split the campaign "
+                      "into scenarios)")
     t.finish()
     return spec
 
