@@ -43,6 +43,7 @@ _EXPORTS: dict[str, str] = {
     # studies
     "run_selftest": "raptar_twin.studies.selftest",
     "run_sweep": "raptar_twin.studies.sweep",
+    "run_dwell_study": "raptar_twin.studies.dwell",
     "run_reproduce": "raptar_twin.studies.fidelity",
     # errors
     "RaptarError": "raptar_twin.errors",

@@ -344,6 +344,37 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_dwell_study(args: argparse.Namespace) -> int:
+    from raptar_twin.scenario.spec import load_scenario
+    from raptar_twin.studies.dwell import dwell_table_markdown, run_dwell_study
+
+    scenario = load_scenario(args.scenario)
+    lists = {}
+    for flag, text in (("--dwells", args.dwells), ("--adaptive-min-s", args.adaptive_min_s)):
+        try:
+            lists[flag] = [float(d) for d in text.split(",") if d.strip()] if text else []
+        except ValueError:
+            raise ScenarioError(CLI, flag, f"must be comma-separated seconds, got "
+                                f"{text!r}") from None
+    out_dir = _out_dir(args.out, f"dwell-study-{scenario.name}")
+    progress, bar = _progress_callback("dwell-study", args.json)
+    with bar:
+        result = run_dwell_study(scenario, dwells_s=lists["--dwells"],
+                                 adaptive=not args.no_adaptive,
+                                 adaptive_min_s=lists["--adaptive-min-s"],
+                                 seeds=args.seeds, seed=args.seed, day=args.day,
+                                 scheduler=args.scheduler, workers=args.workers, out_dir=out_dir,
+                                 progress=progress)
+    if args.json:
+        _emit_json({"scenario": result.scenario, "seeds": result.seeds, "seed": result.seed,
+                    "day": result.day, "rows": [asdict(r) for r in result.rows],
+                    "out_dir": str(out_dir)})
+    else:
+        print(dwell_table_markdown(result.rows))
+        print(f"\n{out_dir / 'dwell_study.md'}, {out_dir / 'dwell_study.png'}")
+    return EXIT_OK
+
+
 def cmd_selftest(args: argparse.Namespace) -> int:
     """Exit 0 when the peak is where expected, 1 when not."""
     from raptar_twin.scenario.spec import load_scenario
@@ -518,6 +549,20 @@ def _study_commands(sub) -> None:
                    help="comma-separated impairment groups (default: all of the profile)")
     _add_dask(p)
     p.add_argument("--out", default=None, help="output directory (default runs/sweep-...)")
+
+    p = _add(sub, "dwell-study", cmd_dwell_study, "lab time and accuracy of fixed dwells and "
+             "the adaptive dwell, on Dask")
+    p.add_argument("scenario")
+    p.add_argument("--dwells", default="1,2,5,10,20", help="fixed dwells in s, comma-separated "
+                   "(default 1,2,5,10,20; empty: none)")
+    p.add_argument("--no-adaptive", action="store_true", help="leave out the adaptive dwell")
+    p.add_argument("--adaptive-min-s", default="", help="more adaptive settings with these "
+                   "dwell_min_s, comma-separated")
+    p.add_argument("--seeds", type=int, default=3, help="noise seeds per setting (>= 2)")
+    p.add_argument("--seed", type=int, default=0, help="first noise seed")
+    p.add_argument("--day", type=int, default=0, help="the as-built day of every run")
+    _add_dask(p)
+    p.add_argument("--out", default=None, help="output directory (default runs/dwell-study-...)")
 
     p = _add(sub, "check", cmd_check, "run scenarios on the twin and judge their [expect] bands "
              "(exit 4 when any is violated)", json_flag=False)
