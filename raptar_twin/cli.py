@@ -92,8 +92,18 @@ def cmd_plan(args: argparse.Namespace) -> int:
         _emit_json(summary)
     else:
         for key, value in summary.items():
-            print(f"{key:>22}: {value}")
+            if key != "sampling":
+                print(f"{key:>22}: {value}")
+        print(f"{'sampling':>22}: {_sampling_line(summary['sampling'])}")
     return EXIT_OK
+
+
+def _sampling_line(s: dict) -> str:
+    verdict = "resolves the DUT" if s["resolves"] else "does NOT resolve the DUT"
+    return (f"grid {verdict}: {s['reason']} (minimum sphere {s['min_sphere_radius_m'] * 1e3:.1f} mm "
+            f"from the {s['min_sphere_from']}); probe within {s['radial_tolerance_m'] * 1e3:.2f} mm "
+            f"radially, {s['tangential_tolerance_m'] * 1e6:.1f} um tangentially for "
+            f"{s['amplitude_error_db']:g} dB")
 
 
 def _announce(line: str) -> None:

@@ -3,7 +3,8 @@
 The robot is assumed to arrive at each planned goal, so the next point plans from there, as in
 the scan loop, in the order the scan visits the points (``campaign.order``). The estimated lab
 time adds the timed trajectories, the dwell per measured point and the analyzer sweep time;
-settling is measured by the twin during a run, not estimated here. ``motion_s`` is the motion
+settling is measured by the twin during a run, not estimated here.
+``sampling`` says whether the angular grid resolves the DUT (``scenario.sampling``). ``motion_s`` is the motion
 part of the lab time; ``serpentine_motion_s`` the same for a serpentine scan of the grid
 (planned again when the scenario uses another order), the yardstick of ``order = "optimized"``.
 """
@@ -18,6 +19,7 @@ from raptar_twin.backends.pxa.scpi import auto_sweep_time_s
 from raptar_twin.campaign.order import serpentine_points, visiting_order
 from raptar_twin.motion.planner import MotionPlanner, PointMotion
 from raptar_twin.scenario.grid import ScanPoint
+from raptar_twin.scenario.sampling import sampling_adequacy
 from raptar_twin.scenario.spec import Scenario
 
 
@@ -49,8 +51,10 @@ def summarize(scenario: Scenario, motions: list[PointMotion]) -> dict:
     planning_ms = [m.plan.planning_time_s * 1e3 for m in reachable]
     ik_ms = [m.ik.solve_time_s * 1e3 for m in motions]
     acq = scenario.acquisition
-    per_point_s = acq.dwell_s + auto_sweep_time_s(acq.span_hz, acq.rbw_hz, acq.vbw_hz,
-                                                  acq.sweep_points)
+    # An adaptive dwell is planned at its longest, so the estimate is an upper bound.
+    dwell_s = acq.dwell_max_s if acq.adaptive else acq.dwell_s
+    per_point_s = dwell_s + auto_sweep_time_s(acq.span_hz, acq.rbw_hz, acq.vbw_hz,
+                                              acq.sweep_points)
     motion_s = motion_time_s(motions)
     n = len(motions)
     return {
@@ -70,6 +74,7 @@ def summarize(scenario: Scenario, motions: list[PointMotion]) -> dict:
         "unreachable": [{"index": m.point.index, "phi_deg": m.point.phi_deg,
                          "theta_deg": m.point.theta_deg, "radius_m": m.point.radius_m,
                          "reason": m.reason} for m in motions if not m.reachable],
+        "sampling": sampling_adequacy(scenario).to_json_dict(),
     }
 
 

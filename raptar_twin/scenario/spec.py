@@ -450,8 +450,19 @@ class RecoverySpec:
 
 
 @dataclass(frozen=True)
+class SamplingSpec:
+    """What the angular grid must resolve (``[sampling]``): the DUT's minimum-sphere radius (the
+    smallest sphere about the scan centre enclosing what radiates; None: the DUT board of the
+    fixture, see ``scenario.sampling``) and the amplitude error the probe position may cause."""
+
+    min_sphere_radius_m: float | None = None
+    amplitude_error_db: float = 0.1
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str
+
     description: str
     grid: GridSpec
     rig: RigSpec = RigSpec()
@@ -465,6 +476,7 @@ class Scenario:
     expect: ExpectSpec = ExpectSpec()
     faults: FaultSpec = FaultSpec()
     recovery: RecoverySpec = RecoverySpec()
+    sampling: SamplingSpec = SamplingSpec()
     source: str = "<memory>"
     text: str = field(default="", repr=False)
 
@@ -1024,7 +1036,18 @@ def _recovery(t: _Table) -> RecoverySpec:
     return spec
 
 
+def _sampling(t: _Table) -> SamplingSpec:
+    d = SamplingSpec()
+    spec = SamplingSpec(
+        min_sphere_radius_m=t.number("min_sphere_radius_m", d.min_sphere_radius_m, gt=0.0, le=1.0),
+        amplitude_error_db=t.number("amplitude_error_db", d.amplitude_error_db, gt=0.0, le=10.0),
+    )
+    t.finish()
+    return spec
+
+
 def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
+
     """Parse and validate scenario TOML text; ``source`` names the file in errors."""
     try:
         data = tomllib.loads(text)
@@ -1066,6 +1089,7 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
         expect=_expect(root.table("expect")),
         faults=_faults(root.table("faults"), grid.point_count),
         recovery=_recovery(root.table("recovery")),
+        sampling=_sampling(root.table("sampling")),
         source=source,
         text=text,
     )

@@ -19,7 +19,7 @@ from ..conftest import SCENARIO_DIR, TABLE_IV
 SCENARIO = "table4_8cm_20deg"
 PLAN_KEYS = {"scenario", "points", "reachable", "coverage", "ik_median_ms", "planning_median_ms",
              "planning_p95_ms", "path_length_rad_mean", "home_fallbacks", "estimated_lab_s",
-             "unreachable", "motion_s", "serpentine_motion_s"}
+             "unreachable", "sampling", "motion_s", "serpentine_motion_s"}
 # The plan's lab-time estimate leaves out settling (measured only in a run): within 5 %.
 LAB_ESTIMATE_REL_TOL = 0.05
 REFERENCE_OFFSET_DB = 1.5
@@ -47,6 +47,7 @@ def test_plan_json_keys_and_numbers(run_dir):
     assert 0 < plan["motion_s"] == plan["serpentine_motion_s"] < plan["estimated_lab_s"]
     assert 0 < plan["planning_median_ms"] <= plan["planning_p95_ms"]
     assert plan["path_length_rad_mean"] > 0
+    assert plan["sampling"]["resolves"] is False and plan["sampling"]["modes"] == 49
     measured_lab_s = max(r.lab_time_s for r in read_journal(run_dir / JOURNAL_NAME).records)
     assert plan["estimated_lab_s"] == pytest.approx(measured_lab_s, rel=LAB_ESTIMATE_REL_TOL)
 
