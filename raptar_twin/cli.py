@@ -208,16 +208,6 @@ def _duration(seconds: float | None) -> str:
     return f"{hours}h{minutes:02d}m" if hours else f"{minutes}m{secs:02d}s"
 
 
-def cmd_station(args: argparse.Namespace) -> int:
-    station = _station(args)
-    if args.json:
-        _emit_json(station.to_json_dict())
-        return EXIT_OK
-    print(f"station file: {station.file or '(none: --station FILE or $RAPTAR_STATION)'}")
-    for key, source in station.sources.items():
-        print(f"  {key:<10} {getattr(station, key):<40} ({source})")
-    return EXIT_OK
-
 def cmd_export(args: argparse.Namespace) -> int:
     from raptar_twin.analysis.export import EXPORT_FORMATS, export_dataset
     from raptar_twin.campaign.run import open_run
@@ -230,6 +220,16 @@ def cmd_export(args: argparse.Namespace) -> int:
     print(f"{written}: {args.format} export of {run.run_dir}")
     return EXIT_OK
 
+
+def cmd_station(args: argparse.Namespace) -> int:
+    station = _station(args)
+    if args.json:
+        _emit_json(station.to_json_dict())
+        return EXIT_OK
+    print(f"station file: {station.file or '(none: --station FILE or $RAPTAR_STATION)'}")
+    for key, source in station.sources.items():
+        print(f"  {key:<10} {getattr(station, key):<40} ({source})")
+    return EXIT_OK
 
 
 def cmd_status(args: argparse.Namespace) -> int:
@@ -503,6 +503,15 @@ def _campaign_commands(sub) -> None:
              "(also while it runs)")
     p.add_argument("run_dir")
 
+    p = _add(sub, "export", cmd_export, "the measured pattern as NetCDF, power CSV or CST "
+             "far-field ASCII", json_flag=False)
+    p.add_argument("run_dir")
+    p.add_argument("--format", required=True, choices=("netcdf", "csv", "cst"))
+    p.add_argument("--out", default=None, help="file to write (default RUN_DIR/export/"
+                   "<scenario>.nc|.csv|.txt)")
+    p.add_argument("--radius-m", type=float, default=None,
+                   help="the radius to export (cst; needed when the run has several)")
+
     p = _add(sub, "compare", cmd_compare, "repeat-scan MAE between two runs")
     p.add_argument("run_a")
     p.add_argument("run_b")
@@ -544,15 +553,6 @@ def _study_commands(sub) -> None:
     p.add_argument("scenario")
     p.add_argument("--samples", type=int, required=True, help="campaigns per configuration")
     p.add_argument("--seed", type=int, default=0)
-    p = _add(sub, "export", cmd_export, "the measured pattern as NetCDF, power CSV or CST "
-             "far-field ASCII", json_flag=False)
-    p.add_argument("run_dir")
-    p.add_argument("--format", required=True, choices=("netcdf", "csv", "cst"))
-    p.add_argument("--out", default=None, help="file to write (default RUN_DIR/export/"
-                   "<scenario>.nc|.csv|.txt)")
-    p.add_argument("--radius-m", type=float, default=None,
-                   help="the radius to export (cst; needed when the run has several)")
-
     p.add_argument("--profile", default="semi_anechoic_lab",
                    help="semi_anechoic_lab | manual_probe_station")
     p.add_argument("--impairments", default=None,

@@ -90,13 +90,6 @@ class RunResult:
                    run_dir=str(self.run_dir))
         return out
 
-    def figures(self) -> dict[str, Figure]:
-        """The report's plots as matplotlib Figures, keyed by their file stem."""
-        from raptar_twin.analysis.metrics import compute_scan_metrics
-        from raptar_twin.analysis.report import report_figures
-
-        reference = rundir.reference_powers(self.scenario)
-        metrics = compute_scan_metrics(self.records, reference,
     @property
     def dataset(self) -> Any:
         """``run.nc`` of the run directory as an ``xarray.Dataset``: the labelled array of every
@@ -109,6 +102,13 @@ class RunResult:
                                 "directory to build it")
         return open_dataset(path)
 
+    def figures(self) -> dict[str, Figure]:
+        """The report's plots as matplotlib Figures, keyed by their file stem."""
+        from raptar_twin.analysis.metrics import compute_scan_metrics
+        from raptar_twin.analysis.report import report_figures
+
+        reference = rundir.reference_powers(self.scenario)
+        metrics = compute_scan_metrics(self.records, reference,
                                        expected=len(journaled_points(self.scenario.grid,
                                                                      self.records)))
         return report_figures(self.records, reference, metrics)

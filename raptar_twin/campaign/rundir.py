@@ -118,9 +118,9 @@ def finish_run(run_dir: Path, scenario: Scenario, *, reference: dict | None = No
     completeness = check_completeness(records, expected_indices(scenario.grid, records))
     metrics = compute_scan_metrics(records, reference, expected=len(points))
     result = metrics.to_json_dict() | {"completeness": completeness.to_json_dict()}
+    write_run_dataset(run_dir, scenario, records, points, reference, external)
     write_json_atomic(run_dir / METRICS_NAME, result)
     if write_plots:
-    write_run_dataset(run_dir, scenario, records, points, reference, external)
         write_report(run_dir, records, reference, metrics, scenario.name, load_meta(run_dir),
                      completeness=completeness, object_effect=object_rf_effect(scenario),
                      base_points=scenario.grid.point_count if scenario.grid.refine else None)
@@ -143,9 +143,6 @@ def object_rf_effect(scenario: Scenario) -> ObjectEffect | None:
     return ObjectEffect(tuple(pl.name for pl in plates), effect)
 
 
-def load_metrics(run_dir: Path) -> dict:
-    """metrics.json of a run directory (ScenarioError if missing or malformed)."""
-    path = Path(run_dir) / METRICS_NAME
 def write_run_dataset(run_dir: Path, scenario: Scenario, records, points, reference: dict,
                       external: bool) -> Path:
     """run.nc: the effective record per grid point as a labelled array (see analysis.dataset)."""
@@ -170,6 +167,9 @@ def write_run_dataset(run_dir: Path, scenario: Scenario, records, points, refere
     return write_dataset(dataset, run_dir / DATASET_NAME)
 
 
+def load_metrics(run_dir: Path) -> dict:
+    """metrics.json of a run directory (ScenarioError if missing or malformed)."""
+    path = Path(run_dir) / METRICS_NAME
     try:
         metrics = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
