@@ -17,11 +17,10 @@ import pytest
 from raptar_twin.campaign.journal import JOURNAL_NAME, read_journal
 
 from ..cli_helpers import run_cli
-from ..conftest import scenario_path
 
 pytestmark = pytest.mark.slow  # whole campaigns
 
-POINTS = 72
+POINTS = 36
 METRIC_TOL_DB = 1e-6
 
 
@@ -31,10 +30,10 @@ def _json(stdout: str) -> dict:
 
 @pytest.fixture(scope="module")
 def optimized(tmp_path_factory) -> Path:
-    text = scenario_path("table4_8cm_20deg").read_text()
-    path = tmp_path_factory.mktemp("optimized") / "opt8.toml"
-    path.write_text(text.replace('order = "serpentine"', 'order = "optimized"')
-                    .replace('name = "table4_8cm_20deg"', 'name = "opt8"'))
+    # A 30 deg grid keeps the three campaigns short; the Table IV grids are in bench/.
+    path = tmp_path_factory.mktemp("optimized") / "optimized.toml"
+    path.write_text('name = "optimized_8cm_30deg"\n[grid]\norder = "optimized"\n'
+                    '[[grid.shells]]\nradius_m = 0.08\ndphi_deg = 30\ntheta_deg = [0, 30, 60]\n')
     return path
 
 
