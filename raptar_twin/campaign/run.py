@@ -252,7 +252,9 @@ def _scan(scenario: Scenario, bench: Bench, run_dir: Path, *, resume: bool, seed
     else:
         check_new_run(run_dir)
         points = visiting_order(scenario)
-    meta = {"scenario": scenario.name, "points": len(points), "seed": seed, "day": day,
+    # With [grid.refine] the budget counts too: status and the progress bar show an upper bound.
+    planned = len(points) + (scenario.grid.refine.budget_points if scenario.grid.refine else 0)
+    meta = {"scenario": scenario.name, "points": planned, "seed": seed, "day": day,
             "backends": bench.description, "rig": bench.rig, "versions": rundir.versions(),
             "started_utc": utc_now_iso(), **order_meta(scenario, points)}
     recorder = _recorder(bench, run_dir, rrd, view, serve_viewer, reference) \
@@ -264,7 +266,7 @@ def _scan(scenario: Scenario, bench: Bench, run_dir: Path, *, resume: bool, seed
     if bench.faults is not None:  # faults already met in an earlier session do not fire again
         bench.faults.replay(opened.journal.records)
     notes = (f"{run_dir}: {opened.note}",) if opened.note else ()
-    bar = ScanProgress(len(points), len(opened.done), bench.clock, enabled=progress)
+    bar = ScanProgress(planned, len(opened.done), bench.clock, enabled=progress)
     watching: list[ScanObserver] = [bar, *bench.observers, *observers]
     if recorder is not None:
         for record in opened.journal.records:  # a resumed run.rrd starts over: replay
