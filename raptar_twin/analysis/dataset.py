@@ -11,13 +11,16 @@ attributes are flat).
 
 from __future__ import annotations
 
+import io
 import json
+import threading
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import xarray as xr
+from xarray.backends import H5NetCDFStore
 
 from raptar_twin.files import write_bytes_atomic
 from raptar_twin.records import POS_LEN, Q_LEN, STATUSES, PointRecord, latest_by_index
@@ -128,10 +131,25 @@ def _flat_attrs(attrs: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
+def netcdf_bytes(dataset: xr.Dataset) -> bytes:
+    """``dataset`` as NetCDF4 file bytes (h5netcdf).
+
+    The store gets its own lock: left to choose, xarray asks the active Dask scheduler for one,
+    and inside a Dask worker (sweep, check, reproduce) a distributed lock named after an
+    in-memory buffer does not exist.
+    """
+    buffer = io.BytesIO()
+    store = H5NetCDFStore.open(buffer, mode="w", lock=threading.Lock())
+    try:
+        dataset.dump_to_store(store)
+    finally:
+        store.close()
+    return buffer.getvalue()
+
+
 def write_dataset(dataset: xr.Dataset, path: str | Path) -> Path:
     """Write ``dataset`` as NetCDF4 (h5netcdf), atomically: a crash leaves the old file."""
-    data = dataset.to_netcdf(None, engine=NETCDF_ENGINE)
-    return write_bytes_atomic(path, bytes(data))
+    return write_bytes_atomic(path, netcdf_bytes(dataset))
 
 
 def open_dataset(path: str | Path) -> xr.Dataset:

@@ -55,9 +55,9 @@ def export_dataset(dataset: Any, fmt: str, out: str | Path, *, radius_m: float |
                             + ", ".join(EXPORT_FORMATS))
     out = Path(out)
     if fmt == "netcdf":
-        from raptar_twin.analysis.dataset import NETCDF_ENGINE
+        from raptar_twin.analysis.dataset import netcdf_bytes
 
-        data = bytes(dataset.to_netcdf(None, engine=NETCDF_ENGINE))
+        data = netcdf_bytes(dataset)
         out.parent.mkdir(parents=True, exist_ok=True)
         return write_bytes_atomic(out, data)
     if fmt == "cst":
