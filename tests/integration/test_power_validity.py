@@ -20,6 +20,7 @@ from raptar_twin.backends.pxa.server import serve_analyzer
 from raptar_twin.campaign.journal import JOURNAL_NAME, read_journal
 from raptar_twin.geometry import make_transform, probe_pose
 from raptar_twin.rf import build_rf_model
+from raptar_twin.scenario.spec import RecoverySpec
 
 from ..cli_helpers import run_cli
 from ..conftest import scenario_path
@@ -94,7 +95,13 @@ def test_garbled_trace_exits_3_with_the_journal_intact_then_resumes(tmp_path):
         assert len(lines) == 1 and "InstrumentError" in lines[0] and "Traceback" not in stderr
         assert f"--resume {run_dir}" in lines[0]
         before = read_journal(journal).records
-        assert FAULT_AFTER_POINTS <= len(before) < 4 and all(r.valid for r in before)
+        measured = [r for r in before if r.status != "fault"]
+        assert FAULT_AFTER_POINTS <= len(measured) < 4 and all(r.valid for r in measured)
+        # a trace that stays garbled: tried [recovery] point_attempts times, each one journaled
+        faults = before[len(measured):]
+        attempts = RecoverySpec().point_attempts
+        assert len(faults) == attempts and len({r.index for r in faults}) == 1
+        assert all("malformed" in r.reason for r in faults)
 
         emulator.inject_trace_fault(None)
         resumed = run_cli("run", scenario, "--analyzer", server.resource_string, "--resume",
@@ -103,6 +110,7 @@ def test_garbled_trace_exits_3_with_the_journal_intact_then_resumes(tmp_path):
     finally:
         server.close()
     records = read_journal(journal).records
-    assert sorted(r.index for r in records) == [0, 1, 2, 3]  # every point exactly once
+    measured_once = sorted(r.index for r in records if r.status != "fault")
+    assert measured_once == [0, 1, 2, 3]  # every point exactly once (besides its faults)
     assert records[:len(before)] == before  # the journal was appended to, never rewritten
     assert json.loads(resumed.stdout.strip().splitlines()[-1])["measured"] == 4
