@@ -462,7 +462,6 @@ class SamplingSpec:
 @dataclass(frozen=True)
 class Scenario:
     name: str
-
     description: str
     grid: GridSpec
     rig: RigSpec = RigSpec()
@@ -1047,7 +1046,6 @@ def _sampling(t: _Table) -> SamplingSpec:
 
 
 def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
-
     """Parse and validate scenario TOML text; ``source`` names the file in errors."""
     try:
         data = tomllib.loads(text)
