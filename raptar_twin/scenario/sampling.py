@@ -16,8 +16,9 @@ e_lin = 10^(e/20) - 1) at the smallest scan radius r:
   (Bernstein's inequality for trigonometric polynomials), and a tangential error ds turns the
   direction by ds / r: ds <= r e_lin / N (worst case, on the steepest slope).
 
-The minimum sphere defaults from the DUT fixture: the DUT board (``rf.dut_board_*``, the
-fixture's top face) about the antenna reference point, the farthest corner of its ground plane.
+The minimum sphere defaults from the DUT: with a ``[rig.dut]`` body, its farthest point (box
+corner or mesh vertex) from the antenna reference point; with the lab's stock fixture, the DUT
+board (``rf.dut_board_*``, the fixture's top face), the farthest corner of its ground plane.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
-from raptar_twin.scenario.spec import Scenario
+from raptar_twin.scenario.spec import DutSpec, Scenario, dut_body_points_m
 
 #: Modes beyond k r0 that carry the evanescent tail of the field (Hansen's n1 = 10).
 EXTRA_MODES = 10
@@ -37,6 +38,18 @@ def dut_board_min_sphere_radius_m(scenario: Scenario) -> float:
     x = abs(rf.dut_board_centre_x_m) + rf.dut_board_size_x_m / 2.0
     y = abs(rf.dut_board_centre_y_m) + rf.dut_board_size_y_m / 2.0
     return math.sqrt(x * x + y * y + rf.dut_board_depth_m ** 2)
+
+
+def dut_body_min_sphere_radius_m(scenario: Scenario) -> float:
+    """Radius of the smallest sphere about the scan centre enclosing the ``[rig.dut]`` body."""
+    return max(math.dist((0.0, 0.0, 0.0), p) for p in dut_body_points_m(scenario.rig))
+
+
+def default_min_sphere(scenario: Scenario) -> tuple[float, str]:
+    """(r0, where it comes from) when ``[sampling]`` does not give it."""
+    if scenario.rig.dut != DutSpec():
+        return dut_body_min_sphere_radius_m(scenario), "DUT body"
+    return dut_board_min_sphere_radius_m(scenario), "DUT board"
 
 
 def _grid_steps_deg(scenario: Scenario) -> tuple[float, float | None]:
@@ -52,7 +65,7 @@ class SamplingAdequacy:
     """What the grid needs to resolve the DUT and whether it does (the ``plan`` ``sampling`` key)."""
 
     min_sphere_radius_m: float
-    min_sphere_from: str  # "scenario" (``[sampling] min_sphere_radius_m``) or "DUT board"
+    min_sphere_from: str  # "scenario" ([sampling] min_sphere_radius_m), "DUT body" or "DUT board"
     freq_hz: float
     k_r0: float
     modes: int  # N
@@ -72,7 +85,7 @@ class SamplingAdequacy:
 
 def sampling_adequacy(scenario: Scenario) -> SamplingAdequacy:
     given = scenario.sampling.min_sphere_radius_m
-    r0 = given if given is not None else dut_board_min_sphere_radius_m(scenario)
+    r0, source = (given, "scenario") if given is not None else default_min_sphere(scenario)
     freq_hz = scenario.rf.freq_hz
     k_r0 = 2.0 * math.pi / scenario.rf.wavelength_m * r0
     modes = math.ceil(k_r0) + EXTRA_MODES
@@ -87,7 +100,7 @@ def sampling_adequacy(scenario: Scenario) -> SamplingAdequacy:
         problems.append(f"scan radius {radius:g} m inside the minimum sphere ({r0:.4f} m)")
     e_lin = 10.0 ** (scenario.sampling.amplitude_error_db / 20.0) - 1.0
     return SamplingAdequacy(
-        min_sphere_radius_m=r0, min_sphere_from="scenario" if given is not None else "DUT board",
+        min_sphere_radius_m=r0, min_sphere_from=source,
         freq_hz=freq_hz, k_r0=k_r0, modes=modes, max_step_deg=max_step,
         grid_phi_step_deg=phi_step, grid_theta_step_deg=theta_step, scan_radius_m=radius,
         resolves=not problems,

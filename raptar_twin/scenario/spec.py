@@ -783,10 +783,8 @@ def _dut(t: _Table, objects: tuple[RigObject, ...]):
         centre, antenna
 
 
-def dut_clearance_radius_m(rig: RigSpec) -> float:
-    """The smallest scan radius that keeps the probe aperture outside the DUT body: the farthest
-    point of the body above the antenna reference's horizontal plane (0 when, as in the lab, the
-    whole body lies below it)."""
+def dut_body_points_m(rig: RigSpec) -> list[tuple[float, float, float]]:
+    """The DUT body's box corners or mesh vertices relative to the antenna reference point."""
     centre, antenna = rig.dut_fixture_center_m, rig.antenna_reference_m
     if rig.dut.shape == "mesh":
         points = rig.dut.mesh.load().vertices_m
@@ -794,8 +792,15 @@ def dut_clearance_radius_m(rig: RigSpec) -> float:
         hx, hy, hz = (s / 2.0 for s in rig.dut.size_m)
         points = [(x, y, z) for x in (-hx, hx) for y in (-hy, hy) for z in (-hz, hz)]
     offset = [c - a for c, a in zip(centre, antenna)]
-    reach = [math.dist((0.0, 0.0, 0.0), (px + offset[0], py + offset[1], pz + offset[2]))
-             for px, py, pz in points if pz + offset[2] > 0.0]
+    return [(float(px) + offset[0], float(py) + offset[1], float(pz) + offset[2])
+            for px, py, pz in points]
+
+
+def dut_clearance_radius_m(rig: RigSpec) -> float:
+    """The smallest scan radius that keeps the probe aperture outside the DUT body: the farthest
+    point of the body above the antenna reference's horizontal plane (0 when, as in the lab, the
+    whole body lies below it)."""
+    reach = [math.dist((0.0, 0.0, 0.0), p) for p in dut_body_points_m(rig) if p[2] > 0.0]
     return max(reach, default=0.0)
 
 

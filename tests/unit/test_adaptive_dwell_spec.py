@@ -145,3 +145,14 @@ def test_dwell_study_variants_change_only_the_dwell():
     assert dwell_variant(floor, 5.0).acquisition == AcquisitionSpec(dwell_s=5.0)
     assert [setting_label(20.0), setting_label(None), setting_label(None, 3.0)] == \
         ["fixed 20 s", "adaptive", "adaptive, min 3 s"]
+
+
+def test_the_minimum_sphere_follows_a_dut_body_from_the_scenario():
+    # A 60 x 40 x 20 mm module centred 5 mm below the antenna reference point: the farthest
+    # corner is (30, 20, 15) mm from it.
+    text = BASE + ("[rig.dut]\nshape = \"box\"\nsize_m = [0.06, 0.04, 0.02]\n"
+                   "center_m = [0.44, 0.17, 0.06]\nantenna_m = [0.0, 0.0, 0.005]\n")
+    s = parse_scenario(text, "module.toml")
+    a = sampling_adequacy(s)
+    assert a.min_sphere_from == "DUT body"
+    assert a.min_sphere_radius_m == pytest.approx(math.sqrt(30**2 + 20**2 + 15**2) * 1e-3)
