@@ -132,8 +132,13 @@ def build_mjcf(config: SceneConfig):
     panda = mjcf.from_path(str(ASSETS / "panda" / "panda.xml"))
     flange = panda.find("body", "flange")
     tool_root = flange.add("site", name="tool_root")
-    tool_root.attach(_fixture("bracket"))
     probe = config.probe
+    bracket = _fixture("bracket")
+    for part in ("plate", "arm"):
+        geom = bracket.find("geom", part)
+        geom.size = [s / 2.0 for s in getattr(probe, f"bracket_{part}_size_m")]
+        geom.pos = list(getattr(probe, f"bracket_{part}_position_m"))
+    tool_root.attach(bracket)
     mixer = _fixture("mixer")
     mixer_body = mixer.find("geom", "body")
     mixer_body.size = [s / 2.0 for s in probe.mixer_size_m]

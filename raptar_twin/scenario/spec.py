@@ -319,7 +319,10 @@ class ProbeSpec:
     the aperture centre is the probe frame. ``band_hz``: the waveguide's operating band;
     ``mixer_band``: the PXA external-mixer band (analyzer_limits.MIXER_BANDS_HZ). The mixer body is
     a box of ``mixer_size_m`` (full extents) at ``mixer_position_m`` in the flange frame, yawed
-    like the bracket arm it sits on.
+    like the bracket arm it sits on. The L-shaped bracket is two boxes in the flange frame, both
+    yawed -45 deg: a plate (``bracket_plate_*``) on the flange and an arm (``bracket_arm_*``) that
+    carries horn and mixer; sizes are full extents. (Where the horn aperture sits relative to the
+    flange is the rig's ``bracket_euler_deg`` / ``bracket_translation_m``.)
     """
 
     band: str = "WR-15"
@@ -331,6 +334,10 @@ class ProbeSpec:
     throat_m: float = 0.019
     mixer_size_m: tuple[float, float, float] = (0.03, 0.02, 0.025)
     mixer_position_m: tuple[float, float, float] = (0.067, -0.067, 0.0225)
+    bracket_plate_size_m: tuple[float, float, float] = (0.078, 0.05, 0.01)
+    bracket_plate_position_m: tuple[float, float, float] = (0.0045, -0.0045, 0.005)
+    bracket_arm_size_m: tuple[float, float, float] = (0.08, 0.065, 0.1)
+    bracket_arm_position_m: tuple[float, float, float] = (0.06, -0.06, -0.04)
 
 
 #: Shipped horn + mixer presets by waveguide: the lab's Quinstar WR-15 / M1971V (V band), and
@@ -941,6 +948,14 @@ def _probe(t: _Table) -> ProbeSpec:
         mixer_size_m=t.numbers("mixer_size_m", p.mixer_size_m, length=3, gt=0.0, le=0.3),
         mixer_position_m=t.numbers("mixer_position_m", p.mixer_position_m, length=3,
                                    ge=-0.3, le=0.3),
+        bracket_plate_size_m=t.numbers("bracket_plate_size_m", p.bracket_plate_size_m,
+                                       length=3, gt=0.0, le=0.3),
+        bracket_plate_position_m=t.numbers("bracket_plate_position_m",
+                                           p.bracket_plate_position_m, length=3, ge=-0.3, le=0.3),
+        bracket_arm_size_m=t.numbers("bracket_arm_size_m", p.bracket_arm_size_m, length=3,
+                                     gt=0.0, le=0.3),
+        bracket_arm_position_m=t.numbers("bracket_arm_position_m", p.bracket_arm_position_m,
+                                         length=3, ge=-0.3, le=0.3),
     )
     if spec.throat_m > min(spec.aperture_e_m, spec.aperture_h_m):
         raise t.error("throat_m", f"{spec.throat_m} m is wider than the aperture "

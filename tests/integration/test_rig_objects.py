@@ -264,3 +264,18 @@ def test_bumper_example_runs_in_its_bands_and_its_report_shows_the_fascia(tmp_pa
     assert open_run(out).records == run.records
     nominal = run.meta["rig"]["nominal"]  # meta.json says which cell was run
     assert nominal["probe"]["band"] == "WR-12" and nominal["objects"][0]["name"] == "bumper_fascia"
+
+
+def test_the_bracket_from_the_probe_table_is_the_collision_geometry(base_scenario):
+    lab = nominal_scene(base_scenario.rig).model
+    for part, half in (("plate", (0.039, 0.025, 0.005)), ("arm", (0.04, 0.0325, 0.05))):
+        assert lab.geom_size[lab.geom(f"panda/bracket/{part}").id].tolist() == list(half)
+    longer = parse_scenario(with_tables("[probe]\nbracket_arm_size_m = [0.08, 0.065, 0.14]\n"
+                                        "bracket_arm_position_m = [0.06, -0.06, -0.06]\n"),
+                            "bracket.toml")
+    model = nominal_scene(longer.rig).model
+    arm = model.geom("panda/bracket/arm").id
+    assert model.geom_size[arm].tolist() == pytest.approx([0.04, 0.0325, 0.07])
+    assert model.geom_rbound[arm] > lab.geom_rbound[lab.geom("panda/bracket/arm").id]
+    with pytest.raises(ScenarioError, match="probe.bracket_arm_size_m"):
+        parse_scenario(with_tables("[probe]\nbracket_arm_size_m = [0.08, 0.065]\n"), "b.toml")
