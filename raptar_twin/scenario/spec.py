@@ -929,9 +929,23 @@ def _rf(t: _Table, probe: ProbeSpec | None = None) -> RfConfig:
         if key in t.data:
             raise t.error(key, "this scenario has a [probe] table: the horn aperture is set "
                           "there (aperture_e_m, aperture_h_m)")
+    flare_e_m, flare_h_m = flare_slant_lengths_m(probe)
     values = {"horn_aperture_e_m": probe.aperture_e_m, "horn_aperture_h_m": probe.aperture_h_m,
-              **t.data}
+              "horn_flare_e_m": flare_e_m, "horn_flare_h_m": flare_h_m, **t.data}
     return rf_config_from_mapping(values, t.file, t.path)
+
+
+def flare_slant_lengths_m(probe: ProbeSpec) -> tuple[float, float]:
+    """(E-plane, H-plane) slant lengths from the aperture edge to the flare's virtual apex of a
+    pyramidal horn flaring from the square throat to the aperture over ``length_m``: they set
+    the horn's quadratic aperture phase error in the near-field model."""
+    def slant(aperture_m: float) -> float:
+        if aperture_m <= probe.throat_m:  # no flare in this plane: no phase error (0)
+            return 0.0
+        apex_m = probe.length_m * aperture_m / (aperture_m - probe.throat_m)
+        return math.hypot(apex_m, aperture_m / 2.0)
+
+    return slant(probe.aperture_e_m), slant(probe.aperture_h_m)
 
 
 def _probe(t: _Table) -> ProbeSpec:

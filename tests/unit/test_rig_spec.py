@@ -3,6 +3,8 @@ the field and the problem; the lab's defaults stay what they were."""
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
 from raptar_twin.errors import ScenarioError
@@ -92,3 +94,19 @@ def test_a_probe_preset_sets_the_horn_and_the_rf_aperture():
     assert (s.rf.horn_aperture_e_m, s.rf.horn_aperture_h_m) == (0.020, 0.026)
     own = parse('[probe]\naperture_e_m = 0.025\naperture_h_m = 0.035\n')
     assert (own.rf.horn_aperture_e_m, own.rf.horn_aperture_h_m) == (0.025, 0.035)
+
+
+def test_a_declared_probe_sets_the_horns_flare_phase_error():
+    base = 'name = "p"\n[[grid.shells]]\nradius_m = 0.08\ndphi_deg = 90\ntheta_deg = [0]\n'
+    s = parse_scenario(base + "[probe]\nband = \"WR-15\"\n", "p.toml")
+    # 30 mm aperture flaring from a 19 mm throat over 40 mm: apex 109.1 mm behind the aperture
+    apex_m = 0.040 * 0.030 / (0.030 - 0.019)
+    assert s.rf.horn_flare_e_m == pytest.approx(math.hypot(apex_m, 0.015))
+    assert s.rf.horn_flare_h_m == pytest.approx(math.hypot(0.040 * 0.040 / 0.021, 0.020))
+    untouched = parse_scenario(base, "p.toml")  # the lab probe without [probe]: as before
+    assert untouched.rf.horn_flare_e_m == 0.0 == untouched.rf.horn_flare_h_m
+    given = parse_scenario(base + "[probe]\nband = \"WR-15\"\n[rf]\nhorn_flare_e_m = 0.2\n",
+                           "p.toml")
+    assert given.rf.horn_flare_e_m == 0.2
+    no_flare = parse_scenario(base + "[probe]\nthroat_m = 0.030\n", "p.toml")
+    assert no_flare.rf.horn_flare_e_m == 0.0 and no_flare.rf.horn_flare_h_m > 0.0
