@@ -367,14 +367,7 @@ class PxaAnalyzer:
         done = self._query("*OPC?", timeout_s=self.timeout_s + remaining_s).strip()
         if done not in ("1", "+1"):
             raise InstrumentError(f"analyzer {self.resource!r}: *OPC? answered {done!r}, expected 1")
-        trace = self.fetch_trace()
-        try:
-            power_dbm, freq_hz, floor_dbm = analyze_trace(trace, s.center_hz, s.span_hz, s.rbw_hz,
-                                                          self.power_extraction)
-        except ValueError as exc:
-            raise InstrumentError(f"analyzer {self.resource!r}: malformed trace: {exc}") from None
-        if s.power_from == "marker":
-            power_dbm, freq_hz = self.read_marker(s)
+        trace, power_dbm, freq_hz, floor_dbm = self._read_power(s)
         return Acquisition(power_dbm, freq_hz, tuple(float(v) for v in trace), self._sweep_time, count,
                            s.center_hz, s.span_hz, s.rbw_hz, floor_dbm, started_s, clock.now_s(),
                            dwell_s=float(dwell_s))
