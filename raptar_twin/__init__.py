@@ -37,9 +37,12 @@ _EXPORTS: dict[str, str] = {
     "RunResult": "raptar_twin.campaign.run",
     "PointRecord": "raptar_twin.records",
     "run_preflight": "raptar_twin.campaign.preflight",
+    "run_status": "raptar_twin.campaign.status",
+    "resolve_station": "raptar_twin.campaign.station",
     # analysis
     "report_figures": "raptar_twin.analysis.report",
     "repeat_scan_mae": "raptar_twin.analysis.metrics",
+    "export_dataset": "raptar_twin.analysis.export",
     # studies
     "run_selftest": "raptar_twin.studies.selftest",
     "run_sweep": "raptar_twin.studies.sweep",
@@ -52,6 +55,7 @@ _EXPORTS: dict[str, str] = {
     "RobotFault": "raptar_twin.errors",
     "SafetyViolation": "raptar_twin.errors",
     "InstrumentError": "raptar_twin.errors",
+    "ScanStopped": "raptar_twin.errors",
 }
 __all__ = ["__version__", *sorted(_EXPORTS)]
 
