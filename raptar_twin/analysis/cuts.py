@@ -1,0 +1,214 @@
+"""Principal-plane cuts of a sampled pattern, its -3 dB beamwidth and its peak direction.
+
+Pure numpy on flat arrays of samples (phi_deg, theta_deg, power_db) of one sphere, so that a
+measured shell, a reference or a synthetic pattern go through the same code. A cut through the
+half-planes ``phi`` and ``phi + 180`` is read as one line over a signed angle: ``+theta`` on the
+``phi`` side, ``-theta`` on the other, so ``-theta_max..theta_max`` (the E-plane is phi = 0/180,
+the H-plane phi = 90/270 for a DUT polarized along x). A ring that does not sample the cut's phi
+gives it by linear interpolation in dB between its neighbours along phi (a 20 deg phi step has
+no 90 deg sample); the cut says when it did.
+
+Angles and the beamwidth are in degrees; powers in dB (any reference: dBm, or normalized).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Two sampled angles closer than this are the same angle.
+ANGLE_TOL_DEG = 1e-6
+#: Half-power level below the cut's maximum.
+HALF_POWER_DB = 3.0
+#: A ring interpolates the cut's phi only from neighbours at most this many of its smallest
+#: phi steps apart (one missing sample may be bridged, a half-empty ring may not).
+MAX_GAP_STEPS = 2.0
+E_PLANE_PHI_DEG = 0.0
+H_PLANE_PHI_DEG = 90.0
+
+
+@dataclass(frozen=True, eq=False)
+class Cut:
+    """One principal-plane cut: power over the signed angle, ascending."""
+
+    phi_deg: float  # the half-plane at positive angles; negative angles are at phi + 180
+    angle_deg: np.ndarray
+    power_db: np.ndarray
+    interpolated: bool  # some values come from interpolation along phi
+
+    def __len__(self) -> int:
+        return len(self.angle_deg)
+
+
+@dataclass(frozen=True)
+class BeamSummary:
+    """Peak direction and principal-plane beamwidths of one sampled pattern (None: undefined,
+    e.g. the beam does not fall 3 dB inside the sampled span)."""
+
+    peak_phi_deg: float | None
+    peak_theta_deg: float | None
+    peak_db: float | None
+    e_peak_deg: float | None
+    e_beamwidth_deg: float | None
+    h_peak_deg: float | None
+    h_beamwidth_deg: float | None
+
+
+def _as_arrays(phi_deg, theta_deg, power_db) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    phi = np.mod(np.asarray(phi_deg, dtype=float), 360.0)
+    theta = np.asarray(theta_deg, dtype=float)
+    power = np.asarray(power_db, dtype=float)
+    if not phi.shape == theta.shape == power.shape or phi.ndim != 1:
+        raise ValueError("phi_deg, theta_deg and power_db must be 1-D arrays of one length")
+    keep = np.isfinite(phi) & np.isfinite(theta) & np.isfinite(power)
+    return phi[keep], theta[keep], power[keep]
+
+
+def _phi_distance(a: np.ndarray | float, b: float) -> np.ndarray:
+    return np.abs((np.asarray(a) - b + 180.0) % 360.0 - 180.0)
+
+
+def ring_value_at(phi_deg: np.ndarray, power_db: np.ndarray, phi_cut_deg: float
+                  ) -> tuple[float, bool] | None:
+    """The power of one theta ring at ``phi_cut_deg``: (value, interpolated), or None when the
+    ring has no sample there and no close enough neighbours on both sides."""
+    phi = np.mod(np.asarray(phi_deg, dtype=float), 360.0)
+    power = np.asarray(power_db, dtype=float)
+    exact = _phi_distance(phi, phi_cut_deg) < ANGLE_TOL_DEG
+    if exact.any():
+        return float(np.mean(power[exact])), False
+    if len(phi) < 2:
+        return None
+    order = np.argsort(phi)
+    phi, power = phi[order], power[order]
+    steps = np.diff(np.append(phi, phi[0] + 360.0))
+    step = float(steps[steps > ANGLE_TOL_DEG].min())
+    offset = (phi - phi_cut_deg) % 360.0  # how far past the cut each sample lies
+    above = int(np.argmin(offset))
+    below = int(np.argmax(offset))
+    gap = offset[above] + (360.0 - offset[below])
+    if gap > MAX_GAP_STEPS * step + ANGLE_TOL_DEG:
+        return None
+    w = (360.0 - offset[below]) / gap
+    return float(power[below] + w * (power[above] - power[below])), True
+
+
+def principal_cut(phi_deg, theta_deg, power_db, phi_cut_deg: float) -> Cut:
+    """The cut through ``phi_cut_deg`` and ``phi_cut_deg + 180`` of a sampled sphere.
+
+    Each theta ring contributes its value at both half-planes; the pole (theta = 0) is one
+    direction whatever phi, so its two values are averaged into angle 0."""
+    phi, theta, power = _as_arrays(phi_deg, theta_deg, power_db)
+    angles: list[float] = []
+    values: list[float] = []
+    interpolated = False
+    for ring_theta in np.unique(theta):
+        on_ring = np.abs(theta - ring_theta) < ANGLE_TOL_DEG
+        sides = []
+        for sign, side_phi in ((1.0, phi_cut_deg), (-1.0, phi_cut_deg + 180.0)):
+            got = ring_value_at(phi[on_ring], power[on_ring], side_phi % 360.0)
+            if got is not None:
+                sides.append((sign, got[0]))
+                interpolated |= got[1]
+        if not sides:
+            continue
+        if abs(ring_theta) < ANGLE_TOL_DEG:
+            angles.append(0.0)
+            values.append(float(np.mean([v for _, v in sides])))
+        else:
+            angles += [sign * float(ring_theta) for sign, _ in sides]
+            values += [v for _, v in sides]
+    order = np.argsort(angles)
+    return Cut(float(phi_cut_deg) % 360.0, np.asarray(angles, dtype=float)[order],
+               np.asarray(values, dtype=float)[order], interpolated)
+
+
+def _crossing(a0: float, p0: float, a1: float, p1: float, level: float) -> float:
+    """The angle between two samples where the line through them (in dB) meets ``level``."""
+    return float(a0 + (level - p0) / (p1 - p0) * (a1 - a0))
+
+
+def beam_edges_deg(angle_deg, power_db, level_db: float = HALF_POWER_DB
+                   ) -> tuple[float | None, float | None]:
+    """The angles, either side of the cut's maximum, where the power first falls ``level_db``
+    below that maximum (linear interpolation in dB between samples); None on a side where it
+    does not fall that far within the samples."""
+    angle = np.asarray(angle_deg, dtype=float)
+    power = np.asarray(power_db, dtype=float)
+    if len(angle) == 0:
+        return None, None
+    i_max = int(np.argmax(power))
+    level = float(power[i_max]) - level_db
+    left = right = None
+    for j in range(i_max + 1, len(angle)):
+        if power[j] < level:
+            right = _crossing(angle[j - 1], power[j - 1], angle[j], power[j], level)
+            break
+    for j in range(i_max - 1, -1, -1):
+        if power[j] < level:
+            left = _crossing(angle[j + 1], power[j + 1], angle[j], power[j], level)
+            break
+    return left, right
+
+
+def beamwidth_deg(angle_deg, power_db, level_db: float = HALF_POWER_DB) -> float | None:
+    """Full width of the main beam ``level_db`` (default 3 dB) below the cut's maximum; None
+    when the beam does not fall that far on both sides within the samples."""
+    left, right = beam_edges_deg(angle_deg, power_db, level_db)
+    return None if left is None or right is None else right - left
+
+
+def peak_angle_deg(angle_deg, power_db) -> float | None:
+    """The cut's peak: the vertex of the parabola (in dB) through the largest sample and its two
+    neighbours, kept between them; the sample itself at either end of the cut."""
+    angle = np.asarray(angle_deg, dtype=float)
+    power = np.asarray(power_db, dtype=float)
+    if len(angle) == 0:
+        return None
+    i = int(np.argmax(power))
+    if i == 0 or i == len(angle) - 1:
+        return float(angle[i])
+    (a0, a1, a2), (p0, p1, p2) = angle[i - 1:i + 2], power[i - 1:i + 2]
+    denom = (a0 - a1) * (a0 - a2) * (a1 - a2)
+    curvature = (a2 * (p1 - p0) + a1 * (p0 - p2) + a0 * (p2 - p1)) / denom
+    if curvature >= 0.0:  # flat top: no vertex to refine to
+        return float(a1)
+    slope = (a2 ** 2 * (p0 - p1) + a1 ** 2 * (p2 - p0) + a0 ** 2 * (p1 - p2)) / denom
+    return float(np.clip(-slope / (2.0 * curvature), a0, a2))
+
+
+def peak_direction(phi_deg, theta_deg, power_db) -> tuple[float, float, float] | None:
+    """(phi_deg, theta_deg, power_db) of the largest sample; None without samples. At the
+    pole the phi of the sample is kept (theta = 0 is one direction whatever phi)."""
+    phi, theta, power = _as_arrays(phi_deg, theta_deg, power_db)
+    if len(power) == 0:
+        return None
+    i = int(np.argmax(power))
+    return float(phi[i]), float(theta[i]), float(power[i])
+
+
+def direction_error_deg(phi_a_deg: float, theta_a_deg: float, phi_b_deg: float,
+                        theta_b_deg: float) -> float:
+    """Great-circle angle between two directions (deg)."""
+    def unit(phi: float, theta: float) -> np.ndarray:
+        p, t = math.radians(phi), math.radians(theta)
+        return np.array([math.sin(t) * math.cos(p), math.sin(t) * math.sin(p), math.cos(t)])
+
+    cos = float(np.clip(unit(phi_a_deg, theta_a_deg) @ unit(phi_b_deg, theta_b_deg), -1.0, 1.0))
+    return math.degrees(math.acos(cos))
+
+
+def beam_summary(phi_deg, theta_deg, power_db) -> BeamSummary:
+    """Peak direction and E-/H-plane peak angle and -3 dB beamwidth of a sampled sphere."""
+    peak = peak_direction(phi_deg, theta_deg, power_db)
+    e = principal_cut(phi_deg, theta_deg, power_db, E_PLANE_PHI_DEG)
+    h = principal_cut(phi_deg, theta_deg, power_db, H_PLANE_PHI_DEG)
+    return BeamSummary(
+        peak_phi_deg=peak[0] if peak else None, peak_theta_deg=peak[1] if peak else None,
+        peak_db=peak[2] if peak else None,
+        e_peak_deg=peak_angle_deg(e.angle_deg, e.power_db),
+        e_beamwidth_deg=beamwidth_deg(e.angle_deg, e.power_db),
+        h_peak_deg=peak_angle_deg(h.angle_deg, h.power_db),
+        h_beamwidth_deg=beamwidth_deg(h.angle_deg, h.power_db))
