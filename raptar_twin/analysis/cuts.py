@@ -13,7 +13,9 @@ Angles and the beamwidth are in degrees; powers in dB (any reference: dBm, or no
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -176,7 +178,7 @@ def peak_angle_deg(angle_deg, power_db) -> float | None:
     if curvature >= 0.0:  # flat top: no vertex to refine to
         return float(a1)
     slope = (a2 ** 2 * (p0 - p1) + a1 ** 2 * (p2 - p0) + a0 ** 2 * (p1 - p2)) / denom
-    return float(np.clip(-slope / (2.0 * curvature), a0, a2))
+    return float(np.clip(-slope / (2.0 * curvature), a0, a2)) + 0.0  # never "-0.0"
 
 
 def peak_direction(phi_deg, theta_deg, power_db) -> tuple[float, float, float] | None:
@@ -200,11 +202,16 @@ def direction_error_deg(phi_a_deg: float, theta_a_deg: float, phi_b_deg: float,
     return math.degrees(math.acos(cos))
 
 
-def beam_summary(phi_deg, theta_deg, power_db) -> BeamSummary:
-    """Peak direction and E-/H-plane peak angle and -3 dB beamwidth of a sampled sphere."""
+def beam_summary(phi_deg, theta_deg, power_db, h_plane=None) -> BeamSummary:
+    """Peak direction and E-/H-plane peak angle and -3 dB beamwidth of a sampled sphere.
+
+    ``h_plane``: other (phi_deg, theta_deg, power_db) samples to cut the H-plane from, e.g. the
+    e_phi readings of a dual-polarization scan (for a DUT polarized along phi = 0 its field
+    lies along e_theta in the E-plane and along e_phi in the H-plane)."""
     peak = peak_direction(phi_deg, theta_deg, power_db)
     e = principal_cut(phi_deg, theta_deg, power_db, E_PLANE_PHI_DEG)
-    h = principal_cut(phi_deg, theta_deg, power_db, H_PLANE_PHI_DEG)
+    h = principal_cut(*(h_plane if h_plane is not None else (phi_deg, theta_deg, power_db)),
+                      H_PLANE_PHI_DEG)
     return BeamSummary(
         peak_phi_deg=peak[0] if peak else None, peak_theta_deg=peak[1] if peak else None,
         peak_db=peak[2] if peak else None,
@@ -212,3 +219,82 @@ def beam_summary(phi_deg, theta_deg, power_db) -> BeamSummary:
         e_beamwidth_deg=beamwidth_deg(e.angle_deg, e.power_db),
         h_peak_deg=peak_angle_deg(h.angle_deg, h.power_db),
         h_beamwidth_deg=beamwidth_deg(h.angle_deg, h.power_db))
+
+
+#: (phi_deg, theta_deg, power_db) samples of one sphere.
+Samples = Sequence[tuple[float, float, float]]
+
+
+@dataclass(frozen=True)
+class ShellSamples:
+    """One sphere's measured and reference samples; ``measured_h`` / ``reference_h``: other
+    readings for the H-plane cut (empty: the H-plane is cut from the same samples)."""
+
+    measured: Samples
+    reference: Samples
+    measured_h: Samples = ()
+    reference_h: Samples = ()
+
+
+@dataclass(frozen=True)
+class BeamComparison:
+    """One sphere's beam, measured against the reference (None: no reference there).
+    ``h_plane_reading``: the probe polarization the H-plane was cut from."""
+
+    radius_m: float
+    measured: BeamSummary
+    reference: BeamSummary | None
+    h_plane_reading: str = "theta"
+
+    @property
+    def peak_error_deg(self) -> float | None:
+        """Angle between the measured and the reference peak direction."""
+        m, r = self.measured, self.reference
+        if r is None or None in (m.peak_phi_deg, m.peak_theta_deg, r.peak_phi_deg,
+                                 r.peak_theta_deg):
+            return None
+        return direction_error_deg(m.peak_phi_deg, m.peak_theta_deg, r.peak_phi_deg,
+                                   r.peak_theta_deg)
+
+    def _difference(self, name: str) -> float | None:
+        m = getattr(self.measured, name)
+        r = None if self.reference is None else getattr(self.reference, name)
+        return None if m is None or r is None else m - r
+
+    @property
+    def e_beamwidth_error_deg(self) -> float | None:
+        return self._difference("e_beamwidth_deg")
+
+    @property
+    def h_beamwidth_error_deg(self) -> float | None:
+        return self._difference("h_beamwidth_deg")
+
+    def to_json_dict(self) -> dict:
+        return {"radius_m": self.radius_m, "measured": dataclasses.asdict(self.measured),
+                "reference": None if self.reference is None
+                else dataclasses.asdict(self.reference),
+                "peak_error_deg": self.peak_error_deg,
+                "e_beamwidth_error_deg": self.e_beamwidth_error_deg,
+                "h_beamwidth_error_deg": self.h_beamwidth_error_deg,
+                "h_plane_reading": self.h_plane_reading}
+
+
+def compare_beams(samples: Mapping[float, ShellSamples], h_plane_reading: str = "theta"
+                  ) -> tuple[BeamComparison, ...]:
+    """The beam comparison of each sphere (radii ascending; no reference samples: None)."""
+    out = []
+    for radius in sorted(samples):
+        shell = samples[radius]
+        m = beam_summary(*_columns(shell.measured),
+                         h_plane=_columns(shell.measured_h) if shell.measured_h else None)
+        # With other H-plane readings, the reference's H-plane is theirs too (none: undefined).
+        r = beam_summary(*_columns(shell.reference),
+                         h_plane=_columns(shell.reference_h) if shell.measured_h else None) \
+            if len(shell.reference) else None
+        out.append(BeamComparison(float(radius), m, r, h_plane_reading))
+    return tuple(out)
+
+
+def _columns(triples: Samples) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    a = np.asarray(triples, dtype=float).reshape(-1, 3)
+    return a[:, 0], a[:, 1], a[:, 2]

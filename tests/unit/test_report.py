@@ -75,7 +75,8 @@ def test_write_report_produces_plots_and_metric_tables(tmp_path):
                           {"seed": 1, "versions": {"numpy": np.__version__}})
     assert report == tmp_path / "report.md"
     names = {p.name for p in (tmp_path / "plots").iterdir()}
-    assert names == {"grid_status.png", "polar_cuts.png", "maps.png", "error_histogram.png"}
+    assert names == {"grid_status.png", "polar_cuts.png", "maps.png", "cuts.png",
+                     "pattern3d.png", "error_histogram.png"}
     for name in names:
         assert_png(tmp_path / "plots" / name)
 
