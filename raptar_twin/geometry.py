@@ -124,9 +124,12 @@ def paper_sphere_pose(phi_deg: float, theta_deg: float, radius_m: float) -> Matr
     return make_transform(rot_z(p) @ rot_y(-t), radius_m * sphere_direction(phi_deg, theta_deg))
 
 
-def probe_pose(T_base_centre: Matrix4, phi_deg: float, theta_deg: float, radius_m: float) -> Matrix4:
-    """Probe aperture target in the robot base frame."""
-    return T_base_centre @ sphere_pose(phi_deg, theta_deg, radius_m)
+def probe_pose(T_base_centre: Matrix4, phi_deg: float, theta_deg: float, radius_m: float,
+               roll_deg: float = 0.0) -> Matrix4:
+    """Probe aperture target in the robot base frame; ``roll_deg`` rolls the probe about its
+    boresight (90 deg turns its E-field from e_theta to e_phi)."""
+    T = T_base_centre @ sphere_pose(phi_deg, theta_deg, radius_m)
+    return T if roll_deg == 0.0 else roll_about_z(T, math.radians(roll_deg))
 
 
 def flange_pose(T_world_probe: Matrix4, T_offset: Matrix4) -> Matrix4:

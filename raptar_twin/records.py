@@ -1,11 +1,14 @@
 """What happened at each grid point: the record type every stage after the scan shares.
 
 :class:`PointRecord` is one journal line; :func:`check_completeness` judges a set of records
-against the expected grid. Duplicate indices: the **last record for an index wins**
-(:func:`latest_by_index`); a ``"fault"`` record is not terminal (resume retries that point),
-which is the only legitimate way an index appears twice. Two terminal records for one index are
-reported as ``duplicated`` and the run is then not complete (a journal file holding them is
-refused on read, see :mod:`raptar_twin.campaign.journal`).
+against the expected grid. A measurement is keyed by (index, polarization)
+(:attr:`PointRecord.scan_key`): a dual-polarization scan measures each grid point twice, with the
+probe's E-field along e_theta and along e_phi. Duplicate keys: the **last record for a key wins**
+(:func:`latest_by_key`; :func:`latest_by_index` is the same for one polarization); a ``"fault"``
+record is not terminal (resume retries that measurement), which is the only legitimate way a key
+appears twice. Two terminal records for one key are reported as ``duplicated`` and the run is
+then not complete (a journal file holding them is refused on read, see
+:mod:`raptar_twin.campaign.journal`).
 
 Serialization is canonical (fixed field order, shortest float repr, no NaN) so two runs with the
 same seed give identical records except for :data:`WALL_CLOCK_FIELDS`. Each line ends with the
@@ -47,9 +50,16 @@ CHECKSUM_FIELD = "sha256"
 CHECKSUM_HEX_DIGITS = 16
 _HEX_DIGITS = frozenset("0123456789abcdef")
 
-#: Optional fields written only when set (a record without them serializes, and so checksums,
-#: exactly as before they existed: older journals stay readable and compare equal).
-OPTIONAL_FIELDS: tuple[str, ...] = ("dwell_increments_db",)
+#: The probe polarizations a scan can measure, by the probe E-field's direction on the sphere:
+#: "theta" (along e_theta, the co-polar reading of every scan) and "phi" (the probe rolled 90
+#: deg about its boresight).
+POLARIZATIONS: tuple[str, ...] = ("theta", "phi")
+CO_POLARIZATION = "theta"
+
+#: Optional fields written only when they differ from their default (a record without them
+#: serializes, and so checksums, exactly as before they existed: older journals stay readable
+#: and compare equal).
+OPTIONAL_FIELDS: tuple[str, ...] = ("dwell_increments_db", "polarization")
 #: Most convergence increments a record keeps (the dwell rule's last consecutive reads).
 MAX_DWELL_INCREMENTS = 1000
 
@@ -151,6 +161,7 @@ class PointRecord:
     ``dwell_s`` is the dwell actually used; with a convergence-based dwell
     ``dwell_increments_db`` holds the growth of P_rx over its last trace reads (None: fixed dwell).
     ``valid`` is True exactly when ``status == "measured"`` (kept explicit for readers).
+    ``polarization`` is the probe's E-field direction (:data:`POLARIZATIONS`).
     Vectors are stored as tuples (hashable); JSON writes them as lists.
     """
 
@@ -176,6 +187,7 @@ class PointRecord:
     probe_position_true_m: tuple[float, ...] | None = None
     noise_floor_dbm: float | None = None
     dwell_increments_db: tuple[float, ...] | None = None
+    polarization: str = CO_POLARIZATION
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -196,6 +208,9 @@ class PointRecord:
         set_(self, "dwell_increments_db", _as_series("dwell_increments_db",
                                                      self.dwell_increments_db,
                                                      MAX_DWELL_INCREMENTS))
+        if self.polarization not in POLARIZATIONS:
+            raise ValueError(f"polarization: unknown {self.polarization!r}; valid choices: "
+                             + ", ".join(POLARIZATIONS))
         if self.status not in STATUSES:
             raise ValueError(f"status: unknown {self.status!r}; valid choices: "
                              + ", ".join(STATUSES))
@@ -226,13 +241,18 @@ class PointRecord:
         """Canonical (phi_deg, theta_deg, radius_m) key, see :func:`point_key`."""
         return point_key(self.phi_deg, self.theta_deg, self.radius_m)
 
+    @property
+    def scan_key(self) -> tuple[int, str]:
+        """(index, polarization): what the journal, resume and completeness count."""
+        return (self.index, self.polarization)
+
     def to_dict(self) -> dict[str, Any]:
-        """Plain JSON-ready dict in field order (tuples become lists; unset
-        :data:`OPTIONAL_FIELDS` left out)."""
+        """Plain JSON-ready dict in field order (tuples become lists; :data:`OPTIONAL_FIELDS`
+        at their default left out)."""
         out: dict[str, Any] = {}
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
-            if value is None and f.name in OPTIONAL_FIELDS:
+            if f.name in OPTIONAL_FIELDS and value == f.default:
                 continue
             out[f.name] = list(value) if isinstance(value, tuple) else value
         return out
@@ -319,24 +339,50 @@ def verify_checksum(data: Mapping[str, Any], record: PointRecord, source: str = 
                             "written")
 
 
-def latest_by_index(records: Iterable[PointRecord]) -> dict[int, PointRecord]:
-    """Effective record per index: the last one in journal order wins (see module doc)."""
-    out: dict[int, PointRecord] = {}
+def point_label(key: tuple[int, str]) -> int | str:
+    """How completeness names a measurement: the bare index for the co-polar one (what every
+    single-polarization run has always shown), ``"<index>/<polarization>"`` otherwise."""
+    index, polarization = key
+    return index if polarization == CO_POLARIZATION else f"{index}/{polarization}"
+
+
+def latest_by_key(records: Iterable[PointRecord]) -> dict[tuple[int, str], PointRecord]:
+    """Effective record per (index, polarization): the last one in journal order wins."""
+    out: dict[tuple[int, str], PointRecord] = {}
     for record in records:
-        out[record.index] = record
+        out[record.scan_key] = record
     return out
 
 
-def done_indices(records: Iterable[PointRecord]) -> frozenset[int]:
-    """Indices whose latest record is terminal; these are skipped on resume."""
-    return frozenset(i for i, r in latest_by_index(records).items()
+def latest_by_index(records: Iterable[PointRecord],
+                    polarization: str = CO_POLARIZATION) -> dict[int, PointRecord]:
+    """Effective record per index among the records of one polarization (by default the
+    co-polar one, which every per-point analysis reads; see module doc)."""
+    out: dict[int, PointRecord] = {}
+    for record in records:
+        if record.polarization == polarization:
+            out[record.index] = record
+    return out
+
+
+def done_keys(records: Iterable[PointRecord]) -> frozenset[tuple[int, str]]:
+    """(index, polarization) keys whose latest record is terminal; skipped on resume."""
+    return frozenset(k for k, r in latest_by_key(records).items()
                      if r.status in TERMINAL_STATUSES)
+
+
+def done_indices(records: Iterable[PointRecord],
+                 polarization: str = CO_POLARIZATION) -> frozenset[int]:
+    """Indices whose latest record of ``polarization`` is terminal."""
+    return frozenset(i for i, p in done_keys(records) if p == polarization)
 
 
 @dataclass(frozen=True)
 class Completeness:
     """Journal check at the end of a run.
 
+    Entries name measurements by :func:`point_label` (the index; ``"<index>/phi"`` for the
+    e_phi reading of a dual-polarization scan).
     ``missing``: expected indices with no terminal record (never reached, or last attempt was a
     fault). ``duplicated``: indices with more than one terminal record. ``invalid`` /
     ``unreachable``: indices whose effective record has that status. ``unexpected``: indices
@@ -346,11 +392,11 @@ class Completeness:
     """
 
     expected: int
-    missing: tuple[int, ...]
-    duplicated: tuple[int, ...]
-    invalid: tuple[int, ...]
-    unreachable: tuple[int, ...] = ()
-    unexpected: tuple[int, ...] = ()
+    missing: tuple[int | str, ...]
+    duplicated: tuple[int | str, ...]
+    invalid: tuple[int | str, ...]
+    unreachable: tuple[int | str, ...] = ()
+    unexpected: tuple[int | str, ...] = ()
     complete: bool = field(init=False)
     accounted: bool = field(init=False)
 
@@ -380,24 +426,29 @@ class Completeness:
                 "unreachable": list(self.unreachable), "unexpected": list(self.unexpected)}
 
 
-def check_completeness(records: Iterable[PointRecord],
-                       expected_indices: Iterable[int]) -> Completeness:
-    """Compare a journal against the expected point indices (see :class:`Completeness`)."""
+def check_completeness(records: Iterable[PointRecord], expected_indices: Iterable[int],
+                       polarizations: Iterable[str] = (CO_POLARIZATION,)) -> Completeness:
+    """Compare a journal against the expected point indices, each measured in every one of
+    ``polarizations`` (see :class:`Completeness`; entries are :func:`point_label` s)."""
     records = list(records)
-    expected = frozenset(int(i) for i in expected_indices)
-    terminal_counts: dict[int, int] = {}
+    expected = frozenset((int(i), p) for i in expected_indices for p in polarizations)
+    terminal_counts: dict[tuple[int, str], int] = {}
     for r in records:
         if r.status in TERMINAL_STATUSES:
-            terminal_counts[r.index] = terminal_counts.get(r.index, 0) + 1
-    latest = latest_by_index(records)
-    settled = {i for i, r in latest.items() if r.status in TERMINAL_STATUSES}
+            terminal_counts[r.scan_key] = terminal_counts.get(r.scan_key, 0) + 1
+    latest = latest_by_key(records)
+    settled = {k for k, r in latest.items() if r.status in TERMINAL_STATUSES}
+
+    def labels(keys: Iterable[tuple[int, str]]) -> tuple[int | str, ...]:
+        order = {p: n for n, p in enumerate(POLARIZATIONS)}
+        return tuple(point_label(k) for k in sorted(keys, key=lambda k: (k[0], order[k[1]])))
+
     return Completeness(
         expected=len(expected),
-        missing=tuple(sorted(expected - settled)),
-        duplicated=tuple(sorted(i for i, n in terminal_counts.items() if n > 1)),
-        invalid=tuple(sorted(i for i, r in latest.items()
-                             if r.status == "invalid" and i in expected)),
-        unreachable=tuple(sorted(i for i, r in latest.items()
-                                 if r.status == "unreachable" and i in expected)),
-        unexpected=tuple(sorted(set(latest) - expected)),
+        missing=labels(expected - settled),
+        duplicated=labels(k for k, n in terminal_counts.items() if n > 1),
+        invalid=labels(k for k, r in latest.items() if r.status == "invalid" and k in expected),
+        unreachable=labels(k for k, r in latest.items()
+                           if r.status == "unreachable" and k in expected),
+        unexpected=labels(set(latest) - expected),
     )

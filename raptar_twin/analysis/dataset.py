@@ -2,9 +2,12 @@
 
 The journal is the record of what happened; the dataset is how an antenna engineer reads it:
 ``xarray.open_dataset("run.nc")`` (NetCDF4 through h5netcdf) with no raptar_twin installed.
-Each grid point's *effective* record (the last one for its index) fills one cell; cells the
-grid does not sample (shells with other steps) stay NaN, and ``status`` says what happened
-where a point was sampled. Units are in each variable's ``units`` attribute; the run's scenario,
+Each grid point's *effective* record (the last one for its index and polarization) fills one
+cell; cells the grid does not sample (shells with other steps) stay NaN, and ``status`` says
+what happened where a point was sampled. The ``polarization`` axis holds the run's probe
+polarizations: "theta" (co-polar), and "phi" (cross-polar, the probe rolled 90 deg) for a
+dual-polarization run, which also gets ``total_power_dbm`` (both readings summed in mW) and
+``cross_polar_ratio_db`` (phi minus theta) over (radius, theta, phi). Units are in each variable's ``units`` attribute; the run's scenario,
 seed, backends and versions are dataset attributes (nested values as JSON text, since NetCDF
 attributes are flat).
 """
@@ -12,6 +15,7 @@ attributes are flat).
 from __future__ import annotations
 
 import io
+import itertools
 import json
 import threading
 from collections.abc import Iterable, Mapping, Sequence
@@ -23,12 +27,17 @@ import xarray as xr
 from xarray.backends import H5NetCDFStore
 
 from raptar_twin.files import write_bytes_atomic
-from raptar_twin.records import POS_LEN, Q_LEN, STATUSES, PointRecord, latest_by_index
+from raptar_twin.records import (
+    CO_POLARIZATION,
+    POS_LEN,
+    Q_LEN,
+    STATUSES,
+    PointRecord,
+    latest_by_key,
+)
 
 DATASET_NAME = "run.nc"
 NETCDF_ENGINE = "h5netcdf"
-#: The probe's E-field direction; a scan with the probe rolled 90 deg adds "phi".
-POLARIZATIONS = ("theta",)
 #: ``status`` codes, with their names in the variable's ``flag_meanings`` (CF convention);
 #: -1: the grid has no point there.
 NOT_SAMPLED = -1
@@ -39,20 +48,31 @@ def _axis(values: Iterable[float]) -> np.ndarray:
     return np.array(sorted(set(values)), dtype=float)
 
 
-def build_dataset(records: Iterable[PointRecord], planned_probe_m: Mapping[int, Sequence[float]],
-                  reference_dbm: Mapping[int, float] | None, attrs: Mapping[str, Any],
-                  expected: Sequence[tuple[int, float, float, float]]) -> xr.Dataset:
+def _lookup(mapping: Mapping, index: int, polarization: str) -> Any:
+    """A value keyed by (index, polarization), or by the bare index for the co-polar one."""
+    if (index, polarization) in mapping:
+        return mapping[(index, polarization)]
+    return mapping.get(index) if polarization == CO_POLARIZATION else None
+
+
+def build_dataset(records: Iterable[PointRecord], planned_probe_m: Mapping[Any, Sequence[float]],
+                  reference_dbm: Mapping[Any, float] | None, attrs: Mapping[str, Any],
+                  expected: Sequence[tuple[int, float, float, float]],
+                  polarizations: Sequence[str] = (CO_POLARIZATION,)) -> xr.Dataset:
     """The run's dataset.
 
-    ``expected``: (index, phi_deg, theta_deg, radius_m) of every grid point; ``planned_probe_m``
-    the nominal probe aperture position per index (base frame); ``reference_dbm`` the reference
-    power per index (None: no reference); ``attrs`` run metadata (nested values become JSON).
+    ``expected``: (index, phi_deg, theta_deg, radius_m) of every grid point, each measured in
+    every one of ``polarizations``; ``planned_probe_m`` the nominal probe aperture position and
+    ``reference_dbm`` the reference power (None: no reference), keyed by (index, polarization)
+    or, for the co-polar reading, by the index; ``attrs`` run metadata (nested values become
+    JSON).
     """
-    latest = latest_by_index(records)
+    latest = latest_by_key(records)
     radii = _axis(p[3] for p in expected)
     thetas = _axis(p[2] for p in expected)
     phis = _axis(p[1] % 360.0 for p in expected)
-    shape = (len(radii), len(thetas), len(phis), len(POLARIZATIONS))
+    pols = tuple(polarizations)
+    shape = (len(radii), len(thetas), len(phis), len(pols))
 
     def full(fill: float = np.nan, extra: tuple[int, ...] = ()) -> np.ndarray:
         return np.full(shape + extra, fill)
@@ -62,14 +82,17 @@ def build_dataset(records: Iterable[PointRecord], planned_probe_m: Mapping[int, 
     index = np.full(shape, -1, dtype=np.int32)
     q = full(extra=(Q_LEN,))
     probe_true, probe_planned = full(extra=(POS_LEN,)), full(extra=(POS_LEN,))
-    for i, phi, theta, radius in expected:
+    for (i, phi, theta, radius), (k, pol) in itertools.product(expected, enumerate(pols)):
         cell = (int(np.searchsorted(radii, radius)), int(np.searchsorted(thetas, theta)),
-                int(np.searchsorted(phis, phi % 360.0)), 0)
+                int(np.searchsorted(phis, phi % 360.0)), k)
         index[cell] = i
-        probe_planned[cell] = planned_probe_m[i]
-        if reference_dbm is not None and i in reference_dbm:
-            ref[cell] = reference_dbm[i]
-        r = latest.get(i)
+        planned = _lookup(planned_probe_m, i, pol)
+        if planned is not None:
+            probe_planned[cell] = planned
+        value = None if reference_dbm is None else _lookup(reference_dbm, i, pol)
+        if value is not None:
+            ref[cell] = value
+        r = latest.get((i, pol))
         if r is None:
             continue
         status[cell] = STATUSES.index(r.status)
@@ -108,10 +131,21 @@ def build_dataset(records: Iterable[PointRecord], planned_probe_m: Mapping[int, 
     coords = {"radius_m": ("radius_m", radii, _units("m", "sampling-sphere radius")),
               "theta_deg": ("theta_deg", thetas, _units("deg", "polar angle from boresight")),
               "phi_deg": ("phi_deg", phis, _units("deg", "azimuth")),
-              "polarization": ("polarization", np.array(POLARIZATIONS),
-                               {"long_name": "probe E-field along e_theta or e_phi"}),
+              "polarization": ("polarization", np.array(pols),
+                               {"long_name": "probe E-field along e_theta (co-polar) or e_phi "
+                                "(cross-polar: the probe rolled 90 deg about boresight)"}),
               "joint": ("joint", np.arange(1, Q_LEN + 1)),
               "xyz": ("xyz", np.array(["x", "y", "z"]))}
+    if len(pols) > 1:
+        co_mw = 10.0 ** (data_vars["power_dbm"][1][..., 0] / 10.0)
+        cross = data_vars["power_dbm"][1][..., pols.index("phi")]
+        plane = DIMS[:3]
+        data_vars["total_power_dbm"] = (plane, 10.0 * np.log10(co_mw + 10.0 ** (cross / 10.0)),
+                                        _units("dBm", "co- plus cross-polar power (summed in "
+                                               "mW), where both are valid"))
+        data_vars["cross_polar_ratio_db"] = (plane, cross - data_vars["power_dbm"][1][..., 0],
+                                             _units("dB", "cross-polar (phi) minus co-polar "
+                                                    "(theta) power"))
     return xr.Dataset(data_vars, coords, attrs=_flat_attrs(attrs))
 
 
@@ -156,3 +190,23 @@ def open_dataset(path: str | Path) -> xr.Dataset:
     """Read a run's dataset fully into memory (the file is closed again)."""
     with xr.open_dataset(path, engine=NETCDF_ENGINE) as ds:
         return ds.load()
+
+
+def add_point_variables(path: str | Path,
+                        variables: Mapping[str, tuple[Mapping[int, float], str, str]],
+                        polarization: str = CO_POLARIZATION) -> Path:
+    """Add (or replace) per-point variables in a run's dataset file, atomically.
+
+    ``variables``: name -> (value by scan index, units, long_name); cells are found through the
+    dataset's ``scan_index``, points without a value are NaN.
+    """
+    ds = open_dataset(path)
+    index = ds["scan_index"].sel(polarization=polarization).values
+    for name, (values, units, long_name) in variables.items():
+        grid = np.full(index.shape, np.nan)
+        for cell in zip(*np.nonzero(index >= 0)):
+            value = values.get(int(index[cell]))
+            if value is not None:
+                grid[cell] = value
+        ds[name] = (DIMS[:3], grid, _units(units, long_name))
+    return write_dataset(ds, path)

@@ -1,7 +1,10 @@
 """Scan metrics (paper Tables V-VII): pure functions over journal records and a reference.
 
 Conventions (documented once, used everywhere):
-- Records are reduced to the effective record per index first (last wins, see journal.py).
+- Records are reduced to the effective record per index first (last wins, see journal.py),
+  among the co-polar (``"theta"``) records: a dual-polarization scan's headline metrics are
+  co-polar; its e_phi readings are summarized by ``analysis.polarization``. Timing counts
+  every measurement.
 - Only records with ``status == "measured"`` (``valid``) enter power statistics.
 - error_db = measured power_dbm - reference power_dbm, per point, in dB (power domain in dB).
   ``mae_db = mean|e|``, ``rmse_db = sqrt(mean e^2)``, ``std_db`` = population std of e
@@ -32,7 +35,13 @@ from typing import Any
 import numpy as np
 
 from raptar_twin.errors import ScenarioError
-from raptar_twin.records import PointRecord, latest_by_index, point_key
+from raptar_twin.records import (
+    POLARIZATIONS,
+    PointRecord,
+    latest_by_index,
+    latest_by_key,
+    point_key,
+)
 
 Reference = Mapping[int, float] | Mapping[tuple[float, float, float], float]
 
@@ -247,8 +256,10 @@ class TimingMetrics:
 
 
 def timing_metrics(records: Iterable[PointRecord]) -> TimingMetrics:
-    """Timing statistics over all records (any status; planning over planned points)."""
-    recs = [r for _, r in sorted(latest_by_index(records).items())]
+    """Timing statistics over all records (any status, every polarization: the lab time a
+    scan takes; planning over planned points)."""
+    recs = [r for _, r in sorted(latest_by_key(records).items(),
+                                 key=lambda kv: (kv[0][0], POLARIZATIONS.index(kv[0][1])))]
     motion = sum(r.motion_s for r in recs)
     settle = sum(r.settle_s for r in recs)
     dwell = sum(r.dwell_s for r in recs)

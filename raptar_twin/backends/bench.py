@@ -37,6 +37,7 @@ from raptar_twin.backends.protocols import (
     SpectrumAnalyzer,
 )
 from raptar_twin.errors import InstrumentError, RaptarError, ScenarioError
+from raptar_twin.records import CO_POLARIZATION, POLARIZATIONS
 from raptar_twin.scenario.grid import ScanPoint
 from raptar_twin.scenario.spec import Scenario
 
@@ -95,10 +96,14 @@ class TwinSeeding(ScanObserverBase):
         self.seed, self.robot, self.emulator = seed, robot, emulator
 
     def on_point_start(self, point: ScanPoint) -> None:
+        # A cross-polar reading draws its own stream (the co-polar one keeps the seeds it has
+        # always had, so single-polarization runs draw what they did).
+        pol = () if point.polarization == CO_POLARIZATION \
+            else (POLARIZATIONS.index(point.polarization),)
         if self.robot is not None:
-            self.robot.rng = np.random.default_rng([self.seed, 1, point.index])
+            self.robot.rng = np.random.default_rng([self.seed, 1, point.index, *pol])
         if self.emulator is not None:
-            self.emulator.rng = np.random.default_rng([self.seed, 2, point.index])
+            self.emulator.rng = np.random.default_rng([self.seed, 2, point.index, *pol])
 
 
 def build_bench(scenario: Scenario, *, robot: str = TWIN, analyzer: str = TWIN, seed: int = 0,

@@ -18,6 +18,7 @@ It never learns whether it drives the twin or the lab: everything it touches com
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -41,6 +42,7 @@ from raptar_twin.rf.validity import check_power
 from raptar_twin.scenario.grid import ScanPoint
 from raptar_twin.scenario.spec import Scenario
 
+log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class ScanOutcome:
@@ -84,24 +86,29 @@ class ScanController:
         self.probe_position = probe_position
         self.stop = stop  # set by another thread or a signal handler: stop before the next point
 
-    def run(self, skip: frozenset[int] = frozenset(), configure: bool = True) -> ScanOutcome:
+    def run(self, skip: frozenset[tuple[int, str]] = frozenset(),
+            configure: bool = True) -> ScanOutcome:
+        """Measure every point not in ``skip`` ((index, polarization) keys already settled)."""
         t_wall = time.perf_counter()
         if configure:
+            log.info("configuring the analyzer")
             self.analyzer.configure(analyzer_settings(self.scenario))
         for point in self.points:
-            if point.index in skip:
+            if point.scan_key in skip:
                 continue
             if self.stop is not None and self.stop.is_set():
                 raise ScanStopped(f"stopped before point {point.index} on request")
             record, motion = self._measure_with_recovery(point)
             self._journal(record, motion)
         records = self.journal.records
-        completeness = check_completeness(records, [p.index for p in self.points])
+        completeness = check_completeness(records, dict.fromkeys(p.index for p in self.points),
+                                          self.scenario.grid.polarizations)
         return ScanOutcome(records, completeness.complete, completeness.summary(),
                            self.clock.now_s(), time.perf_counter() - t_wall)
 
     def _journal(self, record: PointRecord, motion: PointMotion | None) -> None:
         self.journal.append(record)
+        _log_record(record)
         for obs in self.observers:
             obs.on_point(record, motion)
 
@@ -110,6 +117,9 @@ class ScanController:
         for attempt in range(1, attempts + 1):
             for obs in self.observers:
                 obs.on_point_start(point)
+            log.info("point %d (phi %g, theta %g deg, r %g m): start, attempt %d of %d",
+                     point.index, point.phi_deg, point.theta_deg, point.radius_m, attempt,
+                     attempts)
             try:
                 return self._measure(point)
             except (RobotFault, InstrumentError) as exc:
@@ -135,7 +145,8 @@ class ScanController:
         except RobotFault:  # the link is gone: where the arm stopped is unknown
             q = None
         return PointRecord(index=point.index, phi_deg=point.phi_deg, theta_deg=point.theta_deg,
-                           radius_m=point.radius_m, status="fault", reason=reason,
+                           radius_m=point.radius_m, polarization=point.polarization,
+                           status="fault", reason=reason,
                            lab_time_s=self.clock.now_s(), wall_time_utc=utc_now_iso(), q_rad=q)
 
     def _acquire(self, point: ScanPoint):
@@ -164,7 +175,7 @@ class ScanController:
 
     def _measure(self, point: ScanPoint) -> tuple[PointRecord, PointMotion | None]:
         base = {"index": point.index, "phi_deg": point.phi_deg, "theta_deg": point.theta_deg,
-                "radius_m": point.radius_m}
+                "radius_m": point.radius_m, "polarization": point.polarization}
         motion = self.planner.plan_point(point, self.robot.joint_positions())
         if not motion.reachable:
             return PointRecord(**base, status="unreachable", reason=motion.reason,
@@ -206,3 +217,17 @@ class ScanController:
             **timing,
         )
         return record, motion
+
+
+def _log_record(record: PointRecord) -> None:
+    """One line per journaled record: what an operator reads back after a lab day."""
+    if record.status == "fault":  # INFO as well: the CLI prints what stops a run
+        log.info("point %d: fault at lab %.1f s: %s", record.index, record.lab_time_s,
+                 record.reason)
+    elif record.status == "unreachable":
+        log.info("point %d: unreachable: %s", record.index, record.reason)
+    else:
+        floor = "-" if record.noise_floor_dbm is None else f"{record.noise_floor_dbm:.1f}"
+        log.info("point %d: %s, %.2f dBm (noise floor %s dBm, dwell %s s) at lab %.1f s%s",
+                 record.index, record.status, record.power_dbm, floor, record.dwell_s,
+                 record.lab_time_s, f": {record.reason}" if record.reason else "")

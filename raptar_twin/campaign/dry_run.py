@@ -71,11 +71,17 @@ def summarize(scenario: Scenario, motions: list[PointMotion]) -> dict:
         "estimated_lab_s": motion_s + len(reachable) * per_point_s,
         "motion_s": motion_s,
         "serpentine_motion_s": motion_s,
-        "unreachable": [{"index": m.point.index, "phi_deg": m.point.phi_deg,
-                         "theta_deg": m.point.theta_deg, "radius_m": m.point.radius_m,
-                         "reason": m.reason} for m in motions if not m.reachable],
+        "unreachable": [_unreachable(scenario, m) for m in motions if not m.reachable],
         "sampling": sampling_adequacy(scenario).to_json_dict(),
     }
+
+
+def _unreachable(scenario: Scenario, m: PointMotion) -> dict:
+    out = {"index": m.point.index, "phi_deg": m.point.phi_deg, "theta_deg": m.point.theta_deg,
+           "radius_m": m.point.radius_m, "reason": m.reason}
+    if len(scenario.grid.polarizations) > 1:  # one entry per measurement that cannot be made
+        out["polarization"] = m.point.polarization
+    return out
 
 
 def plan(scenario: Scenario, *, planner: str | None = None, seed: int | None = 0,

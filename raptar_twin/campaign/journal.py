@@ -9,7 +9,9 @@ Reading checks what a hand edit or a stray paste would break, each refusal namin
 the field: the checksum each line carries (layout version 2; version 1 journals predate it), the
 coordinates against the grid point the index names (the grid of the run's scenario copy; an
 index past it, with ``[grid.refine]``, against the refinement lattice), and
-that only a ``"fault"`` record is followed by another record for its point (what resume does).
+that only a ``"fault"`` record is followed by another record for its measurement, the
+(index, polarization) pair (what resume does), and that the polarization is one the run's grid
+measures.
 Blank lines are skipped. The writer refuses the same second record: what it writes, the reader
 accepts.
 """
@@ -30,13 +32,17 @@ from raptar_twin.errors import ScenarioError
 from raptar_twin.files import fsync_dir, write_json_atomic, write_text_atomic
 from raptar_twin.records import (
     CHECKSUM_FIELD,
+    CO_POLARIZATION,
+    POLARIZATIONS,
     POS_LEN,
     Q_LEN,
     TERMINAL_STATUSES,
     PointRecord,
     done_indices,
-    latest_by_index,
+    done_keys,
+    latest_by_key,
     point_key,
+    point_label,
     verify_checksum,
 )
 from raptar_twin.scenario.spec import scenario_text_hash
@@ -91,9 +97,10 @@ def read_journal(path: str | os.PathLike[str], points: Sequence[ScanPoint] | Non
     expected = None if points is None else {
         p.index: point_key(p.phi_deg, p.theta_deg, p.radius_m) for p in points}
     refined = _RefinedCheck(grid, len(points)) if grid is not None and grid.refine else None
+    polarizations = None if grid is None else grid.polarizations
     data = path.read_bytes() if path.exists() else b""
     records: list[PointRecord] = []
-    settled_at: dict[int, int] = {}  # index -> line of its terminal record
+    settled_at: dict[tuple[int, str], int] = {}  # (index, polarization) -> its terminal line
     pos = 0
     line_no = 0
     while pos < len(data):
@@ -123,15 +130,20 @@ def read_journal(path: str | os.PathLike[str], points: Sequence[ScanPoint] | Non
                 refined.check(record)
             elif expected is not None:
                 _check_grid_point(record, expected)
+            if polarizations is not None and record.polarization not in polarizations:
+                raise ScenarioError("<record>", "polarization", f"{record.polarization!r} is not "
+                                    "measured by the run's grid (polarizations: "
+                                    + ", ".join(polarizations) + ")")
             verify_checksum(parsed, record, str(path), required=require_checksum)
         except ScenarioError as exc:
             raise ScenarioError(str(path), f"line {line_no}.{exc.field}", exc.problem) from None
-        if record.index in settled_at:
-            raise ScenarioError(str(path), f"line {line_no}.index", f"point {record.index} was "
-                                f"already settled (line {settled_at[record.index]}); only a "
-                                "fault record is followed by another record for its point")
+        if record.scan_key in settled_at:
+            raise ScenarioError(str(path), f"line {line_no}.index",
+                                f"point {point_label(record.scan_key)} was already settled "
+                                f"(line {settled_at[record.scan_key]}); only a fault record is "
+                                "followed by another record for its point")
         if record.status in TERMINAL_STATUSES:
-            settled_at[record.index] = line_no
+            settled_at[record.scan_key] = line_no
         records.append(record)
         pos = newline + 1
     return JournalContents(tuple(records), pos, None)
@@ -224,13 +236,15 @@ def _check_grid_point(record: PointRecord,
 @dataclass(frozen=True)
 class ResumeState:
     """Result of :meth:`Journal.resume`: the open journal, what it already holds, what was done
-    to it (a dropped torn tail is kept as text so the CLI can report it)."""
+    to it (a dropped torn tail is kept as text so the CLI can report it). ``done_keys``: the
+    settled (index, polarization) measurements; ``done_indices``: the co-polar ones' indices."""
 
     journal: Journal
     records: tuple[PointRecord, ...]
     done_indices: frozenset[int]
     torn_tail: str | None
     dropped_bytes: int
+    done_keys: frozenset[tuple[int, str]] = frozenset()
 
 
 class Journal:
@@ -245,7 +259,7 @@ class Journal:
         self.path = run_dir / JOURNAL_NAME
         self._fh = fh
         self._records: list[PointRecord] = list(records)
-        self._settled = set(done_indices(records))
+        self._settled = set(done_keys(records))
 
     # -- construction --------------------------------------------------------------------
 
@@ -312,7 +326,8 @@ class Journal:
         journal = cls(run_dir, fh, contents.records)
         return ResumeState(journal=journal, records=contents.records,
                            done_indices=done_indices(contents.records),
-                           torn_tail=contents.torn_tail, dropped_bytes=dropped)
+                           torn_tail=contents.torn_tail, dropped_bytes=dropped,
+                           done_keys=done_keys(contents.records))
 
     # -- writing -------------------------------------------------------------------------
 
@@ -325,15 +340,16 @@ class Journal:
         """Append one record as one line; returns only after the line is on disk (fsync)."""
         if self._fh.closed:
             raise ValueError(f"{self.path}: journal is closed")
-        if record.index in self._settled:  # the reader would refuse the journal from here on
-            raise ValueError(f"{self.path}: point {record.index} is already settled; only a "
-                             "fault record is followed by another record for its point")
+        if record.scan_key in self._settled:  # the reader would refuse the journal from here on
+            raise ValueError(f"{self.path}: point {point_label(record.scan_key)} is already "
+                             "settled; only a fault record is followed by another record for "
+                             "its point")
         self._fh.write((record.to_json() + "\n").encode("utf-8"))
         self._fh.flush()
         os.fsync(self._fh.fileno())
         self._records.append(record)
         if record.status in TERMINAL_STATUSES:
-            self._settled.add(record.index)
+            self._settled.add(record.scan_key)
 
     def update_meta(self, updates: Mapping[str, Any]) -> dict[str, Any]:
         """Merge ``updates`` into meta.json (atomically); the scenario hash cannot change."""
@@ -457,16 +473,21 @@ def _csv_cell(value: Any) -> str:
 
 
 def export_scan_csv(records: Iterable[PointRecord], path: str | os.PathLike[str]) -> Path:
-    """Write the effective record per index (sorted by index) as scan.csv, atomically."""
+    """Write the effective record per measurement (sorted by index, co-polar first) as
+    scan.csv, atomically; a run that measured another polarization gets a last
+    ``polarization`` column."""
+    latest = latest_by_key(records)
+    dual = any(p != CO_POLARIZATION for _, p in latest)
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(SCAN_CSV_COLUMNS)
-    for _, r in sorted(latest_by_index(records).items()):
+    writer.writerow(SCAN_CSV_COLUMNS + (("polarization",) if dual else ()))
+    for (_, pol), r in sorted(latest.items(), key=lambda kv: (kv[0][0],
+                                                              POLARIZATIONS.index(kv[0][1]))):
         probe = r.probe_position_true_m or (None,) * POS_LEN
         q = r.q_rad or (None,) * Q_LEN
         row = [r.index, r.phi_deg, r.theta_deg, r.radius_m, r.power_dbm, r.status, r.valid,
                r.reason, r.lab_time_s, r.wall_time_utc, r.motion_s, r.settle_s, r.dwell_s,
                r.acquire_s, r.planning_ms, r.planner, r.path_length_rad, r.home_fallback,
-               r.noise_floor_dbm, *probe, *q]
+               r.noise_floor_dbm, *probe, *q, *((pol,) if dual else ())]
         writer.writerow([_csv_cell(v) for v in row])
     return write_text_atomic(path, buf.getvalue())

@@ -6,6 +6,8 @@ deterministic function of the scenario (its own planner, seed 0), computed on fi
 cached per scenario text, never at load time (``validate`` stays fast). Indices are the grid
 keys in every order, so journals, completeness and resume do not depend on the tour; a run
 stores its visiting order in ``meta.json`` (``scan_order``) and a resumed run continues that one.
+With several polarizations each visited point is measured in all of them back to back
+(``scenario.grid.measurements``); the stored order lists each grid index once.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from raptar_twin.errors import ScenarioError
-from raptar_twin.scenario.grid import ScanPoint, scan_points
+from raptar_twin.scenario.grid import ScanPoint, measurements, scan_points
 from raptar_twin.scenario.spec import Scenario
 
 META_KEY = "scan_order"
@@ -21,7 +23,12 @@ _TOURS: dict[str, tuple[ScanPoint, ...]] = {}
 
 
 def visiting_order(scenario: Scenario) -> tuple[ScanPoint, ...]:
-    """The grid points of ``scenario`` in the order the scan visits them."""
+    """The measurements of ``scenario`` (grid points, each in its polarizations) in the order
+    the scan makes them."""
+    return measurements(_point_order(scenario), scenario.grid.polarizations)
+
+
+def _point_order(scenario: Scenario) -> tuple[ScanPoint, ...]:
     points = scan_points(scenario.grid)
     if scenario.grid.order != "optimized":
         return points
@@ -36,15 +43,18 @@ def visiting_order(scenario: Scenario) -> tuple[ScanPoint, ...]:
 
 
 def serpentine_points(scenario: Scenario) -> tuple[ScanPoint, ...]:
-    """The grid points of ``scenario`` in serpentine order (what ``plan`` compares against)."""
+    """The measurements of ``scenario`` in serpentine order (what ``plan`` compares against)."""
     from dataclasses import replace
 
-    return scan_points(replace(scenario.grid, order="serpentine"))
+    return measurements(scan_points(replace(scenario.grid, order="serpentine")),
+                        scenario.grid.polarizations)
 
 
 def order_meta(scenario: Scenario, points: Sequence[ScanPoint]) -> dict:
     """The ``meta.json`` entry of a visiting order (none for the index-order ones)."""
-    return {META_KEY: [p.index for p in points]} if scenario.grid.order == "optimized" else {}
+    if scenario.grid.order != "optimized":
+        return {}
+    return {META_KEY: list(dict.fromkeys(p.index for p in points))}
 
 
 def stored_order(scenario: Scenario, meta: dict, source: str) -> tuple[ScanPoint, ...]:
@@ -53,6 +63,10 @@ def stored_order(scenario: Scenario, meta: dict, source: str) -> tuple[ScanPoint
     stored = meta.get(META_KEY)
     if stored is None:
         return visiting_order(scenario)
+    return measurements(_stored_points(scenario, stored, source), scenario.grid.polarizations)
+
+
+def _stored_points(scenario: Scenario, stored, source: str) -> tuple[ScanPoint, ...]:
     points = scan_points(scenario.grid)
     if (not isinstance(stored, list) or not all(type(i) is int for i in stored)
             or sorted(stored) != list(range(len(points)))):

@@ -10,16 +10,18 @@ journal intact, and anything worth telling the user comes back in :attr:`RunResu
 
 from __future__ import annotations
 
+import logging
+import math
 import threading
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from raptar_twin.backends.bench import TWIN, Bench, build_bench
 from raptar_twin.backends.protocols import ScanObserver
-from raptar_twin.campaign import rundir
+from raptar_twin.campaign import provenance, rundir
 from raptar_twin.campaign.journal import (
     JOURNAL_NAME,
     META_NAME,
@@ -39,16 +41,18 @@ from raptar_twin.errors import (
     ScenarioError,
 )
 from raptar_twin.records import (
+    CO_POLARIZATION,
     Completeness,
     PointRecord,
     check_completeness,
-    utc_now_iso,
+    point_key,
 )
 from raptar_twin.scenario.spec import Scenario, load_scenario
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
+log = logging.getLogger(__name__)
 RUNS_ROOT = "runs"
 RRD_NAME = "run.rrd"
 #: The keys of ``run --json`` (and of :attr:`RunResult.summary`), in order.
@@ -80,7 +84,8 @@ class RunResult:
     @property
     def completeness(self) -> Completeness:
         return check_completeness(self.records, expected_indices(self.scenario.grid,
-                                                                 self.records))
+                                                                 self.records),
+                                  self.scenario.grid.polarizations)
 
     @property
     def summary(self) -> dict[str, Any]:
@@ -103,7 +108,9 @@ class RunResult:
         return open_dataset(path)
 
     def figures(self) -> dict[str, Figure]:
-        """The report's plots as matplotlib Figures, keyed by their file stem."""
+        """The report's plots as matplotlib Figures, keyed by their file stem (with several
+        radii also ``convergence``)."""
+        from raptar_twin.analysis.convergence import convergence_figure
         from raptar_twin.analysis.metrics import compute_scan_metrics
         from raptar_twin.analysis.report import report_figures
 
@@ -111,7 +118,19 @@ class RunResult:
         metrics = compute_scan_metrics(self.records, reference,
                                        expected=len(journaled_points(self.scenario.grid,
                                                                      self.records)))
-        return report_figures(self.records, reference, metrics)
+        figures = report_figures(self.records, reference, metrics)
+        convergence = self.convergence
+        if convergence is not None:
+            figures["convergence"] = convergence_figure(convergence)
+        return figures
+
+    @property
+    def convergence(self) -> Any:
+        """The radius convergence of the measured pattern at the scenario's threshold
+        (``RadiusConvergence``; None for a single-radius run)."""
+        from raptar_twin.analysis.convergence import radius_convergence
+
+        return radius_convergence(self.records, self.scenario.analysis.convergence_threshold_db)
 
 
 def default_run_dir(scenario_name: str, root: str | Path = RUNS_ROOT) -> Path:
@@ -134,31 +153,67 @@ def open_run(run_dir: str | Path) -> RunResult:
     return RunResult(run_dir, scenario, records, metrics, meta, _lab_end_s(records))
 
 
-def report_run(run_dir: str | Path, reference_csv: str | Path | None = None, *,
-               min_reference_coverage: float = 1.0) -> RunResult:
+def report_run(run_dir: str | Path, reference: str | Path | None = None, *,
+               reference_type: str = "auto", min_reference_coverage: float = 1.0,
+               convergence_threshold_db: float | None = None,
+               reference_at: str = "commanded") -> RunResult:
     """Recompute scan.csv, metrics.json, the plots and report.md of a run directory, optionally
-    against an external reference CSV, which must cover at least ``min_reference_coverage`` of
-    the measured points. Everything is checked (meta, the scenario copy's hash, the journal,
-    the reference file and its coverage) before anything is rewritten."""
-    from raptar_twin.analysis.reference_csv import load_reference_csv
+    against an external reference file, which must cover at least ``min_reference_coverage``
+    of the measured points.
 
+    ``reference``: a power CSV, another run's ``run.nc``, or a far-field export (CST ASCII,
+    HFSS report CSV or ``.ffd``, a pattern CSV) of the DUT, which becomes the expected
+    received power at each of the run's nominal poses through the twin's free-space link
+    (the scenario's probe, polarization and chain); ``reference_type`` (see
+    :data:`~raptar_twin.analysis.reference_files.REFERENCE_TYPES`, ``"auto"``: detected)
+    overrides the detection. ``convergence_threshold_db``: the radius-convergence threshold
+    (default: the scenario's ``[analysis] convergence_threshold_db``). Everything is checked
+    (meta, the scenario copy's hash, the journal, the reference file and its coverage, the
+    threshold) before anything is rewritten. ``reference_at``: ``"commanded"`` (the grid
+    poses) or ``"executed"`` (the twin's reference at the probe poses of the journaled joints,
+    :func:`~raptar_twin.campaign.rundir.executed_reference_powers`; not with an external
+    reference, which is given at the grid's coordinates)."""
+    from raptar_twin.analysis.reference_files import load_reference_file
+
+    if reference_at not in rundir.REFERENCE_AT:
+        raise ScenarioError("<report>", "reference_at", f"must be one of "
+                            f"{', '.join(rundir.REFERENCE_AT)}, got {reference_at!r}")
+    if reference_at == "executed" and reference is not None:
+        raise ScenarioError("<report>", "reference_at", "executed needs the twin's reference; "
+                            "an external reference is given at the grid's coordinates")
+
+    if convergence_threshold_db is not None and not (
+            isinstance(convergence_threshold_db, (int, float))
+            and math.isfinite(convergence_threshold_db) and convergence_threshold_db > 0):
+        raise ScenarioError("<report>", "convergence_threshold_db", "must be a finite number "
+                            f"> 0 dB, got {convergence_threshold_db!r}")
     run = open_run(run_dir)
-    reference, notes = None, ()
-    if reference_csv is not None:
-        reference = load_reference_csv(reference_csv)
-        matched, measured = _check_reference_coverage(run.records, reference, str(reference_csv),
+    powers, source, notes = None, None, ()
+    if reference is not None:
+        loaded = load_reference_file(reference, reference_type, freq_hz=run.scenario.rf.freq_hz)
+        powers = loaded.powers_dbm
+        if loaded.pattern is not None:
+            points = journaled_points(run.scenario.grid, run.records)
+            by_index = rundir.reference_powers(run.scenario, points, dut_pattern=loaded.pattern)
+            powers = {point_key(p.phi_deg, p.theta_deg, p.radius_m): by_index[p.index]
+                      for p in points}
+        matched, measured = _check_reference_coverage(run.records, powers, str(reference),
                                                       min_reference_coverage)
-        notes = (f"{reference_csv}: covers {matched} of {measured} measured points",)
-    metrics = rundir.finish_run(run.run_dir, run.scenario, reference=reference,
-                                external=reference is not None)
+        source = loaded.to_json_dict()
+        notes = (f"{reference}: {loaded.description}; covers {matched} of {measured} measured "
+                 "points",)
+    metrics = rundir.finish_run(run.run_dir, run.scenario, reference=powers,
+                                external=powers is not None, reference_source=source,
+                                convergence_threshold_db=convergence_threshold_db,
+                                reference_at=reference_at)
     return RunResult(run.run_dir, run.scenario, run.records, metrics, run.meta, run.lab_s,
                      notes=notes)
 
 
 def reference_coverage(records: Iterable[PointRecord],
                        reference: dict[tuple[float, float, float], float]) -> tuple[int, int]:
-    """(measured points the reference has a power for, measured points)."""
-    measured = [r for r in records if r.valid]
+    """(measured points the reference has a power for, measured points), co-polar readings."""
+    measured = [r for r in records if r.valid and r.polarization == CO_POLARIZATION]
     return sum(r.key in reference for r in measured), len(measured)
 
 
@@ -185,7 +240,8 @@ def run_campaign(scenario: Scenario, bench: Bench | None = None, *, out: str | P
                  analyzer: str = TWIN, rrd: bool = True, view: bool = False,
                  serve_viewer: bool = False, announce: Callable[[str], None] | None = None,
                  observers: Iterable[ScanObserver] = (), progress: bool | None = None,
-                 stop: threading.Event | None = None) -> RunResult:
+                 stop: threading.Event | None = None,
+                 invocation: Mapping[str, Any] | None = None) -> RunResult:
     """Run ``scenario`` into ``out`` (default :func:`default_run_dir`) and return the result.
 
     ``bench``: the backends to drive; when None they are built from ``robot`` / ``analyzer``
@@ -198,11 +254,24 @@ def run_campaign(scenario: Scenario, bench: Bench | None = None, *, out: str | P
     before the scan starts. ``progress``: a progress bar (None: when someone watches, see
     :mod:`raptar_twin.campaign.observers`). ``stop``: when set (from another thread, a signal
     handler), the scan stops before its next point with :class:`~raptar_twin.errors.ScanStopped`
-    and the journal intact.
+    and the journal intact; an ``exit_code`` attribute on it is the exit code meta.json records
+    for the stop (the CLI's signal handler sets 130 or 143). ``invocation``: what started the
+    run, for meta.json (the CLI passes its command line); by default this call and its
+    arguments. meta.json gets one session per start or resumption, with its backends, the
+    analyzer's identity and settings read back, and how it ended (see
+    :mod:`raptar_twin.campaign.provenance`).
     """
     run_dir = Path(out) if out is not None else default_run_dir(scenario.name)
     if resume and out is None:
         raise ScenarioError("<run>", "out", "resuming needs the run directory to continue")
+    observers = tuple(observers)
+    session = provenance.RunSession(invocation if invocation is not None else
+                                    provenance.api_invocation("raptar_twin.run_campaign", {
+                                        "scenario": scenario.source, "bench": bench is not None,
+                                        "out": out, "resume": resume, "seed": seed, "day": day,
+                                        "robot": robot, "analyzer": analyzer, "rrd": rrd,
+                                        "view": view, "serve_viewer": serve_viewer,
+                                        "observers": len(observers)}))
     owned = bench is None
     if owned:
         seed, day, q_init, lab_start_s = _resume_point(run_dir, seed, day) if resume \
@@ -212,15 +281,29 @@ def run_campaign(scenario: Scenario, bench: Bench | None = None, *, out: str | P
     try:
         wall_s, lab_s, notes = _scan(scenario, bench, run_dir, resume=resume, seed=seed, day=day,
                                      rrd=rrd, view=view, serve_viewer=serve_viewer,
-                                     announce=announce, observers=tuple(observers),
-                                     progress=progress, stop=stop)
+                                     announce=announce, observers=observers,
+                                     progress=progress, stop=stop, session=session)
+        records = read_journal(run_dir / JOURNAL_NAME).records
+        # Recorded before the report, so that run.nc carries the session's end as well.
+        session.end(provenance.exit_of(None, measured=any(r.valid for r in records)))
         metrics = rundir.finish_run(run_dir, scenario)
+    except BaseException as exc:
+        _end_quietly(session, provenance.exit_of(exc, stop))
+        raise
     finally:
         if owned:
             bench.close()
-    records = read_journal(run_dir / JOURNAL_NAME).records
     return RunResult(run_dir, scenario, records, metrics, load_meta(run_dir), lab_s, wall_s,
                      notes)
+
+
+def _end_quietly(session: provenance.RunSession, exit_record: dict) -> None:
+    """Record a failed session's end without hiding the failure behind a second one."""
+    try:
+        session.end(exit_record)
+    except (OSError, RaptarError) as exc:
+        log.warning("%s: could not record the session's end (%s): %s", session.run_dir,
+                    exit_record.get("status"), exc)
 
 
 def _resume_point(run_dir: Path, seed: int, day: int):
@@ -236,9 +319,9 @@ def _resume_point(run_dir: Path, seed: int, day: int):
 def _scan(scenario: Scenario, bench: Bench, run_dir: Path, *, resume: bool, seed: int, day: int,
           rrd: bool, view: bool, observers: tuple[ScanObserver, ...], progress: bool | None,
           serve_viewer: bool = False, announce: Callable[[str], None] | None = None,
-          stop: threading.Event | None = None):
+          stop: threading.Event | None = None, session: provenance.RunSession):
     """The scan loop inside the run directory; returns (wall_s, lab_s, notes)."""
-    from raptar_twin.campaign.controller import ScanController
+    from raptar_twin.campaign.controller import ScanController, analyzer_settings
     from raptar_twin.campaign.observers import ScanProgress
     from raptar_twin.motion.planner import MotionPlanner
 
@@ -254,15 +337,31 @@ def _scan(scenario: Scenario, bench: Bench, run_dir: Path, *, resume: bool, seed
         points = visiting_order(scenario)
     # With [grid.refine] the budget counts too: status and the progress bar show an upper bound.
     planned = len(points) + (scenario.grid.refine.budget_points if scenario.grid.refine else 0)
+    first = session.entry("start", bench.description, 0)
+    # The top level describes the start (and, once ended, the latest exit); ``sessions`` the
+    # start and every resumption, each with its own backends.
     meta = {"scenario": scenario.name, "points": planned, "seed": seed, "day": day,
-            "backends": bench.description, "rig": bench.rig, "versions": rundir.versions(),
-            "started_utc": utc_now_iso(), **order_meta(scenario, points)}
+            "backends": bench.description, "rig": bench.rig, "versions": first["versions"],
+            "project": first["project"], "invocation": first["invocation"],
+            "started_utc": first["started_utc"], "ended_utc": None, "exit": first["exit"],
+            "sessions": [first], **order_meta(scenario, points)}
     recorder = _recorder(bench, run_dir, rrd, view, serve_viewer, reference) \
         if (rrd or view or serve_viewer) else None
     if recorder is not None and recorder.served_urls is not None and announce is not None:
         grpc_url, web_url = recorder.served_urls
         announce(f"viewer: open {web_url} in a browser, or run `rerun --connect {grpc_url}`")
     opened = rundir.open_journal(scenario, run_dir, meta, resume)
+    try:
+        if resume:
+            session.begin_resumption(run_dir, bench.description, len(opened.done))
+        else:
+            session.begun_with(run_dir, meta)
+    except BaseException:
+        opened.journal.close()
+        raise
+    log.info("%s: %s %s, %d of %d points done, robot %s, analyzer %s", run_dir,
+             "resuming" if resume else "starting", scenario.name, len(opened.done), planned,
+             bench.description.get("robot"), bench.description.get("analyzer"))
     if bench.faults is not None:  # faults already met in an earlier session do not fire again
         bench.faults.replay(opened.journal.records)
     notes = (f"{run_dir}: {opened.note}",) if opened.note else ()
@@ -277,7 +376,9 @@ def _scan(scenario: Scenario, bench: Bench, run_dir: Path, *, resume: bool, seed
                                 watching, probe_position=bench.probe_position_m
                                 if bench.pose_source is not None else None, stop=stop)
     try:
-        outcome = controller.run(skip=opened.done)
+        bench.analyzer.configure(analyzer_settings(scenario))
+        session.record_analyzer(bench.analyzer)  # its identity and the settings it reports
+        outcome = controller.run(skip=opened.done, configure=False)
         if scenario.grid.refine is not None:
             outcome = _refine(scenario, controller, opened.journal, stop, outcome.wall_s)
     except (RobotFault, InstrumentError) as exc:
@@ -305,7 +406,8 @@ def _refine(scenario: Scenario, base: Any, journal: Any, stop: threading.Event |
                        journal, base.observers, probe_position=base.probe_position,
                        stop=stop).run(configure=False)
     records = journal.records
-    completeness = check_completeness(records, expected_indices(scenario.grid, records))
+    completeness = check_completeness(records, expected_indices(scenario.grid, records),
+                                      scenario.grid.polarizations)
     return ScanOutcome(records, completeness.complete, completeness.summary(),
                        base.clock.now_s(), wall_before_s + time.perf_counter() - t_wall)
 

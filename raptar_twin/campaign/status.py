@@ -3,7 +3,9 @@
 :func:`run_status` only reads: meta.json, the scenario copy and the journal (a torn last line,
 a write in progress, is ignored), and asks the journal's lock whether a process holds it. The
 remaining time is extrapolated from the points settled so far: lab time per point from the
-journal's lab timeline, wall time per point from its wall-clock stamps.
+journal's lab timeline, wall time per point from its wall-clock stamps. The exit is the one
+meta.json's last session recorded; a session still marked ``"running"`` whose journal no process
+holds was killed (or crashed) before it could record its end: ``"killed"``.
 """
 
 from __future__ import annotations
@@ -15,8 +17,9 @@ from pathlib import Path
 from typing import Any
 
 from raptar_twin.campaign.journal import JOURNAL_NAME, load_meta, read_journal
+from raptar_twin.campaign.provenance import last_exit
 from raptar_twin.campaign.rundir import METRICS_NAME
-from raptar_twin.records import TERMINAL_STATUSES, PointRecord, latest_by_index
+from raptar_twin.records import TERMINAL_STATUSES, PointRecord, latest_by_key
 
 #: Wall-clock rate from the most recent settled points only (a resumed run restarts the clock).
 WALL_RATE_POINTS = 20
@@ -38,6 +41,9 @@ class RunStatus:
     lab_elapsed_s: float
     lab_left_s: float | None
     wall_left_s: float | None
+    sessions: int = 0
+    exit_status: str | None = None  # None: a run made before sessions were recorded
+    exit_code: int | None = None
 
     def to_json_dict(self) -> dict[str, Any]:
         last = None if self.last is None else {
@@ -48,6 +54,8 @@ class RunStatus:
                 "settled": self.settled, "measured": self.measured, "running": self.running,
                 "finished": self.finished, "lab_elapsed_s": self.lab_elapsed_s,
                 "lab_left_s": self.lab_left_s, "wall_left_s": self.wall_left_s,
+                "sessions": self.sessions, "exit_status": self.exit_status,
+                "exit_code": self.exit_code,
                 "faults": [{"index": r.index, "lab_time_s": r.lab_time_s, "reason": r.reason}
                            for r in self.faults], "last": last}
 
@@ -86,18 +94,24 @@ def run_status(run_dir: str | Path) -> RunStatus:
     records = list(read_journal(journal).records)
     points = int(meta.get("points", 0))
     settled = [r for r in records if r.status in TERMINAL_STATUSES]
-    latest = latest_by_index(records)
+    latest = latest_by_key(records)  # every (point, polarization) measurement
     done = sum(r.status in TERMINAL_STATUSES for r in latest.values())
     lab_elapsed_s = max((r.lab_time_s for r in records), default=0.0)
     left = max(points - done, 0)
     lab_left = lab_elapsed_s / done * left if done else None
     wall_rate = _wall_per_point_s(settled)
+    running = _locked_by_another_process(journal)
+    exit_record = last_exit(meta)
+    exit_status = None if exit_record is None else exit_record.get("status")
+    if exit_status == "running" and not running:
+        exit_status = "killed"
     return RunStatus(
         run_dir=run_dir, scenario=str(meta.get("scenario", "?")), points=points, settled=done,
         measured=sum(r.valid for r in latest.values()),
         faults=tuple(r for r in records if r.status == "fault"),
         last=records[-1] if records else None,
-        running=_locked_by_another_process(journal),
+        running=running, sessions=len(meta.get("sessions") or ()), exit_status=exit_status,
+        exit_code=None if exit_record is None else exit_record.get("exit_code"),
         finished=(run_dir / METRICS_NAME).exists() and left == 0,
         lab_elapsed_s=lab_elapsed_s, lab_left_s=lab_left,
         wall_left_s=None if wall_rate is None else wall_rate * left)

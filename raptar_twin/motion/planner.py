@@ -66,20 +66,22 @@ class MotionPlanner:
             planner=planner or scenario.planning.planner,
             timeout_s=scenario.planning.timeout_s,
             seed=seed,
+            edge_certifier=self.checker.certify_edge,
         )
 
     def probe_position(self, q: np.ndarray) -> np.ndarray:
         return self.scene.fk(q)[1][:3, 3]
 
     def target(self, point: ScanPoint) -> np.ndarray:
-        return probe_pose(self.T_centre, point.phi_deg, point.theta_deg, point.radius_m)
+        return probe_pose(self.T_centre, point.phi_deg, point.theta_deg, point.radius_m,
+                          point.roll_deg)
 
     def plan_point(self, point: ScanPoint, q_start) -> PointMotion:
         q_start = np.asarray(q_start, dtype=float)
         T = self.target(point)
         ik = self.ik.solve(T, q_start)
         if not ik.admissible:
-            return PointMotion(point, T, ik, None, None, ik.reason)
+            return PointMotion(point, T, ik, None, None, _for_roll(point, ik.reason))
         failures = []
         for goal in ik.admissible:
             try:
@@ -90,8 +92,8 @@ class MotionPlanner:
             trajectory = time_parameterize(plan.waypoints_rad, self.profile,
                                            scaling=self.scenario.robot.scaling)
             return PointMotion(point, T, ik, plan, trajectory, None)
-        return PointMotion(point, T, ik, None, None,
-                           f"planning failed for {len(failures)} admissible goals: {failures[0]}")
+        return PointMotion(point, T, ik, None, None, _for_roll(
+            point, f"planning failed for {len(failures)} admissible goals: {failures[0]}"))
 
     def plan_to(self, q_start, q_goal) -> tuple[PlanResult, TimedTrajectory]:
         """A plain joint-space move (e.g. back home at the end of a scan)."""
@@ -99,3 +101,10 @@ class MotionPlanner:
                                   np.asarray(q_goal, float), self.home_q)
         return plan, time_parameterize(plan.waypoints_rad, self.profile,
                                        scaling=self.scenario.robot.scaling)
+
+
+def _for_roll(point: ScanPoint, reason: str | None) -> str | None:
+    """An unreachable rolled pose says so: the same point may be reachable unrolled."""
+    if reason is None or point.roll_deg == 0.0:
+        return reason
+    return f"{point.polarization} polarization (probe rolled {point.roll_deg:g} deg): {reason}"

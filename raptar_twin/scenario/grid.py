@@ -9,25 +9,60 @@ in place at the pole, which the published point counts include.
 motion-optimal order (``raptar_twin.campaign.order``), which needs IK and so lives above this
 layer. The index stays the point's grid key either way: the journal names points by it, and
 reading a journal never needs the tour.
+
+With ``[grid] polarizations = ["theta", "phi"]`` each point is measured twice, back to back
+(:func:`measurements`): the probe's E-field along e_theta, then, rolled 90 deg about its
+boresight, along e_phi. Both readings of a point are then seconds apart, so DUT drift and
+chain drift do not enter their ratio (the cross-polar level), and the roll is a short wrist
+move at the same position; alternating which polarization comes first point by point lets
+the next point start from the roll the last one ended in. A (point, polarization) pair is one
+measurement: its key is (index, polarization).
 """
 
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from raptar_twin.geometry import make_transform, probe_pose
+from raptar_twin.records import CO_POLARIZATION
 from raptar_twin.scenario.spec import GridSpec, Scenario
+
+#: Probe roll about its boresight that puts its E-field along each polarization's unit vector.
+POLARIZATION_ROLL_DEG: dict[str, float] = {"theta": 0.0, "phi": 90.0}
 
 
 @dataclass(frozen=True)
 class ScanPoint:
-    index: int  # position in scan order, the journal key
+    index: int  # position in scan order, the journal key (with the polarization)
     phi_deg: float
     theta_deg: float
     radius_m: float
+    polarization: str = CO_POLARIZATION
+
+    @property
+    def scan_key(self) -> tuple[int, str]:
+        return (self.index, self.polarization)
+
+    @property
+    def roll_deg(self) -> float:
+        return POLARIZATION_ROLL_DEG[self.polarization]
+
+
+def measurements(points: Sequence[ScanPoint],
+                 polarizations: Sequence[str]) -> tuple[ScanPoint, ...]:
+    """Each point in every polarization, back to back, the polarization order alternating from
+    one point to the next (see module doc); the points themselves when only the co-polar one."""
+    if tuple(polarizations) == (CO_POLARIZATION,):
+        return tuple(points)
+    out: list[ScanPoint] = []
+    for k, point in enumerate(points):
+        pols = polarizations if k % 2 == 0 else polarizations[::-1]
+        out.extend(replace(point, polarization=p) for p in pols)
+    return tuple(out)
 
 
 def scan_points(grid: GridSpec) -> tuple[ScanPoint, ...]:
@@ -99,7 +134,10 @@ def sphere_centre_transform(scenario: Scenario) -> np.ndarray:
 
 
 def nominal_probe_poses(scenario: Scenario, points=None) -> list[np.ndarray]:
-    """Nominal probe aperture targets (base frame) for the scenario's grid."""
+    """Nominal probe aperture targets (base frame) for the scenario's grid, each rolled for its
+    point's polarization."""
     T_centre = sphere_centre_transform(scenario)
     pts = scan_points(scenario.grid) if points is None else points
-    return [probe_pose(T_centre, p.phi_deg, p.theta_deg, p.radius_m) for p in pts]
+    return [probe_pose(T_centre, p.phi_deg, p.theta_deg, p.radius_m,
+                       POLARIZATION_ROLL_DEG[getattr(p, "polarization", CO_POLARIZATION)])
+            for p in pts]

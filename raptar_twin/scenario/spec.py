@@ -29,6 +29,7 @@ from raptar_twin.analyzer_limits import (
 from raptar_twin.arm import HOME_Q_RAD
 from raptar_twin.arm import PROFILES as ROBOT_PROFILES
 from raptar_twin.errors import ScenarioError, unknown_choice
+from raptar_twin.records import CO_POLARIZATION, POLARIZATIONS
 from raptar_twin.rf.config import RfConfig, rf_config_from_mapping
 
 
@@ -111,6 +112,8 @@ class GridSpec:
     order: str = "serpentine"
     phi_start_deg: float = 0.0
     refine: RefineSpec | None = None  # None: the base grid only
+    # Probe polarizations measured at every point ("theta" first: the co-polar reading).
+    polarizations: tuple[str, ...] = (CO_POLARIZATION,)
 
     @property
     def point_count(self) -> int:
@@ -234,12 +237,20 @@ class PlacementSpec:
     bracket_tolerance_m: float = 0.002
     bracket_tolerance_deg: float = 1.0
     bracket_error_per_day: bool = True
+    # Which of the possible as-built brackets the rig has, when it is drawn once for the rig.
+    bracket_seed: int = 0
     probe_roll_tolerance_deg: float = 0.0
     dut_position_tolerance_m: float = 0.0
     dut_angle_tolerance_deg: float = 0.0
     manual_position_sigma_m: float = 0.0
     manual_pointing_sigma_deg: float = 0.0
     manual_roll_sigma_deg: float = 0.0
+    # Known as-built values (a calibrated profile, or a test's hidden truth) instead of draws:
+    # the bracket's error (flange frame, m; Z-Y-X Euler added to the nominal angles, deg) and a
+    # DUT displacement (world frame, m) on top of the day's re-seating.
+    bracket_error_m: tuple[float, float, float] | None = None
+    bracket_error_deg: tuple[float, float, float] | None = None
+    dut_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     @property
     def manual(self) -> bool:
@@ -467,6 +478,15 @@ class SamplingSpec:
 
 
 @dataclass(frozen=True)
+class AnalysisSpec:
+    """How a run is analysed (``[analysis]``): ``convergence_threshold_db`` is the MAE of the
+    peak-normalized difference between adjacent radii below which the distribution counts as
+    no longer changing (``analysis.convergence``)."""
+
+    convergence_threshold_db: float = 0.5
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str
     description: str
@@ -483,6 +503,7 @@ class Scenario:
     faults: FaultSpec = FaultSpec()
     recovery: RecoverySpec = RecoverySpec()
     sampling: SamplingSpec = SamplingSpec()
+    analysis: AnalysisSpec = AnalysisSpec()
     source: str = "<memory>"
     text: str = field(default="", repr=False)
 
@@ -634,15 +655,41 @@ def _refine(t: _Table) -> RefineSpec:
     return spec
 
 
+def _polarizations(t: _Table) -> tuple[str, ...]:
+    """``polarizations``: a list of distinct :data:`POLARIZATIONS` that holds the co-polar one
+    (every metric and reference is co-polar); stored in the canonical order."""
+    value = t._get("polarizations", [CO_POLARIZATION])
+    if not isinstance(value, list) or not value:
+        raise t.error("polarizations", "must be a non-empty array of strings; valid choices: "
+                      + ", ".join(POLARIZATIONS))
+    for i, item in enumerate(value):
+        if item not in POLARIZATIONS:
+            raise t.error(f"polarizations[{i}]", unknown_choice("polarization", item,
+                                                                POLARIZATIONS))
+        if item in value[:i]:
+            raise t.error(f"polarizations[{i}]", f"{item!r} is listed twice")
+    if CO_POLARIZATION not in value:
+        raise t.error("polarizations", f"must include {CO_POLARIZATION!r}, the co-polar "
+                      "reading the metrics and the reference are made of")
+    return tuple(p for p in POLARIZATIONS if p in value)
+
+
 def _grid(t: _Table) -> GridSpec:
     shells = tuple(_shell(s) for s in t.tables("shells"))
     refine = _refine(t.table("refine")) if t.has("refine") else None
+    polarizations = _polarizations(t)
+    if refine is not None and len(polarizations) > 1:
+        # The refinement picks its next point from the co-polar journal; a second polarization
+        # of each added point is not part of its rule yet.
+        raise t.error("polarizations", "[grid.refine] measures the co-polar (theta) "
+                      "polarization only; drop one of them")
     spec = GridSpec(shells, t.string("order", "serpentine", choices=SCAN_ORDERS),
-                    t.number("phi_start_deg", 0.0, ge=0.0, lt=360.0), refine)
+                    t.number("phi_start_deg", 0.0, ge=0.0, lt=360.0), refine, polarizations)
     added = refine.budget_points if refine else 0
-    if spec.point_count + added > MAX_POINTS:
-        raise t.error("shells", f"{spec.point_count + added} grid points (with refine."
-                      f"budget_points); at most {MAX_POINTS} per scenario (split the campaign "
+    if (spec.point_count + added) * len(polarizations) > MAX_POINTS:
+        raise t.error("shells", f"{(spec.point_count + added) * len(polarizations)} "
+                      "measurements (grid points with refine.budget_points, times "
+                      f"polarizations); at most {MAX_POINTS} per scenario (split the campaign "
                       "into scenarios)")
     t.finish()
     return spec
@@ -829,13 +876,22 @@ def _placement(t: _Table) -> PlacementSpec:
         bracket_tolerance_deg=t.number("bracket_tolerance_deg", d.bracket_tolerance_deg,
                                        ge=0.0, le=10.0),
         bracket_error_per_day=t.boolean("bracket_error_per_day", d.bracket_error_per_day),
+        bracket_seed=int(t.number("bracket_seed", d.bracket_seed, ge=0, le=2**31 - 1,
+                                  integer=True)),
         probe_roll_tolerance_deg=t.number("probe_roll_tolerance_deg", 0.0, ge=0.0, le=45.0),
         dut_position_tolerance_m=t.number("dut_position_tolerance_m", 0.0, ge=0.0, le=0.02),
         dut_angle_tolerance_deg=t.number("dut_angle_tolerance_deg", 0.0, ge=0.0, le=45.0),
         manual_position_sigma_m=t.number("manual_position_sigma_m", 0.0, ge=0.0, le=0.02),
         manual_pointing_sigma_deg=t.number("manual_pointing_sigma_deg", 0.0, ge=0.0, le=45.0),
         manual_roll_sigma_deg=t.number("manual_roll_sigma_deg", 0.0, ge=0.0, le=45.0),
+        bracket_error_m=t.numbers("bracket_error_m", None, length=3, ge=-0.02, le=0.02),
+        bracket_error_deg=t.numbers("bracket_error_deg", None, length=3, ge=-10.0, le=10.0),
+        dut_offset_m=t.numbers("dut_offset_m", d.dut_offset_m, length=3, ge=-0.02, le=0.02),
     )
+    if (spec.bracket_error_m is None) != (spec.bracket_error_deg is None):
+        missing = "bracket_error_deg" if spec.bracket_error_deg is None else "bracket_error_m"
+        raise t.error(missing, "a known bracket error needs both bracket_error_m and "
+                      "bracket_error_deg")
     t.finish()
     return spec
 
@@ -1079,6 +1135,13 @@ def _sampling(t: _Table) -> SamplingSpec:
     return spec
 
 
+def _analysis(t: _Table) -> AnalysisSpec:
+    spec = AnalysisSpec(convergence_threshold_db=t.number(
+        "convergence_threshold_db", AnalysisSpec().convergence_threshold_db, gt=0.0, le=60.0))
+    t.finish()
+    return spec
+
+
 def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
     """Parse and validate scenario TOML text; ``source`` names the file in errors."""
     try:
@@ -1122,6 +1185,7 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
         faults=_faults(root.table("faults"), grid.point_count),
         recovery=_recovery(root.table("recovery")),
         sampling=_sampling(root.table("sampling")),
+        analysis=_analysis(root.table("analysis")),
         source=source,
         text=text,
     )

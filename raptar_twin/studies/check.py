@@ -168,8 +168,8 @@ def _baseline_rows(scenario: Scenario, base_dir: Path, run_dir: Path) -> list[Ch
     drop = (base.metrics.get("coverage") or 0.0) - (now.metrics.get("coverage") or 0.0)
     rows.append(CheckRow(name, "baseline.coverage_drop", drop, f"<= {tol.coverage_drop_max:g}",
                          drop <= tol.coverage_drop_max))
-    valid_base = {r.index for r in base.records if r.valid}
-    valid_now = {r.index for r in now.records if r.valid}
+    valid_base = {r.scan_key for r in base.records if r.valid}
+    valid_now = {r.scan_key for r in now.records if r.valid}
     lost, gained = len(valid_base - valid_now), len(valid_now - valid_base)
     rows.append(CheckRow(name, "baseline.points_lost", lost, "== 0", lost == 0))
     rows.append(CheckRow(name, "baseline.points_gained", gained, "(reported)", True))
@@ -177,9 +177,9 @@ def _baseline_rows(scenario: Scenario, base_dir: Path, run_dir: Path) -> list[Ch
 
 
 def _power_differences(base: Sequence[PointRecord], now: Sequence[PointRecord]) -> list[float]:
-    """|P_now - P_base| (dB) at every index valid in both runs."""
-    a = {r.index: r.power_dbm for r in base if r.valid}
-    return [abs(r.power_dbm - a[r.index]) for r in now if r.valid and r.index in a]
+    """|P_now - P_base| (dB) at every (index, polarization) valid in both runs."""
+    a = {r.scan_key: r.power_dbm for r in base if r.valid}
+    return [abs(r.power_dbm - a[r.scan_key]) for r in now if r.valid and r.scan_key in a]
 
 
 def accept_baseline(result: CheckResult, scenarios: Sequence[Scenario],

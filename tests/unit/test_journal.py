@@ -707,7 +707,7 @@ def test_from_dict_errors_carry_source_field_and_problem():
     names = ("index, phi_deg, theta_deg, radius_m, status, power_dbm, reason, valid, "
              "lab_time_s, wall_time_utc, motion_s, settle_s, dwell_s, acquire_s, planning_ms, "
              "planner, path_length_rad, home_fallback, q_rad, probe_position_true_m, "
-             "noise_floor_dbm, dwell_increments_db, sha256")
+             "noise_floor_dbm, dwell_increments_db, polarization, sha256")
     assert exc.value.problem == "unknown record field; valid fields: " + names
 
     with pytest.raises(ScenarioError) as exc:
