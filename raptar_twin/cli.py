@@ -3,7 +3,10 @@
 Exit codes: 0 ok, 2 bad input, 3 robot/instrument fault, 4 a regression band violated (``check``),
 130 / 143 stopped by SIGINT / SIGTERM, 1 anything else. Bad input is one line
 on stderr, ``error: <file>: <field.path>: <problem>``, never a traceback. Results go to stdout
-(``--json``: one JSON object as the last line); progress and notes go to stderr.
+(``--json``: one JSON object as the last line); progress and notes go to stderr. Every command
+takes ``-v`` / ``--log-level LEVEL`` and ``--log-file FILE``: the library's log (the campaign's
+steps at INFO, the analyzer's SCPI exchange at DEBUG) goes to the file, or to stderr (WARNING
+by default, so normal output stays clean).
 """
 
 from __future__ import annotations
@@ -11,6 +14,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import logging
 import signal
 import sys
 import threading
@@ -30,6 +34,11 @@ EXIT_OK, EXIT_OTHER, EXIT_BAD_INPUT, EXIT_FAULT, EXIT_BANDS = 0, 1, 2, 3, 4
 EXIT_SIGINT, EXIT_SIGTERM = 128 + signal.SIGINT, 128 + signal.SIGTERM  # 130, 143
 CLI = "<command line>"
 SELFTEST_SCENARIO = "selftest_corner_reflector"
+LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR", "CRITICAL")
+LOG_FORMAT = "%(asctime)s.%(msecs)03dZ %(levelname)s %(name)s: %(message)s"
+LOG_DATE_FORMAT = "%Y-%m-%dT%H:%M:%S"
+LIBRARY_LOGGER = "raptar_twin"
+log = logging.getLogger(__name__)
 
 
 def _emit_json(obj: dict) -> None:
@@ -75,7 +84,9 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
     scenario = load_scenario(args.scenario)
     points = scan_points(scenario.grid)
-    print(f"{args.scenario}: ok: scenario {scenario.name!r}, {len(points)} points, "
+    pols = scenario.grid.polarizations
+    both = f" x {len(pols)} polarizations ({', '.join(pols)})" if len(pols) > 1 else ""
+    print(f"{args.scenario}: ok: scenario {scenario.name!r}, {len(points)} points{both}, "
           f"{len(scenario.grid.shells)} shell(s), riser {'on' if scenario.rig.riser else 'off'}")
     return EXIT_OK
 
@@ -111,11 +122,16 @@ def _announce(line: str) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from raptar_twin.campaign.provenance import command_line_invocation
     from raptar_twin.campaign.run import default_run_dir, run_campaign
     from raptar_twin.scenario.spec import load_scenario
 
     station = _station(args)
     scenario = load_scenario(args.scenario)
+    if args.profile is not None:
+        from raptar_twin.scenario.as_built import apply_profile_file
+
+        scenario = apply_profile_file(scenario, args.profile)
     resume = args.resume is not None
     out = args.resume if resume else (args.out or default_run_dir(scenario.name,
                                                                   station.runs_root))
@@ -127,7 +143,8 @@ def cmd_run(args: argparse.Namespace) -> int:
                                   robot=station.robot, analyzer=station.analyzer,
                                   rrd=not args.no_rrd, view=args.view,
                                   serve_viewer=args.serve_viewer, announce=_announce,
-                                  progress=False if args.json else None, stop=stop.event)
+                                  progress=False if args.json else None, stop=stop.event,
+                                  invocation=command_line_invocation(args.command_line))
     except (RobotFault, InstrumentError) as exc:
         raise type(exc)(f"{exc} ({args.resume_hint})") from exc
     except ScanStopped as exc:
@@ -172,12 +189,21 @@ def cmd_report(args: argparse.Namespace) -> int:
     from raptar_twin.campaign.run import report_run
 
     run_dir = Path(args.run_dir)
-    run = report_run(run_dir, args.reference, min_reference_coverage=args.min_reference_coverage)
+    run = report_run(run_dir, args.reference, reference_type=args.reference_type,
+                     min_reference_coverage=args.min_reference_coverage,
+                     convergence_threshold_db=args.convergence_threshold_db,
+                     reference_at=args.reference_at)
     metrics = run.metrics
     for note in run.notes:
         print(note)
     print(f"{run_dir / 'report.md'}: mae {_fmt(metrics.get('mae_db'))} dB, "
           f"rho {_fmt(metrics.get('pearson'))}, coverage {_fmt(metrics.get('coverage'))}")
+    convergence = metrics.get("radius_convergence")
+    if convergence is not None:
+        radius = convergence["convergence_radius_m"]
+        print(f"radius convergence (MAE < {convergence['threshold_db']:g} dB): "
+              + (f"from r = {radius * 100:g} cm" if radius is not None
+                 else "not converged within the measured radii"))
     return EXIT_OK
 
 
@@ -206,6 +232,53 @@ def _duration(seconds: float | None) -> str:
     minutes, secs = divmod(int(round(seconds)), 60)
     hours, minutes = divmod(minutes, 60)
     return f"{hours}h{minutes:02d}m" if hours else f"{minutes}m{secs:02d}s"
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from raptar_twin.studies.replay import replay_run
+
+    if not args.flag_sigma > 0:
+        raise ScenarioError(CLI, "--flag-sigma", f"must be > 0, got {args.flag_sigma!r}")
+    result = replay_run(args.run_dir, profile=args.profile, flag_sigma=args.flag_sigma)
+    summary = result.summary()
+    if args.json:
+        _emit_json(summary)
+    else:
+        print(f"replay {summary['scenario']} ({summary['points']} points, as-built from "
+              f"{summary['as_built_from']}): residual mean {summary['mean_residual_db']:+.3f} dB, "
+              f"MAE {summary['mae_db']:.3f} dB, RMS {summary['rms_db']:.3f} dB; planned poses "
+              f"MAE {summary['mae_planned_db']:.3f} dB; probe pose deviation up to "
+              f"{summary['position_deviation_mm_max']:.3f} mm / "
+              f"{summary['angle_deviation_deg_max']:.3f} deg")
+        flagged = ", ".join(map(str, summary["flagged"])) or "none"
+        print(f"beyond {summary['flag_sigma']:g} sigma (noise model "
+              f"{summary['sigma_db_median']:.3f} dB): {flagged}")
+        print(f"{Path(args.run_dir) / 'replay.csv'}")
+    return EXIT_OK
+
+
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    from raptar_twin.studies.calibrate import (
+        DEFAULT_GROUPS,
+        calibrate_runs,
+        estimates_markdown,
+    )
+
+    groups = DEFAULT_GROUPS if args.params is None else \
+        [g.strip() for g in args.params.split(",") if g.strip()]
+    progress = None if args.json else (lambda line: print(line, file=sys.stderr, flush=True))
+    result = calibrate_runs(args.run_dirs, groups=groups, out=args.out, progress=progress)
+    for warning in result.warnings:
+        print(f"warning: {warning}", file=sys.stderr)
+    if args.json:
+        _emit_json(result.to_json_dict())
+    else:
+        print(estimates_markdown(result))
+        print(f"{result.points} points: residual RMS {result.rms_before_db:.3f} -> "
+              f"{result.rms_after_db:.3f} dB, MAE {result.mae_before_db:.3f} -> "
+              f"{result.mae_after_db:.3f} dB, chi2/dof {result.chi2_per_dof:.2f}")
+        print(result.profile_path)
+    return EXIT_OK
 
 
 def cmd_export(args: argparse.Namespace) -> int:
@@ -239,8 +312,13 @@ def cmd_status(args: argparse.Namespace) -> int:
     if args.json:
         _emit_json(st.to_json_dict())
         return EXIT_OK
-    state = "running" if st.running else "finished" if st.finished else "stopped (resume it)"
+    state = "running" if st.running else "finished" if st.finished else \
+        "killed or crashed without recording its end (resume it)" \
+        if st.exit_status == "killed" else "stopped (resume it)"
     print(f"{st.run_dir}: {st.scenario}: {state}")
+    if st.exit_status is not None:
+        code = "" if st.exit_code is None else f", exit code {st.exit_code}"
+        print(f"  sessions {st.sessions}, the last one {st.exit_status}{code}")
     print(f"  points   {st.settled} of {st.points} settled, {st.measured} measured valid")
     print(f"  lab time {_duration(st.lab_elapsed_s)} elapsed, about {_duration(st.lab_left_s)} "
           f"left (wall about {_duration(st.wall_left_s)})")
@@ -302,6 +380,7 @@ def cmd_preflight(args: argparse.Namespace) -> int:
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from raptar_twin.studies.fidelity import (
+        held_out_markdown,
         run_reproduce,
         tables_markdown,
         targets_markdown,
@@ -311,16 +390,22 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     progress, bar = _progress_callback("reproduce", args.json)
     with bar:
         result = run_reproduce(out_dir, scenario_dir=args.scenario_dir, n_intra=args.intra,
-                               n_days=args.days, n_manual=args.manual, seed=args.seed,
-                               day=args.day, scheduler=args.scheduler, workers=args.workers,
-                               progress=progress)
+                               n_days=args.days, n_manual=args.manual, n_draws=args.draws,
+                               seed=args.seed, day=args.day, scheduler=args.scheduler,
+                               workers=args.workers, progress=progress)
     if args.json:
+        held = result.held_out
         _emit_json({"out_dir": str(out_dir), "targets": [asdict(t) for t in result.targets],
-                    "missed": sum(not t.ok for t in result.targets)})
+                    "missed": sum(not t.ok for t in result.targets),
+                    "held_out": None if held is None else {
+                        "twin_rms_db": held.twin_rms_db, "baseline_rms_db": held.baseline_rms_db,
+                        "beats_baseline": held.beats_baseline, "spearman": held.spearman}})
     else:
         print(tables_markdown(result))
         print()
         print(targets_markdown(result.targets))
+        print()
+        print(held_out_markdown(result.held_out))
         print(f"\n{out_dir / 'reproduce.md'}")
     return EXIT_OK
 
@@ -331,17 +416,28 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from raptar_twin.studies.sweep import budget_table_markdown, run_sweep
 
     scenario = load_scenario(args.scenario)
-    if args.profile not in PROFILES:
+    extra, profile = None, args.profile
+    if profile.endswith(".toml") or Path(profile).is_file():
+        from raptar_twin.scenario.as_built import (
+            check_same_rig,
+            load_profile_file,
+            profile_overlay,
+        )
+
+        calibrated = load_profile_file(profile)  # the lab profile around the calibrated rig
+        check_same_rig(scenario, calibrated, f"scenario {scenario.name!r}")
+        extra, profile = profile_overlay(calibrated, scenario), "semi_anechoic_lab"
+    if profile not in PROFILES:
         from raptar_twin.errors import unknown_choice
 
-        raise ScenarioError(CLI, "--profile", unknown_choice("profile", args.profile, PROFILES))
+        raise ScenarioError(CLI, "--profile", unknown_choice("profile", profile, PROFILES))
     groups = None if not args.impairments else \
         [g.strip() for g in args.impairments.split(",") if g.strip()]
     out_dir = _out_dir(args.out, f"sweep-{scenario.name}")
     progress, bar = _progress_callback("sweep", args.json)
     with bar:
         result = run_sweep(scenario, samples=args.samples, seed=args.seed,
-                           profile=PROFILES[args.profile], groups=groups,
+                           profile=PROFILES[profile], groups=groups, extra=extra,
                            scheduler=args.scheduler, workers=args.workers, out_dir=out_dir,
                            progress=progress)
     if args.json:
@@ -432,9 +528,25 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 # --- parser -----------------------------------------------------------------------------------
 
+def _logging_options(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """-v / --log-level / --log-file, on the main parser and on every command (defaults
+    suppressed, so a value given before the command is not reset by the command's parser)."""
+    parser.add_argument("-v", "--verbose", action="count", default=argparse.SUPPRESS,
+                        help="log the campaign's steps (-v: INFO) and the analyzer's SCPI "
+                        "exchange (-vv: DEBUG)")
+    parser.add_argument("--log-level", default=argparse.SUPPRESS, metavar="LEVEL",
+                        help=f"log level: {', '.join(LOG_LEVELS)} (default WARNING)")
+    parser.add_argument("--log-file", default=argparse.SUPPRESS, metavar="FILE",
+                        help="append the log to FILE (stderr then shows warnings only)")
+    return parser
+
+
+_COMMON = _logging_options(argparse.ArgumentParser(add_help=False))
+
+
 def _add(sub, name: str, func: Callable[[argparse.Namespace], int], help: str,
          *, json_flag: bool = True) -> argparse.ArgumentParser:
-    p = sub.add_parser(name, help=help)
+    p = sub.add_parser(name, help=help, parents=[_COMMON])
     p.set_defaults(func=func)
     if json_flag:
         p.add_argument("--json", action="store_true", help="one JSON object as the last line")
@@ -487,13 +599,26 @@ def _campaign_commands(sub) -> None:
                    help="serve the live recording to a browser or `rerun --connect` elsewhere "
                    "(a lab PC without a display); prints the URLs")
     p.add_argument("--no-rrd", action="store_true", help="skip the rerun recording")
+    p.add_argument("--profile", default=None, metavar="FILE",
+                   help="a calibrated profile (raptar-twin calibrate): the twin's as-built rig")
 
     p = _add(sub, "report", cmd_report, "metrics, plots and report.md of a run directory",
              json_flag=False)
     p.add_argument("run_dir")
-    p.add_argument("--reference", default=None, help="CSV phi_deg,theta_deg,radius_m,power_dbm")
+    p.add_argument("--reference", default=None, metavar="FILE",
+                   help="power CSV (phi_deg,theta_deg,radius_m,power_dbm), another run's "
+                   "run.nc, or the DUT's far field: CST ASCII, HFSS CSV or .ffd, pattern CSV")
+    p.add_argument("--reference-type", default="auto", metavar="TYPE",
+                   help="auto (detected; default), power-csv, run-nc, cst, hfss-csv, hfss-ffd, "
+                   "pattern-csv")
     p.add_argument("--min-reference-coverage", type=float, default=1.0, metavar="FRACTION",
                    help="least fraction of the measured points the reference must cover (1.0)")
+    p.add_argument("--convergence-threshold-db", type=float, default=None, metavar="DB",
+                   help="radius convergence: MAE between adjacent radii counted as no change "
+                   "(default: the scenario's [analysis] convergence_threshold_db, 0.5)")
+    p.add_argument("--reference-at", default="commanded", choices=("commanded", "executed"),
+                   help="the twin's reference at the grid's commanded probe poses (default) or "
+                   "at the executed ones (forward kinematics of the journaled joints)")
 
     p = _add(sub, "station", cmd_station, "the effective robot, analyzer and runs root (and "
              "where each comes from)")
@@ -515,6 +640,24 @@ def _campaign_commands(sub) -> None:
     p = _add(sub, "compare", cmd_compare, "repeat-scan MAE between two runs")
     p.add_argument("run_a")
     p.add_argument("run_b")
+
+    p = _add(sub, "replay", cmd_replay, "the twin at a run's executed joints: predicted power, "
+             "residuals, pose deviation, points beyond the noise model")
+    p.add_argument("run_dir")
+    p.add_argument("--profile", default=None, metavar="FILE",
+                   help="a calibrated profile (default: the as-built values the run's scenario "
+                   "states)")
+    p.add_argument("--flag-sigma", type=float, default=3.0, metavar="K",
+                   help="flag residuals beyond K sigma of the noise model (3)")
+
+    p = _add(sub, "calibrate", cmd_calibrate, "fit the as-built rig to measured runs and write "
+             "a calibrated profile")
+    p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
+    p.add_argument("--out", default=None, metavar="FILE",
+                   help="profile file (default RUN_DIR/calibrated_profile.toml, first run)")
+    p.add_argument("--params", default=None, metavar="GROUPS",
+                   help="comma-separated: chain_level, bracket_translation, bracket_rotation, "
+                   "dut_offset, dut_pattern_scale (default: all but dut_pattern_scale)")
 
     p = _add(sub, "preflight", cmd_preflight, "lab-day checks before the first real motion")
     p.add_argument("scenario")
@@ -545,6 +688,8 @@ def _study_commands(sub) -> None:
     p.add_argument("--intra", type=int, default=3, help="intra-day scans per configuration")
     p.add_argument("--days", type=int, default=3, help="days per configuration (incl. the first)")
     p.add_argument("--manual", type=int, default=2, help="manual-profile scans per configuration")
+    p.add_argument("--draws", type=int, default=10,
+                   help="as-built bracket draws, each with the whole automated protocol")
     p.add_argument("--seed", type=int, default=0, help="first noise seed")
     p.add_argument("--day", type=int, default=0, help="first day seed")
     _add_dask(p)
@@ -554,7 +699,8 @@ def _study_commands(sub) -> None:
     p.add_argument("--samples", type=int, required=True, help="campaigns per configuration")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--profile", default="semi_anechoic_lab",
-                   help="semi_anechoic_lab | manual_probe_station")
+                   help="semi_anechoic_lab | manual_probe_station | a calibrated profile FILE "
+                   "(semi_anechoic_lab around the calibrated as-built rig)")
     p.add_argument("--impairments", default=None,
                    help="comma-separated impairment groups (default: all of the profile)")
     _add_dask(p)
@@ -599,6 +745,7 @@ def _study_commands(sub) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="raptar-twin", description=__doc__.splitlines()[0])
+    _logging_options(parser)
     sub = parser.add_subparsers(dest="command", required=True)
     _campaign_commands(sub)
     _tool_commands(sub)
@@ -619,6 +766,7 @@ class _StopBetweenPoints:
             raise KeyboardInterrupt() if signum == signal.SIGINT else Terminated()
         self.signal_name = signal.Signals(signum).name
         self.exit_code = EXIT_SIGINT if signum == signal.SIGINT else EXIT_SIGTERM
+        self.event.exit_code = self.exit_code  # recorded in meta.json as the stop's exit code
         self.event.set()
         print(f"\n{self.signal_name}: stopping after the point in progress (again: at once)",
               file=sys.stderr)
@@ -640,6 +788,8 @@ class _StopBetweenPoints:
 class Terminated(Exception):
     """SIGTERM, turned into an exception so the run unwinds (journal closed, servers stopped)."""
 
+    stop_exit_code = EXIT_SIGTERM  # what meta.json records for a run it stops
+
 
 def _raise_terminated(signum, frame) -> None:
     raise Terminated()
@@ -652,14 +802,83 @@ def _interrupted(args: argparse.Namespace, what: str, code: int) -> int:
     return code
 
 
+def _log_level(args: argparse.Namespace) -> int:
+    name = getattr(args, "log_level", None)
+    if name is None:
+        return {0: logging.WARNING, 1: logging.INFO}.get(getattr(args, "verbose", 0),
+                                                         logging.DEBUG)
+    if name.upper() not in LOG_LEVELS:
+        from raptar_twin.errors import unknown_choice
+
+        raise ScenarioError(CLI, "--log-level", unknown_choice("log level", name, LOG_LEVELS))
+    return getattr(logging, name.upper())
+
+
+def _log_file_handler(value: str) -> logging.Handler:
+    """The --log-file handler, refused in one line before anything is written."""
+    path = Path(value)
+    if path.is_dir():
+        raise ScenarioError(CLI, "--log-file", f"{value} is a directory; give a file")
+    if not path.parent.is_dir():
+        raise ScenarioError(CLI, "--log-file", f"{value}: directory {path.parent} does not "
+                            "exist")
+    try:
+        return logging.FileHandler(path, mode="a", encoding="utf-8")
+    except OSError as exc:
+        raise ScenarioError(CLI, "--log-file", f"cannot write {value}: "
+                            f"{exc.strerror or exc}") from None
+
+
+@contextlib.contextmanager
+def _logging(args: argparse.Namespace):
+    """The library's log for one command: to --log-file at the chosen level (stderr then shows
+    warnings only), else to stderr. Undone afterwards, so main() can be called again."""
+    import time
+
+    level = _log_level(args)
+    file_value = getattr(args, "log_file", None)
+    handlers: list[logging.Handler] = []
+    if file_value is not None:
+        handlers.append(_log_file_handler(file_value))
+        handlers[-1].setLevel(level)
+    console = logging.StreamHandler(sys.stderr)
+    console.setLevel(logging.WARNING if file_value is not None else level)
+    handlers.append(console)
+    formatter = logging.Formatter(LOG_FORMAT, LOG_DATE_FORMAT)
+    formatter.converter = time.gmtime  # UTC, as the journal's wall-clock stamps
+    library = logging.getLogger(LIBRARY_LOGGER)
+    previous_level, previous_propagate = library.level, library.propagate
+    library.propagate = False  # a dependency's root handler would print the DEBUG trace too
+    for handler in handlers:
+        handler.setFormatter(formatter)
+        library.addHandler(handler)
+    library.setLevel(min(h.level for h in handlers))
+    log.info("raptar-twin %s", " ".join(args.command_line))
+    try:
+        yield
+    except BaseException as exc:
+        log.info("ended by %s: %s", type(exc).__name__, exc)
+        raise
+    finally:
+        for handler in handlers:
+            library.removeHandler(handler)
+            handler.close()
+        library.setLevel(previous_level)
+        library.propagate = previous_propagate
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    args.command_line = list(sys.argv[1:] if argv is None else map(str, argv))
     try:
         signal.signal(signal.SIGTERM, _raise_terminated)
     except ValueError:  # not the main thread (an embedding application): leave SIGTERM alone
         pass
     try:
-        return args.func(args)
+        with _logging(args):
+            code = args.func(args)
+            log.info("exit code %d", code)
+            return code
     except ScenarioError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
