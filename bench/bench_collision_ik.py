@@ -1,11 +1,22 @@
 """Collision checks per second and IK candidate set + filters per pose.
 
-Targets: >= 50,000 collision checks/s single thread (Python overhead included) on the Table IV
-scene; IK candidates + filters per pose median <= 2 ms over the Table IV points in scan order.
+Collision (``CollisionChecker.is_free``, one call per configuration, Python overhead included,
+single thread), on each Table IV scene:
+
+* near home: home +- 0.3 rad per joint (where the scan works), 100,000 configurations, target
+  >= 50,000 checks/s;
+* uniform: 10,000 configurations uniform over the Panda's whole joint range, in the riser scene,
+  without the clearance margin (contact only, target >= 100,000/s) and with the scenario's
+  ``ik.min_clearance_m`` (target >= 50,000/s).
+
+IK candidates + filters per pose: median <= 2 ms over the Table IV points in scan order.
+
+Usage: bench_collision_ik.py [--repeat N]
 """
 
 from __future__ import annotations
 
+import argparse
 import time
 
 import numpy as np
@@ -18,6 +29,17 @@ from raptar_twin.motion.ik import IKSolver
 from raptar_twin.scenario.grid import nominal_probe_poses
 from raptar_twin.scenario.spec import load_scenario
 
+UNIFORM_TARGET_PER_S = {"no_margin": 100_000, "margin": 50_000}
+
+
+def _time_is_free(checker, qs) -> dict:
+    is_free = checker.is_free
+    t0 = time.perf_counter()
+    free = sum(is_free(q) for q in qs)
+    dt = time.perf_counter() - t0
+    return {"checks": len(qs), "seconds": dt, "checks_per_s": len(qs) / dt,
+            "free_fraction": free / len(qs)}
+
 
 def bench_collision(scenario, n: int = 100_000) -> dict:
     checker = CollisionChecker(nominal_scene(scenario.rig), scenario.ik.min_clearance_m)
@@ -26,11 +48,19 @@ def bench_collision(scenario, n: int = 100_000) -> dict:
     # Configurations near the scan (home +- 0.3 rad), where the checker is used.
     qs = np.clip(np.array(scenario.robot.home_q_rad) + rng.uniform(-0.3, 0.3, (n, 7)),
                  prof.q_min_rad, prof.q_max_rad)
-    is_free = checker.is_free
-    t0 = time.perf_counter()
-    free = sum(is_free(q) for q in qs)
-    dt = time.perf_counter() - t0
-    return {"checks": n, "seconds": dt, "checks_per_s": n / dt, "free_fraction": free / n}
+    return _time_is_free(checker, qs)
+
+
+def bench_collision_uniform(scenario, n: int = 10_000) -> dict:
+    """Uniform over the whole joint range: most of these are far from the scan, many collide."""
+    scene = nominal_scene(scenario.rig)
+    prof = get_profile(scenario.robot.profile)
+    qs = np.random.default_rng(0).uniform(prof.q_min_rad, prof.q_max_rad, (n, 7))
+    out = {}
+    for key, clearance in (("no_margin", 0.0), ("margin", scenario.ik.min_clearance_m)):
+        out[key] = {"min_clearance_m": clearance, **_time_is_free(
+            CollisionChecker(scene, clearance), qs), "target_per_s": UNIFORM_TARGET_PER_S[key]}
+    return out
 
 
 def bench_ik(scenario) -> dict:
@@ -55,14 +85,24 @@ def bench_ik(scenario) -> dict:
 
 
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=1,
+                        help="repeat the uniform pass (a noisy machine: report each)")
+    args = parser.parse_args()
     scenarios = [load_scenario(SCENARIOS / f"{n}.toml") for n in TABLE_IV]
     collision = {s.name: bench_collision(s) for s in scenarios}
+    riser = [s for s in scenarios if s.rig.riser]
+    uniform = [{s.name: bench_collision_uniform(s) for s in riser} for _ in range(args.repeat)]
     ik = {s.name: bench_ik(s) for s in scenarios}
     all_ik_ms = [v["median_ms"] for v in ik.values()]
     write_result("collision_ik", {
         "collision": collision,
         "collision_checks_per_s_min": min(v["checks_per_s"] for v in collision.values()),
         "collision_target_per_s": 50_000,
+        "collision_uniform_riser_scene": uniform,
+        "collision_uniform_per_s_min": {
+            key: min(p[name][key]["checks_per_s"] for p in uniform for name in p)
+            for key in UNIFORM_TARGET_PER_S},
         "ik": ik,
         "ik_median_ms_worst_scenario": max(all_ik_ms),
         "ik_target_median_ms": 2.0,

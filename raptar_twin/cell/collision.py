@@ -13,6 +13,20 @@ Two speeds:
   design, so any margin there would forbid the home configuration itself.
 * :meth:`CollisionChecker.check` — the same query, but names the geoms in contact and, with
   ``clearance=True``, the exact minimum distance over all checked pairs (``mj_geomDistance``).
+* :meth:`CollisionChecker.certify_edge` — a whole straight joint-space edge by conservative
+  advancement: at a checked state every pair within ``ADVANCE_MARGIN_M`` is reported with its
+  distance (a second model copy whose geom margins are that wide), and no point of a geom can
+  move farther than sum_k |dq_k| * lever_k (lever_k: an upper bound, over all configurations, of
+  the distance from joint k's axis to any point of the geom; for a link pair only the joints
+  between the two links count). The next state is as far along the edge as every pair's slack
+  (distance minus threshold) allows, so every state of a certified edge, not only the checked
+  ones, keeps every pair beyond its threshold. Tool vs link6 has zero slack by design and moves
+  only with joint 7, so it is checked instead against the q7 intervals where the two may touch,
+  found once per checker by the same advancement over q7 alone (the edge's q7 range must miss
+  them all). Advancing towards a contact only approaches it, so a pair within
+  ``ADVANCE_TOUCH_M`` of its threshold refuses the edge; pairs grazing just outside that make
+  the steps shrink, and past a check budget the result is None (undecided) and the caller falls
+  back to its discrete check.
 
 Allowed pairs (never checked): adjacent links (MJCF excludes in ``scene.py``), geoms welded to
 the same body (the bracket, mixer and horn ride on the flange, welded to link7), and static
@@ -22,6 +36,7 @@ fixtures among themselves. ``extra_allowed`` adds more by geom name.
 from __future__ import annotations
 
 import copy
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 
@@ -31,6 +46,25 @@ import numpy as np
 from raptar_twin.cell.scene import Scene
 
 SELF_CLEARANCE_M = 0.001  # link-link (and tool vs links 0-5) margin, see the module doc
+# Conservative advancement (module doc): pairs farther apart than this are not reported, so their
+# slack is taken as this minus their threshold. Wider: longer steps but more reported pairs.
+ADVANCE_MARGIN_M = 0.1
+# Advancement towards a contact only ever approaches it (each step stops where the slack could
+# be used up), so a pair this close to its threshold counts as touching: the edge is refused
+# (0.1 mm stricter than the threshold, never looser).
+ADVANCE_TOUCH_M = 1e-4
+# Undecided after this many checks, or as many as the discrete check's 1 deg joint grid has if
+# that is more: past it the steps have shrunk at a grazing pair and the discrete check is cheaper.
+ADVANCE_MIN_BUDGET = 32
+# Where a close pair makes the steps shorter than a tenth of this joint move, the state this far
+# ahead is checked too (the discrete check's grid step).
+ADVANCE_LOOKAHEAD_RAD = math.radians(1.0)
+ADVANCE_BUDGET_PER_RAD = 1.0 / math.radians(1.0)
+# Tool vs link6 over q7 (module doc): closer than this counts as touching, a touching q7 blocks
+# this much, and the pair is reported up to this distance.
+Q7_CONTACT_M = 1e-5
+Q7_BLOCK_STEP_RAD = math.radians(0.05)
+Q7_REPORT_MARGIN_M = 0.02
 
 
 @dataclass(frozen=True)
@@ -93,6 +127,8 @@ class CollisionChecker:
         self.environment_pairs = tuple((a, b) for a, b in self.pairs
                                        if self.environment[a] or self.environment[b])
         self._fromto = np.zeros(6)
+        self._tool, self._link6 = tool, link6
+        self._advance = None  # built on the first certify_edge (most checkers never need it)
 
     def _checked_pairs(self) -> tuple[tuple[int, int], ...]:
         """Geom pairs MuJoCo's filters let through (mirrors mj_collision's rules)."""
@@ -125,22 +161,91 @@ class CollisionChecker:
 
     def _contacts(self) -> list[tuple[int, int, float]]:
         d = self.data
-        out = []
-        for i in range(d.ncon):
-            c = d.contact[i]
-            g1, g2 = int(c.geom1), int(c.geom2)
-            if self._extra_allowed and frozenset((g1, g2)) in self._extra_allowed:
-                continue
-            if c.dist < self._threshold[g1, g2]:
-                out.append((g1, g2, float(c.dist)))
-        return out
+        n = d.ncon
+        if not n:
+            return []
+        geom, dist = d.contact.geom[:n], d.contact.dist[:n]
+        hit = np.flatnonzero(dist < self._threshold[geom[:, 0], geom[:, 1]])
+        return [(int(geom[i, 0]), int(geom[i, 1]), float(dist[i])) for i in hit
+                if not (self._extra_allowed
+                        and frozenset((int(geom[i, 0]), int(geom[i, 1]))) in self._extra_allowed)]
 
     def is_free(self, q_rad) -> bool:
         """True when every checked pair is farther apart than its threshold (module doc)."""
         self._collide(q_rad)
-        if self.data.ncon == 0:
+        n = self.data.ncon
+        if n == 0:
             return True
-        return not self._contacts()
+        if self._extra_allowed:
+            return not self._contacts()
+        c = self.data.contact
+        geom = c.geom[:n]
+        return not np.any(c.dist[:n] < self._threshold[geom[:, 0], geom[:, 1]])
+
+    # ---- whole edges: conservative advancement -------------------------------------------
+
+    def certify_edge(self, q_a, q_b) -> bool | None:
+        """True: every state of the straight edge q_a -> q_b keeps every checked pair beyond its
+        threshold (tool vs link6: the q7 intervals); False: a visited state has a pair within
+        ``ADVANCE_TOUCH_M`` of its threshold (or q7 crosses a touching interval); None:
+        undecided within the check budget (grazing pairs), see the module doc."""
+        adv = self._advance or self._build_advance()
+        q_a = np.asarray(q_a, dtype=float)
+        dq = np.asarray(q_b, dtype=float) - q_a
+        if not adv.q7_span_free(q_a[6], q_a[6] + dq[6]):
+            return False
+        abs_dq = np.abs(dq)
+        rate_any = float(np.max(adv.lever @ abs_dq))  # fastest point of any geom, m per unit t
+        if rate_any == 0.0:
+            return self.is_free(q_a)
+        # Per pair: how fast the two may approach (m per unit t); a tiny floor keeps pairs that
+        # cannot approach (rate 0) out of the step without a division by zero.
+        rate = adv.lever_pair @ abs_dq + 1e-300
+        far = (ADVANCE_MARGIN_M - adv.max_threshold) / rate_any
+        span = float(np.max(abs_dq))
+        look = ADVANCE_LOOKAHEAD_RAD / span  # one discrete grid step, in t
+        budget = max(ADVANCE_MIN_BUDGET, int(ADVANCE_BUDGET_PER_RAD * span))
+
+        def radius(t: float) -> float | None:
+            """Certified |dt| around state t (both ways), None when a pair touches there."""
+            d.qpos[qadr] = q_a + t * dq
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_collision(m, d)
+            n = d.ncon
+            if not n:
+                return far
+            geom = d.contact.geom[:n]
+            g1, g2 = geom[:, 0], geom[:, 1]
+            slack = d.contact.dist[:n] - thr[g1, g2]
+            if slack.min() <= ADVANCE_TOUCH_M:
+                return None
+            return min(far, float((slack / rate[g1, g2]).min()))
+
+        m, d, qadr, thr = adv.model, adv.data, self._qadr, adv.threshold
+        t, r = 0.0, radius(0.0)
+        checks = 1
+        while r is not None and t + r < 1.0:
+            if checks >= budget:
+                return None
+            if r < 0.1 * look:
+                # Crawling (a pair closing in): look one grid step ahead; a touching state there
+                # refuses the edge at once, a free one may certify the whole gap back to here.
+                t_ahead = min(1.0, t + look)
+                r_ahead = radius(t_ahead)
+                checks += 1
+                if r_ahead is None:
+                    return False
+                if t_ahead - r_ahead <= t + r:
+                    t, r = t_ahead, r_ahead
+                    continue
+            t += r
+            r = radius(t)
+            checks += 1
+        return r is not None
+
+    def _build_advance(self) -> _Advance:
+        self._advance = _Advance(self)
+        return self._advance
 
     def check(self, q_rad, clearance: bool = False, distmax_m: float = 0.2) -> CollisionReport:
         self._collide(q_rad)
@@ -178,6 +283,134 @@ class CollisionChecker:
         """Smallest distance of the robot and tool to the environment (what the clearance guards)."""
         self._collide(q_rad)
         return self.min_distance(distmax_m, self.environment_pairs)[0]
+
+
+class _Advance:
+    """What conservative advancement needs beyond the checker: a wide-margin model copy, the
+    geom levers per joint, the pairs it must not use and the tool-vs-link6 table over q7."""
+
+    def __init__(self, checker: CollisionChecker) -> None:
+        m0 = checker.model
+        self.model = copy.copy(m0)
+        m = self.model
+        collidable = (m.geom_contype != 0) | (m.geom_conaffinity != 0)
+        m.geom_margin[collidable] = ADVANCE_MARGIN_M
+        tool, link6 = checker._tool, checker._link6
+        # Tool vs link6 (zero slack by design) goes through the q7 intervals instead: collision
+        # bits that keep MuJoCo from generating that pair at all, every other pair unchanged (a
+        # pair collides when contype of one meets conaffinity of the other); with other bits in
+        # the scene the pair is generated and ignored (infinite slack below).
+        if np.all(m.geom_contype[collidable] == 1) and np.all(m.geom_conaffinity[collidable] == 1):
+            m.geom_conaffinity[collidable] = 7
+            m.geom_contype[collidable & link6] = m.geom_conaffinity[collidable & link6] = 2
+            m.geom_contype[collidable & tool] = m.geom_conaffinity[collidable & tool] = 4
+        self.data = mujoco.MjData(m)
+        # Allowed extra pairs never limit the step (infinite slack).
+        thr = checker._threshold.copy()
+        for pair in checker._extra_allowed:
+            a, b = tuple(pair) if len(pair) == 2 else (next(iter(pair)),) * 2
+            thr[a, b] = thr[b, a] = -np.inf
+        thr[np.ix_(tool, link6)] = thr[np.ix_(link6, tool)] = -np.inf
+        self.threshold = thr
+        finite = np.isfinite(thr)
+        self.max_threshold = float(np.max(thr[finite])) if finite.any() else 0.0
+        self.lever, chain_len = _geom_levers(m, checker.scene.joint_ids)
+        # A link pair's relative motion: only the joints the distal geom has beyond the proximal
+        # geom's chain (a serial arm: chains are prefixes of one another).
+        n_joints = self.lever.shape[1]
+        k = np.arange(n_joints)
+        lo = np.minimum.outer(chain_len, chain_len)
+        distal = np.where((chain_len[:, None] >= chain_len[None, :]),
+                          np.arange(m.ngeom)[:, None], np.arange(m.ngeom)[None, :])
+        self.lever_pair = np.where(k[None, None, :] >= lo[:, :, None],
+                                   self.lever[distal], 0.0)
+        tool_lever = float(self.lever[tool, 6].max()) if tool.any() else 0.0
+        self.q7_blocked = (_tool_link6_blocked(checker, tool, link6, tool_lever,
+                                               float(checker.scene.q_min_rad[6]),
+                                               float(checker.scene.q_max_rad[6]))
+                           if tool.any() and link6.any() and tool_lever > 0.0
+                           else np.zeros((0, 2)))
+
+    def q7_span_free(self, q7_a: float, q7_b: float) -> bool:
+        """No q7 between the two (inclusive) where tool vs link6 may touch."""
+        lo, hi = min(q7_a, q7_b), max(q7_a, q7_b)
+        b = self.q7_blocked
+        return not np.any((b[:, 0] <= hi) & (b[:, 1] >= lo))
+
+
+def _geom_levers(m: mujoco.MjModel, joint_ids) -> tuple[np.ndarray, np.ndarray]:
+    """(ngeom, 7) upper bounds of the distance from joint k's axis to any point of each geom,
+    over every configuration, and the number of arm joints each geom's body sits behind.
+
+    Joint k's anchor and joint k+1's anchor are fixed in link k, so the anchor-to-anchor lengths
+    are constants; the distance from axis k to a point is at most the distance to anchor k, at
+    most the sum of those lengths down the chain, plus anchor-to-geom-centre, plus the geom's
+    bounding radius."""
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    joint_ids = [int(j) for j in joint_ids]
+    anchors = d.xanchor[joint_ids]
+    seg = np.linalg.norm(np.diff(anchors, axis=0), axis=1)  # anchor k -> anchor k+1
+    index = {j: k for k, j in enumerate(joint_ids)}
+    lever = np.zeros((m.ngeom, len(joint_ids)))
+    chain_len = np.zeros(m.ngeom, dtype=int)
+    for g in range(m.ngeom):
+        body, last = int(m.geom_bodyid[g]), -1
+        while body != 0:
+            for j in range(m.body_jntadr[body], m.body_jntadr[body] + m.body_jntnum[body]):
+                if j in index:
+                    last = max(last, index[j])
+            body = int(m.body_parentid[body])
+        if last < 0:
+            continue  # static
+        chain_len[g] = last + 1
+        tail = float(np.linalg.norm(d.geom_xpos[g] - anchors[last])) + float(m.geom_rbound[g])
+        for k in range(last + 1):
+            lever[g, k] = float(seg[k:last].sum()) + tail
+    return lever, chain_len
+
+
+def _tool_link6_blocked(checker: CollisionChecker, tool, link6, lever_m: float, q7_lo: float,
+                        q7_hi: float) -> np.ndarray:
+    """Intervals of q7 (K, 2) where tool vs link6 may touch; everywhere else they are apart.
+
+    Their relative pose depends on q7 alone. Walking q7 up from its lower limit, the distance d
+    at a state certifies the next d / lever rad (no tool point moves faster than ``lever_m`` per
+    rad of joint 7); where d is below ``Q7_CONTACT_M`` the next ``Q7_BLOCK_STEP_RAD`` is
+    blocked (more inside a penetration). Distances come from a model copy where only those geoms collide, with margins wide
+    enough to report the pair at every q7."""
+    m = copy.copy(checker.model)
+    keep = tool | link6
+    m.geom_contype[~keep] = 0
+    m.geom_conaffinity[~keep] = 0
+    m.geom_margin[keep] = Q7_REPORT_MARGIN_M
+    d = mujoco.MjData(m)
+    qadr = checker._qadr
+    q = np.clip(np.zeros(len(qadr)), checker.scene.q_min_rad, checker.scene.q_max_rad)
+    blocked: list[list[float]] = []
+    q7 = q7_lo
+    while q7 < q7_hi:
+        q[6] = q7
+        d.qpos[qadr] = q
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_collision(m, d)
+        dist = Q7_REPORT_MARGIN_M
+        if d.ncon:
+            geom = d.contact.geom[:d.ncon]
+            pair = (tool[geom[:, 0]] & link6[geom[:, 1]]) | (link6[geom[:, 0]] & tool[geom[:, 1]])
+            if pair.any():
+                dist = float(np.min(d.contact.dist[:d.ncon][pair]))
+        if dist > Q7_CONTACT_M:
+            q7 += dist / lever_m
+            continue
+        # A penetration this deep cannot clear sooner either (depth changes no faster).
+        step = max(Q7_BLOCK_STEP_RAD, -dist / lever_m)
+        if blocked and blocked[-1][1] >= q7:
+            blocked[-1][1] = q7 + step
+        else:
+            blocked.append([q7, q7 + step])
+        q7 += step
+    return np.array(blocked, dtype=float).reshape(-1, 2)
 
 
 def check_cell_geometry(scenario) -> None:

@@ -62,7 +62,8 @@ def bench_planners(scenarios: list[Scenario], planners: list[str], *, timeout_s:
         for mp, q_a, q_b in problems:
             planner = JointSpacePlanner(mp.profile, mp.checker.is_free,
                                         probe_position=mp.probe_position, planner=name,
-                                        timeout_s=timeout_s, seed=seed)
+                                        timeout_s=timeout_s, seed=seed,
+                                        edge_certifier=mp.checker.certify_edge)
             t0 = time.perf_counter()
             try:
                 result = planner.plan(q_a, q_b, straight_line_first=False)

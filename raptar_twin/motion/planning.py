@@ -17,6 +17,12 @@ The check is discrete: a state between two checked ones lies within half a step 
 checker's clearance margin (the collision checker's ``min_clearance_m``, 2 mm by default), which
 must cover that half step.
 
+With ``edge_certifier`` (the collision checker's conservative advancement in the real pipeline)
+an edge is first given to it: True accepts the edge (every state of it certified, not only
+sampled ones), False rejects it (a visited state is invalid or touching), None (undecided:
+grazing pairs make its steps too short) falls back to the discrete check above. Such an edge
+needs a handful of checks instead of one per degree and per 2 mm of probe travel.
+
 ``JointSpacePlanner.plan``: straight-line edge first (no planner call when it is free), else the
 chosen OMPL planner, then simplification (OMPL vertex reduction, then seeded full and partial
 shortcuts and greedy vertex pruning done here, every new edge through the same edge check) and
@@ -186,9 +192,11 @@ class JointSpacePlanner:
         timeout_s: float = 2.0,
         seed: int | None = None,
         optimize: bool = False,
+        edge_certifier: Callable[[np.ndarray, np.ndarray], bool | None] | None = None,
     ) -> None:
         """``timeout_s`` bounds the OMPL solve (0 is allowed: the planner then gets no time).
-        ``optimize=False`` stops anytime planners at their first exact solution."""
+        ``optimize=False`` stops anytime planners at their first exact solution.
+        ``edge_certifier(q_a, q_b)``: see the module doc."""
         self.profile = profile
         self.q_min_rad = np.asarray(profile.q_min_rad, dtype=float)
         self.q_max_rad = np.asarray(profile.q_max_rad, dtype=float)
@@ -208,6 +216,7 @@ class JointSpacePlanner:
         self.timeout_s = float(timeout_s)
         self.seed = seed
         self.optimize = optimize
+        self.edge_certifier = edge_certifier
 
     # ---- configuration and edge checks -------------------------------------------------
 
@@ -240,7 +249,12 @@ class JointSpacePlanner:
 
     def is_edge_valid(self, q_a: np.ndarray, q_b: np.ndarray) -> bool:
         """Straight joint-space edge check; ``q_a`` is assumed valid (OMPL's convention)."""
-        return self._edge_params(np.asarray(q_a, float), np.asarray(q_b, float), self.is_valid) is not None
+        q_a, q_b = np.asarray(q_a, float), np.asarray(q_b, float)
+        if self.edge_certifier is not None:
+            certified = self.edge_certifier(q_a, q_b)
+            if certified is not None:
+                return certified
+        return self._edge_params(q_a, q_b, self.is_valid) is not None
 
     def is_path_valid(self, waypoints_rad: np.ndarray) -> bool:
         """Every waypoint and every edge of a polyline path valid and inside the joint limits."""

@@ -205,3 +205,75 @@ def test_rf_overhead_absorber_is_the_one_in_the_scene(table_scenario):
     lower_face_z = float(scene._data.geom_xpos[sheet.id][2] - sheet.size[2])
     assert RfConfig().overhead_absorber_height_m == pytest.approx(lower_face_z - TABLE_TOP_Z_M,
                                                                   abs=1e-9)
+
+
+def _dense_edge_free(checker, q_a, q_b, step_rad=np.radians(0.25)) -> bool:
+    n = max(1, int(np.ceil(np.max(np.abs(q_b - q_a)) / step_rad)))
+    return all(checker.is_free(q_a + s * (q_b - q_a)) for s in np.linspace(0.0, 1.0, n + 1))
+
+
+@pytest.mark.parametrize("min_clearance_m", [0.0, 0.002])
+def test_certified_edges_pass_the_dense_check_near_obstacles(min_clearance_m):
+    """Conservative advancement never accepts an edge the 0.25 deg dense check rejects.
+
+    Edges start at free configurations around home (the probe near the DUT on its riser, the
+    arm near the table, links near links) and end up to 0.6 rad away in every joint, so many
+    of them graze or cross an obstacle."""
+    scenario = load_scenario(scenario_path("table4_5cm_10deg"))
+    checker = CollisionChecker(nominal_scene(scenario.rig), min_clearance_m)
+    home = np.array(scenario.robot.home_q_rad)
+    lo, hi = checker.scene.q_min_rad, checker.scene.q_max_rad
+    rng = np.random.default_rng(7)
+    verdicts, dense_rejected, close_calls = [], 0, 0
+    while len(verdicts) < 150:
+        q_a = np.clip(home + rng.uniform(-0.8, 0.8, 7), lo, hi)
+        if not checker.is_free(q_a):
+            continue
+        q_b = np.clip(q_a + rng.uniform(-0.6, 0.6, 7), lo, hi)
+        verdict = checker.certify_edge(q_a, q_b)
+        verdicts.append(verdict)
+        if not _dense_edge_free(checker, q_a, q_b):
+            dense_rejected += 1
+            assert verdict is not True, (q_a.tolist(), q_b.tolist())
+        elif verdict is True:
+            states = q_a + np.linspace(0.0, 1.0, 9)[:, None] * (q_b - q_a)
+            close_calls += min(checker.environment_distance_m(q) for q in states) < 0.03
+    # The sample exercises every outcome: edges the dense check rejects (most refused outright),
+    # and certified edges, some passing within 3 cm of the environment.
+    assert dense_rejected >= 15 and verdicts.count(False) >= 10, (dense_rejected, verdicts)
+    assert verdicts.count(True) >= 100 and close_calls >= 2, (close_calls, verdicts)
+
+
+def test_certifier_rejects_an_edge_through_a_box_between_free_ends():
+    """Both ends free, the middle inside a box: a certifier that only looked at the ends (or
+    stepped too far) would accept it."""
+    scenario = load_scenario(scenario_path("table4_8cm_20deg"))
+    base = CollisionChecker(nominal_scene(scenario.rig), 0.002)
+    q_a, q_b = HOME.copy(), HOME.copy()
+    q_a[0] += 0.45
+    q_b[0] -= 0.45
+    mid = 0.5 * (q_a + q_b)
+    probe_mid = base.scene.fk(mid)[1][:3, 3]
+    scene = Scene(scene_config(scenario.rig, obstacles=(
+        Obstacle("post", (0.01, 0.01, 0.01), tuple(probe_mid)),)))
+    checker = CollisionChecker(scene, 0.002)
+    assert checker.is_free(q_a) and checker.is_free(q_b) and not checker.is_free(mid)
+    assert checker.certify_edge(q_a, q_b) is False
+    assert base.certify_edge(q_a, q_b) is True  # without the post the same edge is certified
+
+
+def test_tool_vs_link6_blocks_the_joint7_range_where_they_touch(checker):
+    """Only joint 7 moves the tool against link6: an edge turning q7 into a touching range is
+    refused even when it starts and ends where they are apart."""
+    blocked = checker._advance.q7_blocked if checker._advance else checker._build_advance().q7_blocked
+    assert len(blocked)
+    q7_touch = 0.5 * (blocked[0, 0] + blocked[0, 1])
+    q = HOME.copy()
+    q[6] = q7_touch
+    assert not CollisionChecker(checker.scene, 0.0).is_free(q)  # the table is not made up
+    q_a, q_b = HOME.copy(), HOME.copy()
+    q_a[6] = blocked[0, 0] - 0.3 if blocked[0, 0] - 0.3 > checker.scene.q_min_rad[6] \
+        else blocked[0, 1] + 0.3
+    q_b[6] = blocked[0, 1] + 0.3 if q_a[6] < blocked[0, 0] else blocked[0, 0] - 0.3
+    assert checker.certify_edge(HOME, HOME + np.eye(7)[6] * 0.2) is True
+    assert checker.certify_edge(q_a, q_b) is False
