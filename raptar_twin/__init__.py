@@ -48,6 +48,13 @@ _EXPORTS: dict[str, str] = {
     "run_sweep": "raptar_twin.studies.sweep",
     "run_dwell_study": "raptar_twin.studies.dwell",
     "run_reproduce": "raptar_twin.studies.fidelity",
+    "replay_run": "raptar_twin.studies.replay",
+    "ReplayResult": "raptar_twin.studies.replay",
+    "calibrate_runs": "raptar_twin.studies.calibrate",
+    "CalibrationResult": "raptar_twin.studies.calibrate",
+    "AsBuilt": "raptar_twin.scenario.as_built",
+    "load_profile_file": "raptar_twin.scenario.as_built",
+    "apply_profile_file": "raptar_twin.scenario.as_built",
     # errors
     "RaptarError": "raptar_twin.errors",
     "ScenarioError": "raptar_twin.errors",

@@ -94,7 +94,14 @@ class TwinWorld:
             calibration_error = draw_calibration_error(self.placement.bracket_tolerance_m,
                                                        self.placement.bracket_tolerance_deg, seed)
         self.calibration_error = calibration_error
-        self.day_installation = draw_day_installation(self.placement, day_seed)
+        drawn = draw_day_installation(self.placement, day_seed)
+        self.day_installation = DayInstallation(
+            drawn.probe_roll_deg,
+            tuple(float(a + b) for a, b in zip(drawn.dut_shift_m, self.placement.dut_offset_m)),
+            drawn.dut_euler_deg)
+        if calibration_error is None and self.placement.bracket_error_m is not None:
+            calibration_error = CalibrationError(self.placement.bracket_error_m,
+                                                 self.placement.bracket_error_deg)
         gamma, beta, alpha = (n + e for n, e in zip(rig.bracket_euler_deg,
                                                      calibration_error.euler_deg))
         translation = np.add(rig.bracket_translation_m, calibration_error.translation_m)

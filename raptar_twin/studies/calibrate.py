@@ -1,0 +1,337 @@
+"""Calibrate the as-built rig from measured runs: a least-squares fit of the twin to the journal.
+
+``calibrate RUN_DIR [RUN_DIR...]`` fits the as-built parameters (``scenario.as_built``: chain
+level, bracket translation and rotation, DUT offset, optionally the DUT pattern's beamwidth
+scale) so that the twin's expected readings at the journaled executed joints
+(``studies.twin_predictor``) match the measured powers of every run at once (the runs must come
+from one rig; each is predicted with its own scenario). Residuals are weighted by the noise
+model's 1-sigma of each reading, so a good fit has a reduced chi-square near 1.
+
+Uncertainty: the Jacobian J of the weighted residuals at the solution (forward differences, a
+step far below the parameters' scale and far above the model's rounding) gives the covariance
+``s^2 (J^T J)^-1`` with ``s^2`` the residual variance (chi-square per degree of freedom), hence
+the standard errors and correlations. Identifiability: the columns of J are normalized; a
+parameter carried by an eigenvector of the normalized ``J^T J`` whose eigenvalue is below
+``SINGULAR_EIGENVALUE`` (no combination of the data tells it from the others), or with no
+sensitivity at all, is not identifiable: it is dropped (kept nominal, not written to the
+profile) and the fit is redone, with a warning. A pair correlated beyond ``WARN_CORRELATION``
+is identified only jointly: both are kept, with a warning.
+
+The result is written as a calibrated profile (``scenario.as_built``), which ``run``,
+``replay`` and ``sweep`` accept as ``--profile FILE``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+
+from raptar_twin.errors import ScenarioError, unknown_choice
+from raptar_twin.files import write_bytes_atomic
+from raptar_twin.scenario.as_built import (
+    PARAMETER_GROUPS,
+    AsBuilt,
+    group_slices,
+    profile_document,
+    rig_fingerprint,
+)
+from raptar_twin.studies.twin_predictor import (
+    MeasuredRun,
+    TwinPredictor,
+    load_measured_run,
+)
+
+DEFAULT_GROUPS = ("chain_level", "bracket_translation", "bracket_rotation", "dut_offset")
+PROFILE_NAME = "calibrated_profile.toml"
+SINGULAR_EIGENVALUE = 1e-6  # of the column-normalized J^T J (1 = an orthogonal column)
+WARN_CORRELATION = 0.95
+# Forward-difference steps per unit: far below the parameters' scale, far above rounding.
+_STEP = {"dB": 1e-3, "mm": 1e-2, "deg": 1e-2, "1": 1e-3}
+_REUSE_JACOBIAN = 1.0  # largest move (mm, deg, dB) over which a Jacobian is reused
+_EXACT_AT = 0.05  # a solution this close to its Jacobian's point is not refined again
+_ROUNDS = 3
+
+
+@dataclass(frozen=True)
+class Estimate:
+    name: str
+    group: str
+    unit: str
+    value: float
+    std_error: float  # 1 sigma; nan when not identifiable
+    identified: bool
+
+    def to_json_dict(self) -> dict:
+        return {"name": self.name, "group": self.group, "unit": self.unit, "value": self.value,
+                "std_error": None if math.isnan(self.std_error) else self.std_error,
+                "identified": self.identified}
+
+
+@dataclass(frozen=True)
+class CalibrationResult:
+    runs: tuple[str, ...]
+    groups: tuple[str, ...]  # requested
+    estimates: tuple[Estimate, ...]  # every requested parameter
+    fitted: tuple[str, ...]  # names of the identified parameters, in correlation order
+    correlation: tuple[tuple[float, ...], ...]  # among ``fitted``
+    as_built: AsBuilt
+    points: int
+    chi2_per_dof: float
+    rms_before_db: float
+    rms_after_db: float
+    mae_before_db: float
+    mae_after_db: float
+    warnings: tuple[str, ...]
+    rig_fingerprint: str
+    profile_path: str | None = None
+
+    def estimate(self, name: str) -> Estimate:
+        return next(e for e in self.estimates if e.name == name)
+
+    def to_json_dict(self) -> dict:
+        return {"runs": list(self.runs), "groups": list(self.groups),
+                "estimates": [e.to_json_dict() for e in self.estimates],
+                "fitted": list(self.fitted),
+                "correlation": [list(row) for row in self.correlation],
+                "as_built": self.as_built.to_json_dict(), "points": self.points,
+                "chi2_per_dof": self.chi2_per_dof, "rms_before_db": self.rms_before_db,
+                "rms_after_db": self.rms_after_db, "mae_before_db": self.mae_before_db,
+                "mae_after_db": self.mae_after_db, "warnings": list(self.warnings),
+                "rig_fingerprint": self.rig_fingerprint, "profile_path": self.profile_path}
+
+
+def check_groups(groups: Sequence[str]) -> tuple[str, ...]:
+    groups = tuple(dict.fromkeys(groups))
+    for g in groups:
+        if g not in PARAMETER_GROUPS:
+            raise ScenarioError("<calibrate>", "params", unknown_choice("parameter group", g,
+                                                                        PARAMETER_GROUPS))
+    if not groups:
+        raise ScenarioError("<calibrate>", "params", "no parameter to fit")
+    return groups
+
+
+def _components(groups) -> list[tuple[int, str, str, str]]:
+    """(index in AsBuilt.vector, name, group, unit) of each requested component."""
+    slices = group_slices()
+    out = []
+    for g in PARAMETER_GROUPS:  # vector order, whatever order they were asked in
+        if g in groups:
+            names, unit = PARAMETER_GROUPS[g]
+            out += [(slices[g].start + k, n, g, unit) for k, n in enumerate(names)]
+    return out
+
+
+class _Problem:
+    """Weighted residuals of every run for a parameter subset, with a cached tone evaluation."""
+
+    def __init__(self, runs: Sequence[MeasuredRun]) -> None:
+        self.runs = runs
+        self.predictors = [TwinPredictor.cached(r.scenario) for r in runs]
+        self.measured = np.concatenate([[p.measured_dbm for p in r.inputs] for r in runs])
+        self.base = np.array(AsBuilt().vector())
+        self.evaluations = 0
+
+    def tones(self, full: np.ndarray) -> list[np.ndarray]:
+        asb = AsBuilt.from_vector(full)
+        self.evaluations += 1
+        return [pr.tone_dbm([p.flange_executed for p in r.inputs], asb)
+                for pr, r in zip(self.predictors, self.runs)]
+
+    def readings(self, tones: list[np.ndarray], chain_shift_db: float = 0.0):
+        means, sigmas = [], []
+        for pr, r, tone in zip(self.predictors, self.runs, tones):
+            m, s = pr.expected(tone + chain_shift_db, [p.sweeps for p in r.inputs])
+            means.append(m)
+            sigmas.append(s)
+        return np.concatenate(means), np.concatenate(sigmas)
+
+
+def _fit(problem: _Problem, comps, progress: Callable[[str], None] | None):
+    from scipy.optimize import least_squares
+
+    index = [c[0] for c in comps]
+    steps = np.array([_STEP[c[3]] for c in comps])
+    chain = [k for k, c in enumerate(comps) if c[2] == "chain_level"]
+    cache: dict[bytes, tuple[list[np.ndarray], np.ndarray, np.ndarray]] = {}
+
+    def full(x):
+        v = problem.base.copy()
+        v[index] = x
+        return v
+
+    def evaluate(x):
+        key = np.asarray(x, float).tobytes()
+        if key not in cache:
+            tones = problem.tones(full(x))
+            mean, sigma = problem.readings(tones)
+            cache.clear()
+            cache[key] = (tones, mean, sigma)
+        return cache[key]
+
+    def fun(x):
+        _tones, mean, sigma = evaluate(x)
+        return (problem.measured - mean) / sigma
+
+    def exact_jac(x):
+        tones, mean, sigma = evaluate(x)
+        J = np.empty((len(mean), len(x)))
+        for k in range(len(x)):
+            if k in chain:  # the chain level only shifts the tone: no RF evaluation needed
+                m, _ = problem.readings(tones, steps[k])
+            else:
+                xk = np.array(x, float)
+                xk[k] += steps[k]
+                m, _ = problem.readings(problem.tones(full(xk)))
+            J[:, k] = -(m - mean) / steps[k] / sigma
+        if progress is not None:
+            rms = np.sqrt(np.mean((problem.measured - mean) ** 2))
+            progress(f"jacobian at rms {rms:.3f} dB ({problem.evaluations} model evaluations)")
+        return J
+
+    # The model is close to linear over the parameters' range (millimetres, a degree, a dB):
+    # a Jacobian is reused until the iterate has moved more than _REUSE_JACOBIAN from where it
+    # was taken (each costs one RF evaluation of every point per parameter).
+    frozen: dict[str, np.ndarray] = {}
+
+    def jac(x):
+        x = np.asarray(x, float)
+        if "J" not in frozen or np.max(np.abs(x - frozen["x"])) > _REUSE_JACOBIAN:
+            frozen["x"], frozen["J"] = x.copy(), exact_jac(x)
+        return frozen["J"]
+
+    x = np.zeros(len(comps))
+    for k, c in enumerate(comps):
+        x[k] = problem.base[c[0]]
+    for _round in range(_ROUNDS):
+        sol = least_squares(fun, x, jac=jac, method="trf", x_scale="jac", xtol=1e-6,
+                            ftol=1e-8, gtol=1e-8, max_nfev=50)
+        moved = np.max(np.abs(sol.x - frozen["x"]))
+        x = sol.x
+        if moved < _EXACT_AT:
+            break
+        frozen["x"], frozen["J"] = x.copy(), exact_jac(x)  # start again from a fresh Jacobian
+    # Within _EXACT_AT of the solution the frozen Jacobian serves the covariance too.
+    return x, fun(x), frozen["J"]
+
+
+def _unidentifiable(J: np.ndarray) -> list[int]:
+    """Columns carried by a near-singular direction of the normalized J^T J (worst first)."""
+    norms = np.linalg.norm(J, axis=0)
+    dead = [k for k in range(J.shape[1]) if not norms[k] > 0]
+    if dead:
+        return dead
+    Jn = J / norms
+    w, V = np.linalg.eigh(Jn.T @ Jn)
+    bad = []
+    for i in np.argsort(w):
+        if w[i] >= SINGULAR_EIGENVALUE:
+            break
+        bad.append(int(np.argmax(np.abs(V[:, i]))))
+    return list(dict.fromkeys(bad))
+
+
+def calibrate_runs(run_dirs: Sequence[str | Path], *, groups: Sequence[str] = DEFAULT_GROUPS,
+                   out: str | Path | None = None, write: bool = True,
+                   progress: Callable[[str], None] | None = None) -> CalibrationResult:
+    """Fit the as-built parameters ``groups`` to the runs and write the calibrated profile to
+    ``out`` (default ``<first run>/calibrated_profile.toml``; ``write=False``: nothing is
+    written). Every run is checked before anything is fitted or written."""
+    groups = check_groups(groups)
+    if not run_dirs:
+        raise ScenarioError("<calibrate>", "runs", "no run directory given")
+    runs = [load_measured_run(d) for d in run_dirs]
+    fingerprint = rig_fingerprint(runs[0].scenario)
+    for r in runs[1:]:
+        other = rig_fingerprint(r.scenario)
+        if other != fingerprint:
+            raise ScenarioError(str(r.run_dir / "scenario.toml"), "rig",
+                                f"a different rig ({other}) than {runs[0].run_dir} "
+                                f"({fingerprint}); calibrate runs of one rig together")
+    if "dut_pattern_scale" in groups and any(r.scenario.rf.dut_pattern_file for r in runs):
+        raise ScenarioError(str(runs[0].run_dir / "scenario.toml"), "rf.dut_pattern_file",
+                            "dut_pattern_scale scales the built-in DUT pattern's beamwidths; "
+                            "a pattern file has none")
+    problem = _Problem(runs)
+    comps = _components(groups)
+    warnings: list[str] = []
+    before = problem.measured - problem.readings(problem.tones(problem.base))[0]
+    while True:
+        if len(problem.measured) <= len(comps):
+            raise ScenarioError("<calibrate>", "runs", f"{len(problem.measured)} measured points "
+                                f"cannot determine {len(comps)} parameters")
+        x, r, J = _fit(problem, comps, progress)
+        bad = _unidentifiable(J)
+        if not bad:
+            break
+        drop = comps[bad[0]]
+        warnings.append(f"{drop[1]} is not identifiable from these runs (near-singular J^T J): "
+                        "kept nominal, not written to the profile")
+        comps = [c for c in comps if c is not drop]
+        if not comps:
+            raise ScenarioError("<calibrate>", "params",
+                                "no requested parameter is identifiable from these runs")
+    dof = len(r) - len(comps)
+    s2 = float(r @ r) / dof
+    cov = s2 * np.linalg.inv(J.T @ J)
+    sd = np.sqrt(np.diag(cov))
+    corr = cov / np.outer(sd, sd)
+    for i in range(len(comps)):
+        for j in range(i + 1, len(comps)):
+            if abs(corr[i, j]) > WARN_CORRELATION:
+                warnings.append(f"{comps[i][1]} and {comps[j][1]} are correlated "
+                                f"{corr[i, j]:+.3f}: identified only jointly")
+    full = problem.base.copy()
+    full[[c[0] for c in comps]] = x
+    as_built = AsBuilt.from_vector(full)
+    after = problem.measured - problem.readings(problem.tones(full))[0]
+    fitted = {c[1]: (x[k], sd[k]) for k, c in enumerate(comps)}
+    estimates = []
+    for c in _components(groups):
+        value, err = fitted.get(c[1], (problem.base[c[0]], math.nan))
+        estimates.append(Estimate(c[1], c[2], c[3], float(value), float(err), c[1] in fitted))
+    result = CalibrationResult(
+        tuple(str(r.run_dir) for r in runs), groups, tuple(estimates),
+        tuple(c[1] for c in comps), tuple(tuple(float(v) for v in row) for row in corr),
+        as_built, len(problem.measured), s2, _rms(before), _rms(after),
+        float(np.mean(np.abs(before))), float(np.mean(np.abs(after))), tuple(warnings),
+        fingerprint)
+    if not write:
+        return result
+    path = Path(out) if out is not None else runs[0].run_dir / PROFILE_NAME
+    write_profile(result, path)
+    return CalibrationResult(**{**result.__dict__, "profile_path": str(path)})
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(x))))
+
+
+def write_profile(result: CalibrationResult, path: str | Path) -> Path:
+    """The calibrated profile: a group goes into [as_built] when any of its components was
+    identified (the others at their nominal value)."""
+    import tomli_w
+
+    identified = {e.name for e in result.estimates if e.identified}
+    groups = [g for g in result.groups if any(n in identified for n in PARAMETER_GROUPS[g][0])]
+    uncertainty = {e.name: e.std_error for e in result.estimates if e.identified}
+    notes = list(result.warnings)
+    doc = profile_document(result.as_built, groups, result.rig_fingerprint,
+                           uncertainty=uncertainty, calibrated_from=result.runs,
+                           created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                           notes=notes)
+    return write_bytes_atomic(path, tomli_w.dumps(doc).encode("utf-8"))
+
+
+def estimates_markdown(result: CalibrationResult) -> str:
+    lines = ["| parameter | estimate | std error (1 sigma) | identified |", "|---|---|---|---|"]
+    for e in result.estimates:
+        err = "-" if math.isnan(e.std_error) else f"{e.std_error:.3f}"
+        lines.append(f"| {e.name} | {e.value:+.3f} {e.unit} | {err} | "
+                     f"{'yes' if e.identified else 'no'} |")
+    return "\n".join(lines)
