@@ -43,6 +43,10 @@ _EXPORTS: dict[str, str] = {
     "report_figures": "raptar_twin.analysis.report",
     "repeat_scan_mae": "raptar_twin.analysis.metrics",
     "export_dataset": "raptar_twin.analysis.export",
+    "load_reference_file": "raptar_twin.analysis.reference_files",
+    "ReferenceFile": "raptar_twin.analysis.reference_files",
+    "radius_convergence": "raptar_twin.analysis.convergence",
+    "RadiusConvergence": "raptar_twin.analysis.convergence",
     # studies
     "run_selftest": "raptar_twin.studies.selftest",
     "run_sweep": "raptar_twin.studies.sweep",
