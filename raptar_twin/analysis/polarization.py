@@ -120,7 +120,8 @@ def polarization_section(summary: PolarizationSummary | None) -> list[str]:
     rows = [(CO_POLARIZATION + " (co-polar)", summary.co),
             (CROSS_POLARIZATION + " (cross-polar, probe rolled 90 deg)", summary.cross)]
     lines = ["", "## Co- and cross-polar", "",
-             "| polarization | measured | MAE (dB) | RMSE (dB) | max P_rx (dBm) | peak (phi, theta) |",
+             "| polarization | measured | MAE (dB) | RMSE (dB) | max P_rx (dBm) "
+             "| peak (phi, theta) |",
              "|---|---|---|---|---|---|"]
     for name, s in rows:
         peak = "-" if s.peak_phi_deg is None else f"({s.peak_phi_deg:g}, {s.peak_theta_deg:g})"

@@ -46,7 +46,7 @@ import rerun as rr
 
 from raptar_twin.backends.protocols import ScanObserverBase
 from raptar_twin.errors import RaptarError
-from raptar_twin.records import PointRecord
+from raptar_twin.records import CO_POLARIZATION, PointRecord
 
 if TYPE_CHECKING:  # motion pulls in planning (OMPL); the recorder only reads T_world_probe
     from raptar_twin.motion.planner import PointMotion
@@ -502,12 +502,15 @@ class RerunRecorder(ScanObserverBase):
             rec.log("world/scan/points", rr.Points3D(self._point_pos_m, colors=self._point_rgb,
                                                      radii=POINT_RADIUS_M))
 
+        pol = "" if record.polarization == CO_POLARIZATION \
+            else f" ({record.polarization}-polarized)"
         text = (f"#{record.index} phi {record.phi_deg:g} theta {record.theta_deg:g} deg "
-                f"r {record.radius_m:g} m: {record.status}")
+                f"r {record.radius_m:g} m{pol}: {record.status}")
         if record.status == "measured":
             rec.log("plots/p_rx_dbm", rr.Scalars(record.power_dbm))
             text += f", P_rx {record.power_dbm:.2f} dBm"
-            reference = self.reference.get(record.index)
+            # The recorder's reference is the co-polar one.
+            reference = self.reference.get(record.index) if not pol else None
             if reference is not None:
                 error_db = record.power_dbm - reference  # type: ignore[operator]
                 rec.log("plots/reference_dbm", rr.Scalars(reference))

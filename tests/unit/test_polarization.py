@@ -82,7 +82,8 @@ def test_both_polarizations_are_stored_co_polar_first(value):
 
 
 @pytest.mark.parametrize("value,field,words", [
-    ('["theta", "x"]', "grid.polarizations[1]", "unknown polarization 'x'; valid choices: phi, theta"),
+    ('["theta", "x"]', "grid.polarizations[1]",
+     "unknown polarization 'x'; valid choices: phi, theta"),
     ('["theta", "theta"]', "grid.polarizations[1]", "'theta' is listed twice"),
     ('["phi"]', "grid.polarizations", "must include 'theta'"),
     ('[]', "grid.polarizations", "valid choices: theta, phi"),
