@@ -49,9 +49,11 @@ class BeamSummary:
     """Peak direction and principal-plane beamwidths of one sampled pattern (None: undefined,
     e.g. the beam does not fall 3 dB inside the sampled span)."""
 
-    peak_phi_deg: float | None
+    peak_phi_deg: float | None  # the largest sample
     peak_theta_deg: float | None
     peak_db: float | None
+    refined_peak_phi_deg: float | None  # between the grid lines (refined_peak_direction)
+    refined_peak_theta_deg: float | None
     e_peak_deg: float | None
     e_beamwidth_deg: float | None
     h_peak_deg: float | None
@@ -172,7 +174,13 @@ def peak_angle_deg(angle_deg, power_db) -> float | None:
     i = int(np.argmax(power))
     if i == 0 or i == len(angle) - 1:
         return float(angle[i])
-    (a0, a1, a2), (p0, p1, p2) = angle[i - 1:i + 2], power[i - 1:i + 2]
+    return _vertex(angle[i - 1:i + 2], power[i - 1:i + 2])
+
+
+def _vertex(angle, power) -> float:
+    """The vertex of the parabola through three (angle, dB) points, the middle one the largest,
+    kept between the outer two; the middle angle when they do not bend down."""
+    (a0, a1, a2), (p0, p1, p2) = angle, power
     denom = (a0 - a1) * (a0 - a2) * (a1 - a2)
     curvature = (a2 * (p1 - p0) + a1 * (p0 - p2) + a0 * (p2 - p1)) / denom
     if curvature >= 0.0:  # flat top: no vertex to refine to
@@ -189,6 +197,39 @@ def peak_direction(phi_deg, theta_deg, power_db) -> tuple[float, float, float] |
         return None
     i = int(np.argmax(power))
     return float(phi[i]), float(theta[i]), float(power[i])
+
+
+def refined_peak_direction(phi_deg, theta_deg, power_db) -> tuple[float, float] | None:
+    """(phi_deg, theta_deg) of the beam's peak between the grid lines: the largest sample moved
+    to the vertex of the parabola (in dB) through it and its neighbours along its meridian
+    (theta, across the pole) and, separately, along its ring (phi). Exact for a beam parabolic
+    in dB along both; None without samples."""
+    peak = peak_direction(phi_deg, theta_deg, power_db)
+    if peak is None:
+        return None
+    phi0, theta0, _ = peak
+    phi, theta, power = _as_arrays(phi_deg, theta_deg, power_db)
+    meridian = principal_cut(phi, theta, power, phi0)
+    signed = peak_angle_deg(meridian.angle_deg, meridian.power_db)
+    if signed is None or abs(signed) < ANGLE_TOL_DEG:
+        return phi0, 0.0
+    if signed < 0.0:  # across the pole: the other half of the meridian
+        return (phi0 + 180.0) % 360.0, -signed
+    return _ring_vertex_deg(phi[np.abs(theta - theta0) < ANGLE_TOL_DEG],
+                            power[np.abs(theta - theta0) < ANGLE_TOL_DEG], phi0), signed
+
+
+def _ring_vertex_deg(phi: np.ndarray, power: np.ndarray, phi0: float) -> float:
+    """The parabola vertex along one ring through the sample at ``phi0`` and its neighbours."""
+    offset = (phi - phi0 + 180.0) % 360.0 - 180.0  # signed, the peak at 0
+    before, after = offset < -ANGLE_TOL_DEG, offset > ANGLE_TOL_DEG
+    if not before.any() or not after.any():
+        return phi0
+    i, j = np.argmax(np.where(before, offset, -np.inf)), np.argmin(np.where(after, offset, np.inf))
+    at = np.abs(offset) <= ANGLE_TOL_DEG
+    vertex = _vertex((offset[i], 0.0, offset[j]), (power[i], float(np.max(power[at])), power[j]))
+    out = (phi0 + vertex) % 360.0
+    return out if out < 360.0 - ANGLE_TOL_DEG else 0.0  # a hair below 0 is 0, not 360
 
 
 def direction_error_deg(phi_a_deg: float, theta_a_deg: float, phi_b_deg: float,
@@ -212,9 +253,12 @@ def beam_summary(phi_deg, theta_deg, power_db, h_plane=None) -> BeamSummary:
     e = principal_cut(phi_deg, theta_deg, power_db, E_PLANE_PHI_DEG)
     h = principal_cut(*(h_plane if h_plane is not None else (phi_deg, theta_deg, power_db)),
                       H_PLANE_PHI_DEG)
+    refined = refined_peak_direction(phi_deg, theta_deg, power_db)
     return BeamSummary(
         peak_phi_deg=peak[0] if peak else None, peak_theta_deg=peak[1] if peak else None,
         peak_db=peak[2] if peak else None,
+        refined_peak_phi_deg=refined[0] if refined else None,
+        refined_peak_theta_deg=refined[1] if refined else None,
         e_peak_deg=peak_angle_deg(e.angle_deg, e.power_db),
         e_beamwidth_deg=beamwidth_deg(e.angle_deg, e.power_db),
         h_peak_deg=peak_angle_deg(h.angle_deg, h.power_db),
@@ -248,13 +292,13 @@ class BeamComparison:
 
     @property
     def peak_error_deg(self) -> float | None:
-        """Angle between the measured and the reference peak direction."""
+        """Angle between the measured and the reference (refined) peak direction."""
         m, r = self.measured, self.reference
-        if r is None or None in (m.peak_phi_deg, m.peak_theta_deg, r.peak_phi_deg,
-                                 r.peak_theta_deg):
+        if r is None or None in (m.refined_peak_phi_deg, m.refined_peak_theta_deg,
+                                 r.refined_peak_phi_deg, r.refined_peak_theta_deg):
             return None
-        return direction_error_deg(m.peak_phi_deg, m.peak_theta_deg, r.peak_phi_deg,
-                                   r.peak_theta_deg)
+        return direction_error_deg(m.refined_peak_phi_deg, m.refined_peak_theta_deg,
+                                   r.refined_peak_phi_deg, r.refined_peak_theta_deg)
 
     def _difference(self, name: str) -> float | None:
         m = getattr(self.measured, name)

@@ -346,8 +346,8 @@ def cuts_figure(records: Sequence[PointRecord], ref: Mapping[int, float], radius
                 level = float(np.max(cut.power_db)) - HALF_POWER_DB
                 ax.annotate("", xy=(left, level), xytext=(right, level),
                             arrowprops={"arrowstyle": "<->", "color": s.colour, "lw": 1.0})
-            width = None if left is None or right is None else right - left
-            notes.append(f"{s.label}: peak {fmt_num(peak)} deg, -3 dB width {fmt_num(width)} deg")
+            width = "n/a" if left is None or right is None else f"{fmt_num(right - left)} deg"
+            notes.append(f"{s.label}: peak {fmt_num(peak)} deg, -3 dB width {width}")
         where = ", interpolated along phi" if interpolated else ""
         ax.set_title("\n".join([f"{plane}-plane: phi = {phi_cut:g} / {phi_cut + 180.0:g} deg",
                                 f"{readings[plane]}{where}", *(notes or ["no data"])]),
@@ -358,7 +358,7 @@ def cuts_figure(records: Sequence[PointRecord], ref: Mapping[int, float], radius
         ax.axhline(0.0, color="k", lw=0.5)
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("P_rx / peak of the sphere (dB)")
-    axes[0].set_ylim(max(math.floor(lowest) - 2.0, -DYNAMIC_RANGE_DB - 10.0), 2.0)
+    axes[0].set_ylim(max(math.floor(lowest) - 2.0, -2.0 * DYNAMIC_RANGE_DB), 2.0)
     fig.suptitle(f"Principal-plane cuts, r = {radius_m * 100:g} cm", fontsize=11)
     handles, labels = axes[0].get_legend_handles_labels()
     if handles:
@@ -650,20 +650,23 @@ def _beam_section(beams: Sequence[BeamComparison]) -> list[str]:
         return []
 
     def direction(summary: Any) -> str:
-        if summary is None or summary.peak_theta_deg is None:
+        if summary is None or summary.refined_peak_theta_deg is None:
             return "n/a"
-        return f"({fmt_num(summary.peak_phi_deg)}, {fmt_num(summary.peak_theta_deg)})"
+        return (f"({fmt_num(summary.refined_peak_phi_deg)}, "
+                f"{fmt_num(summary.refined_peak_theta_deg)})")
 
     def width(summary: Any, plane: str) -> str:
         return "n/a" if summary is None else fmt_num(getattr(summary, f"{plane}_beamwidth_deg"))
 
     lines = ["", "## Beam: peak direction and -3 dB widths", "",
-             "Peak: the largest sample, (phi, theta) in deg; its error is the angle between the "
-             "measured and the reference direction. -3 dB width: of the E-plane cut (phi = 0 / "
-             "180 deg) and the H-plane cut (phi = 90 / 270 deg, interpolated along phi where "
-             "the grid has no sample), 3 dB below the cut's maximum, interpolated linearly in "
-             "dB between samples (`cuts*.png`); n/a where the beam does not fall 3 dB inside "
-             "the sampled cap. Errors are measured - reference.", ""]
+             "Peak: (phi, theta) in deg, the largest sample refined between the grid lines "
+             "(parabola in dB through its neighbours along theta and along phi); its error is "
+             "the angle between the measured and the reference direction. -3 dB width: of "
+             "the E-plane cut (phi = 0 / 180 deg) and the H-plane cut (phi = 90 / 270 deg, "
+             "interpolated along phi where the grid has no sample), 3 dB below the cut's "
+             "maximum, interpolated linearly in dB between samples (`cuts*.png`); n/a where "
+             "the beam does not fall 3 dB inside the sampled cap. Errors are measured - "
+             "reference.", ""]
     if beams[0].h_plane_reading == CO_READING:
         lines += ["The H-plane is cut from the e_theta readings: for a DUT polarized along "
                   "phi = 0 that is the cross-polar component there (a dual-polarization scan "

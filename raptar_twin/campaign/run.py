@@ -112,13 +112,16 @@ class RunResult:
         radii also ``convergence``)."""
         from raptar_twin.analysis.convergence import convergence_figure
         from raptar_twin.analysis.metrics import compute_scan_metrics
-        from raptar_twin.analysis.report import report_figures
+        from raptar_twin.analysis.report import PHI_READING, report_figures
 
         reference = rundir.reference_powers(self.scenario)
         metrics = compute_scan_metrics(self.records, reference,
                                        expected=len(journaled_points(self.scenario.grid,
                                                                      self.records)))
-        figures = report_figures(self.records, reference, metrics)
+        # A dual-polarization run's H-plane cut shows its e_phi readings against theirs.
+        phi_reference = (rundir.reference_powers(self.scenario, polarization=PHI_READING)
+                         if PHI_READING in self.scenario.grid.polarizations else None)
+        figures = report_figures(self.records, reference, metrics, phi_reference=phi_reference)
         convergence = self.convergence
         if convergence is not None:
             figures["convergence"] = convergence_figure(convergence)

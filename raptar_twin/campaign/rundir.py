@@ -17,6 +17,7 @@ from raptar_twin.analysis.report import (
     PHI_READING,
     MeasurementSettings,
     ObjectEffect,
+    beam_comparisons,
     write_report,
 )
 from raptar_twin.campaign.journal import (
@@ -182,6 +183,9 @@ def finish_run(run_dir: Path, scenario: Scenario, *, reference: dict | None = No
         summary = polarization_summary(records, by_index, len(points),
                                        -scenario.rf.cross_pol_floor_db)
         result["polarization"] = summary.to_json_dict()
+    # Peak direction and -3 dB widths per radius, measured and reference (cheap: numpy cuts).
+    result["beam"] = [b.to_json_dict() for b in beam_comparisons(
+        records, reference, references.get(PHI_READING))]
     write_run_dataset(run_dir, scenario, records, points, references, external,
                       reference_source=source, convergence=convergence)
     write_json_atomic(run_dir / METRICS_NAME, result)

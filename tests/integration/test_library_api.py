@@ -115,6 +115,34 @@ def test_open_run_reads_back_what_run_campaign_returned(seed0_run):
     assert again.completeness.complete
 
 
+def test_a_run_carries_the_antenna_views_in_figures_metrics_and_report(seed0_run):
+    run, _ = seed0_run
+    figures = run.figures()
+    assert {"grid_status", "maps", "cuts", "pattern3d", "error_histogram"} <= set(figures)
+    maps = [ax for ax in figures["maps"].axes if ax.get_ylabel() == "theta (deg)"]
+    assert [ax.get_ylim() for ax in maps] == [(0.0, 60.0)] * 3  # the sampled rings
+    assert [ax.get_xlim() for ax in maps] == [(0.0, 340.0)] * 3
+    # metrics.json's beam block agrees with the headline peak and has both planes' widths.
+    [beam] = run.metrics["beam"]
+    assert beam["radius_m"] == pytest.approx(0.08)
+    assert beam["measured"]["peak_theta_deg"] == run.metrics["peak_theta_deg"]
+    assert beam["measured"]["peak_phi_deg"] == run.metrics["peak_phi_deg"]
+    for plane in ("e", "h"):
+        measured = beam["measured"][f"{plane}_beamwidth_deg"]
+        reference = beam["reference"][f"{plane}_beamwidth_deg"]
+        assert 20.0 < measured < 120.0 and 20.0 < reference < 120.0
+        assert beam[f"{plane}_beamwidth_error_deg"] == pytest.approx(measured - reference)
+    assert beam["h_plane_reading"] == "theta"
+    text = (run.run_dir / "report.md").read_text()
+    settings = text[text.index("## Measurement settings"):text.index("## Completeness")]
+    assert run.scenario.description in settings
+    assert "| centre frequency | 60.5 GHz |" in settings
+    assert "| dwell | 20 s per point |" in settings
+    assert f"| 8 | ({beam['measured']['peak_phi_deg']:.1f}, " in text
+    assert {"plots/cuts.png", "plots/pattern3d.png"} <= {
+        p.relative_to(run.run_dir).as_posix() for p in run.run_dir.rglob("*.png")}
+
+
 def test_open_run_refuses_an_edited_scenario_copy(seed0_run, tmp_path):
     run, _ = seed0_run
     copy = tmp_path / "copy"

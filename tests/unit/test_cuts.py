@@ -16,6 +16,7 @@ from raptar_twin.analysis.cuts import (
     peak_angle_deg,
     peak_direction,
     principal_cut,
+    refined_peak_direction,
     ring_value_at,
 )
 
@@ -176,3 +177,29 @@ def test_direction_error_is_the_great_circle_angle():
     assert direction_error_deg(0.0, 90.0, 90.0, 90.0) == pytest.approx(90.0)
     assert direction_error_deg(350.0, 30.0, 10.0, 30.0) == pytest.approx(
         2 * math.degrees(math.asin(math.sin(math.radians(30.0)) * math.sin(math.radians(10.0)))))
+
+
+def test_refined_peak_direction_recovers_a_squint_between_the_grid_lines():
+    phi, theta = sphere(10.0, 20.0)
+    # Parabolic in dB along the E-plane and across it: exact on the meridian and the ring.
+    power = gaussian_db(phi, theta, bw_e_deg=30.0, bw_h_deg=30.0, squint_e_deg=7.0)
+    assert peak_direction(phi, theta, power)[:2] == (0.0, 10.0)
+    assert refined_peak_direction(phi, theta, power) == pytest.approx((0.0, 7.0), abs=1e-9)
+    # Squinted toward phi = 180 by less than the first ring: across the pole.
+    power = gaussian_db(phi, theta, bw_e_deg=30.0, bw_h_deg=30.0, squint_e_deg=-3.0)
+    assert refined_peak_direction(phi, theta, power) == pytest.approx((180.0, 3.0), abs=1e-9)
+    assert beam_summary(phi, theta, power).refined_peak_theta_deg == pytest.approx(3.0)
+
+
+def test_refined_peak_direction_moves_an_off_plane_beam_toward_its_true_direction():
+    phi, theta = sphere(10.0, 20.0)
+    truth = (50.0, 25.0)
+    power = -0.01 * np.array([direction_error_deg(p, t, *truth) for p, t in zip(phi, theta)]) ** 2
+    sample = peak_direction(phi, theta, power)[:2]
+    refined = refined_peak_direction(phi, theta, power)
+    assert direction_error_deg(*sample, *truth) > 5.0
+    assert direction_error_deg(*refined, *truth) < direction_error_deg(*sample, *truth) / 3.0
+    # On the pole the direction is the pole, whatever phi the largest sample had.
+    flat = cos_n_db(phi, theta, 8.0)
+    assert refined_peak_direction(phi, theta, flat)[1] == 0.0
+    assert refined_peak_direction([], [], []) is None

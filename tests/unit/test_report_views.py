@@ -21,10 +21,11 @@ from raptar_twin.analysis.report import (
     grid_status_figure,
     maps_figure,
     pattern3d_figure,
+    render_report_md,
     report_figures,
     write_report,
 )
-from raptar_twin.records import PointRecord
+from raptar_twin.records import PointRecord, check_completeness
 from raptar_twin.scenario.spec import load_scenario
 
 THETAS_DEG = (0.0, 15.0, 30.0, 45.0, 60.0)
@@ -194,7 +195,7 @@ def test_dual_polarization_cuts_the_h_plane_from_the_e_phi_readings():
     assert alone.reference.h_beamwidth_deg is None and alone.h_beamwidth_error_deg is None
 
 
-def test_report_figures_and_files_include_the_views_per_radius(tmp_path):
+def test_report_figures_include_the_views_per_radius_and_the_beam_table_a_row_each():
     records = scan() + [replace(r, index=r.index + 120, radius_m=0.15) for r in scan(seed=1)]
     ref = reference_of(records)
     metrics = compute_scan_metrics(records, ref)
@@ -202,10 +203,8 @@ def test_report_figures_and_files_include_the_views_per_radius(tmp_path):
     for stem in ("cuts", "pattern3d"):
         assert {f"{stem}_r80mm", f"{stem}_r150mm"} <= set(figures)
     assert sum(ax.name == "3d" for ax in figures["pattern3d_r80mm"].axes) == 2
-    write_report(tmp_path, records, ref, metrics, "two radii", {})
-    names = {p.name for p in (tmp_path / "plots").iterdir()}
-    assert {"cuts_r80mm.png", "pattern3d_r150mm.png"} <= names
-    text = (tmp_path / "report.md").read_text()
+    text = render_report_md("two radii", metrics, check_completeness(records, range(240)), {},
+                            [], beams=beam_comparisons(records, ref))
     assert "## Beam: peak direction and -3 dB widths" in text
     assert "| 8 | (" in text and "| 15 | (" in text  # one beam row per radius
 
@@ -217,6 +216,7 @@ def test_report_md_beam_table_and_measurement_settings(tmp_path):
     settings = MeasurementSettings("8 cm shell | lab B", 60.5e9, 20e6, 1e6, 3e5, 1001,
                                    "fixed", 20.0, 1.0, 20.0, 60.5e9)
     write_report(tmp_path, records, ref, metrics, "views", {}, settings=settings)
+    assert {"cuts.png", "pattern3d.png"} <= {p.name for p in (tmp_path / "plots").iterdir()}
     text = (tmp_path / "report.md").read_text()
     width = fmt_num(GRID_BEAMWIDTH_DEG)
     row = (f"| 8 | (0.0, 0.0) | (0.0, 0.0) | 0.0 | {width} | {width} | 0.0 | {width} | "
@@ -230,8 +230,9 @@ def test_report_md_beam_table_and_measurement_settings(tmp_path):
         assert row in settings_part
     adaptive = MeasurementSettings("", 60.5e9, 20e6, 1e6, 1e6, 1001, "adaptive", 20.0, 2.0,
                                    12.0, 60.5e9)
-    write_report(tmp_path, records, ref, metrics, "views", {}, settings=adaptive)
-    assert "| dwell | adaptive, 2-12 s per point |" in (tmp_path / "report.md").read_text()
+    text = render_report_md("views", metrics, check_completeness(records, range(120)), {}, [],
+                            settings=adaptive)
+    assert "| dwell | adaptive, 2-12 s per point |" in text
 
 
 def test_measurement_settings_come_from_the_scenario():
