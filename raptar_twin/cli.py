@@ -307,6 +307,7 @@ def cmd_station(args: argparse.Namespace) -> int:
 
 def cmd_status(args: argparse.Namespace) -> int:
     from raptar_twin.campaign.status import run_status
+    from raptar_twin.records import point_label
 
     st = run_status(args.run_dir)
     if args.json:
@@ -325,11 +326,12 @@ def cmd_status(args: argparse.Namespace) -> int:
     if st.last is not None:
         r = st.last
         power = "-" if r.power_dbm is None else f"{r.power_dbm:.2f} dBm"
-        print(f"  last     point {r.index} (phi {r.phi_deg:g}, theta {r.theta_deg:g} deg): "
+        print(f"  last     point {point_label(r.scan_key)} (phi {r.phi_deg:g}, theta "
+              f"{r.theta_deg:g} deg): "
               f"{r.status}, {power}, {r.wall_time_utc}")
     print(f"  faults   {len(st.faults)}")
     for r in st.faults[-5:]:
-        print(f"    point {r.index} at lab {r.lab_time_s:.0f} s: {r.reason}")
+        print(f"    point {point_label(r.scan_key)} at lab {r.lab_time_s:.0f} s: {r.reason}")
     return EXIT_OK
 
 
