@@ -317,3 +317,19 @@ def test_summary_reads_the_discrimination_where_the_co_polar_pole_reading_peaks(
     text = "\n".join(polarization_section(summary))
     assert "## Co- and cross-polar" in text and "34.50 dB; declared 35.00 dB" in text
     assert polarization_section(None) == []
+
+
+def test_the_visiting_order_holds_every_measurement_and_stores_each_index_once():
+    from raptar_twin.campaign.order import order_meta, stored_order, visiting_order
+    from raptar_twin.scenario.spec import load_scenario
+
+    scenario = load_scenario("table4_8cm_20deg_dualpol")
+    order = visiting_order(scenario)
+    assert sorted(p.scan_key for p in order) == sorted(
+        (i, p) for i in range(72) for p in ("theta", "phi"))
+    optimized = replace(scenario, grid=replace(scenario.grid, order="optimized"))
+    tour = list(range(71, -1, -1))
+    assert order_meta(optimized, stored_order(optimized, {"scan_order": tour}, "m")) == \
+        {"scan_order": tour}
+    assert [p.scan_key for p in stored_order(optimized, {"scan_order": tour}, "m")[:3]] == \
+        [(71, "theta"), (71, "phi"), (70, "phi")]
