@@ -19,6 +19,10 @@ see :func:`analyzer_types.analyze_trace`. :meth:`PxaAnalyzer.acquire_converged` 
 the held trace while the sequence runs and stops it (``:ABOR``) once P_rx has stopped growing. With ``AnalyzerSettings.power_from = "marker"`` P_rx and
 its frequency come from marker 1 instead (``:CALC:MARK1:MAX``, ``:CALC:MARK1:X?``, ``:CALC:MARK1:Y?``,
 as the lab's manual scripts read it); the trace is still fetched, for the noise floor and the record.
+
+Every exchange is logged at DEBUG (``RESOURCE << COMMAND``, ``RESOURCE << QUERY >> 'ANSWER'``,
+long answers cut to :data:`LOG_ANSWER_CHARS` with their length, a binary trace as its value
+count): the trace of a lab day, to read afterwards with ``--log-file``.
 """
 
 from __future__ import annotations
@@ -76,6 +80,8 @@ SIM_RESOURCE = "TCPIP0::pxa.sim::5025::SOCKET@sim"  # pyvisa-sim: well-behaved P
 SIM_MALFORMED_RESOURCE = "TCPIP0::pxa-malformed.sim::5025::SOCKET@sim"  # answers a corrupt trace
 SUPPORTED_MODELS = ("N9030A", "N9030B", "N9040B")
 MAX_ERROR_QUEUE_READS = 64
+#: Longest answer the DEBUG exchange trace shows whole (an ASCII trace is cut, with its length).
+LOG_ANSWER_CHARS = 200
 
 Observer = Callable[[str, "str | None"], None]
 
@@ -120,6 +126,14 @@ class ScpiSetting:
 
     def __set__(self, obj, value) -> None:
         obj._write(self.set_command(value))
+
+
+def _shown(response: str) -> str:
+    """An answer as the exchange trace shows it: quoted, long ones cut with their length."""
+    text = response.rstrip("\n")
+    if len(text) <= LOG_ANSWER_CHARS:
+        return repr(text)
+    return f"{text[:LOG_ANSWER_CHARS]!r}... ({len(text)} characters)"
 
 
 def _fmt_token(value: object) -> str:
@@ -197,6 +211,7 @@ class PxaAnalyzer:
         self._res = self._open("open")
 
     def _open(self, verb: str):
+        log.info("%s analyzer %s (timeout %g s)", verb, self.resource, self.timeout_s)
         try:
             return self._rm.open_resource(self._visa_name, read_termination="\n",
                                           write_termination="\n",
@@ -216,6 +231,7 @@ class PxaAnalyzer:
             raise InstrumentError(f"analyzer {self.resource!r} timed out earlier; reopen the connection")
 
     def _visa_error(self, command: str, exc: Exception, timeout_s: float) -> InstrumentError:
+        log.debug("%s << %s: no answer (%s)", self.resource, command, exc)
         if isinstance(exc, VisaIOError) and exc.error_code == constants.StatusCode.error_timeout:
             self._out_of_step = True
             return InstrumentError(f"analyzer {self.resource!r} did not answer {command!r} within {timeout_s:g} s")
@@ -223,7 +239,11 @@ class PxaAnalyzer:
         return InstrumentError(f"analyzer {self.resource!r}: I/O error on {command!r}: {exc}")
 
     def _observe(self, command: str, response: str | None) -> None:
-        log.debug("PXA %s -> %r", command, response)
+        if log.isEnabledFor(logging.DEBUG):  # the SCPI exchange trace of a lab day
+            if response is None:
+                log.debug("%s << %s", self.resource, command)
+            else:
+                log.debug("%s << %s >> %s", self.resource, command, _shown(response))
         if self.observer is not None:
             self.observer(command, response)
 
