@@ -41,6 +41,7 @@ _EXPORTS: dict[str, str] = {
     "resolve_station": "raptar_twin.campaign.station",
     # analysis
     "report_figures": "raptar_twin.analysis.report",
+    "beam_comparisons": "raptar_twin.analysis.report",
     "repeat_scan_mae": "raptar_twin.analysis.metrics",
     "export_dataset": "raptar_twin.analysis.export",
     "load_reference_file": "raptar_twin.analysis.reference_files",
