@@ -4,8 +4,13 @@
 level, bracket translation and rotation, DUT offset, optionally the DUT pattern's beamwidth
 scale) so that the twin's expected readings at the journaled executed joints
 (``studies.twin_predictor``) match the measured powers of every run at once (the runs must come
-from one rig; each is predicted with its own scenario). Residuals are weighted by the noise
-model's 1-sigma of each reading, so a good fit has a reduced chi-square near 1.
+from one rig; each is predicted with its own scenario). Residuals are whitened by the noise
+model's covariance (generalized least squares): the independent spread of each reading on the
+diagonal and the DUT drift, an Ornstein-Uhlenbeck process in lab time, between readings. The
+drift is what an ordinary weighted fit gets wrong: over a 20-minute scan it is a slowly varying
+offset that follows the scan order, which the geometry can mimic; whitened, it costs the chain
+level its share of uncertainty instead of biasing the bracket. A good fit has a reduced
+chi-square near 1.
 
 Uncertainty: the Jacobian J of the weighted residuals at the solution (forward differences, a
 step far below the parameters' scale and far above the model's rounding) gives the covariance
@@ -52,9 +57,10 @@ SINGULAR_EIGENVALUE = 1e-6  # of the column-normalized J^T J (1 = an orthogonal 
 WARN_CORRELATION = 0.95
 # Forward-difference steps per unit: far below the parameters' scale, far above rounding.
 _STEP = {"dB": 1e-3, "mm": 1e-2, "deg": 1e-2, "1": 1e-3}
-_REUSE_JACOBIAN = 1.0  # largest move (mm, deg, dB) over which a Jacobian is reused
+_REUSE_JACOBIAN = 3.0  # largest move (mm, deg, dB) over which a Jacobian is reused
 _EXACT_AT = 0.05  # a solution this close to its Jacobian's point is not refined again
-_ROUNDS = 3
+_ROUNDS = 4
+_NFEV_PER_ROUND = 6  # a frozen Jacobian converges linearly: refresh it rather than iterate on
 
 
 @dataclass(frozen=True)
@@ -136,6 +142,22 @@ class _Problem:
         self.measured = np.concatenate([[p.measured_dbm for p in r.inputs] for r in runs])
         self.base = np.array(AsBuilt().vector())
         self.evaluations = 0
+        # Whitening of the residuals by the noise model's covariance (block diagonal: runs are
+        # independent), taken at the nominal rig: the SNR, hence sigma, barely moves in a fit.
+        from scipy.linalg import block_diag, cholesky
+
+        _mean, sigma = self.readings(self.tones(self.base))
+        blocks, start = [], 0
+        for pr, r in zip(self.predictors, runs):
+            n = len(r.inputs)
+            blocks.append(pr.covariance_db2(r.inputs, sigma[start:start + n]))
+            start += n
+        self.chol = cholesky(block_diag(*blocks), lower=True)
+
+    def whiten(self, residual_db: np.ndarray) -> np.ndarray:
+        from scipy.linalg import solve_triangular
+
+        return solve_triangular(self.chol, residual_db, lower=True)
 
     def tones(self, full: np.ndarray) -> list[np.ndarray]:
         asb = AsBuilt.from_vector(full)
@@ -175,11 +197,11 @@ def _fit(problem: _Problem, comps, progress: Callable[[str], None] | None):
         return cache[key]
 
     def fun(x):
-        _tones, mean, sigma = evaluate(x)
-        return (problem.measured - mean) / sigma
+        _tones, mean, _sigma = evaluate(x)
+        return problem.whiten(problem.measured - mean)
 
     def exact_jac(x):
-        tones, mean, sigma = evaluate(x)
+        tones, mean, _sigma = evaluate(x)
         J = np.empty((len(mean), len(x)))
         for k in range(len(x)):
             if k in chain:  # the chain level only shifts the tone: no RF evaluation needed
@@ -188,7 +210,7 @@ def _fit(problem: _Problem, comps, progress: Callable[[str], None] | None):
                 xk = np.array(x, float)
                 xk[k] += steps[k]
                 m, _ = problem.readings(problem.tones(full(xk)))
-            J[:, k] = -(m - mean) / steps[k] / sigma
+            J[:, k] = -problem.whiten(m - mean) / steps[k]
         if progress is not None:
             rms = np.sqrt(np.mean((problem.measured - mean) ** 2))
             progress(f"jacobian at rms {rms:.3f} dB ({problem.evaluations} model evaluations)")
@@ -196,7 +218,7 @@ def _fit(problem: _Problem, comps, progress: Callable[[str], None] | None):
 
     # The model is close to linear over the parameters' range (millimetres, a degree, a dB):
     # a Jacobian is reused until the iterate has moved more than _REUSE_JACOBIAN from where it
-    # was taken (each costs one RF evaluation of every point per parameter).
+    # was taken (each costs one RF evaluation of every point per geometric parameter).
     frozen: dict[str, np.ndarray] = {}
 
     def jac(x):
@@ -205,17 +227,16 @@ def _fit(problem: _Problem, comps, progress: Callable[[str], None] | None):
             frozen["x"], frozen["J"] = x.copy(), exact_jac(x)
         return frozen["J"]
 
-    x = np.zeros(len(comps))
-    for k, c in enumerate(comps):
-        x[k] = problem.base[c[0]]
+    x = np.array([problem.base[c[0]] for c in comps], dtype=float)
     for _round in range(_ROUNDS):
-        sol = least_squares(fun, x, jac=jac, method="trf", x_scale="jac", xtol=1e-6,
-                            ftol=1e-8, gtol=1e-8, max_nfev=50)
-        moved = np.max(np.abs(sol.x - frozen["x"]))
+        # Levenberg-Marquardt: its first step is the Gauss-Newton step, which on a nearly
+        # linear problem lands next to the solution.
+        sol = least_squares(fun, x, jac=jac, method="lm", x_scale=1.0, xtol=1e-4, ftol=1e-5,
+                            gtol=1e-8, max_nfev=_NFEV_PER_ROUND)
         x = sol.x
-        if moved < _EXACT_AT:
+        if np.max(np.abs(x - frozen["x"])) < _EXACT_AT:
             break
-        frozen["x"], frozen["J"] = x.copy(), exact_jac(x)  # start again from a fresh Jacobian
+        frozen["x"], frozen["J"] = x.copy(), exact_jac(x)  # again from the solution's Jacobian
     # Within _EXACT_AT of the solution the frozen Jacobian serves the covariance too.
     return x, fun(x), frozen["J"]
 

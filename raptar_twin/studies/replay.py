@@ -3,8 +3,9 @@
 For every measured point (lab or twin) the twin predicts the reading at the journaled executed
 joints and at the planned pose (``studies.twin_predictor``), for the as-built rig the run's
 scenario states, or a calibrated profile's (``profile=``): predicted power, residual (measured
-minus predicted), how far the executed probe pose lies from the planned one (mm, deg; forward
-kinematics of the measured joints through the as-built bracket), and a flag where the residual
+minus predicted), how far the executed probe pose lies from the commanded grid pose (mm, deg;
+forward kinematics of the measured joints through the as-built bracket: the robot's placement
+error plus the bracket's), and a flag where the residual
 exceeds ``flag_sigma`` times the noise model's 1-sigma of that reading.
 
 The noise model (``rf.reading``) is the spread of one reading about its expectation: the MAX-HOLD
@@ -133,7 +134,10 @@ def replay_run(run_dir: str | Path, *, profile: str | Path | ProfileFile | None 
     for k, p in enumerate(inputs):
         measured = p.measured_dbm
         residual = measured - float(predicted[k])
-        d_mm, d_deg = pose_deviation(p.flange_executed @ T_off, p.flange_planned @ T_off)
+        # Where the probe really was (as-built bracket on the executed flange) against the grid
+        # pose it was commanded to (the plan's flange through the nominal bracket).
+        d_mm, d_deg = pose_deviation(p.flange_executed @ T_off,
+                                     p.flange_planned @ predictor.T_offset_nominal)
         pt = by_index[p.index]
         points.append(ReplayPoint(
             p.index, pt.phi_deg, pt.theta_deg, pt.radius_m, measured, float(predicted[k]),

@@ -49,6 +49,7 @@ class PointInputs:
     flange_executed: np.ndarray  # FK of the journaled joints
     flange_planned: np.ndarray  # the commanded grid pose through the nominal bracket
     sweeps: int  # MAX-HOLD sweeps of its reading
+    lab_time_s: float = 0.0  # when it was read (the DUT drift is correlated in time)
 
 
 _PREDICTORS: dict[tuple[str, str], TwinPredictor] = {}
@@ -106,7 +107,8 @@ class TwinPredictor:
         for r, T_target in zip(valid, targets):
             flange, _ = self.scene.fk(np.asarray(r.q_rad, dtype=float))
             out.append(PointInputs(r.index, float(r.power_dbm), flange.copy(),
-                                   T_target @ to_flange, self.sweeps_for(r.dwell_s)))
+                                   T_target @ to_flange, self.sweeps_for(r.dwell_s),
+                                   r.lab_time_s))
         return out
 
     # --- geometry ----------------------------------------------------------------------------
@@ -162,6 +164,18 @@ class TwinPredictor:
             mean[sel] = rm.expected_dbm(tone[sel])
             sigma[sel] = rm.sigma_db(tone[sel])
         return mean, sigma
+
+    def covariance_db2(self, inputs: Sequence[PointInputs], sigma_db: np.ndarray) -> np.ndarray:
+        """Covariance (dB^2) of the readings' errors about their expectations: independent
+        parts (hold statistics, jitter) on the diagonal, the DUT drift as its Ornstein-Uhlenbeck
+        covariance ``sigma^2 exp(-|dt| / tau)`` between readings (a slowly varying offset that
+        a fit would otherwise mistake for geometry)."""
+        sigma = np.asarray(sigma_db, dtype=float)
+        drift = self.drift_sigma_db
+        white = np.sqrt(np.maximum(sigma ** 2 - drift ** 2, 1e-12))
+        t = np.array([p.lab_time_s for p in inputs], dtype=float)
+        tau = self.rf.dut_drift_tau_s
+        return np.diag(white ** 2) + drift ** 2 * np.exp(-np.abs(t[:, None] - t[None, :]) / tau)
 
     def predict(self, inputs: Sequence[PointInputs], asb: AsBuilt, *,
                 planned: bool = False) -> tuple[np.ndarray, np.ndarray]:
