@@ -17,7 +17,7 @@ import pytest
 
 import raptar_twin as rt
 from raptar_twin.campaign.journal import JOURNAL_NAME, read_journal
-from raptar_twin.records import TERMINAL_STATUSES
+from raptar_twin.records import STATUSES, TERMINAL_STATUSES
 
 from ..cli_helpers import run_cli
 
@@ -148,3 +148,41 @@ def test_a_kill_between_a_points_two_readings_resumes_losing_and_doubling_nothin
     uninterrupted = read_journal(whole / JOURNAL_NAME).records
     assert [r.deterministic_dict() for r in records] == \
         [r.deterministic_dict() for r in uninterrupted]
+
+
+UNREACHABLE_ROLL = """\
+name = "unreachable_roll"
+description = "one 45 deg ring at 30 cm: at phi 45 deg the rolled probe is out of reach"
+
+[grid]
+order = "rows"
+polarizations = ["theta", "phi"]
+
+[[grid.shells]]
+radius_m = 0.3
+dphi_deg = 45
+theta_deg = [45]
+
+[rig]
+riser = false
+"""
+
+
+def test_an_unreachable_roll_is_journaled_with_its_reason(tmp_path):
+    path = tmp_path / "unreachable_roll.toml"
+    path.write_text(UNREACHABLE_ROLL)
+    run = rt.run_campaign(rt.load_scenario(path), out=tmp_path / "run", rrd=False,
+                          progress=False)
+    by_key = _by_key(run.records)
+    assert len(by_key) == 16  # every measurement settled once
+    rolled, unrolled = by_key[(1, "phi")], by_key[(1, "theta")]
+    assert (rolled.phi_deg, rolled.theta_deg) == (45.0, 45.0)
+    assert unrolled.status == "measured"  # the same point, probe not rolled, is in reach
+    assert rolled.status == "unreachable" and rolled.power_dbm is None
+    assert rolled.reason.startswith("phi polarization (probe rolled 90 deg): ")
+    completeness = run.completeness
+    assert completeness.accounted and not completeness.complete
+    assert "1/phi" in completeness.unreachable
+    status = run.dataset.status.sel(radius_m=0.3, theta_deg=45.0, phi_deg=45.0)
+    assert [STATUSES[int(status.sel(polarization=p))] for p in POLARIZATIONS] == \
+        ["measured", "unreachable"]
