@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
+import raptar_twin as rt
 from raptar_twin.rf.pattern_io import (
     write_cst_farfield,
     write_hfss_csv,
@@ -198,6 +199,7 @@ def test_the_13_radius_campaign_names_its_convergence_radius(tmp_path):
     with xr.open_dataset(run_dir / "run.nc") as ds:
         assert ds.attrs["convergence_radius_m"] == pytest.approx(radius)
         assert json.loads(ds.attrs["radius_convergence"]) == steps
+    assert rt.open_run(run_dir).convergence.convergence_radius_m == radius  # the same in Python
     # A tighter threshold, from the command line: the radius moves out to where the algebra
     # of the steps puts it.
     result = run_cli("report", run_dir, "--convergence-threshold-db", "0.2", timeout_s=1800)
