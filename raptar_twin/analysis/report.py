@@ -135,8 +135,9 @@ def _no_data(ax: Any, text: str) -> None:
 
 def grid_status_figure(records: Sequence[PointRecord], radius_m: float) -> Figure:
     """Paper Fig. 7 analogue: phi as angle, theta as radius, one marker colour per status."""
-    fig = _new_figure(6.4, 5.0, layout="constrained")
-    ax = fig.add_subplot(projection="polar")
+    fig = _new_figure(6.4, 5.0)
+    # Placed by hand (as maps): room for the angle labels at 180 deg and the legend beside.
+    ax = fig.add_axes((0.08, 0.07, 0.6, 0.78), projection="polar")
     for status, colour in STATUS_COLOURS.items():
         pts = [r for r in records if r.status == status]
         if pts:
@@ -218,7 +219,10 @@ def maps_figure(records: Sequence[PointRecord], ref: Mapping[int, float],
                 errors: Mapping[int, float], radius_m: float) -> Figure:
     """theta-phi maps (x: phi, y: theta) of measured P_rx, reference and error."""
     measured = {r.index: float(r.power_dbm) for r in records if r.valid}  # type: ignore[arg-type]
-    fig = _new_figure(15.0, 4.4, layout="constrained")
+    fig = _new_figure(15.0, 4.4)
+    # Fixed margins, not a layout engine: it would measure every label again at each save (as
+    # long as the drawing takes); these leave the tick labels and colorbars room.
+    fig.subplots_adjust(left=0.045, right=0.975, bottom=0.12, top=0.85, wspace=0.28)
     panels = [("measured P_rx (dBm)", measured, "viridis"),
               ("reference P_rx (dBm)", ref, "viridis"),
               ("error = measured - reference (dB)", errors, "RdBu_r")]
@@ -317,7 +321,8 @@ def cuts_figure(records: Sequence[PointRecord], ref: Mapping[int, float], radius
     at 3 dB below the cut's maximum) and peak angle (dotted line) marked. ``phi_records`` /
     ``phi_ref``: a dual-polarization scan's e_phi readings of this sphere and their reference,
     which the H-plane is then cut from."""
-    fig = _new_figure(11.0, 4.8, layout="constrained")
+    fig = _new_figure(11.0, 4.8)
+    fig.subplots_adjust(left=0.075, right=0.985, bottom=0.19, top=0.78, wspace=0.1)  # as maps
     axes = fig.subplots(1, 2, sharey=True)
     theta_max = max((r.key[1] for r in records), default=90.0)
     series = _cut_series(records, ref, phi_records, phi_ref)
@@ -362,7 +367,7 @@ def cuts_figure(records: Sequence[PointRecord], ref: Mapping[int, float], radius
     fig.suptitle(f"Principal-plane cuts, r = {radius_m * 100:g} cm", fontsize=11)
     handles, labels = axes[0].get_legend_handles_labels()
     if handles:
-        fig.legend(handles, labels, loc="outside lower center", ncols=len(handles), fontsize=9)
+        fig.legend(handles, labels, loc="lower center", ncols=len(handles), fontsize=9)
     return fig
 
 
