@@ -15,8 +15,10 @@ With ``[grid] polarizations = ["theta", "phi"]`` each point is measured twice, b
 boresight, along e_phi. Both readings of a point are then seconds apart, so DUT drift and
 chain drift do not enter their ratio (the cross-polar level), and the roll is a short wrist
 move at the same position; alternating which polarization comes first point by point lets
-the next point start from the roll the last one ended in. A (point, polarization) pair is one
-measurement: its key is (index, polarization).
+the next point start from the roll the last one ended in (on the 8 cm grid: 1048 s of motion
+against 1451 s without the alternation and 672 s in two whole passes,
+``bench/bench_polarization_order.py``). A (point, polarization) pair is one measurement: its
+key is (index, polarization).
 """
 
 from __future__ import annotations
