@@ -444,6 +444,7 @@ def object_effect_figure(records: Sequence[PointRecord], effect_db: Mapping[int,
                           c=[effect_db[r.index] for r in pts], cmap="RdBu_r", vmin=-lim,
                           vmax=lim, s=40)
     fig.colorbar(mesh, ax=ax)
+    _sampled_limits(ax, phis, thetas)
     ax.set_xlabel("phi (deg)")
     ax.set_ylabel("theta (deg)")
     ax.set_title(f"with - without RF roles of {', '.join(names)} (dB), r = {radius_m * 100:g} cm",

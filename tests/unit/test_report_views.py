@@ -20,6 +20,7 @@ from raptar_twin.analysis.report import (
     fmt_num,
     grid_status_figure,
     maps_figure,
+    object_effect_figure,
     pattern3d_figure,
     render_report_md,
     report_figures,
@@ -97,6 +98,11 @@ def test_maps_axes_run_from_the_first_to_the_last_sampled_angle():
         assert ax.get_xlim() == pytest.approx((0.0, 345.0))
         assert ax.get_ylim() == pytest.approx((0.0, 60.0))  # not -7.5 .. 67.5
         assert set(ax.get_yticks()) <= set(THETAS_DEG)
+    # The objects' RF-role map is drawn on the same grid.
+    effect = object_effect_figure(records, {r.index: 0.1 * r.theta_deg for r in records},
+                                  RADIUS_M, ["fascia"])
+    [ax] = data_axes(effect)
+    assert (ax.get_xlim(), ax.get_ylim()) == ((0.0, 345.0), (0.0, 60.0))
 
 
 @pytest.mark.parametrize("view", ["grid_status", "maps", "cuts", "pattern3d"])
