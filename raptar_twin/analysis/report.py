@@ -100,6 +100,11 @@ def fmt_num(value: float | None, digits: int = 1) -> str:
     return "n/a" if value is None or not math.isfinite(value) else f"{value:.{digits}f}"
 
 
+def fmt_deg(value: float | None) -> str:
+    """Angles: one decimal, never "-0.0" (a peak a hair off boresight is at 0.0 deg)."""
+    return fmt_num(None if value is None else round(value, 1) + 0.0)
+
+
 # --------------------------------------------------------------------------------------------
 # Plot helpers
 
@@ -351,8 +356,8 @@ def cuts_figure(records: Sequence[PointRecord], ref: Mapping[int, float], radius
                 level = float(np.max(cut.power_db)) - HALF_POWER_DB
                 ax.annotate("", xy=(left, level), xytext=(right, level),
                             arrowprops={"arrowstyle": "<->", "color": s.colour, "lw": 1.0})
-            width = "n/a" if left is None or right is None else f"{fmt_num(right - left)} deg"
-            notes.append(f"{s.label}: peak {fmt_num(peak)} deg, -3 dB width {width}")
+            width = "n/a" if left is None or right is None else f"{fmt_deg(right - left)} deg"
+            notes.append(f"{s.label}: peak {fmt_deg(peak)} deg, -3 dB width {width}")
         where = ", interpolated along phi" if interpolated else ""
         ax.set_title("\n".join([f"{plane}-plane: phi = {phi_cut:g} / {phi_cut + 180.0:g} deg",
                                 f"{readings[plane]}{where}", *(notes or ["no data"])]),
@@ -658,11 +663,11 @@ def _beam_section(beams: Sequence[BeamComparison]) -> list[str]:
     def direction(summary: Any) -> str:
         if summary is None or summary.refined_peak_theta_deg is None:
             return "n/a"
-        return (f"({fmt_num(summary.refined_peak_phi_deg)}, "
-                f"{fmt_num(summary.refined_peak_theta_deg)})")
+        return (f"({fmt_deg(summary.refined_peak_phi_deg)}, "
+                f"{fmt_deg(summary.refined_peak_theta_deg)})")
 
     def width(summary: Any, plane: str) -> str:
-        return "n/a" if summary is None else fmt_num(getattr(summary, f"{plane}_beamwidth_deg"))
+        return "n/a" if summary is None else fmt_deg(getattr(summary, f"{plane}_beamwidth_deg"))
 
     lines = ["", "## Beam: peak direction and -3 dB widths", "",
              "Peak: (phi, theta) in deg, the largest sample refined between the grid lines "
@@ -682,9 +687,9 @@ def _beam_section(beams: Sequence[BeamComparison]) -> list[str]:
          "E-plane width measured (deg)", "E-plane width reference (deg)", "E-plane error (deg)",
          "H-plane width measured (deg)", "H-plane width reference (deg)", "H-plane error (deg)"],
         [[f"{b.radius_m * 100:g}", direction(b.measured), direction(b.reference),
-          fmt_num(b.peak_error_deg), width(b.measured, "e"), width(b.reference, "e"),
-          fmt_num(b.e_beamwidth_error_deg), width(b.measured, "h"), width(b.reference, "h"),
-          fmt_num(b.h_beamwidth_error_deg)] for b in beams])
+          fmt_deg(b.peak_error_deg), width(b.measured, "e"), width(b.reference, "e"),
+          fmt_deg(b.e_beamwidth_error_deg), width(b.measured, "h"), width(b.reference, "h"),
+          fmt_deg(b.h_beamwidth_error_deg)] for b in beams])
 
 
 def render_report_md(scenario_name: str, metrics: ScanMetrics, completeness: Completeness,

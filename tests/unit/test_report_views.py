@@ -16,6 +16,7 @@ from raptar_twin.analysis.report import (
     MeasurementSettings,
     beam_comparisons,
     cuts_figure,
+    fmt_deg,
     fmt_hz,
     fmt_num,
     grid_status_figure,
@@ -248,6 +249,11 @@ def test_measurement_settings_come_from_the_scenario():
     assert (s.center_freq_hz, s.span_hz, s.rbw_hz, s.dwell_s) == (
         a.center_freq_hz, a.span_hz, a.rbw_hz, a.dwell_s)
     assert s.description == scenario.description and "8 cm" in s.description
+
+
+def test_angles_never_read_minus_zero():
+    assert fmt_deg(-0.04) == "0.0" and fmt_deg(-0.0) == "0.0"
+    assert fmt_deg(-0.06) == "-0.1" and fmt_deg(None) == "n/a"
 
 
 def test_frequencies_in_their_largest_whole_unit():
