@@ -175,9 +175,11 @@ def _dirty(root: Path) -> bool | None:
     """Uncommitted changes to tracked package files; None without git or when it is slow."""
     paths = [p for p in _PACKAGE_PATHS if (root / p).exists()]
     try:
-        out = subprocess.run(["git", "-C", str(root), "status", "--porcelain",
-                              "--untracked-files=no", "--", *paths], capture_output=True,
-                             text=True, timeout=GIT_TIMEOUT_S, check=False)
+        # Read-only: without optional locks git does not refresh the index (and take its lock
+        # under someone's commit in the same checkout).
+        out = subprocess.run(["git", "--no-optional-locks", "-C", str(root), "status",
+                              "--porcelain", "--untracked-files=no", "--", *paths],
+                             capture_output=True, text=True, timeout=GIT_TIMEOUT_S, check=False)
     except (OSError, subprocess.TimeoutExpired):
         return None
     return bool(out.stdout.strip()) if out.returncode == 0 else None
