@@ -494,6 +494,7 @@ def cmd_selftest(args: argparse.Namespace) -> int:
         _emit_json(asdict(result) | {"run_dir": str(run_dir)})
     else:
         print(f"selftest {scenario.name}: {result.message}")
+        print(f"selftest {scenario.name}: {result.bracket_message}")
     return EXIT_OK if result.ok else EXIT_OTHER
 
 

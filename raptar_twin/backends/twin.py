@@ -16,6 +16,7 @@ and the reference keep the nominal rig.
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -41,12 +42,18 @@ from raptar_twin.scenario.spec import PlacementSpec, Scenario
 SETTLE_SPEED_RAD_S = 2e-4  # every joint slower than this ...
 SETTLE_HOLD_S = 0.1  # ... for this long counts as settled
 MAX_SETTLE_S = 5.0
-LISTENER_EVERY_STEPS = 25  # state-listener cadence (50 ms of sim time at 2 ms steps)
+LISTENER_EVERY_S = 0.05  # state-listener cadence (sim time)
+# The twin's integration step. The position servos (kp 12000 / 3000 N m/rad behind 0.1 kg m^2
+# armature, implicitfast) stay stable and track within microns up to 10 ms; 5 ms keeps a
+# factor two in hand and a probe moving at 5 % speed advances well under a millimetre per step,
+# so an as-built obstacle is still caught. The scene's compiled 2 ms is left to other users.
+TWIN_TIMESTEP_S = 0.005
 # Panda pose repeatability is +-0.1 mm (ISO 9283, ~3 sigma); spread over the joints through a
 # ~0.6 m lever arm this is a per-joint sigma of about 0.1e-3 / 3 / 0.6 rad.
 _REPEATABILITY_LEVER_M = 0.6
 INJECTABLE_FAULTS = ("reflex", "lost_link")
-# The rig has one bracket: when its error is not redrawn daily it is drawn once, from this seed.
+# The rig has one bracket: when its error is not redrawn daily it is drawn once, from this seed
+# (the default of ``placement.bracket_seed``).
 BRACKET_BUILD_SEED = 0
 
 
@@ -88,9 +95,12 @@ class TwinWorld:
         self.scenario = scenario
         rig = scenario.rig
         self.placement = placement or scenario.placement
+        if calibration_error is None and self.placement.bracket_error_m is not None:
+            calibration_error = CalibrationError(self.placement.bracket_error_m,
+                                                 self.placement.bracket_error_deg)
         if calibration_error is None:
             seed = day_seed if self.placement.bracket_error_per_day or day_seed is None \
-                else BRACKET_BUILD_SEED
+                else self.placement.bracket_seed
             calibration_error = draw_calibration_error(self.placement.bracket_tolerance_m,
                                                        self.placement.bracket_tolerance_deg, seed)
         self.calibration_error = calibration_error
@@ -99,9 +109,6 @@ class TwinWorld:
             drawn.probe_roll_deg,
             tuple(float(a + b) for a, b in zip(drawn.dut_shift_m, self.placement.dut_offset_m)),
             drawn.dut_euler_deg)
-        if calibration_error is None and self.placement.bracket_error_m is not None:
-            calibration_error = CalibrationError(self.placement.bracket_error_m,
-                                                 self.placement.bracket_error_deg)
         gamma, beta, alpha = (n + e for n, e in zip(rig.bracket_euler_deg,
                                                      calibration_error.euler_deg))
         translation = np.add(rig.bracket_translation_m, calibration_error.translation_m)
@@ -176,6 +183,14 @@ class ExecutionResult:
     #                               difference of the simulated joint velocities)
 
 
+def _view(buffer: np.ndarray, adr: np.ndarray) -> np.ndarray:
+    """The arm's entries of an MjData buffer as a live view (contiguous in the compiled cell)."""
+    a = int(adr[0])
+    if np.array_equal(adr, np.arange(a, a + len(adr))):
+        return buffer[a:a + len(adr)]
+    raise ValueError("the arm's joints must be contiguous in qpos/qvel")
+
+
 class TwinRobot:
     """RobotBackend over the as-built MuJoCo world (physics, position actuators)."""
 
@@ -183,18 +198,22 @@ class TwinRobot:
                  q_init_rad=None, repeatability_m: float | None = None) -> None:
         self.world = world
         self.scene: Scene = world.scene
-        self.model = self.scene.model
+        self.model = copy.copy(self.scene.model)  # own copy: its own integration step
+        self.model.opt.timestep = TWIN_TIMESTEP_S
         self.data = mujoco.MjData(self.model)
         self.clock = clock
         self.rng = rng
         self.repeatability_m = (world.scenario.robot.repeatability_m
                                 if repeatability_m is None else repeatability_m)
         self.dt_s = float(self.model.opt.timestep)
+        self._listener_every = max(1, int(round(LISTENER_EVERY_S / self.dt_s)))
         profile = get_profile(world.scenario.robot.profile)
         self.dq_max_rad_s = np.array(profile.dq_max_rad_s)
         self.ddq_max_rad_s2 = np.array(profile.ddq_max_rad_s2)
         q0 = np.array(world.scenario.robot.home_q_rad if q_init_rad is None else q_init_rad)
         self._qadr, self._dadr = self.scene.qpos_adr, self.scene.dof_adr
+        self._q_view = _view(self.data.qpos, self._qadr)
+        self._dq_view = _view(self.data.qvel, self._dadr)
         self.data.qpos[self._qadr] = q0
         self.data.ctrl[:] = q0
         mujoco.mj_forward(self.model, self.data)
@@ -261,19 +280,21 @@ class TwinRobot:
         m, d = self.model, self.data
         t0 = self.clock.now_s()
         listeners = tuple(self._state_listeners)
-        qadr, dadr = self._qadr, self._dadr
-        q_log = np.empty((n, len(qadr)))
-        dq_log = np.empty((n, len(dadr)))
+        q_log = np.empty((n, len(self._qadr)))
+        dq_log = np.empty((n, len(self._dadr)))
         if pending is not None:  # a reflex: the motion stops half-way
             self._run_until_reflex(ref[: n // 2], t0, pending)
+        # The per-step loop is the twin's hot path: views into MjData, no fancy indexing.
+        ctrl, q_view, dq_view = d.ctrl, self._q_view, self._dq_view
+        step = mujoco.mj_step
         for k in range(n):
-            d.ctrl[:] = ref[k]
-            mujoco.mj_step(m, d)
-            q_log[k] = d.qpos[qadr]
-            dq_log[k] = d.qvel[dadr]
+            ctrl[:] = ref[k]
+            step(m, d)
+            q_log[k] = q_view
+            dq_log[k] = dq_view
             if d.ncon:
                 self._on_contact(k * self.dt_s)
-            if listeners and (k % LISTENER_EVERY_STEPS == 0 or k == n - 1):
+            if listeners and (k % self._listener_every == 0 or k == n - 1):
                 for listener in listeners:
                     listener(t0 + (k + 1) * self.dt_s, d)
         self.clock.sleep(n * self.dt_s)
@@ -335,7 +356,7 @@ class TwinRobot:
                      timeout_s: float = MAX_SETTLE_S) -> float:
         """Step with the final command held until every joint is slower than ``speed_rad_s`` for
         ``hold_s``; returns the settling time (s, simulated) and advances the clock by it."""
-        m, d = self.model, self.data
+        m, d, dq_view = self.model, self.data, self._dq_view
         hold_steps = max(1, int(round(hold_s / self.dt_s)))
         quiet, steps = 0, 0
         max_steps = int(timeout_s / self.dt_s)
@@ -347,7 +368,7 @@ class TwinRobot:
             steps += 1
             if d.ncon:
                 self._on_contact(steps * self.dt_s)
-            quiet = quiet + 1 if np.max(np.abs(d.qvel[self._dadr])) < speed_rad_s else 0
+            quiet = quiet + 1 if np.abs(dq_view).max() < speed_rad_s else 0
         settle_s = steps * self.dt_s
         self.clock.sleep(settle_s)
         for listener in self._state_listeners:  # the settled pose the measurement is taken at

@@ -4,24 +4,37 @@ protocol on thinned Table IV grids (real twin campaigns on a LocalCluster)."""
 
 from __future__ import annotations
 
+import itertools
 import json
 import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.stats import spearmanr
 
 import raptar_twin.backends.twin as twin
 from raptar_twin.campaign.journal import JOURNAL_NAME, read_journal
 from raptar_twin.scenario.grid import nominal_probe_poses, scan_points
 from raptar_twin.scenario.impairments import (
+    CHAIN_LEVEL_ERROR_DB,
     MANUAL_PROBE_STATION,
     SEMI_ANECHOIC_LAB,
     dump_toml,
 )
 from raptar_twin.scenario.spec import load_scenario
-from raptar_twin.studies.fidelity import LABELS, PAPER, TABLE_IV, run_reproduce
+from raptar_twin.studies.fidelity import (
+    FIGURE_ROLES,
+    LABELS,
+    MISSING_EFFECT,
+    PAPER,
+    TABLE_IV,
+    mae_at_level,
+    run_reproduce,
+    scan_errors,
+)
 from raptar_twin.studies.selftest import (
+    bracket_mounting_error,
     bracket_yaw_mounting_error,
     check_run,
     run_selftest,
@@ -51,6 +64,12 @@ def test_selftest_passes_on_the_rig_as_declared(tmp_path):
     assert (summary["expected_phi_deg"], summary["expected_theta_deg"]) == (0.0, 30.0)
     assert summary["theta_steps"] <= 1.0 and summary["phi_steps"] <= 1.0
     assert check_run(out).ok
+    # The bracket estimate comes with its uncertainty, from the sub-grid peak fit.
+    bracket = summary["bracket"]
+    assert 0.0 < bracket["yaw_sigma_deg"] < 0.5 and 0.0 < bracket["pitch_sigma_deg"] < 0.5
+    assert bracket["peak"]["points"] >= 12 and 0.0 < bracket["peak"]["theta_sigma_deg"] < 0.5
+    assert abs(bracket["peak"]["theta_deg"] - 30.0) < 2.5
+    assert "bracket yaw" in summary["bracket_message"]
 
 
 def test_selftest_detects_a_bracket_mounted_10_deg_off_its_declared_yaw(tmp_path, monkeypatch):
@@ -75,6 +94,30 @@ def test_selftest_detects_a_bracket_mounted_10_deg_off_its_declared_yaw(tmp_path
     assert MISPLACED_MM[0] < float(np.mean(miss_mm)) < MISPLACED_MM[1]
 
 
+# A bracket turned 1.0 deg about the flange axis and -0.8 deg about its y axis (inside its
+# +-1 deg tolerance), scanned with noise seed 2: the self-test recovers both angles.
+KNOWN_YAW_DEG, KNOWN_PITCH_DEG, KNOWN_SEED = 1.0, -0.8, 2
+ESTIMATE_BOUND_DEG = 0.25  # absolute, besides the estimate's own two sigma
+
+
+def test_selftest_estimates_the_bracket_yaw_and_pitch_within_its_two_sigma(tmp_path, monkeypatch):
+    scenario = load_scenario(SELFTEST)
+    error = bracket_mounting_error(scenario, KNOWN_YAW_DEG, KNOWN_PITCH_DEG)
+    monkeypatch.setattr(twin, "draw_calibration_error", lambda *args: error)
+    result, run_dir = run_selftest(scenario, out=tmp_path / "known", seed=KNOWN_SEED)
+    meta = json.loads((run_dir / "meta.json").read_text())
+    assert meta["rig"]["as_built"]["calibration_error"]["euler_deg"] == list(error.euler_deg)
+    e = result.bracket
+    assert e is not None, result.bracket_message
+    for estimate, sigma, truth in ((e.yaw_deg, e.yaw_sigma_deg, KNOWN_YAW_DEG),
+                                   (e.pitch_deg, e.pitch_sigma_deg, KNOWN_PITCH_DEG)):
+        assert 0.0 < sigma < 0.2
+        assert abs(estimate - truth) <= 2.0 * sigma
+        assert abs(estimate - truth) <= ESTIMATE_BOUND_DEG
+    # The same run read back from its directory gives the same estimate.
+    assert check_run(run_dir).bracket == e
+
+
 @pytest.fixture(scope="module")
 def thin_scenario_dir(tmp_path_factory) -> Path:
     d = tmp_path_factory.mktemp("thin_table_iv")
@@ -87,36 +130,143 @@ def thin_scenario_dir(tmp_path_factory) -> Path:
     return d
 
 
+DRAWS = 2  # the shipped default is 10; two already make every figure a spread over brackets
+
+
 @pytest.fixture(scope="module")
 def reproduced(thin_scenario_dir, tmp_path_factory):
     out = tmp_path_factory.mktemp("reproduce")
     result = run_reproduce(out, scenario_dir=thin_scenario_dir, n_intra=2, n_days=2, n_manual=1,
-                           seed=5, workers=2)
+                           n_draws=DRAWS, seed=5, workers=2)
     return result, out
 
 
-def test_reproduce_runs_both_profiles_and_the_repeatability_protocol(reproduced):
+def test_reproduce_runs_both_profiles_and_the_repeatability_protocol_per_bracket_draw(reproduced):
     result, out = reproduced
     assert set(result.automated) == set(result.manual) == set(TABLE_IV)
     for name in TABLE_IV:
         auto = result.automated[name]
-        assert auto.trials == 2 and auto.profile == SEMI_ANECHOIC_LAB.name
-        assert [r["label"] for r in auto.runs] == ["intra0", "intra1", "day1"]
-        assert 0.0 < auto.repeatability_db < REPEAT_MAE_DB_MAX
-        assert 0.0 < auto.day_to_day_db < REPEAT_MAE_DB_MAX
-        intra = [r["mae_db"] for r in auto.runs if r["label"].startswith("intra")]
-        assert auto.metrics["mae_db"] == pytest.approx(sum(intra) / 2, abs=1e-12)
+        assert auto.draws == DRAWS == len(auto.per_draw) and auto.trials == 2 * DRAWS
+        assert auto.profile == SEMI_ANECHOIC_LAB.name
+        assert [(r["draw"], r["label"]) for r in auto.runs] == \
+            [(k, label) for k in range(DRAWS) for label in ("intra0", "intra1", "day1")]
+        for draw in auto.per_draw:
+            assert 0.0 < draw.repeatability_db < REPEAT_MAE_DB_MAX
+            assert 0.0 < draw.day_to_day_db < REPEAT_MAE_DB_MAX
+            intra = [r["mae_db"] for r in draw.runs if r["label"].startswith("intra")]
+            assert draw.metrics["mae_db"] == pytest.approx(sum(intra) / 2, abs=1e-12)
+        # Every figure is the mean and the spread over the draws.
+        per = [d.metrics["mae_db"] for d in auto.per_draw]
+        assert auto.metrics["mae_db"] == pytest.approx(np.mean(per), abs=1e-12)
+        assert auto.metrics_std["mae_db"] == pytest.approx(np.std(per), abs=1e-12)
+        assert auto.repeatability_std_db == pytest.approx(
+            np.std([d.repeatability_db for d in auto.per_draw]), abs=1e-12)
         assert result.manual[name].profile == MANUAL_PROBE_STATION.name
-        # Same day: same as-built rig; next day: the fixed bracket, a re-seated DUT.
-        base = out / "runs" / SEMI_ANECHOIC_LAB.name / name
-        metas = {k: json.loads((base / k / "meta.json").read_text()) for k in ("intra0", "intra1", "day1")}
-        built = {k: m["rig"]["as_built"] for k, m in metas.items()}
-        assert built["intra0"] == built["intra1"]
-        assert built["intra0"]["calibration_error"] == built["day1"]["calibration_error"]
-        assert built["intra0"]["day_installation"] != built["day1"]["day_installation"]
-        assert metas["intra0"]["seed"] != metas["intra1"]["seed"]
-        scenario_text = (base / "intra0" / "scenario.toml").read_text()
-        assert "near_field_enabled = true" in scenario_text  # the run dir is self-contained
+        metas = {}
+        for k in range(DRAWS):
+            base = out / "runs" / SEMI_ANECHOIC_LAB.name / name / f"draw{k}"
+            for label in ("intra0", "intra1", "day1"):
+                metas[k, label] = json.loads((base / label / "meta.json").read_text())
+            # The run directory says which bracket it had, and is self-contained.
+            text = (base / "intra0" / "scenario.toml").read_text()
+            assert f"bracket_seed = {k}" in text and "near_field_enabled = true" in text
+        built = {key: m["rig"]["as_built"] for key, m in metas.items()}
+        for k in range(DRAWS):
+            # Same day: same as-built rig; next day: the same bracket, a re-seated DUT.
+            assert built[k, "intra0"] == built[k, "intra1"]
+            assert built[k, "intra0"]["calibration_error"] == built[k, "day1"]["calibration_error"]
+            assert built[k, "intra0"]["day_installation"] != built[k, "day1"]["day_installation"]
+            assert metas[k, "intra0"]["seed"] != metas[k, "intra1"]["seed"]
+        # Another draw is another bracket (and other noise seeds), within the tolerance.
+        assert built[0, "intra0"]["calibration_error"] != built[1, "intra0"]["calibration_error"]
+        assert metas[0, "intra0"]["seed"] != metas[1, "intra0"]["seed"]
+        for k in range(DRAWS):
+            error = built[k, "intra0"]["calibration_error"]
+            assert max(map(abs, error["translation_m"])) <= 0.002
+            assert max(map(abs, error["euler_deg"])) <= 1.0
+
+
+def test_reproduce_targets_count_the_draws_that_pass(reproduced):
+    result, _ = reproduced
+    for t in result.targets:
+        assert t.draws == DRAWS and 0 <= t.draws_ok <= DRAWS
+    mae = [t for t in result.targets if t.name.startswith("MAE")]
+    for t in mae:
+        each = [d.metrics["mae_db"] for d in result.automated[t.config].per_draw]
+        assert t.draws_ok == sum(abs(v - PAPER[t.config].mae_db) <= 0.3 for v in each)
+        assert t.twin_std == pytest.approx(np.std(each), abs=1e-12)
+
+
+def test_held_out_configurations_are_predicted_from_a_level_fitted_on_the_other_two(reproduced):
+    result, out = reproduced
+    held = result.held_out
+    assert len(held.splits) == 6
+    assert {frozenset(sp.fitted) for sp in held.splits} == \
+        {frozenset(p) for p in itertools.combinations(TABLE_IV, 2)}
+    scans = {n: [scan_errors(r["run_dir"]) for r in result.automated[n].runs
+                 if r["label"].startswith("intra")] for n in TABLE_IV}
+    for n in TABLE_IV:
+        # Unshifted, the re-levelled MAE is the runs' own MAE (the same errors, the same mean).
+        assert mae_at_level(scans[n], 0.0) == pytest.approx(result.automated[n].metrics["mae_db"],
+                                                            abs=1e-9)
+        assert held.twin_mae_db[n] == pytest.approx(mae_at_level(scans[n], 0.0), abs=1e-12)
+    for sp in held.splits:
+        assert set(sp.fitted) | set(sp.held_out) == set(TABLE_IV)
+        shift = sp.level_db - CHAIN_LEVEL_ERROR_DB
+
+        def cost(d, sp=sp):
+            return sum((mae_at_level(scans[n], d) - PAPER[n].mae_db) ** 2 for n in sp.fitted)
+
+        # A least-squares fit on the two fitted configurations only: no nearby level on the
+        # profile's side of the reference (mean error <= 0) does better.
+        pooled = np.concatenate([e for n in sp.fitted for e in scans[n]])
+        assert float(np.mean(pooled + shift)) <= 1e-9
+        neighbours = [d for d in (shift - 0.01, shift + 0.01) if np.mean(pooled + d) <= 0]
+        assert all(cost(shift) <= cost(d) + 1e-12 for d in neighbours)
+        for n, pred, miss, base_miss in zip(sp.held_out, sp.predicted_mae_db, sp.twin_error_db,
+                                            sp.baseline_error_db):
+            assert pred == pytest.approx(mae_at_level(scans[n], shift), abs=1e-12)
+            assert miss == pytest.approx(abs(pred - PAPER[n].mae_db), abs=1e-12)
+            assert sp.baseline_mae_db == pytest.approx(np.mean([PAPER[f].mae_db for f in sp.fitted]))
+            assert base_miss == pytest.approx(abs(sp.baseline_mae_db - PAPER[n].mae_db), abs=1e-12)
+    twin = [e for sp in held.splits for e in sp.twin_error_db]
+    assert held.twin_rms_db == pytest.approx(float(np.sqrt(np.mean(np.square(twin)))), abs=1e-12)
+    assert held.spearman == pytest.approx(
+        spearmanr([held.twin_mae_db[n] for n in TABLE_IV],
+                  [PAPER[n].mae_db for n in TABLE_IV]).statistic, abs=1e-12)
+    assert len(held.per_draw_twin_rms_db) == DRAWS
+    md = (out / "reproduce.md").read_text()
+    assert "## Held-out configurations" in md and f"{held.twin_rms_db:.3f} dB" in md
+    verdict = ("beats the constant baseline" if held.beats_baseline
+               else "does not beat the constant baseline")
+    assert verdict in md
+    if not held.beats_baseline:
+        assert MISSING_EFFECT[:60] in md  # the report names what the physics lacks
+    data = json.loads((out / "reproduce.json").read_text())
+    assert data["held_out"]["beats_baseline"] is held.beats_baseline
+    assert len(data["held_out"]["splits"]) == 6
+
+
+def test_every_reproduced_figure_is_labelled_input_or_output(reproduced):
+    _, out = reproduced
+    md = (out / "reproduce.md").read_text()
+    assert "## Inputs and outputs" in md
+    data = json.loads((out / "reproduce.json").read_text())
+    assert set(data["roles"]) == set(FIGURE_ROLES)
+    assert {r["role"] for r in data["roles"].values()} == {"input", "output"}
+    # Every column of Tables V-VII has its label.
+    assert {"mae_db", "rmse_db", "pearson", "snr_db", "max_prx_dbm", "peak_theta_deg",
+            "median_abs_db", "max_abs_db", "repeatability_db", "day_to_day_db"} <= set(FIGURE_ROLES)
+    assert data["roles"]["repeatability_db"]["role"] == "input"  # sized to the published value
+    assert data["roles"]["pearson"]["role"] == "output"
+
+
+def test_reproduce_refuses_zero_draws_in_one_line_and_writes_nothing(tmp_path):
+    out = tmp_path / "never"
+    result = run_cli("reproduce", "--draws", "0", "--out", out)
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert result.stderr.count("\n") == 1 and "draws" in result.stderr
+    assert "Traceback" not in result.stderr and not out.exists()
 
 
 def test_reproduce_report_puts_the_twin_beside_the_paper(reproduced):
@@ -131,7 +281,7 @@ def test_reproduce_report_puts_the_twin_beside_the_paper(reproduced):
         assert f"/ {p.mae_db:.2f} (" in md and f"/ {p.manual_mae_db:.2f} (" in md
     n_targets = 4 * len(TABLE_IV) + 1
     assert len(result.targets) == n_targets
-    assert md.count("| ok |") + md.count("| MISSED |") == n_targets
+    assert md.count("| ok | ") + md.count("| MISSED | ") == n_targets
     for t in result.targets:
         if not t.ok:
             assert t.reason and t.reason[:40] in md
