@@ -386,11 +386,9 @@ def pattern3d_figure(records: Sequence[PointRecord], ref: Mapping[int, float],
     fig = _new_figure(11.0, 5.0)
     norm = Normalize(-dynamic_range_db, 0.0)
     cmap = colormaps["viridis"]
-    axes = []
     series = (("measured", _measured_by_index(records)), ("reference", _reference_of(records, ref)))
     for k, (label, values) in enumerate(series, start=1):
         ax = fig.add_axes((0.02 + 0.44 * (k - 1), 0.03, 0.40, 0.82), projection=Axes3D.name)
-        axes.append(ax)
         ax.set_title(f"{label} (dB below its peak)", fontsize=10)
         if not values:
             ax.set_axis_off()
@@ -417,8 +415,8 @@ def pattern3d_figure(records: Sequence[PointRecord], ref: Mapping[int, float],
         ax.set_zlim(0.0, 1.0)
         ax.set_box_aspect((2.0 * half, 2.0 * half, 1.0), zoom=0.9)
         ticks = [-half, 0.0, half]
-        ax.set_xticks(ticks, [f"{t:.1f}" for t in ticks])
-        ax.set_yticks(ticks, [f"{t:.1f}" for t in ticks])
+        ax.set_xticks(ticks, [f"{v:.1f}" for v in ticks])
+        ax.set_yticks(ticks, [f"{v:.1f}" for v in ticks])
         ax.set_zticks([0.0, 0.5, 1.0])
         ax.set_xlabel("x (phi = 0)", fontsize=8)
         ax.set_ylabel("y (phi = 90)", fontsize=8)
