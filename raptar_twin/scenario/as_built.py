@@ -4,7 +4,8 @@
 calibration reports: the chain level (dB, measured minus nominal level), the bracket's
 translation error (mm, flange frame) and rotation error (deg, added to the nominal Z-Y-X Euler
 angles, as the twin's ``TwinWorld`` applies a bracket error), the DUT's position offset (mm,
-world frame) and the DUT pattern's beamwidth scale (1 = the scenario's).
+world frame; a calibration fits its x and y) and the DUT pattern's beamwidth scale (1 = the
+scenario's).
 
 A calibrated profile is a TOML file (written by ``raptar-twin calibrate``)::
 
@@ -44,7 +45,9 @@ PARAMETER_GROUPS: dict[str, tuple[tuple[str, ...], str]] = {
     "chain_level": (("chain_level_db",), "dB"),
     "bracket_translation": (("bracket_x_mm", "bracket_y_mm", "bracket_z_mm"), "mm"),
     "bracket_rotation": (("bracket_gamma_deg", "bracket_beta_deg", "bracket_alpha_deg"), "deg"),
-    "dut_offset": (("dut_x_mm", "dut_y_mm", "dut_z_mm"), "mm"),
+    # In the fixture's plane only: the fixture's surface sets the DUT's height, and a height
+    # offset is all but indistinguishable from the bracket's z (both move the probe radially).
+    "dut_offset": (("dut_x_mm", "dut_y_mm"), "mm"),
     "dut_pattern_scale": (("dut_pattern_scale",), "1"),
 }
 # The profile file's [as_built] key of each group.
@@ -86,13 +89,10 @@ def parameter_names(groups=tuple(PARAMETER_GROUPS)) -> list[str]:
     return [name for g in groups for name in PARAMETER_GROUPS[g][0]]
 
 
-def group_slices() -> dict[str, slice]:
-    """Where each group sits in :meth:`AsBuilt.vector`."""
-    out, i = {}, 0
-    for g, (names, _unit) in PARAMETER_GROUPS.items():
-        out[g] = slice(i, i + len(names))
-        i += len(names)
-    return out
+# Where each group's components sit in AsBuilt.vector().
+GROUP_INDEX: dict[str, tuple[int, ...]] = {
+    "chain_level": (0,), "bracket_translation": (1, 2, 3), "bracket_rotation": (4, 5, 6),
+    "dut_offset": (7, 8), "dut_pattern_scale": (10,)}
 
 
 def scenario_as_built(scenario: Scenario) -> AsBuilt:

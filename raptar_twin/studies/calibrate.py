@@ -39,9 +39,9 @@ import numpy as np
 from raptar_twin.errors import ScenarioError, unknown_choice
 from raptar_twin.files import write_bytes_atomic
 from raptar_twin.scenario.as_built import (
+    GROUP_INDEX,
     PARAMETER_GROUPS,
     AsBuilt,
-    group_slices,
     profile_document,
     rig_fingerprint,
 )
@@ -57,10 +57,9 @@ SINGULAR_EIGENVALUE = 1e-6  # of the column-normalized J^T J (1 = an orthogonal 
 WARN_CORRELATION = 0.95
 # Forward-difference steps per unit: far below the parameters' scale, far above rounding.
 _STEP = {"dB": 1e-3, "mm": 1e-2, "deg": 1e-2, "1": 1e-3}
-_REUSE_JACOBIAN = 3.0  # largest move (mm, deg, dB) over which a Jacobian is reused
-_EXACT_AT = 0.05  # a solution this close to its Jacobian's point is not refined again
-_ROUNDS = 4
-_NFEV_PER_ROUND = 6  # a frozen Jacobian converges linearly: refresh it rather than iterate on
+_XTOL = 1e-4  # relative step that ends the fit (parameters of order 1 mm, deg, dB)
+_FTOL = 1e-3  # a relative cost reduction this small is a chi-square change far below 1
+_MAX_NFEV = 40
 
 
 @dataclass(frozen=True)
@@ -124,12 +123,11 @@ def check_groups(groups: Sequence[str]) -> tuple[str, ...]:
 
 def _components(groups) -> list[tuple[int, str, str, str]]:
     """(index in AsBuilt.vector, name, group, unit) of each requested component."""
-    slices = group_slices()
     out = []
     for g in PARAMETER_GROUPS:  # vector order, whatever order they were asked in
         if g in groups:
             names, unit = PARAMETER_GROUPS[g]
-            out += [(slices[g].start + k, n, g, unit) for k, n in enumerate(names)]
+            out += [(i, n, g, unit) for i, n in zip(GROUP_INDEX[g], names)]
     return out
 
 
@@ -216,29 +214,22 @@ def _fit(problem: _Problem, comps, progress: Callable[[str], None] | None):
             progress(f"jacobian at rms {rms:.3f} dB ({problem.evaluations} model evaluations)")
         return J
 
-    # The model is close to linear over the parameters' range (millimetres, a degree, a dB):
-    # a Jacobian is reused until the iterate has moved more than _REUSE_JACOBIAN from where it
-    # was taken (each costs one RF evaluation of every point per geometric parameter).
-    frozen: dict[str, np.ndarray] = {}
+    # Levenberg-Marquardt with the exact Jacobian at every iterate: its first step is the
+    # Gauss-Newton step, which on this nearly linear problem lands next to the solution; a
+    # reused Jacobian stalls in the narrow valley of the bracket's and the DUT's z.
+    jacobians: dict[bytes, np.ndarray] = {}
 
     def jac(x):
-        x = np.asarray(x, float)
-        if "J" not in frozen or np.max(np.abs(x - frozen["x"])) > _REUSE_JACOBIAN:
-            frozen["x"], frozen["J"] = x.copy(), exact_jac(x)
-        return frozen["J"]
+        key = np.asarray(x, float).tobytes()
+        if key not in jacobians:
+            jacobians.clear()
+            jacobians[key] = exact_jac(np.asarray(x, float))
+        return jacobians[key]
 
-    x = np.array([problem.base[c[0]] for c in comps], dtype=float)
-    for _round in range(_ROUNDS):
-        # Levenberg-Marquardt: its first step is the Gauss-Newton step, which on a nearly
-        # linear problem lands next to the solution.
-        sol = least_squares(fun, x, jac=jac, method="lm", x_scale=1.0, xtol=1e-4, ftol=1e-5,
-                            gtol=1e-8, max_nfev=_NFEV_PER_ROUND)
-        x = sol.x
-        if np.max(np.abs(x - frozen["x"])) < _EXACT_AT:
-            break
-        frozen["x"], frozen["J"] = x.copy(), exact_jac(x)  # again from the solution's Jacobian
-    # Within _EXACT_AT of the solution the frozen Jacobian serves the covariance too.
-    return x, fun(x), frozen["J"]
+    x0 = np.array([problem.base[c[0]] for c in comps], dtype=float)
+    sol = least_squares(fun, x0, jac=jac, method="lm", x_scale=1.0, xtol=_XTOL, ftol=_FTOL,
+                        gtol=1e-10, max_nfev=_MAX_NFEV)
+    return sol.x, fun(sol.x), jac(sol.x)
 
 
 def _unidentifiable(J: np.ndarray) -> list[int]:

@@ -27,7 +27,7 @@ from raptar_twin.analyzer_limits import HOLD_COUNT_RANGE
 from raptar_twin.backends.pxa.scpi import auto_sweep_time_s
 from raptar_twin.cell.scene import nominal_scene
 from raptar_twin.errors import ScenarioError
-from raptar_twin.geometry import invert, make_transform, offset_transform
+from raptar_twin.geometry import invert, make_transform, offset_transform, roll_about_z
 from raptar_twin.records import CO_POLARIZATION, PointRecord
 from raptar_twin.rf import build_rf_model
 from raptar_twin.rf.patterns import DutPattern
@@ -106,9 +106,12 @@ class TwinPredictor:
         out = []
         for r, T_target in zip(valid, targets):
             flange, _ = self.scene.fk(np.asarray(r.q_rad, dtype=float))
-            out.append(PointInputs(r.index, float(r.power_dbm), flange.copy(),
-                                   T_target @ to_flange, self.sweeps_for(r.dwell_s),
-                                   r.lab_time_s))
+            # The scan may reach a target rolled 180 deg about the boresight (the same
+            # measurement to a linearly polarized horn): the plan is the variant it executed.
+            planned = min((roll_about_z(T_target, roll) @ to_flange for roll in (0.0, math.pi)),
+                          key=lambda F: pose_deviation(flange, F)[1])
+            out.append(PointInputs(r.index, float(r.power_dbm), flange.copy(), planned,
+                                   self.sweeps_for(r.dwell_s), r.lab_time_s))
         return out
 
     # --- geometry ----------------------------------------------------------------------------
