@@ -48,7 +48,7 @@ from raptar_twin.cell.scene import Scene
 SELF_CLEARANCE_M = 0.001  # link-link (and tool vs links 0-5) margin, see the module doc
 # Conservative advancement (module doc): pairs farther apart than this are not reported, so their
 # slack is taken as this minus their threshold. Wider: longer steps but more reported pairs.
-ADVANCE_MARGIN_M = 0.1
+ADVANCE_MARGIN_M = 0.15
 # Advancement towards a contact only ever approaches it (each step stops where the slack could
 # be used up), so a pair this close to its threshold counts as touching: the edge is refused
 # (0.1 mm stricter than the threshold, never looser).
@@ -56,10 +56,14 @@ ADVANCE_TOUCH_M = 1e-4
 # Undecided after this many checks, or as many as the discrete check's 1 deg joint grid has if
 # that is more: past it the steps have shrunk at a grazing pair and the discrete check is cheaper.
 ADVANCE_MIN_BUDGET = 32
+# Edges longer than this (max joint) first have these states checked plainly: a blocked edge is
+# refused by them at once (advancing towards an obstacle only approaches it).
+ADVANCE_PRECHECK_MIN_RAD = math.radians(4.0)
+ADVANCE_PRECHECK_T = (0.5, 0.25, 0.75)
 # Where a close pair makes the steps shorter than a tenth of this joint move, the state this far
 # ahead is checked too (the discrete check's grid step).
 ADVANCE_LOOKAHEAD_RAD = math.radians(1.0)
-ADVANCE_BUDGET_PER_RAD = 1.0 / math.radians(1.0)
+ADVANCE_BUDGET_PER_RAD = 3.0 / math.radians(1.0)
 # Tool vs link6 over q7 (module doc): closer than this counts as touching, a touching q7 blocks
 # this much, and the pair is reported up to this distance.
 Q7_CONTACT_M = 1e-5
@@ -221,6 +225,12 @@ class CollisionChecker:
                 return None
             return min(far, float((slack / rate[g1, g2]).min()))
 
+        if span > ADVANCE_PRECHECK_MIN_RAD:
+            # An edge through an obstacle usually has a state inside it at a coarse probe, found
+            # here by the plain check instead of by advancing ever more slowly towards it.
+            for t in ADVANCE_PRECHECK_T:
+                if not self.is_free(q_a + t * dq):
+                    return False
         m, d, qadr, thr = adv.model, adv.data, self._qadr, adv.threshold
         t, r = 0.0, radius(0.0)
         checks = 1

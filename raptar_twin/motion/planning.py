@@ -217,6 +217,9 @@ class JointSpacePlanner:
         self.seed = seed
         self.optimize = optimize
         self.edge_certifier = edge_certifier
+        # Within one plan call an edge is often asked about twice (pruning, then the final
+        # re-validation): the check is deterministic, so the answer is kept for the call.
+        self._edge_memo: dict[bytes, bool] | None = None
 
     # ---- configuration and edge checks -------------------------------------------------
 
@@ -250,11 +253,19 @@ class JointSpacePlanner:
     def is_edge_valid(self, q_a: np.ndarray, q_b: np.ndarray) -> bool:
         """Straight joint-space edge check; ``q_a`` is assumed valid (OMPL's convention)."""
         q_a, q_b = np.asarray(q_a, float), np.asarray(q_b, float)
+        memo = self._edge_memo
+        if memo is not None:
+            key = q_a.tobytes() + q_b.tobytes()
+            if key in memo:
+                return memo[key]
+        valid = None
         if self.edge_certifier is not None:
-            certified = self.edge_certifier(q_a, q_b)
-            if certified is not None:
-                return certified
-        return self._edge_params(q_a, q_b, self.is_valid) is not None
+            valid = self.edge_certifier(q_a, q_b)
+        if valid is None:
+            valid = self._edge_params(q_a, q_b, self.is_valid) is not None
+        if memo is not None:
+            memo[key] = valid
+        return valid
 
     def is_path_valid(self, waypoints_rad: np.ndarray) -> bool:
         """Every waypoint and every edge of a polyline path valid and inside the joint limits."""
@@ -312,6 +323,13 @@ class JointSpacePlanner:
         """Collision-free path from q_start to q_goal, or PlanningFailure with the reason.
 
         ``straight_line_first=False`` always calls the planner (planner benchmarks)."""
+        self._edge_memo = {}
+        try:
+            return self._plan(q_start, q_goal, straight_line_first)
+        finally:
+            self._edge_memo = None
+
+    def _plan(self, q_start, q_goal, straight_line_first: bool) -> PlanResult:
         t0 = time.perf_counter()
         qs = self.check_configuration(q_start, "start")
         qg = self.check_configuration(q_goal, "goal")
