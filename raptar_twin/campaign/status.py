@@ -47,9 +47,9 @@ class RunStatus:
 
     def to_json_dict(self) -> dict[str, Any]:
         last = None if self.last is None else {
-            k: self.last.to_dict()[k] for k in ("index", "phi_deg", "theta_deg", "radius_m",
-                                                "status", "power_dbm", "lab_time_s",
-                                                "wall_time_utc")}
+            k: getattr(self.last, k) for k in ("index", "phi_deg", "theta_deg", "radius_m",
+                                               "polarization", "status", "power_dbm",
+                                               "lab_time_s", "wall_time_utc")}
         return {"run_dir": str(self.run_dir), "scenario": self.scenario, "points": self.points,
                 "settled": self.settled, "measured": self.measured, "running": self.running,
                 "finished": self.finished, "lab_elapsed_s": self.lab_elapsed_s,

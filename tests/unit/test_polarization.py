@@ -333,3 +333,13 @@ def test_the_visiting_order_holds_every_measurement_and_stores_each_index_once()
         {"scan_order": tour}
     assert [p.scan_key for p in stored_order(optimized, {"scan_order": tour}, "m")[:3]] == \
         [(71, "theta"), (71, "phi"), (70, "phi")]
+
+
+def test_status_counts_measurements_and_names_the_last_ones_polarization(tmp_path):
+    from raptar_twin.campaign.status import run_status
+
+    run_dir = make_run(tmp_path, [rec(0), rec(0, "phi"), rec(1, "phi")])
+    status = run_status(run_dir)
+    assert status.settled == 3 and status.measured == 3
+    last = status.to_json_dict()["last"]
+    assert (last["index"], last["polarization"]) == (1, "phi")
