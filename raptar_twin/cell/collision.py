@@ -125,6 +125,7 @@ class CollisionChecker:
         self._threshold = thr
         self.data = mujoco.MjData(m)
         self._qadr = scene.qpos_adr
+        self._q_view = _qpos_view(self.data, self._qadr)
         # MuJoCo excludes body pairs only; extra geom pairs are filtered from the contacts.
         self._extra_allowed = {frozenset((m.geom(a).id, m.geom(b).id)) for a, b in extra_allowed}
         self.pairs = self._checked_pairs()
@@ -158,10 +159,9 @@ class CollisionChecker:
         return tuple(pairs)
 
     def _collide(self, q_rad) -> None:
-        d = self.data
-        d.qpos[self._qadr] = q_rad
-        mujoco.mj_kinematics(self.model, d)
-        mujoco.mj_collision(self.model, d)
+        self._q_view[:] = q_rad
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_collision(self.model, self.data)
 
     def _contacts(self) -> list[tuple[int, int, float]]:
         d = self.data
@@ -212,7 +212,7 @@ class CollisionChecker:
 
         def radius(t: float) -> float | None:
             """Certified |dt| around state t (both ways), None when a pair touches there."""
-            d.qpos[qadr] = q_a + t * dq
+            q_view[:] = q_a + t * dq
             mujoco.mj_kinematics(m, d)
             mujoco.mj_collision(m, d)
             n = d.ncon
@@ -231,7 +231,7 @@ class CollisionChecker:
             for t in ADVANCE_PRECHECK_T:
                 if not self.is_free(q_a + t * dq):
                     return False
-        m, d, qadr, thr = adv.model, adv.data, self._qadr, adv.threshold
+        m, d, q_view, thr = adv.model, adv.data, adv.q_view, adv.threshold
         t, r = 0.0, radius(0.0)
         checks = 1
         while r is not None and t + r < 1.0:
@@ -295,6 +295,25 @@ class CollisionChecker:
         return self.min_distance(distmax_m, self.environment_pairs)[0]
 
 
+def _qpos_view(data: mujoco.MjData, adr: np.ndarray) -> np.ndarray:
+    """The arm's qpos entries as a live view when contiguous (the compiled cell), else a
+    writable stand-in that copies through on assignment."""
+    a = int(adr[0])
+    if np.array_equal(adr, np.arange(a, a + len(adr))):
+        return data.qpos[a:a + len(adr)]
+    return _Scatter(data.qpos, adr)
+
+
+class _Scatter:
+    """``view[:] = q`` for non-contiguous addresses."""
+
+    def __init__(self, buffer: np.ndarray, adr: np.ndarray) -> None:
+        self._buffer, self._adr = buffer, adr
+
+    def __setitem__(self, key, value) -> None:
+        self._buffer[self._adr[key]] = value
+
+
 class _Advance:
     """What conservative advancement needs beyond the checker: a wide-margin model copy, the
     geom levers per joint, the pairs it must not use and the tool-vs-link6 table over q7."""
@@ -315,6 +334,7 @@ class _Advance:
             m.geom_contype[collidable & link6] = m.geom_conaffinity[collidable & link6] = 2
             m.geom_contype[collidable & tool] = m.geom_conaffinity[collidable & tool] = 4
         self.data = mujoco.MjData(m)
+        self.q_view = _qpos_view(self.data, checker._qadr)
         # Allowed extra pairs never limit the step (infinite slack).
         thr = checker._threshold.copy()
         for pair in checker._extra_allowed:
