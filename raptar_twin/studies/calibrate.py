@@ -60,6 +60,7 @@ _STEP = {"dB": 1e-3, "mm": 1e-2, "deg": 1e-2, "1": 1e-3}
 _XTOL = 1e-4  # relative step that ends the fit (parameters of order 1 mm, deg, dB)
 _FTOL = 1e-3  # a relative cost reduction this small is a chi-square change far below 1
 _MAX_NFEV = 40
+_RADIAL_SCAN_MM, _RADIAL_STEP_MM = 2.5, 0.25  # the start scan of the bracket's z
 
 
 @dataclass(frozen=True)
@@ -227,9 +228,38 @@ def _fit(problem: _Problem, comps, progress: Callable[[str], None] | None):
         return jacobians[key]
 
     x0 = np.array([problem.base[c[0]] for c in comps], dtype=float)
+    x0 = _radial_start(problem, comps, x0, full)
     sol = least_squares(fun, x0, jac=jac, method="lm", x_scale=1.0, xtol=_XTOL, ftol=_FTOL,
                         gtol=1e-10, max_nfev=_MAX_NFEV)
     return sol.x, fun(sol.x), jac(sol.x)
+
+
+def _radial_start(problem: _Problem, comps, x0: np.ndarray, full) -> np.ndarray:
+    """A start for the bracket's z (along the probe's boresight: the probe-DUT distance) from a
+    scan over +-_RADIAL_SCAN_MM. The horn facing the board forms a standing wave (period half a
+    wavelength, 2.5 mm at 60 GHz) whose phase follows that distance, so the cost has several
+    minima in it and a descent from the nominal rig can settle in the wrong one; with the chain
+    level solved in closed form at each step the scan costs one evaluation per step."""
+    names = [c[1] for c in comps]
+    if "bracket_z_mm" not in names:
+        return x0
+    kz = names.index("bracket_z_mm")
+    kc = names.index("chain_level_db") if "chain_level_db" in names else None
+    ones = problem.whiten(np.ones_like(problem.measured))
+    best = (math.inf, x0)
+    for z in np.arange(-_RADIAL_SCAN_MM, _RADIAL_SCAN_MM + 1e-9, _RADIAL_STEP_MM):
+        x = x0.copy()
+        x[kz] = z
+        mean, _ = problem.readings(problem.tones(full(x)))
+        r = problem.whiten(problem.measured - mean)
+        if kc is not None:  # the level that fits best at this distance
+            shift = float(ones @ r) / float(ones @ ones)
+            x[kc] += shift
+            r = r - shift * ones
+        cost = float(r @ r)
+        if cost < best[0]:
+            best = (cost, x)
+    return best[1]
 
 
 def _unidentifiable(J: np.ndarray) -> list[int]:
