@@ -20,7 +20,10 @@ parameter carried by an eigenvector of the normalized ``J^T J`` whose eigenvalue
 ``SINGULAR_EIGENVALUE`` (no combination of the data tells it from the others), or with no
 sensitivity at all, is not identifiable: it is dropped (kept nominal, not written to the
 profile) and the fit is redone, with a warning. A pair correlated beyond ``WARN_CORRELATION``
-is identified only jointly: both are kept, with a warning.
+is identified only jointly: both are kept, with a warning. The bracket's z (the probe-DUT
+distance) enters through the standing wave between horn and board, periodic in half a
+wavelength: the fit starts from each minimum of a scan over it (:func:`_radial_starts`) and
+warns when two branches fit equally well.
 
 The result is written as a calibrated profile (``scenario.as_built``), which ``run``,
 ``replay`` and ``sweep`` accept as ``--profile FILE``.
@@ -61,6 +64,9 @@ _XTOL = 1e-4  # relative step that ends the fit (parameters of order 1 mm, deg, 
 _FTOL = 1e-3  # a relative cost reduction this small is a chi-square change far below 1
 _MAX_NFEV = 40
 _RADIAL_SCAN_MM, _RADIAL_STEP_MM = 2.5, 0.25  # the start scan of the bracket's z
+_CANDIDATE_CHI2 = 100.0  # scan minima this close to the best are fitted (other parameters
+_MAX_STARTS = 3  # are still nominal in the scan, so its costs are only a rough ranking)
+_AMBIGUOUS_CHI2 = 4.0  # two fitted branches closer than this: the data cannot choose
 
 
 @dataclass(frozen=True)
@@ -228,25 +234,37 @@ def _fit(problem: _Problem, comps, progress: Callable[[str], None] | None):
         return jacobians[key]
 
     x0 = np.array([problem.base[c[0]] for c in comps], dtype=float)
-    x0 = _radial_start(problem, comps, x0, full)
-    sol = least_squares(fun, x0, jac=jac, method="lm", x_scale=1.0, xtol=_XTOL, ftol=_FTOL,
-                        gtol=1e-10, max_nfev=_MAX_NFEV)
-    return sol.x, fun(sol.x), jac(sol.x)
+    fits = []
+    for start in _radial_starts(problem, comps, x0, full):
+        sol = least_squares(fun, start, jac=jac, method="lm", x_scale=1.0, xtol=_XTOL,
+                            ftol=_FTOL, gtol=1e-10, max_nfev=_MAX_NFEV)
+        fits.append((float(sol.fun @ sol.fun), sol.x))
+    fits.sort(key=lambda f: f[0])
+    notes = []
+    if len(fits) > 1 and fits[1][0] - fits[0][0] < _AMBIGUOUS_CHI2:
+        kz = [c[1] for c in comps].index("bracket_z_mm")
+        notes.append(f"bracket_z_mm is ambiguous by half a wavelength: {fits[0][1][kz]:+.3f} mm "
+                     f"(chosen) fits as well as {fits[1][1][kz]:+.3f} mm (chi-square "
+                     f"{fits[0][0]:.1f} against {fits[1][0]:.1f})")
+    x = fits[0][1]
+    return x, fun(x), jac(x), notes
 
 
-def _radial_start(problem: _Problem, comps, x0: np.ndarray, full) -> np.ndarray:
-    """A start for the bracket's z (along the probe's boresight: the probe-DUT distance) from a
+def _radial_starts(problem: _Problem, comps, x0: np.ndarray, full) -> list[np.ndarray]:
+    """Starts for the bracket's z (along the probe's boresight: the probe-DUT distance) from a
     scan over +-_RADIAL_SCAN_MM. The horn facing the board forms a standing wave (period half a
-    wavelength, 2.5 mm at 60 GHz) whose phase follows that distance, so the cost has several
-    minima in it and a descent from the nominal rig can settle in the wrong one; with the chain
-    level solved in closed form at each step the scan costs one evaluation per step."""
+    wavelength, 2.5 mm at 60 GHz) whose phase follows that distance, and with the chain level
+    free the mean level cannot tell the branches apart: the cost has a minimum in every period
+    and a descent from the nominal rig can settle in the wrong one. Each local minimum of the
+    scan within _CANDIDATE_CHI2 of the best is a start (the chain level solved in closed form at
+    each step, so the scan costs one evaluation per step)."""
     names = [c[1] for c in comps]
     if "bracket_z_mm" not in names:
-        return x0
+        return [x0]
     kz = names.index("bracket_z_mm")
     kc = names.index("chain_level_db") if "chain_level_db" in names else None
     ones = problem.whiten(np.ones_like(problem.measured))
-    best = (math.inf, x0)
+    scan = []
     for z in np.arange(-_RADIAL_SCAN_MM, _RADIAL_SCAN_MM + 1e-9, _RADIAL_STEP_MM):
         x = x0.copy()
         x[kz] = z
@@ -256,10 +274,14 @@ def _radial_start(problem: _Problem, comps, x0: np.ndarray, full) -> np.ndarray:
             shift = float(ones @ r) / float(ones @ ones)
             x[kc] += shift
             r = r - shift * ones
-        cost = float(r @ r)
-        if cost < best[0]:
-            best = (cost, x)
-    return best[1]
+        scan.append((float(r @ r), x))
+    costs = [c for c, _ in scan]
+    minima = [scan[i] for i in range(len(scan))
+              if (i == 0 or costs[i] <= costs[i - 1]) and
+              (i == len(scan) - 1 or costs[i] <= costs[i + 1])]
+    best = min(costs)
+    minima.sort(key=lambda m: m[0])
+    return [x for c, x in minima if c - best < _CANDIDATE_CHI2][:_MAX_STARTS]
 
 
 def _unidentifiable(J: np.ndarray) -> list[int]:
@@ -307,9 +329,10 @@ def calibrate_runs(run_dirs: Sequence[str | Path], *, groups: Sequence[str] = DE
         if len(problem.measured) <= len(comps):
             raise ScenarioError("<calibrate>", "runs", f"{len(problem.measured)} measured points "
                                 f"cannot determine {len(comps)} parameters")
-        x, r, J = _fit(problem, comps, progress)
+        x, r, J, notes = _fit(problem, comps, progress)
         bad = _unidentifiable(J)
         if not bad:
+            warnings += notes
             break
         drop = comps[bad[0]]
         warnings.append(f"{drop[1]} is not identifiable from these runs (near-singular J^T J): "
