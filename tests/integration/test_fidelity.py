@@ -206,9 +206,10 @@ def test_held_out_configurations_are_predicted_from_a_level_fitted_on_the_other_
     scans = {n: [scan_errors(r["run_dir"]) for r in result.automated[n].runs
                  if r["label"].startswith("intra")] for n in TABLE_IV}
     for n in TABLE_IV:
-        # Unshifted, the re-levelled MAE is the runs' own MAE (the same errors, the same mean).
+        # Unshifted, the re-levelled MAE is the runs' own MAE (the same errors, the same mean;
+        # reference.csv holds the reference to 1e-8 dB).
         assert mae_at_level(scans[n], 0.0) == pytest.approx(result.automated[n].metrics["mae_db"],
-                                                            abs=1e-9)
+                                                            abs=1e-6)
         assert held.twin_mae_db[n] == pytest.approx(mae_at_level(scans[n], 0.0), abs=1e-12)
     for sp in held.splits:
         assert set(sp.fitted) | set(sp.held_out) == set(TABLE_IV)
