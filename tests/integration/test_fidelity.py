@@ -94,23 +94,25 @@ def test_selftest_detects_a_bracket_mounted_10_deg_off_its_declared_yaw(tmp_path
     assert MISPLACED_MM[0] < float(np.mean(miss_mm)) < MISPLACED_MM[1]
 
 
-# A bracket turned 1.0 deg about the flange axis and -0.8 deg about its y axis (inside its
-# +-1 deg tolerance), scanned with noise seed 2: the self-test recovers both angles.
-KNOWN_YAW_DEG, KNOWN_PITCH_DEG, KNOWN_SEED = 1.0, -0.8, 2
+# Brackets turned about the flange axis (yaw) and its y axis (pitch) inside the +-1 deg
+# tolerance, each scanned with its own noise seed: the self-test recovers both angles.
+KNOWN_BRACKETS = ((1.0, -0.8, 2), (-0.6, 0.5, 3))  # (yaw deg, pitch deg, noise seed)
 ESTIMATE_BOUND_DEG = 0.25  # absolute, besides the estimate's own two sigma
 
 
-def test_selftest_estimates_the_bracket_yaw_and_pitch_within_its_two_sigma(tmp_path, monkeypatch):
+@pytest.mark.parametrize(("yaw_deg", "pitch_deg", "seed"), KNOWN_BRACKETS)
+def test_selftest_estimates_the_bracket_yaw_and_pitch_within_its_two_sigma(
+        tmp_path, monkeypatch, yaw_deg, pitch_deg, seed):
     scenario = load_scenario(SELFTEST)
-    error = bracket_mounting_error(scenario, KNOWN_YAW_DEG, KNOWN_PITCH_DEG)
+    error = bracket_mounting_error(scenario, yaw_deg, pitch_deg)
     monkeypatch.setattr(twin, "draw_calibration_error", lambda *args: error)
-    result, run_dir = run_selftest(scenario, out=tmp_path / "known", seed=KNOWN_SEED)
+    result, run_dir = run_selftest(scenario, out=tmp_path / "known", seed=seed)
     meta = json.loads((run_dir / "meta.json").read_text())
     assert meta["rig"]["as_built"]["calibration_error"]["euler_deg"] == list(error.euler_deg)
     e = result.bracket
     assert e is not None, result.bracket_message
-    for estimate, sigma, truth in ((e.yaw_deg, e.yaw_sigma_deg, KNOWN_YAW_DEG),
-                                   (e.pitch_deg, e.pitch_sigma_deg, KNOWN_PITCH_DEG)):
+    for estimate, sigma, truth in ((e.yaw_deg, e.yaw_sigma_deg, yaw_deg),
+                                   (e.pitch_deg, e.pitch_sigma_deg, pitch_deg)):
         assert 0.0 < sigma < 0.2
         assert abs(estimate - truth) <= 2.0 * sigma
         assert abs(estimate - truth) <= ESTIMATE_BOUND_DEG
