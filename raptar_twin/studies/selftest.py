@@ -82,7 +82,8 @@ class BracketEstimate:
     pitch_sigma_deg: float
     correlation: float
     aperture_shift_mm: tuple[float, float]  # the implied sideways shift (probe x = e_theta, y)
-    peak: PeakFit
+    peak: PeakFit | None  # None: the readings around the maximum are no single peak
+    points: int = 0  # readings in the fit
 
 
 @dataclass(frozen=True)
@@ -171,9 +172,11 @@ def check_run(run_dir: str | Path) -> SelfTestResult:
 
 def bracket_message(e: BracketEstimate) -> str:
     p = e.peak
-    return (f"fitted peak (phi {p.phi_deg:.2f}, theta {p.theta_deg:.2f}) deg +- "
-            f"({p.phi_arc_sigma_deg:.2f} arc, {p.theta_sigma_deg:.2f}) from {p.points} points "
-            f"(residual {p.residual_rms_db:.2f} dB RMS); bracket yaw {e.yaw_deg:+.2f} +- "
+    peak = ("no single peak around the maximum" if p is None else
+            f"fitted peak (phi {p.phi_deg:.2f}, theta {p.theta_deg:.2f}) deg +- "
+            f"({p.phi_arc_sigma_deg:.2f} arc, {p.theta_sigma_deg:.2f}) "
+            f"(residual {p.residual_rms_db:.2f} dB RMS)")
+    return (f"{peak}; from {e.points} readings: bracket yaw {e.yaw_deg:+.2f} +- "
             f"{e.yaw_sigma_deg:.2f} deg, pitch {e.pitch_deg:+.2f} +- {e.pitch_sigma_deg:.2f} deg "
             f"(1 sigma, correlation {e.correlation:+.2f}): the aperture "
             f"{e.aperture_shift_mm[0]:+.2f} mm along e_theta, {e.aperture_shift_mm[1]:+.2f} mm "
@@ -292,6 +295,17 @@ def _gls_with_model_error(A, y, noise: NoiseModel, times_s):
     return params, cov, extra
 
 
+def _core(a, window_db: float | None = FIT_WINDOW_DB):
+    """Mask of the beam's core: within ``window_db`` of the maximum and ``FIT_RADIUS_DEG`` of it."""
+    import numpy as np
+
+    if window_db is None:
+        return np.ones(len(a), bool)
+    phi0, theta0, top = a[int(np.argmax(a[:, 2])), :3]
+    u, v = _to_tangent(_tangent_frame(phi0, theta0), a[:, 0], a[:, 1])
+    return (a[:, 2] >= top - window_db) & (np.hypot(u, v) <= FIT_RADIUS_DEG)
+
+
 def fit_peak(samples, noise: NoiseModel | None = None,
              window_db: float | None = FIT_WINDOW_DB) -> tuple[PeakFit | None, str]:
     """Paraboloid fit (dB) to ``(phi_deg, theta_deg, power_dbm[, lab_time_s])`` samples around
@@ -303,11 +317,10 @@ def fit_peak(samples, noise: NoiseModel | None = None,
     a = np.asarray(rows, float).reshape(-1, 5)
     if len(a) == 0:
         return None, "no valid measurement"
-    phi0, theta0, top = a[int(np.argmax(a[:, 2])), :3]
+    phi0, theta0, _ = a[int(np.argmax(a[:, 2])), :3]
     frame = _tangent_frame(phi0, theta0)
     u, v = _to_tangent(frame, a[:, 0], a[:, 1])
-    keep = np.ones(len(a), bool) if window_db is None else \
-        (a[:, 2] >= top - window_db) & (np.hypot(u, v) <= FIT_RADIUS_DEG)
+    keep = _core(a, window_db)
     u, v, y, times = u[keep], v[keep], a[keep, 2], a[keep, 3]
     n = int(keep.sum())
     if n <= PARABOLOID_TERMS + 1 or len(np.unique(np.round(u, 6))) < 3 \
@@ -437,11 +450,14 @@ def estimate_bracket(scenario: Scenario, samples,
     :class:`ScanModel` for ``executed_probe_poses``)."""
     import numpy as np
 
-    peak, why = fit_peak(samples, NoiseModel.of(scenario))
-    if peak is None:
-        return None, why
-    window = {_key(*w) for w in peak.window}
-    rows = [x for x in samples if _key(x[0], x[1], x[4]) in window]
+    peak, _ = fit_peak(samples, NoiseModel.of(scenario))
+    # A bracket far off gives no single peak (points the planner reached with the probe rolled
+    # 180 deg see the displacement mirrored); the model fit does not need one.
+    a = np.asarray([tuple(x)[:3] for x in samples], float).reshape(-1, 3)
+    rows = [x for x, k in zip(samples, _core(a)) if k] if len(a) else []
+    if len(rows) < PARABOLOID_TERMS + 2:
+        return None, (f"{len(rows)} readings within {FIT_WINDOW_DB:g} dB of the maximum: the "
+                      "scan does not resolve the beam")
     y = np.array([x[2] for x in rows], float)
     times = np.array([x[3] for x in rows], float)
     # MAX HOLD of a tone in noise reads high by about b * sqrt(N / S) (dB, the largest in-phase
@@ -504,7 +520,7 @@ def estimate_bracket(scenario: Scenario, samples,
     T = offset_transform(*rig.bracket_euler_deg, rig.bracket_translation_m)
     shift = T[:3, :3].T @ ((_mounting_rotation(yaw, pitch) - np.eye(3)) @ T[:3, 3])
     return BracketEstimate(yaw, pitch, sy, sp, float(cov[0, 1] / (sy * sp)),
-                           (float(1e3 * shift[0]), float(1e3 * shift[1])), peak), ""
+                           (float(1e3 * shift[0]), float(1e3 * shift[1])), peak, len(rows)), ""
 
 
 def run_selftest(scenario: Scenario, *, out: str | Path | None = None, seed: int = 0,

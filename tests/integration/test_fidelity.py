@@ -82,6 +82,12 @@ def test_selftest_detects_a_bracket_mounted_10_deg_off_its_declared_yaw(tmp_path
     assert run_dir == tmp_path / "wrong"
     assert result.ok is False
     assert max(result.theta_steps, result.phi_steps) > 1.0
+    # ... and says by how much, although the readings around the maximum form no single peak
+    # (points reached with the probe rolled 180 deg see the swing mirrored).
+    e = result.bracket
+    assert e is not None and e.peak is None, result.bracket_message
+    assert abs(e.yaw_deg - WRONG_YAW_DEG) <= min(2.0 * e.yaw_sigma_deg, 0.5)
+    assert abs(e.pitch_deg) <= 0.3
     meta = json.loads((tmp_path / "wrong" / "meta.json").read_text())
     assert meta["rig"]["as_built"]["calibration_error"]["euler_deg"][0] == WRONG_YAW_DEG
     # The probe really was elsewhere: ~9 mm across the boresight at every point.
