@@ -243,3 +243,29 @@ def test_report_reference_at_executed_poses(small_runs, tmp_path):
     again = run_cli("report", run_dir)  # the default is the commanded poses, as before
     assert again.returncode == 0, again.stderr
     assert (run_dir / "reference.csv").read_text() == commanded
+
+
+@pytest.mark.slow
+def test_replay_calibrate_and_run_with_the_profile_through_the_cli(small_runs, tmp_path):
+    import shutil
+
+    run_dir = tmp_path / "run"
+    shutil.copytree(small_runs["done"], run_dir)
+    replay = run_cli("replay", run_dir, "--json")
+    assert replay.returncode == 0, replay.stderr
+    summary = json.loads(replay.stdout.strip().splitlines()[-1])
+    assert summary["points"] == len(rt.open_run(run_dir).records)
+    assert summary["as_built_from"] == "scenario" and summary["flag_sigma"] == 3.0
+    profile = tmp_path / "p.toml"
+    cal = run_cli("calibrate", run_dir, "--params", "chain_level", "--out", profile, "--json")
+    assert cal.returncode == 0, cal.stderr
+    fitted = json.loads(cal.stdout.strip().splitlines()[-1])
+    (estimate,) = fitted["estimates"]
+    assert estimate["name"] == "chain_level_db" and estimate["identified"]
+    assert abs(estimate["value"] - (-1.2)) < 0.5  # the unfitted bracket error shifts it a little
+    assert fitted["profile_path"] == str(profile)
+    again = run_cli("run", run_dir / "scenario.toml", "--profile", profile, "--out",
+                    tmp_path / "calibrated", "--no-rrd", "--json")
+    assert again.returncode == 0, again.stderr
+    scenario = rt.load_scenario(tmp_path / "calibrated" / "scenario.toml")
+    assert scenario.rf.chain_level_error_db == pytest.approx(estimate["value"])
