@@ -358,8 +358,9 @@ REASONS = {
 }
 
 
-def _target(name: str, config: str, paper: str, reason: str, value: Callable[[ConfigResult], float | None],
-            passes: Callable[[float], bool], a: ConfigResult) -> Target:
+def _target(name: str, config: str, paper: str, reason: str,
+            value: Callable[[ConfigResult], float | None], passes: Callable[[float], bool],
+            a: ConfigResult) -> Target:
     """The verdict on the mean over the draws, and how many draws pass on their own."""
     v = value(a)
     ok = v is not None and passes(v)
@@ -401,7 +402,7 @@ def evaluate_targets(automated: dict[str, ConfigResult],
     return out
 
 
-# --- held-out configurations -----------------------------------------------------------------------
+# --- held-out configurations ----------------------------------------------------------------------
 
 def scan_errors(run_dir: str | Path) -> np.ndarray:
     """error_db (measured - reference) of every valid point of a finished run directory."""
@@ -418,7 +419,8 @@ def mae_at_level(scans: Sequence[np.ndarray], shift_db: float) -> float:
     return float(np.mean([np.mean(np.abs(e + shift_db)) for e in scans]))
 
 
-def fit_level_shift(scans: dict[str, Sequence[np.ndarray]], target_mae_db: dict[str, float]) -> float:
+def fit_level_shift(scans: dict[str, Sequence[np.ndarray]],
+                    target_mae_db: dict[str, float]) -> float:
     """The common shift (dB) whose MAE best matches the targets (least squares over configurations).
 
     An MAE is reached with the measurement above or below the reference; the shift stays on the
@@ -461,7 +463,10 @@ def _splits(scans: dict[str, Sequence[np.ndarray]]) -> tuple[list[HeldOutSplit],
                                    tuple(abs(base - q) for q in paper)))
     twin = [e for sp in splits for e in sp.twin_error_db]
     base = [e for sp in splits for e in sp.baseline_error_db]
-    return splits, float(np.sqrt(np.mean(np.square(twin)))), float(np.sqrt(np.mean(np.square(base))))
+    def rms(x: list[float]) -> float:
+        return float(np.sqrt(np.mean(np.square(x))))
+
+    return splits, rms(twin), rms(base)
 
 
 def held_out_test(scans: dict[str, Sequence[np.ndarray]],
@@ -669,7 +674,8 @@ FIGURE_ROLES: dict[str, tuple[str, str]] = {
                       "re-installation on top of the intra-day noise (the bracket is fixed for "
                       "the rig: a modelling choice, a daily redraw gives several times the "
                       "published value)"),
-    "lab_minutes": ("output", "planned and executed motion, settling and dwell on the twin's clock"),
+    "lab_minutes": ("output", "planned and executed motion, settling and dwell on the twin's "
+                    "clock"),
     "manual_mae_db": ("output", "the operator's placement errors (1 mm, 2 deg, 2 deg, chosen as "
                       "hand tolerances) through the near-field coupling, plus the common level"),
     "manual_reduction": ("output", "the two MAEs above; the common level enters both"),

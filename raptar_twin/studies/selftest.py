@@ -183,7 +183,7 @@ def bracket_message(e: BracketEstimate) -> str:
             f"along the probe's y, if the bracket's translation is as declared")
 
 
-# --- the peak fit -----------------------------------------------------------------------------------
+# --- the peak fit ---------------------------------------------------------------------------------
 
 def _design(u, v):
     import numpy as np
@@ -354,7 +354,7 @@ def fit_peak(samples, noise: NoiseModel | None = None,
                    window), ""
 
 
-# --- geometry: bracket error -> measured peak ------------------------------------------------------
+# --- the bracket: the cell's model at the executed poses -----------------------------------------
 
 def _mounting_rotation(yaw_deg: float, pitch_deg: float):
     import numpy as np

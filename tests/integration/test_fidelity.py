@@ -236,7 +236,8 @@ def test_held_out_configurations_are_predicted_from_a_level_fitted_on_the_other_
                                             sp.baseline_error_db):
             assert pred == pytest.approx(mae_at_level(scans[n], shift), abs=1e-12)
             assert miss == pytest.approx(abs(pred - PAPER[n].mae_db), abs=1e-12)
-            assert sp.baseline_mae_db == pytest.approx(np.mean([PAPER[f].mae_db for f in sp.fitted]))
+            assert sp.baseline_mae_db == pytest.approx(
+                np.mean([PAPER[f].mae_db for f in sp.fitted]))
             assert base_miss == pytest.approx(abs(sp.baseline_mae_db - PAPER[n].mae_db), abs=1e-12)
     twin = [e for sp in held.splits for e in sp.twin_error_db]
     assert held.twin_rms_db == pytest.approx(float(np.sqrt(np.mean(np.square(twin)))), abs=1e-12)
