@@ -1,6 +1,6 @@
-"""Collision and clearance of a joint configuration in the cell.
+"""Collision and clearance of a joint configuration, and of a straight edge, in the cell.
 
-Two speeds:
+Three queries:
 
 * :meth:`CollisionChecker.is_free` — the planner's validity check. Geom margins make MuJoCo's
   own broad/narrow phase report every pair closer than its class's threshold as a contact, and a
@@ -24,9 +24,10 @@ Two speeds:
   only with joint 7, so it is checked instead against the q7 intervals where the two may touch,
   found once per checker by the same advancement over q7 alone (the edge's q7 range must miss
   them all). Advancing towards a contact only approaches it, so a pair within
-  ``ADVANCE_TOUCH_M`` of its threshold refuses the edge; pairs grazing just outside that make
-  the steps shrink, and past a check budget the result is None (undecided) and the caller falls
-  back to its discrete check.
+  ``ADVANCE_TOUCH_M`` of its threshold refuses the edge, and a long edge first has three states
+  checked plainly (most blocked edges are refused there at once); pairs grazing just outside
+  the threshold make the steps shrink, and past a check budget the result is None (undecided)
+  and the caller falls back to its discrete check.
 
 Allowed pairs (never checked): adjacent links (MJCF excludes in ``scene.py``), geoms welded to
 the same body (the bracket, mixer and horn ride on the flange, welded to link7), and static
@@ -53,9 +54,10 @@ ADVANCE_MARGIN_M = 0.15
 # be used up), so a pair this close to its threshold counts as touching: the edge is refused
 # (0.1 mm stricter than the threshold, never looser).
 ADVANCE_TOUCH_M = 1e-4
-# Undecided after this many checks, or as many as the discrete check's 1 deg joint grid has if
-# that is more: past it the steps have shrunk at a grazing pair and the discrete check is cheaper.
+# Undecided after this many checks, or three per degree of the largest joint move if that is
+# more: past it the steps have shrunk at a grazing pair and the discrete check is cheaper.
 ADVANCE_MIN_BUDGET = 32
+ADVANCE_BUDGET_PER_RAD = 3.0 / math.radians(1.0)
 # Edges longer than this (max joint) first have these states checked plainly: a blocked edge is
 # refused by them at once (advancing towards an obstacle only approaches it).
 ADVANCE_PRECHECK_MIN_RAD = math.radians(4.0)
@@ -63,7 +65,6 @@ ADVANCE_PRECHECK_T = (0.5, 0.25, 0.75)
 # Where a close pair makes the steps shorter than a tenth of this joint move, the state this far
 # ahead is checked too (the discrete check's grid step).
 ADVANCE_LOOKAHEAD_RAD = math.radians(1.0)
-ADVANCE_BUDGET_PER_RAD = 3.0 / math.radians(1.0)
 # Tool vs link6 over q7 (module doc): closer than this counts as touching, a touching q7 blocks
 # this much, and the pair is reported up to this distance.
 Q7_CONTACT_M = 1e-5
