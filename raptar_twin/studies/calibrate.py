@@ -23,7 +23,8 @@ profile) and the fit is redone, with a warning. A pair correlated beyond ``WARN_
 is identified only jointly: both are kept, with a warning. The bracket's z (the probe-DUT
 distance) enters through the standing wave between horn and board, periodic in half a
 wavelength: the fit starts from each minimum of a scan over it (:func:`_radial_starts`) and
-warns when two branches fit equally well.
+warns when branches fit equally well, choosing the one nearest the nominal rig (the bracket
+passed its inspection).
 
 The result is written as a calibrated profile (``scenario.as_built``), which ``run``,
 ``replay`` and ``sweep`` accept as ``--profile FILE``.
@@ -241,12 +242,17 @@ def _fit(problem: _Problem, comps, progress: Callable[[str], None] | None):
         fits.append((float(sol.fun @ sol.fun), sol.x))
     fits.sort(key=lambda f: f[0])
     notes = []
-    if len(fits) > 1 and fits[1][0] - fits[0][0] < _AMBIGUOUS_CHI2:
+    tied = [f for f in fits if f[0] - fits[0][0] < _AMBIGUOUS_CHI2]
+    if len(tied) > 1:
+        # The data cannot choose: the bracket passed its inspection, so the branch nearest the
+        # nominal rig is the likelier one.
         kz = [c[1] for c in comps].index("bracket_z_mm")
-        notes.append(f"bracket_z_mm is ambiguous by half a wavelength: {fits[0][1][kz]:+.3f} mm "
-                     f"(chosen) fits as well as {fits[1][1][kz]:+.3f} mm (chi-square "
-                     f"{fits[0][0]:.1f} against {fits[1][0]:.1f})")
-    x = fits[0][1]
+        tied.sort(key=lambda f: abs(f[1][kz]))
+        others = ", ".join(f"{f[1][kz]:+.3f} mm (chi-square {f[0]:.1f})" for f in tied[1:])
+        notes.append(f"bracket_z_mm is ambiguous (standing-wave branches fit alike): chose "
+                     f"{tied[0][1][kz]:+.3f} mm (chi-square {tied[0][0]:.1f}), the branch "
+                     f"nearest the nominal, over {others}")
+    x = tied[0][1]
     return x, fun(x), jac(x), notes
 
 
@@ -281,7 +287,13 @@ def _radial_starts(problem: _Problem, comps, x0: np.ndarray, full) -> list[np.nd
               (i == len(scan) - 1 or costs[i] <= costs[i + 1])]
     best = min(costs)
     minima.sort(key=lambda m: m[0])
-    return [x for c, x in minima if c - best < _CANDIDATE_CHI2][:_MAX_STARTS]
+    starts = [x for c, x in minima if c - best < _CANDIDATE_CHI2][:_MAX_STARTS - 1]
+    # and the minimum nearest the nominal rig: the scan ranks with the other parameters still
+    # nominal, so the true branch can rank low
+    nearest = min(minima, key=lambda m: abs(m[1][kz]))[1]
+    if not any(np.array_equal(nearest, x) for x in starts):
+        starts.append(nearest)
+    return starts
 
 
 def _unidentifiable(J: np.ndarray) -> list[int]:
