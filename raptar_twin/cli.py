@@ -407,7 +407,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         print()
         print(targets_markdown(result.targets))
         print()
-        print(held_out_markdown(result.held_out))
+        print(held_out_markdown(result.held_out, result.automated))
         print(f"\n{out_dir / 'reproduce.md'}")
     return EXIT_OK
 

@@ -724,7 +724,23 @@ MISSING_EFFECT = (
     "predict which configuration measures worse.")
 
 
-def held_out_markdown(held: HeldOutTest | None) -> str:
+def _snr_shortfall(automated: dict[str, ConfigResult]) -> str:
+    """The twin's SNR against the paper's: one noise floor for the lab gives some configurations
+    less SNR than published, and MAX HOLD reads those higher (a larger MAE there)."""
+    diffs = {n: automated[n].metrics.get("snr_db") - PAPER[n].snr_db for n in TABLE_IV
+             if n in automated and automated[n].metrics.get("snr_db") is not None}
+    if not diffs:
+        return ""
+    worst = min(diffs, key=diffs.get)
+    listed = ", ".join(f"{LABELS[n]} {d:+.1f}" for n, d in diffs.items())
+    return (f" The twin's SNR minus the paper's is {listed} dB: the twin has one noise floor "
+            f"(the median of the published ones), so where its SNR falls short "
+            f"({LABELS[worst]} most) its MAX-HOLD readings are biased higher and its MAE "
+            "grows, while the paper's floors differed by 9 dB between the configurations.")
+
+
+def held_out_markdown(held: HeldOutTest | None,
+                      automated: dict[str, ConfigResult] | None = None) -> str:
     if held is None:
         return ""
     rows = []
@@ -762,7 +778,8 @@ def held_out_markdown(held: HeldOutTest | None) -> str:
     else:
         text += ("\n\n**The twin does not beat the constant baseline on held-out "
                  "configurations**: a constant predicts the paper's MAE of a configuration it "
-                 "was not fitted to better than the twin's physics does. " + MISSING_EFFECT)
+                 "was not fitted to better than the twin's physics does. " + MISSING_EFFECT
+                 + _snr_shortfall(automated or {}))
     return text
 
 
@@ -817,7 +834,8 @@ def write_reproduce_report(result: ReproduceResult, out: Path) -> None:
         f"- {p} / {n} / {_run_label(r)} (seed {r['seed']}, day {r['day']}): {r['error']}\n"
         for p, n, r in faults)) if faults else ""
     text = "\n\n".join([x for x in (head, tables_markdown(result), targets_markdown(result.targets),
-                                      held_out_markdown(result.held_out), roles_markdown(),
+                                      held_out_markdown(result.held_out, result.automated),
+                                      roles_markdown(),
                                       fault_text, NOTES, profiles_markdown()) if x]) + "\n"
     write_json_atomic(out / "reproduce.json", result.to_json_dict())
     tmp = out / ".reproduce.md.tmp"
