@@ -22,18 +22,21 @@ pytestmark = pytest.mark.slow  # whole campaigns
 
 SCENARIO = "table4_8cm_20deg"
 POINTS = 72
+# The run status watches: long enough that a `status` process started under load still finds it
+# scanning (the twin runs 72 points in a few seconds).
+WATCHED, WATCHED_POINTS = "table4_5cm_10deg", 252
 POLL_S = 0.05
 
 
-def _start_run(run_dir, *extra: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "raptar_twin", "run", SCENARIO, "--out",
+def _start_run(run_dir, *extra: str, scenario: str = SCENARIO) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "raptar_twin", "run", scenario, "--out",
                              str(run_dir), *extra], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
 
 
 def test_status_follows_a_run_from_another_process(tmp_path):
     run_dir = tmp_path / "run"
-    proc = _start_run(run_dir, "--no-rrd")
+    proc = _start_run(run_dir, "--no-rrd", scenario=WATCHED)
     seen = None
     deadline = time.monotonic() + 120.0
     while proc.poll() is None and time.monotonic() < deadline:
@@ -46,13 +49,14 @@ def test_status_follows_a_run_from_another_process(tmp_path):
                 break
         time.sleep(POLL_S)
     assert seen is not None and seen["running"], seen
-    assert 5 <= seen["settled"] < POINTS and seen["points"] == POINTS
+    assert 5 <= seen["settled"] < WATCHED_POINTS and seen["points"] == WATCHED_POINTS
     assert seen["lab_left_s"] > 0 and seen["last"]["status"] == "measured"
     proc.communicate(timeout=120)
     assert proc.returncode == 0
     done = run_cli("status", run_dir)
     assert done.returncode == 0
-    assert "finished" in done.stdout and f"{POINTS} of {POINTS} settled" in done.stdout
+    assert "finished" in done.stdout
+    assert f"{WATCHED_POINTS} of {WATCHED_POINTS} settled" in done.stdout
     assert "faults   0" in done.stdout
 
 
