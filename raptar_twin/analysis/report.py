@@ -713,10 +713,16 @@ def render_report_md(scenario_name: str, metrics: ScanMetrics, completeness: Com
     lines = [f"# Scan report: {name}", ""]
     lines += _settings_section(settings)
     lines += ["## Completeness", "", completeness.summary(), ""]
+    measured, cover = m.measured, m.coverage
+    if polarization is not None:
+        # Counted over every reading, as "expected" is; the metrics' own count is co-polar.
+        measured = completeness.expected - len(completeness.missing) - len(
+            completeness.invalid) - len(completeness.unreachable)
+        cover = measured / completeness.expected if completeness.expected else 0.0
     lines += _table(
         ["expected", "measured (valid)", "coverage", "invalid", "unreachable", "missing",
          "duplicated", "complete"],
-        [[str(completeness.expected), str(m.measured), fmt_num(m.coverage, 3),
+        [[str(completeness.expected), str(measured), fmt_num(cover, 3),
           str(len(completeness.invalid)), str(len(completeness.unreachable)),
           str(len(completeness.missing)), str(len(completeness.duplicated)),
           "yes" if completeness.complete else "no"]])

@@ -74,7 +74,10 @@ def test_every_point_is_measured_once_in_each_polarization(whole):
     # Both readings of a point are back to back: the roll is the only move between them.
     order = [r.scan_key for r in records]
     assert all(order[2 * k][0] == order[2 * k + 1][0] for k in range(POINTS))
-    assert "## Co- and cross-polar" in (whole / "report.md").read_text()
+    report_md = (whole / "report.md").read_text()
+    assert "## Co- and cross-polar" in report_md
+    # The completeness table counts readings, as its "expected" column does.
+    assert f"| {2 * POINTS} | {2 * POINTS} | 1.000 |" in report_md
 
 
 def test_the_cross_polar_reading_on_boresight_is_the_declared_discrimination(whole):
