@@ -12,7 +12,8 @@ Predictions of scan B, each an MAE over B's points:
 
 * ``repeat_mae_db``: scan A itself (the repeat-scan MAE of the two measured scans);
 * ``calibrated_replay_mae_db`` / ``uncalibrated_replay_mae_db``: the twin's expected reading at
-  B's executed joints, with the calibrated profile / with the nominal rig (``replay``);
+  B's executed joints, with the calibrated profile / with the nominal rig and the profile's
+  hand-set chain level (``replay``);
 * ``calibrated_twin_mae_db`` / ``uncalibrated_twin_mae_db``: a new twin scan (noise seed 3) of
   the calibrated cell / of the nominal cell, compared with B like a repeat scan.
 
@@ -31,13 +32,19 @@ import time
 from pathlib import Path
 
 import numpy as np
+import tomli_w
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import write_result  # noqa: E402
 
 import raptar_twin as rt  # noqa: E402
 from raptar_twin.analysis.metrics import repeat_scan_mae  # noqa: E402
-from raptar_twin.scenario.impairments import SEMI_ANECHOIC_LAB, apply_profile  # noqa: E402
+from raptar_twin.scenario.as_built import profile_document, rig_fingerprint  # noqa: E402
+from raptar_twin.scenario.impairments import (  # noqa: E402
+    CHAIN_LEVEL_ERROR_DB,
+    SEMI_ANECHOIC_LAB,
+    apply_profile,
+)
 
 TARGET_EXCESS_DB = 0.1
 
@@ -76,7 +83,14 @@ def one_cell(name: str, seed: int, work: Path) -> dict:
         return repeat_scan_mae(x.records, y.records).to_json_dict()["mae_db"]
 
     replay_cal = rt.replay_run(b.run_dir, profile=cal.profile_path, write=False).summary()
-    replay_nom = rt.replay_run(b.run_dir, write=False).summary()
+    # The uncalibrated belief: the nominal rig and the profile's hand-set chain level (B's own
+    # scenario states the hidden truth, which replay would otherwise use).
+    belief = work / "uncalibrated.toml"
+    belief.write_bytes(tomli_w.dumps(profile_document(
+        rt.AsBuilt(CHAIN_LEVEL_ERROR_DB), ("chain_level", "bracket_translation",
+                                           "bracket_rotation", "dut_offset"),
+        rig_fingerprint(cell), uncertainty={}, calibrated_from=[], created_utc="-")).encode())
+    replay_nom = rt.replay_run(b.run_dir, profile=belief, write=False).summary()
     truth = rt.AsBuilt(-1.2, *(tuple(v) for v in (
         np.multiply(hidden_as_built(seed)["placement"]["bracket_error_m"], 1e3),
         hidden_as_built(seed)["placement"]["bracket_error_deg"],
