@@ -85,7 +85,8 @@ def test_reproduce_through_the_cli_on_thinned_grids(tmp_path):
         (thin / f"{name}.toml").write_text(dump_toml(data))
     out = tmp_path / "reproduce"
     result = run_cli("reproduce", "--out", out, "--scenario-dir", thin, "--intra", "2",
-                     "--days", "1", "--manual", "1", "--workers", "2", "--json", timeout_s=900)
+                     "--days", "1", "--manual", "1", "--draws", "1", "--workers", "2", "--json",
+                     timeout_s=900)  # one bracket draw: the draws' statistics are test_fidelity's
     assert result.returncode == 0, result.stderr[-2000:]
     summary = _json(result.stdout)
     assert summary["out_dir"] == str(out)

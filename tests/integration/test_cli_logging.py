@@ -14,20 +14,9 @@ import re
 from raptar_twin.backends.pxa.driver import LOG_ANSWER_CHARS
 from raptar_twin.scenario.spec import load_scenario
 
-from ..cli_helpers import run_cli
+from ..cli_helpers import run_cli, small_scenario
 
-SMALL = """
-name = "logging_small"
-[grid]
-[[grid.shells]]
-radius_m = 0.08
-dphi_deg = 90
-theta_deg = [20]
-[robot]
-scaling = 0.5
-[acquisition]
-dwell_s = 0.05
-"""
+SMALL = small_scenario("logging_small")
 POINTS = 4
 STAMP = r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d\.\d{3}Z"
 

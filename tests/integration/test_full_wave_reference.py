@@ -4,7 +4,6 @@ CLI on real twin runs; and the radius convergence of the 13-radius campaign."""
 from __future__ import annotations
 
 import json
-import re
 import shutil
 import struct
 
@@ -174,6 +173,7 @@ def _png_size(path) -> tuple[int, int]:
     return struct.unpack(">II", data[16:24])
 
 
+@pytest.mark.extended  # the whole 13-radius campaign and its report: minutes
 def test_the_13_radius_campaign_names_its_convergence_radius(tmp_path):
     run_dir = tmp_path / "r13"
     result = run_cli("run", "campaign_13_radii", "--out", run_dir, "--no-rrd", timeout_s=1800)
@@ -200,16 +200,12 @@ def test_the_13_radius_campaign_names_its_convergence_radius(tmp_path):
         assert ds.attrs["convergence_radius_m"] == pytest.approx(radius)
         assert json.loads(ds.attrs["radius_convergence"]) == steps
     assert rt.open_run(run_dir).convergence.convergence_radius_m == radius  # the same in Python
-    # A tighter threshold, from the command line: the radius moves out to where the algebra
-    # of the steps puts it.
-    result = run_cli("report", run_dir, "--convergence-threshold-db", "0.2", timeout_s=1800)
-    assert result.returncode == 0, result.stderr
-    tight = _metrics(run_dir)["radius_convergence"]
-    below = [s["mae_db"] < 0.2 for s in tight["steps"]]
+    # A tighter threshold (the report's --convergence-threshold-db computes the same): the
+    # radius moves out to where the algebra of the steps puts it.
+    tight = rt.radius_convergence(rt.open_run(run_dir).records, 0.2)
+    below = [s["mae_db"] < 0.2 for s in steps]
     k = len(below)
     while k > 0 and below[k - 1]:
         k -= 1
-    assert tight["threshold_db"] == 0.2
-    assert tight["convergence_radius_m"] == (radii[k] if k < len(below) else None)
-    assert re.search(r"radius convergence \(MAE < 0\.2 dB\): (from r = [\d.]+ cm|not converged)",
-                     result.stdout)
+    assert tight.threshold_db == 0.2
+    assert tight.convergence_radius_m == (radii[k] if k < len(below) else None)

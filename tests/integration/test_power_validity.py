@@ -22,7 +22,7 @@ from raptar_twin.geometry import make_transform, probe_pose
 from raptar_twin.rf import build_rf_model
 from raptar_twin.scenario.spec import RecoverySpec
 
-from ..cli_helpers import run_cli
+from ..cli_helpers import run_cli, small_scenario
 from ..conftest import scenario_path
 
 # The 8 cm scan's powers span about -29 .. -60 dBm: an upper bound of -35 dBm makes the strong
@@ -30,18 +30,7 @@ from ..conftest import scenario_path
 UPPER_DBM = -35.0
 LOWER_DBM = -80.0
 FAULT_AFTER_POINTS = 2
-SMALL = """
-name = "fault_small"
-[grid]
-[[grid.shells]]
-radius_m = 0.08
-dphi_deg = 90
-theta_deg = [20]
-[robot]
-scaling = 0.5
-[acquisition]
-dwell_s = 0.05
-"""
+SMALL = small_scenario("fault_small")
 
 
 def test_out_of_range_powers_are_journaled_invalid_with_the_bound(tmp_path):

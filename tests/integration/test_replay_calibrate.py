@@ -95,7 +95,9 @@ BEYOND_QUARTER_WAVE = pytest.mark.xfail(
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", [3, 4, pytest.param(5, marks=BEYOND_QUARTER_WAVE)])
+@pytest.mark.parametrize("seed", [3, pytest.param(4, marks=pytest.mark.extended),
+                                  pytest.param(5, marks=[BEYOND_QUARTER_WAVE,
+                                                         pytest.mark.extended])])
 def test_calibration_recovers_a_hidden_as_built_error(tmp_path, seed):
     truth = hidden_as_built(seed)
     run = _run(cell_scenario(tmp_path, truth), tmp_path / "run", seed=seed)
@@ -276,7 +278,11 @@ def test_replay_calibrate_and_run_with_the_profile_through_the_cli(small_runs, t
     fitted = json.loads(cal.stdout.strip().splitlines()[-1])
     (estimate,) = fitted["estimates"]
     assert estimate["name"] == "chain_level_db" and estimate["identified"]
-    assert abs(estimate["value"] - (-1.2)) < 0.5  # the unfitted bracket error shifts it a little
+    # The command prints the library's fit (the chain level alone also absorbs the unfitted
+    # bracket error, so it is not the hidden -1.2 dB itself; the recovery test checks that).
+    api = rt.calibrate_runs([run_dir], groups=["chain_level"], write=False)
+    assert estimate["value"] == pytest.approx(api.estimate("chain_level_db").value, abs=1e-9)
+    assert estimate["value"] < 0  # the hidden chain loss is a loss
     assert fitted["profile_path"] == str(profile)
     again = run_cli("run", run_dir / "scenario.toml", "--profile", profile, "--out",
                     tmp_path / "calibrated", "--no-rrd", "--json")

@@ -29,21 +29,10 @@ from raptar_twin.campaign.journal import JOURNAL_NAME, META_NAME, read_journal
 from raptar_twin.geometry import make_transform, probe_pose
 from raptar_twin.rf import build_rf_model
 
-from ..cli_helpers import run_cli
+from ..cli_helpers import run_cli, small_scenario
 from ..conftest import scenario_path
 
-SMALL = """
-name = "provenance_small"
-[grid]
-[[grid.shells]]
-radius_m = 0.08
-dphi_deg = 90
-theta_deg = [20]
-[robot]
-scaling = 0.5
-[acquisition]
-dwell_s = 0.05
-"""
+SMALL = small_scenario("provenance_small")
 STOP_AFTER = 2
 
 
