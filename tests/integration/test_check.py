@@ -93,6 +93,7 @@ def test_baselines_pass_against_themselves_and_name_a_bracket_drift(tmp_path):
     assert "scenario_hash" in refused.stderr and not (tmp_path / "r3").exists()
 
 
+@pytest.mark.extended  # three more seeds of every shipped scenario: a study of minutes
 def test_suggested_bands_hold_for_three_new_seeds(tmp_path):
     suggested = run_cli("check", SCENARIO, "--suggest", "--seeds", "3", "--out", tmp_path / "s",
                         "--workers", "2")

@@ -126,6 +126,11 @@ def test_selftest_estimates_the_bracket_yaw_and_pitch_within_its_two_sigma(
     assert check_run(run_dir).bracket == e
 
 
+# The reproduce protocol over bracket draws is a study of minutes: `pytest -m extended`
+# (reproduce through the CLI stays in the default set, test_cli_contracts).
+STUDY = pytest.mark.extended
+
+
 @pytest.fixture(scope="module")
 def thin_scenario_dir(tmp_path_factory) -> Path:
     d = tmp_path_factory.mktemp("thin_table_iv")
@@ -149,6 +154,7 @@ def reproduced(thin_scenario_dir, tmp_path_factory):
     return result, out
 
 
+@STUDY
 def test_reproduce_runs_both_profiles_and_the_repeatability_protocol_per_bracket_draw(reproduced):
     result, out = reproduced
     assert set(result.automated) == set(result.manual) == set(TABLE_IV)
@@ -194,6 +200,7 @@ def test_reproduce_runs_both_profiles_and_the_repeatability_protocol_per_bracket
             assert max(map(abs, error["euler_deg"])) <= 1.0
 
 
+@STUDY
 def test_reproduce_targets_count_the_draws_that_pass(reproduced):
     result, _ = reproduced
     for t in result.targets:
@@ -205,6 +212,7 @@ def test_reproduce_targets_count_the_draws_that_pass(reproduced):
         assert t.twin_std == pytest.approx(np.std(each), abs=1e-12)
 
 
+@STUDY
 def test_held_out_configurations_are_predicted_from_a_level_fitted_on_the_other_two(reproduced):
     result, out = reproduced
     held = result.held_out
@@ -257,6 +265,7 @@ def test_held_out_configurations_are_predicted_from_a_level_fitted_on_the_other_
     assert len(data["held_out"]["splits"]) == 6
 
 
+@STUDY
 def test_every_reproduced_figure_is_labelled_input_or_output(reproduced):
     _, out = reproduced
     md = (out / "reproduce.md").read_text()
@@ -279,6 +288,7 @@ def test_reproduce_refuses_zero_draws_in_one_line_and_writes_nothing(tmp_path):
     assert "Traceback" not in result.stderr and not out.exists()
 
 
+@STUDY
 def test_reproduce_report_puts_the_twin_beside_the_paper(reproduced):
     result, out = reproduced
     md = (out / "reproduce.md").read_text()
