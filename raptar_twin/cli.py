@@ -394,7 +394,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         result = run_reproduce(out_dir, scenario_dir=args.scenario_dir, n_intra=args.intra,
                                n_days=args.days, n_manual=args.manual, n_draws=args.draws,
                                seed=args.seed, day=args.day, scheduler=args.scheduler,
-                               workers=args.workers, progress=progress)
+                               workers=args.workers, profiles=args.profiles, progress=progress)
     if args.json:
         held = result.held_out
         _emit_json({"out_dir": str(out_dir), "targets": [asdict(t) for t in result.targets],
@@ -693,6 +693,9 @@ def _study_commands(sub) -> None:
     p.add_argument("--manual", type=int, default=2, help="manual-profile scans per configuration")
     p.add_argument("--draws", type=int, default=10,
                    help="as-built bracket draws, each with the whole automated protocol")
+    p.add_argument("--profile", action="append", default=[], metavar="FILE", dest="profiles",
+                   help="a calibrated profile (raptar-twin calibrate) for the configurations on "
+                   "its rig; repeat for other rigs")
     p.add_argument("--seed", type=int, default=0, help="first noise seed")
     p.add_argument("--day", type=int, default=0, help="first day seed")
     _add_dask(p)

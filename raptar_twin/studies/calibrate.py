@@ -27,7 +27,7 @@ warns when branches fit equally well, choosing the one nearest the nominal rig (
 passed its inspection).
 
 The result is written as a calibrated profile (``scenario.as_built``), which ``run``,
-``replay`` and ``sweep`` accept as ``--profile FILE``.
+``replay``, ``sweep`` and ``reproduce`` accept as ``--profile FILE``.
 """
 
 from __future__ import annotations

@@ -34,6 +34,9 @@ What makes the comparison honest rather than a fit:
   every reading by d (the chain level multiplies the tone ahead of the receiver noise, and the
   points sit 20-45 dB above it), so a configuration's MAE at another level is its measured
   errors shifted by d -- no campaign is rerun.
+* **Calibrated cells.** A calibrated profile (``calibrate``) is tied to one rig, and the four
+  configurations stand on two (the riser and the table): ``profiles`` gives at most one per
+  rig, and the configurations on a profile's rig run in its calibrated cell.
 * **Inputs and outputs.** Each reproduced figure is labelled: an *input* is set by a constant
   sized to a published number (it agrees by construction), an *output* is produced by the
   modelled physics.
@@ -238,6 +241,33 @@ def _with_bracket_draw(extra: dict | None, draw: int) -> dict:
     merged = {table: dict(values) for table, values in (extra or {}).items()}
     merged.setdefault("placement", {})["bracket_seed"] = draw
     return merged
+
+
+def _overlaid(extra: dict, overlay: dict) -> dict:
+    """``extra`` with a calibrated profile's fields on top, table by table."""
+    merged = {table: dict(values) for table, values in extra.items()}
+    for table, values in overlay.items():
+        merged.setdefault(table, {}).update(values)
+    return merged
+
+
+def match_profiles(profiles: Sequence[Any], rigs: dict[str, str]) -> dict[str, Any]:
+    """Configuration -> the calibrated profile of its rig (``rigs``: configuration -> rig
+    fingerprint). Every profile must belong to one of the rigs, and each rig has at most one:
+    a profile is tied to the rig it was fitted on, and reproduce mixes rigs."""
+    by_rig: dict[str, Any] = {}
+    for prof in profiles:
+        if prof.rig_fingerprint in by_rig:
+            raise ScenarioError(prof.path, "profile.rig_fingerprint",
+                                f"the same rig ({prof.rig_fingerprint}) as "
+                                f"{by_rig[prof.rig_fingerprint].path}; give one profile per rig")
+        if prof.rig_fingerprint not in rigs.values():
+            known = ", ".join(f"{n} {fp}" for n, fp in rigs.items())
+            raise ScenarioError(prof.path, "profile.rig_fingerprint",
+                                f"calibrated on a rig ({prof.rig_fingerprint}) that no "
+                                f"configuration uses ({known})")
+        by_rig[prof.rig_fingerprint] = prof
+    return {n: by_rig[fp] for n, fp in rigs.items() if fp in by_rig}
 
 
 # --- reproduce -------------------------------------------------------------------------------------
@@ -509,13 +539,22 @@ def run_reproduce(out_dir: str | Path, *, scenario_dir: str | Path | None = None
                   scenarios: Sequence[str] = TABLE_IV, n_intra: int = 3, n_days: int = 3,
                   n_manual: int = 2, n_draws: int = DEFAULT_DRAWS, seed: int = 0, day: int = 0,
                   scheduler: str | None = None, workers: int | None = None,
-                  extra: dict | None = None,
+                  extra: dict | None = None, profiles: Sequence[str | Path] = (),
                   progress: Callable[[int, int], None] | None = None) -> ReproduceResult:
     """Run everything (one Dask batch), summarize, evaluate targets, write the report.
 
     ``scenario_dir``: where the Table IV scenarios are read (default: the shipped ones);
     ``n_draws``: as-built bracket draws of the automated protocol (the manual station has no
-    bracket: its scans are run once)."""
+    bracket: its scans are run once); ``profiles``: calibrated profile files (``calibrate``), at
+    most one per rig: the automated protocol of every configuration on a profile's rig runs in
+    that calibrated cell (a calibrated bracket is not redrawn: its draws differ only in their
+    noise seeds and days), the others on the nominal rig. Everything is checked before anything
+    is run or written."""
+    from raptar_twin.scenario.as_built import (
+        load_profile_file,
+        profile_overlay,
+        rig_fingerprint,
+    )
     from raptar_twin.scenario.spec import load_scenario
 
     for key, value, low in (("intra", n_intra, 1), ("days", n_days, 1), ("manual", n_manual, 1),
@@ -523,13 +562,17 @@ def run_reproduce(out_dir: str | Path, *, scenario_dir: str | Path | None = None
         if value < low:
             raise ScenarioError("<reproduce>", key, f"must be >= {low}, got {value}")
     lab, hand = SEMI_ANECHOIC_LAB.name, MANUAL_PROBE_STATION.name
+    bases = {name: load_scenario(name if scenario_dir is None
+                                 else Path(scenario_dir) / f"{name}.toml") for name in scenarios}
+    calibrated = match_profiles([load_profile_file(p) for p in profiles],
+                                {n: rig_fingerprint(b) for n, b in bases.items()})
     profiled: dict[tuple[str, str, int | None], Scenario] = {}
     plans: list[TrialPlan] = []
-    for name in scenarios:
-        base = load_scenario(name if scenario_dir is None else Path(scenario_dir) / f"{name}.toml")
+    for name, base in bases.items():
+        overlay = profile_overlay(calibrated[name], base) if name in calibrated else {}
         for k in range(n_draws):
-            profiled[(lab, name, k)] = apply_profile(base, SEMI_ANECHOIC_LAB,
-                                                     extra=_with_bracket_draw(extra, k))
+            profiled[(lab, name, k)] = apply_profile(
+                base, SEMI_ANECHOIC_LAB, extra=_overlaid(_with_bracket_draw(extra, k), overlay))
             plans += protocol_plans(name, lab, Path(out_dir), n_intra, n_days, seed, day, draw=k)
         profiled[(hand, name, None)] = apply_profile(base, MANUAL_PROBE_STATION, extra=extra)
         plans += protocol_plans(name, hand, Path(out_dir), n_manual, 1, seed, day)
@@ -547,7 +590,8 @@ def run_reproduce(out_dir: str | Path, *, scenario_dir: str | Path | None = None
     manual = {n: summary(n, hand, None) for n in scenarios}
     targets = tuple(evaluate_targets(automated, manual))
     settings = {"n_intra": n_intra, "n_days": n_days, "n_manual": n_manual, "n_draws": n_draws,
-                "seed": seed, "day": day, "scenarios": list(scenarios), "extra": extra or {}}
+                "seed": seed, "day": day, "scenarios": list(scenarios), "extra": extra or {},
+                "profiles": {n: calibrated[n].path for n in scenarios if n in calibrated}}
     result = ReproduceResult(automated, manual, targets, settings, _held_out_from_runs(automated))
     write_reproduce_report(result, out)
     return result
@@ -828,6 +872,12 @@ def write_reproduce_report(result: ReproduceResult, out: Path) -> None:
             f"deviation) over the draws, each draw's value the mean over its intra-day scans; "
             f"the chain level error of the lab is {CHAIN_LEVEL_ERROR_DB:+.2f} dB (see the "
             f"profile).\n")
+    if s.get("profiles"):
+        head += ("\nCalibrated cells (`--profile`): " + "; ".join(
+            f"{n} from `{path}`" for n, path in s["profiles"].items()) +
+            ". Their as-built values replace the nominal rig's, and a calibrated bracket is "
+            "not redrawn: its draws differ only in noise seeds and days. The other "
+            "configurations run on the nominal rig.\n")
     faults = [(c.profile, c.scenario, r) for store in (result.automated, result.manual)
               for c in store.values() for r in c.runs if r.get("error")]
     fault_text = ("## Faulted campaigns (left out of the means)\n\n" + "".join(

@@ -6,12 +6,16 @@ from __future__ import annotations
 import csv
 import json
 import tomllib
+from pathlib import Path
 
 import numpy as np
 import pytest
+import tomli_w
 
 from raptar_twin.campaign.journal import JOURNAL_NAME, read_journal
+from raptar_twin.scenario.as_built import AsBuilt, profile_document, rig_fingerprint
 from raptar_twin.scenario.impairments import dump_toml
+from raptar_twin.scenario.spec import load_scenario
 
 from ..cli_helpers import run_cli
 from ..conftest import SCENARIO_DIR, TABLE_IV
@@ -74,7 +78,7 @@ def test_report_against_an_external_reference(run_dir, tmp_path):
     assert list(csv.DictReader((run_dir / "reference.csv").open())) == rows
 
 
-def test_reproduce_through_the_cli_on_thinned_grids(tmp_path):
+def _thin_table_iv(tmp_path) -> Path:
     thin = tmp_path / "thin"
     thin.mkdir()
     for name in TABLE_IV:
@@ -83,9 +87,30 @@ def test_reproduce_through_the_cli_on_thinned_grids(tmp_path):
             shell["dphi_deg"] = 120
             shell["theta_deg"] = shell["theta_deg"][:2]
         (thin / f"{name}.toml").write_text(dump_toml(data))
+    return thin
+
+
+RISER = "table4_5cm_10deg"  # the one Table IV configuration on the riser rig
+CALIBRATED = AsBuilt(-0.7, (0.4, -0.3, 0.2), (0.2, 0.0, -0.1), (0.3, -0.2, 0.0))
+
+
+def _write_profile(path: Path, scenario_path: Path) -> Path:
+    """A calibrated profile as ``calibrate`` writes it, for the rig of ``scenario_path``."""
+    groups = ("chain_level", "bracket_translation", "bracket_rotation", "dut_offset")
+    doc = profile_document(CALIBRATED, groups, rig_fingerprint(load_scenario(scenario_path)),
+                           uncertainty={}, calibrated_from=("lab/run",),
+                           created_utc="2026-12-17T00:00:00+00:00")
+    path.write_text(tomli_w.dumps(doc))
+    return path
+
+
+def test_reproduce_through_the_cli_on_thinned_grids(tmp_path):
+    thin = _thin_table_iv(tmp_path)
+    profile = _write_profile(tmp_path / "riser_profile.toml", thin / f"{RISER}.toml")
     out = tmp_path / "reproduce"
     result = run_cli("reproduce", "--out", out, "--scenario-dir", thin, "--intra", "2",
                      "--days", "1", "--manual", "1", "--draws", "1", "--workers", "2", "--json",
+                     "--profile", profile,
                      timeout_s=900)  # one bracket draw: the draws' statistics are test_fidelity's
     assert result.returncode == 0, result.stderr[-2000:]
     summary = _json(result.stdout)
@@ -94,3 +119,42 @@ def test_reproduce_through_the_cli_on_thinned_grids(tmp_path):
     md = (out / "reproduce.md").read_text()
     assert "## Table VI" in md and "## Targets" in md
     assert "Traceback" not in result.stderr
+    # The riser configuration ran in the calibrated cell, the table-rig ones on the nominal rig.
+    assert json.loads((out / "reproduce.json").read_text())["settings"]["profiles"] == {
+        RISER: str(profile)}
+    assert f"{RISER} from `{profile}`" in md
+    lab = out / "runs" / "semi_anechoic_lab"
+    for name in TABLE_IV:
+        ran = load_scenario(lab / name / "draw0" / "intra0" / "scenario.toml")
+        if name == RISER:
+            assert ran.rf.chain_level_error_db == pytest.approx(CALIBRATED.chain_level_db)
+            assert ran.placement.bracket_error_m == pytest.approx(
+                [x * 1e-3 for x in CALIBRATED.bracket_translation_mm])
+            assert ran.placement.bracket_error_deg == pytest.approx(
+                CALIBRATED.bracket_rotation_deg)
+            assert ran.placement.dut_offset_m == pytest.approx(
+                [x * 1e-3 for x in CALIBRATED.dut_offset_mm])
+        else:
+            assert ran.placement.bracket_error_m is None
+            assert ran.rf.chain_level_error_db != pytest.approx(CALIBRATED.chain_level_db)
+
+
+@pytest.mark.parametrize("case", ["no_rig", "same_rig_twice"])
+def test_reproduce_refuses_a_profile_of_no_configuration_or_two_of_one_rig(tmp_path, case):
+    thin = _thin_table_iv(tmp_path)
+    riser = _write_profile(tmp_path / "riser.toml", thin / f"{RISER}.toml")
+    if case == "no_rig":
+        other = tmp_path / "other_rig.toml"
+        other.write_text(riser.read_text().replace(rig_fingerprint(
+            load_scenario(thin / f"{RISER}.toml")), "0123456789abcdef"))
+        args, named = ["--profile", other], other
+    else:
+        again = tmp_path / "riser_again.toml"
+        again.write_bytes(riser.read_bytes())
+        args, named = ["--profile", riser, "--profile", again], again
+    out = tmp_path / "never"
+    result = run_cli("reproduce", "--out", out, "--scenario-dir", thin, "--draws", "1", *args)
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert result.stderr.count("\n") == 1, result.stderr
+    assert str(named) in result.stderr and "profile.rig_fingerprint" in result.stderr
+    assert "Traceback" not in result.stderr and not out.exists()
