@@ -58,6 +58,7 @@ from raptar_twin.backends.pxa.scpi import (
     parse_data_format,
     parse_int,
     parse_number,
+    parse_numbers,
     parse_token,
     strict_bool,
     strict_discrete_set,
@@ -86,6 +87,25 @@ def test_parse_number_and_parse_int_messages():
     assert parse_int("+1.00100000E+003") == 1001 and type(parse_int("1001")) is int
     with pytest.raises(ValueError, match=r"^not an integer: '10.5'$"):
         parse_int("10.5")
+
+
+def test_parse_numbers_reads_a_trace_as_parse_number_reads_each_value():
+    rng = np.random.default_rng(3)
+    values = rng.normal(-70.0, 15.0, 1001)
+    text = ",".join(f"{v:.9E}" for v in values) + "\n"
+    parsed = parse_numbers(text)
+    assert parsed.dtype == float and parsed.tolist() == [parse_number(t) for t in text.split(",")]
+    assert parse_numbers(" +6.05000000E+010, -10.5 ,1001").tolist() == [60.5e9, -10.5, 1001.0]
+
+
+@pytest.mark.parametrize("bad, message", [("-3.1E+01#!", r"^not a number: '-3.1E\+01#!'$"),
+                                          ("", r"^not a number: ''$"),
+                                          ("nan", r"^not a finite number: 'nan'$"),
+                                          ("9.91E37", r"^not a finite number: '9.91E37'$"),
+                                          ("-inf", r"^not a finite number: '-inf'$")])
+def test_parse_numbers_names_the_first_bad_value(bad, message):
+    with pytest.raises(ValueError, match=message):
+        parse_numbers(f"-70.5,{bad},-71.25")
 
 
 @pytest.mark.parametrize("text, value", [("ON", True), ("on", True), (" 1\n", True),

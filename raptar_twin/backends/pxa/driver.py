@@ -65,6 +65,7 @@ from raptar_twin.backends.pxa.scpi import (
     parse_data_format,
     parse_int,
     parse_number,
+    parse_numbers,
     parse_token,
     strict_bool,
     strict_discrete_set,
@@ -468,7 +469,7 @@ class PxaAnalyzer:
         if s.data_format == "ASC":
             text = self._query(command)
             try:
-                values = np.array([parse_number(v) for v in text.split(",")], dtype=float)
+                values = parse_numbers(text)
             except ValueError as exc:
                 raise InstrumentError(f"analyzer {self.resource!r}: malformed trace: {exc}") from None
         else:

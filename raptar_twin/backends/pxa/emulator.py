@@ -646,16 +646,18 @@ class VirtualPXA:
 
     def _encode_trace(self, values: np.ndarray) -> bytes | str:
         fault = self._trace_fault
-        v = [float(x) for x in values]
+        v = values.tolist()
         if fault == "truncated":
             v = v[: max(1, len(v) // 2)]
         elif fault in ("nan", "huge") and v:
             v[len(v) // 2] = math.nan if fault == "nan" else 1e30
         if self.state.data_format == "ASC":
-            text = [f"{x:.9E}" for x in v]
-            if fault == "garbage" and text:
+            if fault == "garbage" and v:
+                text = [f"{x:.9E}" for x in v]
                 text[len(text) // 2] = "-3.1E+01#!"
-            return ",".join(text)
+                return ",".join(text)
+            # One %-format of the whole trace: several times faster than a join of f-strings.
+            return ",".join(["%.9E"] * len(v)) % tuple(v)
         order = ">" if self.state.byte_order == "NORM" else "<"
         data = struct.pack(f"{order}{len(v)}f", *v)
         if fault == "garbage":

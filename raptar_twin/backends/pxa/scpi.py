@@ -117,6 +117,20 @@ def parse_number(text: str) -> float:
     return v
 
 
+def parse_numbers(text: str) -> np.ndarray:
+    """A comma-separated list of numbers (an ASCII trace), each as :func:`parse_number` takes it;
+    numpy parses the whole list at once, and a bad entry is named by the per-value parse."""
+    tokens = text.split(",")
+    try:
+        values = np.array(tokens, dtype=float)
+    except ValueError:
+        values = None
+    if values is None or not (np.all(np.isfinite(values)) and
+                              np.all(np.abs(values) < SCPI_NAN * 0.999)):
+        return np.array([parse_number(t) for t in tokens], dtype=float)  # raises, naming it
+    return values
+
+
 def parse_int(text: str) -> int:
     v = parse_number(text)
     if not v.is_integer():
