@@ -24,7 +24,9 @@ is identified only jointly: both are kept, with a warning. The bracket's z (the 
 distance) enters through the standing wave between horn and board, periodic in half a
 wavelength: the fit starts from each minimum of a scan over it (:func:`_radial_starts`) and
 warns when branches fit equally well, choosing the one nearest the nominal rig (the bracket
-passed its inspection).
+passed its inspection). The posterior then has a mode at each branch, so the covariance adds
+the spread of the fitted branches about the chosen one, each weighted by its likelihood
+(:func:`_branch_spread`): the reported uncertainty spans what the data cannot tell apart.
 
 The result is written as a calibrated profile (``scenario.as_built``), which ``run``,
 ``replay``, ``sweep`` and ``reproduce`` accept as ``--profile FILE``.
@@ -64,10 +66,14 @@ _STEP = {"dB": 1e-3, "mm": 1e-2, "deg": 1e-2, "1": 1e-3}
 _XTOL = 1e-4  # relative step that ends the fit (parameters of order 1 mm, deg, dB)
 _FTOL = 1e-3  # a relative cost reduction this small is a chi-square change far below 1
 _MAX_NFEV = 40
-_RADIAL_SCAN_MM, _RADIAL_STEP_MM = 2.5, 0.25  # the start scan of the bracket's z
+# The start scan of the bracket's z. The standing wave puts two minima in each half
+# wavelength (the true distance and its mirror about the wave's phase), valleys a few tenths
+# of a millimetre wide: a coarser step misses some.
+_RADIAL_SCAN_MM, _RADIAL_STEP_MM = 2.5, 0.125
 _CANDIDATE_CHI2 = 100.0  # scan minima this close to the best are fitted (other parameters
-_MAX_STARTS = 3  # are still nominal in the scan, so its costs are only a rough ranking)
+_MAX_STARTS = 4  # are still nominal in the scan, so its costs are only a rough ranking)
 _AMBIGUOUS_CHI2 = 4.0  # two fitted branches closer than this: the data cannot choose
+_SAME_BRANCH = 0.05  # fits this close (every parameter, in its unit) are one branch
 
 
 @dataclass(frozen=True)
@@ -235,11 +241,12 @@ def _fit(problem: _Problem, comps, progress: Callable[[str], None] | None):
         return jacobians[key]
 
     x0 = np.array([problem.base[c[0]] for c in comps], dtype=float)
-    fits = []
+    fits: list[tuple[float, np.ndarray]] = []
     for start in _radial_starts(problem, comps, x0, full):
         sol = least_squares(fun, start, jac=jac, method="lm", x_scale=1.0, xtol=_XTOL,
                             ftol=_FTOL, gtol=1e-10, max_nfev=_MAX_NFEV)
-        fits.append((float(sol.fun @ sol.fun), sol.x))
+        if not any(np.max(np.abs(sol.x - x)) < _SAME_BRANCH for _, x in fits):
+            fits.append((float(sol.fun @ sol.fun), sol.x))
     fits.sort(key=lambda f: f[0])
     notes = []
     tied = [f for f in fits if f[0] - fits[0][0] < _AMBIGUOUS_CHI2]
@@ -251,9 +258,22 @@ def _fit(problem: _Problem, comps, progress: Callable[[str], None] | None):
         others = ", ".join(f"{f[1][kz]:+.3f} mm (chi-square {f[0]:.1f})" for f in tied[1:])
         notes.append(f"bracket_z_mm is ambiguous (standing-wave branches fit alike): chose "
                      f"{tied[0][1][kz]:+.3f} mm (chi-square {tied[0][0]:.1f}), the branch "
-                     f"nearest the nominal, over {others}")
+                     f"nearest the nominal, over {others}; the standard errors span the "
+                     f"branches")
     x = tied[0][1]
-    return x, fun(x), jac(x), notes
+    return x, fun(x), jac(x), notes, fits
+
+
+def _branch_spread(fits: Sequence[tuple[float, np.ndarray]], x: np.ndarray,
+                   s2: float) -> np.ndarray:
+    """Covariance of the fitted branches about the chosen one ``x``, each weighted by its
+    likelihood exp(-delta chi-square / 2 s^2): with several standing-wave branches the
+    posterior has a mode at each, and a standard error from the chosen mode's curvature alone
+    would claim a certainty the data do not have (law of total variance over the modes)."""
+    best = min(c for c, _ in fits)
+    w = np.array([math.exp(-(c - best) / (2.0 * s2)) for c, _ in fits])
+    d = np.array([xi - x for _, xi in fits])
+    return (d.T * w) @ d / float(w.sum())
 
 
 def _radial_starts(problem: _Problem, comps, x0: np.ndarray, full) -> list[np.ndarray]:
@@ -341,7 +361,7 @@ def calibrate_runs(run_dirs: Sequence[str | Path], *, groups: Sequence[str] = DE
         if len(problem.measured) <= len(comps):
             raise ScenarioError("<calibrate>", "runs", f"{len(problem.measured)} measured points "
                                 f"cannot determine {len(comps)} parameters")
-        x, r, J, notes = _fit(problem, comps, progress)
+        x, r, J, notes, fits = _fit(problem, comps, progress)
         bad = _unidentifiable(J)
         if not bad:
             warnings += notes
@@ -355,7 +375,7 @@ def calibrate_runs(run_dirs: Sequence[str | Path], *, groups: Sequence[str] = DE
                                 "no requested parameter is identifiable from these runs")
     dof = len(r) - len(comps)
     s2 = float(r @ r) / dof
-    cov = s2 * np.linalg.inv(J.T @ J)
+    cov = s2 * np.linalg.inv(J.T @ J) + _branch_spread(fits, x, s2)
     sd = np.sqrt(np.diag(cov))
     corr = cov / np.outer(sd, sd)
     for i in range(len(comps)):

@@ -87,17 +87,15 @@ def snapshot(run_dir) -> dict:
 
 
 # Seed 5 draws the bracket's z at +1.34 mm, beyond a quarter wavelength (1.24 mm) from the
-# nominal: the probe-DUT distance is seen through the horn-board standing wave, its branch at
-# -0.26 mm fits as well, and calibrate (warning of the ambiguity) keeps the branch nearest the
-# nominal. A limit of calibrating from power alone, kept visible here.
-BEYOND_QUARTER_WAVE = pytest.mark.xfail(
-    strict=True, reason="bracket z beyond a quarter wavelength: standing-wave branch ambiguity")
+# nominal: the probe-DUT distance is seen through the horn-board standing wave, branches at
+# -1.11, -0.26 and +1.37 mm fit within a chi-square of 2, and calibrate (warning of the
+# ambiguity) keeps the one nearest the nominal, with a standard error that spans the branches.
+HALF_WAVELENGTH_MM = 2.5  # at 60 GHz: the standing wave's period in the probe-DUT distance
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [3, pytest.param(4, marks=pytest.mark.extended),
-                                  pytest.param(5, marks=[BEYOND_QUARTER_WAVE,
-                                                         pytest.mark.extended])])
+                                  pytest.param(5, marks=pytest.mark.extended)])
 def test_calibration_recovers_a_hidden_as_built_error(tmp_path, seed):
     truth = hidden_as_built(seed)
     run = _run(cell_scenario(tmp_path, truth), tmp_path / "run", seed=seed)
@@ -107,10 +105,13 @@ def test_calibration_recovers_a_hidden_as_built_error(tmp_path, seed):
                 for name, i in zip(PARAMETER_GROUPS[g][0], GROUP_INDEX[g])}
     assert len(expected) == 9
     assert {e.name for e in result.estimates} == set(expected)
+    ambiguous = any(w.startswith("bracket_z_mm is ambiguous") for w in result.warnings)
     beyond_two_sigma = []
     for e in result.estimates:
         assert e.identified, (e.name, result.warnings)
-        assert 0.0 < e.std_error < 1.0  # honest, finite uncertainty
+        # honest, finite uncertainty; branches of the probe-DUT distance widen bracket z's
+        bound = HALF_WAVELENGTH_MM if ambiguous and e.name == "bracket_z_mm" else 1.0
+        assert 0.0 < e.std_error < bound, (e, result.warnings)
         miss = abs(e.value - expected[e.name])
         # Honest standard errors put 4.6 % of estimates beyond two of them: of nine, one may
         # be (still within three); two are a failure of the fit or of its uncertainty.
