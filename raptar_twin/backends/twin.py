@@ -44,10 +44,12 @@ SETTLE_HOLD_S = 0.1  # ... for this long counts as settled
 MAX_SETTLE_S = 5.0
 LISTENER_EVERY_S = 0.05  # state-listener cadence (sim time)
 # The twin's integration step. The position servos (kp 12000 / 3000 N m/rad behind 0.1 kg m^2
-# armature, implicitfast) stay stable and track within microns up to 10 ms; 5 ms keeps a
-# factor two in hand and a probe moving at 5 % speed advances well under a millimetre per step,
-# so an as-built obstacle is still caught. The scene's compiled 2 ms is left to other users.
-TWIN_TIMESTEP_S = 0.005
+# armature, implicitfast) stay stable and track within microns at 10 ms (72 Table IV points:
+# worst settled flange error 1.3 um and 1.3e-4 deg, against 1.0 um at 5 ms; peak speed and
+# acceleration ratios unchanged), and a probe at 5 % speed (0.13 rad/s per joint, a 0.6 m
+# lever) advances under a millimetre per step, far less than any link or obstacle is thick, so
+# an as-built obstacle is still caught. The scene's compiled 2 ms is left to other users.
+TWIN_TIMESTEP_S = 0.01
 # Panda pose repeatability is +-0.1 mm (ISO 9283, ~3 sigma); spread over the joints through a
 # ~0.6 m lever arm this is a per-joint sigma of about 0.1e-3 / 3 / 0.6 rad.
 _REPEATABILITY_LEVER_M = 0.6
