@@ -114,7 +114,11 @@ class CollisionChecker:
         link6 = np.array([n.startswith("panda/link6") for n in names])
         self.environment = collidable & static & ~robot
         m.geom_margin[:] = 0.0
-        m.geom_margin[collidable & robot] = self.self_clearance_m
+        # MuJoCo reports a pair within the sum of its geoms' margins (checked against each
+        # pair's threshold below), so every margin sum must reach the threshold. The tool and
+        # link6 carry none: any pair with one of them meets a geom with its own margin, except
+        # tool vs link6, whose threshold is 0 (the design gap at home then yields no contact).
+        m.geom_margin[collidable & robot & ~tool & ~link6] = self.self_clearance_m
         m.geom_margin[self.environment] = max(self.min_clearance_m, self.self_clearance_m)
         m.geom_gap[:] = 0.0
         # Per-pair threshold: a generated contact counts when its distance is below this.

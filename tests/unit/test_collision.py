@@ -277,3 +277,34 @@ def test_tool_vs_link6_blocks_the_joint7_range_where_they_touch(checker):
     q_b[6] = blocked[0, 1] + 0.3 if q_a[6] < blocked[0, 0] else blocked[0, 0] - 0.3
     assert checker.certify_edge(HOME, HOME + np.eye(7)[6] * 0.2) is True
     assert checker.certify_edge(q_a, q_b) is False
+
+
+def _free_by_pair_distances(checker: CollisionChecker, q) -> bool:
+    """The checker's rule from first principles: every checked pair at least its threshold apart
+    (exact distances, mj_geomDistance), whatever MuJoCo's contact generation does."""
+    m, d = checker.model, checker.data
+    d.qpos[checker.scene.qpos_adr] = q
+    mujoco.mj_kinematics(m, d)
+    fromto = np.zeros(6)
+    for a, b in checker.pairs:
+        threshold = checker._threshold[a, b]
+        if mujoco.mj_geomDistance(m, d, a, b, threshold + 0.01, fromto) < threshold:
+            return False
+    return True
+
+
+@pytest.mark.parametrize("min_clearance_m", [0.0, 0.002])
+def test_is_free_is_the_pairwise_threshold_rule(table_scenario, min_clearance_m):
+    """Uniform configurations, near home, and q7 swept at home (the bracket passes over the
+    joint-7 housing, the one pair checked for contact only)."""
+    checker = CollisionChecker(nominal_scene(table_scenario.rig), min_clearance_m)
+    prof = get_profile("panda")
+    rng = np.random.default_rng(11)
+    qs = [*rng.uniform(prof.q_min_rad, prof.q_max_rad, (250, 7)),
+          *np.clip(HOME + rng.uniform(-0.3, 0.3, (150, 7)), prof.q_min_rad, prof.q_max_rad)]
+    for q7 in np.linspace(prof.q_min_rad[6], prof.q_max_rad[6], 150):
+        qs.append(np.r_[HOME[:6], q7])
+    verdicts = [checker.is_free(q) for q in qs]
+    assert verdicts == [_free_by_pair_distances(checker, q) for q in qs]
+    assert 0.2 < np.mean(verdicts[:250]) < 0.8  # both outcomes are exercised
+    assert not all(verdicts[400:]) and any(verdicts[400:])  # q7 crosses the housing
