@@ -244,7 +244,7 @@ def run_campaign(scenario: Scenario, bench: Bench | None = None, *, out: str | P
                  serve_viewer: bool = False, announce: Callable[[str], None] | None = None,
                  observers: Iterable[ScanObserver] = (), progress: bool | None = None,
                  stop: threading.Event | None = None,
-                 invocation: Mapping[str, Any] | None = None) -> RunResult:
+                 invocation: Mapping[str, Any] | None = None, plots: bool = True) -> RunResult:
     """Run ``scenario`` into ``out`` (default :func:`default_run_dir`) and return the result.
 
     ``bench``: the backends to drive; when None they are built from ``robot`` / ``analyzer``
@@ -262,7 +262,8 @@ def run_campaign(scenario: Scenario, bench: Bench | None = None, *, out: str | P
     run, for meta.json (the CLI passes its command line); by default this call and its
     arguments. meta.json gets one session per start or resumption, with its backends, the
     analyzer's identity and settings read back, and how it ended (see
-    :mod:`raptar_twin.campaign.provenance`).
+    :mod:`raptar_twin.campaign.provenance`). ``plots=False``: metrics, exports and run.nc but
+    no report (``report`` draws it later), for runs nobody looks at.
     """
     run_dir = Path(out) if out is not None else default_run_dir(scenario.name)
     if resume and out is None:
@@ -289,7 +290,7 @@ def run_campaign(scenario: Scenario, bench: Bench | None = None, *, out: str | P
         records = read_journal(run_dir / JOURNAL_NAME).records
         # Recorded before the report, so that run.nc carries the session's end as well.
         session.end(provenance.exit_of(None, measured=any(r.valid for r in records)))
-        metrics = rundir.finish_run(run_dir, scenario)
+        metrics = rundir.finish_run(run_dir, scenario, write_plots=plots)
     except BaseException as exc:
         _end_quietly(session, provenance.exit_of(exc, stop))
         raise

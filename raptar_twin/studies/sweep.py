@@ -74,8 +74,9 @@ def run_campaign_task(task: CampaignTask) -> dict[str, Any]:
     summary: dict[str, Any] = {}
     completeness = None
     try:
+        # A temporary run is read for its summary and removed: its report would be thrown away.
         result = run_campaign(scenario, out=run_dir, seed=task.seed, day=task.day, rrd=False,
-                              progress=False)
+                              progress=False, plots=tmp is None)
         summary, completeness = result.summary, result.completeness.summary()
     except RaptarError as exc:
         # A faulted campaign (e.g. a contact in this sample's as-built cell) is a result too:

@@ -107,3 +107,32 @@ def test_sweep_cli_rejects_bad_input_in_one_line(reduced_scenario):
         result = run_cli("sweep", reduced_scenario, *args)
         assert result.returncode == 2
         assert field in result.stderr and "Traceback" not in result.stderr
+
+
+def test_a_run_without_plots_has_the_same_results_and_no_report(reduced_scenario, tmp_path):
+    """Sweep tasks run in a temporary directory skip the report nobody reads: the summary, the
+    metrics and run.nc are those of the plotted run."""
+    import raptar_twin as rt
+
+    scenario = load_scenario(reduced_scenario)
+    plotted = rt.run_campaign(scenario, out=tmp_path / "plotted", seed=3, rrd=False,
+                              progress=False)
+    bare = rt.run_campaign(scenario, out=tmp_path / "bare", seed=3, rrd=False, progress=False,
+                           plots=False)
+    assert (plotted.run_dir / "report.md").is_file() and (plotted.run_dir / "plots").is_dir()
+    assert not (bare.run_dir / "report.md").exists() and not (bare.run_dir / "plots").exists()
+    assert (bare.run_dir / "run.nc").is_file()
+    assert [r.deterministic_dict() for r in bare.records] == \
+        [r.deterministic_dict() for r in plotted.records]
+    keep = ("mae_db", "rmse_db", "pearson", "coverage", "measured")
+    assert {k: bare.summary[k] for k in keep} == {k: plotted.summary[k] for k in keep}
+    metrics = [json.loads((r.run_dir / "metrics.json").read_text()) for r in (plotted, bare)]
+    assert metrics[0]["mae_db"] == metrics[1]["mae_db"]
+    # A sweep that keeps its run directories keeps their reports (run_campaign_task).
+    from raptar_twin.studies.sweep import CampaignTask, run_campaign_task
+
+    kept = tmp_path / "kept"
+    out = run_campaign_task(CampaignTask(("x",), scenario.text, scenario.source, 3, 0,
+                                         str(kept)))
+    assert out["error"] is None and (kept / "report.md").is_file()
+    assert out["mae_db"] == bare.summary["mae_db"]
