@@ -127,3 +127,23 @@ def test_expected_reading_matches_the_max_hold_it_models(snr_db, sweeps):
         assert mean[0] > tone_dbm  # MAX HOLD reads high
     with_noise = ReadingModel(noise_mw, sweeps, 0.12, 0.1).sigma_db(tone_dbm)[0]
     assert with_noise == pytest.approx(math.sqrt(sd[0] ** 2 + 0.12 ** 2 + 0.1 ** 2))
+
+
+def test_branch_spread_is_the_likelihood_weighted_spread_about_the_chosen_branch():
+    from raptar_twin.studies.calibrate import _branch_spread
+
+    chosen = np.array([0.0, -1.2])
+    other = np.array([2.5, -1.0])
+    # One branch alone: no spread.
+    assert np.array_equal(_branch_spread([(40.0, chosen)], chosen, 1.0), np.zeros((2, 2)))
+    # Two that fit alike: each half the weight, so the variance about the chosen one is d^2 / 2.
+    tied = _branch_spread([(40.0, chosen), (40.0, other)], chosen, 1.0)
+    d = other - chosen
+    assert np.allclose(tied, np.outer(d, d) / 2)
+    # A branch 4 chi-square worse weighs exp(-2) against 1; s^2 > 1 tempers the difference.
+    w = np.exp(-2.0)
+    assert np.allclose(_branch_spread([(40.0, chosen), (44.0, other)], chosen, 1.0),
+                       np.outer(d, d) * w / (1 + w))
+    w2 = np.exp(-1.0)
+    assert np.allclose(_branch_spread([(40.0, chosen), (44.0, other)], chosen, 2.0),
+                       np.outer(d, d) * w2 / (1 + w2))
