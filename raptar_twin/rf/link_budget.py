@@ -134,7 +134,8 @@ class RfModel:
         c = float(np.clip(e_dut @ e_probe, -1.0, 1.0))
         return (th_d, ph_d, th_p, ph_p), g_d, g_p, c
 
-    def link_budget(self, T_world_probe: np.ndarray, T_world_dut: np.ndarray) -> LinkBudget:
+    def _direct(self, T_world_probe: np.ndarray, T_world_dut: np.ndarray):
+        """The direct path: poses split, range, ray angles and gains, coupling, and its power."""
         cfg = self.config
         R_p, p_p = _split(T_world_probe)
         R_d, p_d = _split(T_world_dut)
@@ -148,6 +149,13 @@ class RfModel:
         pol_db = 10.0 * math.log10(c * c + self._xpd * (1.0 - c * c))
         losses_db = cfg.mixer_conversion_loss_db + cfg.cable_loss_db
         direct_dbm = cfg.tx_power_dbm + g_d + g_p + free_space_db + pol_db - losses_db
+        return (R_p, p_p, R_d, p_d, r, angles, g_d, g_p, c, c0, free_space_db, pol_db,
+                direct_dbm)
+
+    def link_budget(self, T_world_probe: np.ndarray, T_world_dut: np.ndarray) -> LinkBudget:
+        cfg = self.config
+        (R_p, p_p, R_d, p_d, r, angles, g_d, g_p, c, c0, free_space_db, pol_db,
+         direct_dbm) = self._direct(T_world_probe, T_world_dut)
 
         # Complex field sums (amplitudes relative to sqrt(P_tx) and the loss-free chain).
         a0 = abs(c0)
@@ -228,8 +236,9 @@ class RfModel:
         return amplitude
 
     def free_space_power_dbm(self, T_world_probe: np.ndarray, T_world_dut: np.ndarray) -> float:
-        """Direct path only: the idealized free-space reference (no multipath, no noise)."""
-        return self.link_budget(T_world_probe, T_world_dut).direct_power_dbm
+        """Direct path only: the idealized free-space reference (no multipath, no noise), the
+        same number as ``link_budget(...).direct_power_dbm`` without the multipath paths."""
+        return self._direct(T_world_probe, T_world_dut)[-1]
 
     def received_power_dbm(self, T_world_probe: np.ndarray, T_world_dut: np.ndarray,
                            rng: np.random.Generator | None = None, rbw_hz: float = DEFAULT_RBW_HZ) -> float:

@@ -106,6 +106,11 @@ def test_reference_never_sees_installation_scatterers_or_the_chain_error():
     assert installed.free_space_power_dbm(T, DUT) == pytest.approx(plain.free_space_power_dbm(T, DUT),
                                                                   abs=EXACT_DB)
     assert {p.name for p in b.paths} >= {"direct", "board_edges", "parasitic_rx", "probe_board"}
+    # The reference skips the multipath paths, not a digit of the direct one.
+    for model, budget in ((plain, a), (installed, b)):
+        for T_i in (T, _probe_at(0.08, 30.0, 40.0), _probe_at(0.15, 60.0, -120.0)):
+            assert model.free_space_power_dbm(T_i, DUT) == \
+                model.link_budget(T_i, DUT).direct_power_dbm
     assert b.chain_error_db == -1.5
     assert b.total_power_dbm == pytest.approx(b.direct_power_dbm + b.multipath_db - 1.5, abs=EXACT_DB)
     assert b.multipath_db != 0.0
