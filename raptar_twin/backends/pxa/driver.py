@@ -389,7 +389,7 @@ class PxaAnalyzer:
         if done not in ("1", "+1"):
             raise InstrumentError(f"analyzer {self.resource!r}: *OPC? answered {done!r}, expected 1")
         trace, power_dbm, freq_hz, floor_dbm = self._read_power(s)
-        return Acquisition(power_dbm, freq_hz, tuple(float(v) for v in trace), self._sweep_time, count,
+        return Acquisition(power_dbm, freq_hz, tuple(np.asarray(trace, dtype=float).tolist()), self._sweep_time, count,
                            s.center_hz, s.span_hz, s.rbw_hz, floor_dbm, started_s, clock.now_s(),
                            dwell_s=float(dwell_s))
 
@@ -428,7 +428,7 @@ class PxaAnalyzer:
                                                    and dwell.converged(increments)):
                 break
         self._write(":ABOR")
-        return Acquisition(power_dbm, freq_hz, tuple(float(v) for v in trace), self._sweep_time, count,
+        return Acquisition(power_dbm, freq_hz, tuple(np.asarray(trace, dtype=float).tolist()), self._sweep_time, count,
                            s.center_hz, s.span_hz, s.rbw_hz, floor_dbm, started_s, clock.now_s(),
                            dwell_s=round(elapsed_s, 6),  # clock sums leave float dust
                            increments_db=tuple(increments[-dwell.stable_reads:]))
