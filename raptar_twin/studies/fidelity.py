@@ -877,7 +877,9 @@ def write_reproduce_report(result: ReproduceResult, out: Path) -> None:
             f"{n} from `{path}`" for n, path in s["profiles"].items()) +
             ". Their as-built values replace the nominal rig's, and a calibrated bracket is "
             "not redrawn: its draws differ only in noise seeds and days. The other "
-            "configurations run on the nominal rig.\n")
+            "configurations run on the nominal rig. A calibrated chain level replaces the "
+            "lab's, so the held-out test's level shifts are relative to each configuration's "
+            "own level.\n")
     faults = [(c.profile, c.scenario, r) for store in (result.automated, result.manual)
               for c in store.values() for r in c.runs if r.get("error")]
     fault_text = ("## Faulted campaigns (left out of the means)\n\n" + "".join(
