@@ -2,11 +2,16 @@
 
 The same seeds on both (a task depends only on its seeds and results are ordered by (config,
 sample)), so the budget rows must be equal; target: 2 workers at least 1.7x faster than 1 on a
-2-core machine. The sweep is kept small (the ideal twin and all groups together, ``--samples``
-each, on the 72-point 8 cm scenario) so it finishes in minutes; on a machine other work loads,
-the second core is not free and the speedup says so.
+2-core machine. The sweep is ``sweep SCENARIO --samples N`` as it ships (the ideal twin, each
+of the profile's ten impairment groups alone, all together: 12 campaigns per sample) on the
+72-point 8 cm scenario, one sample by default. A worker process's first campaign pays ~3 s of
+imports and first-time set-up against ~2 s for each further one, a cost both worker counts pay
+once, so a sweep of a handful of campaigns cannot show the scaling of a real one. This VM's
+timings wander by +-10 % and more from run to run, so each worker count runs ``--repeat`` times
+(alternating) and the fastest counts. On a machine other work loads, the second core is not
+free and the speedup says so.
 
-Usage: bench_workers.py [--samples N] [--scenario NAME]
+Usage: bench_workers.py [--samples N] [--repeat N] [--scenario NAME]
 """
 
 from __future__ import annotations
@@ -25,20 +30,28 @@ TARGET_SPEEDUP = 1.7
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--samples", type=int, default=2)
+    parser.add_argument("--samples", type=int, default=1)
+    parser.add_argument("--repeat", type=int, default=2)
     parser.add_argument("--scenario", default="table4_8cm_20deg")
     args = parser.parse_args()
     scenario = load_scenario(SCENARIOS / f"{args.scenario}.toml")
-    runs, rows = {}, {}
-    for workers in (1, 2):
-        t0 = time.perf_counter()
-        result = run_sweep(scenario, samples=args.samples, seed=0, groups=[], workers=workers)
-        runs[workers] = time.perf_counter() - t0
-        rows[workers] = [asdict(r) for r in result.rows]
-    speedup = runs[1] / runs[2]
+    walls: dict[int, list[float]] = {1: [], 2: []}
+    rows: dict[int, list] = {}
+    for _ in range(args.repeat):
+        for workers in (1, 2):
+            t0 = time.perf_counter()
+            result = run_sweep(scenario, samples=args.samples, seed=0, workers=workers)
+            walls[workers].append(time.perf_counter() - t0)
+            table = [asdict(r) for r in result.rows]
+            if rows.setdefault(workers, table) != table:
+                raise SystemExit(f"{workers} worker(s): the table changed between repeats")
+    best = {k: min(v) for k, v in walls.items()}
+    speedup = best[1] / best[2]
     write_result("workers", {
-        "study": "sweep", "scenario": args.scenario, "campaigns": 2 * args.samples,
-        "wall_s": {str(k): v for k, v in runs.items()}, "speedup_2_over_1": speedup,
+        "study": "sweep", "scenario": args.scenario,
+        "campaigns": sum(r["samples"] + r["failed"] for r in rows[1]),
+        "wall_s": {str(k): v for k, v in best.items()},
+        "wall_s_all": {str(k): v for k, v in walls.items()}, "speedup_2_over_1": speedup,
         "identical_tables": rows[1] == rows[2], "target_speedup": TARGET_SPEEDUP,
         "meets_target": speedup >= TARGET_SPEEDUP and rows[1] == rows[2],
     })

@@ -99,14 +99,18 @@ def run_tasks(tasks: Sequence[CampaignTask], *, scheduler: str | None = None,
     ``scheduler``: address of a running scheduler (``tcp://host:8786``); otherwise a LocalCluster
     of ``workers`` processes (default 2) lives for the duration of this call.
     """
+    import dask
     from dask.distributed import Client, LocalCluster, as_completed
 
     if workers is not None and workers < 1:
         raise ScenarioError("<dask>", "workers", f"must be >= 1, got {workers}")
     cluster = None
     if scheduler is None:
-        cluster = LocalCluster(n_workers=workers or DEFAULT_WORKERS, threads_per_worker=1,
-                               processes=True, dashboard_address=":0")
+        # The workers' statistical profiler samples every task's stack each 10 ms, holding the
+        # GIL the campaign needs; nobody reads its profiles here.
+        with dask.config.set({"distributed.worker.profile.enabled": False}):
+            cluster = LocalCluster(n_workers=workers or DEFAULT_WORKERS, threads_per_worker=1,
+                                   processes=True, dashboard_address=":0")
         client = Client(cluster)
     else:
         try:
