@@ -119,8 +119,11 @@ def run_tasks(tasks: Sequence[CampaignTask], *, scheduler: str | None = None,
             raise ScenarioError("<dask>", "scheduler",
                                 f"cannot connect to {scheduler!r}: {exc}") from None
     try:
-        futures = client.map(run_campaign_task, list(tasks), pure=False)
-        index = {f.key: i for i, f in enumerate(futures)}
+        # Longest first (by scan points): the workers then finish together instead of one
+        # running the last long campaign alone. Results go back to the tasks' order.
+        order = sorted(range(len(tasks)), key=_point_counts(tasks).__getitem__, reverse=True)
+        futures = client.map(run_campaign_task, [tasks[i] for i in order], pure=False)
+        index = {f.key: i for f, i in zip(futures, order)}
         results: list[dict[str, Any] | None] = [None] * len(futures)
         done = 0
         for future in as_completed(futures):
@@ -133,6 +136,18 @@ def run_tasks(tasks: Sequence[CampaignTask], *, scheduler: str | None = None,
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+def _point_counts(tasks: Sequence[CampaignTask]) -> list[int]:
+    """Scan points of each task's scenario (parsed once per distinct scenario)."""
+    from raptar_twin.scenario.spec import parse_scenario
+
+    counts: dict[tuple[str, str], int] = {}
+    for t in tasks:
+        key = (t.scenario_text, t.scenario_source)
+        if key not in counts:
+            counts[key] = parse_scenario(*key).grid.point_count
+    return [counts[(t.scenario_text, t.scenario_source)] for t in tasks]
 
 
 # --- the Monte-Carlo budget ------------------------------------------------------------------------
