@@ -280,8 +280,9 @@ def _radial_starts(problem: _Problem, comps, x0: np.ndarray, full) -> list[np.nd
     """Starts for the bracket's z (along the probe's boresight: the probe-DUT distance) from a
     scan over +-_RADIAL_SCAN_MM. The horn facing the board forms a standing wave (period half a
     wavelength, 2.5 mm at 60 GHz) whose phase follows that distance, and with the chain level
-    free the mean level cannot tell the branches apart: the cost has a minimum in every period
-    and a descent from the nominal rig can settle in the wrong one. Each local minimum of the
+    free the mean level cannot tell the branches apart: the cost has two minima in every period
+    (the distance and its mirror about the wave's phase) and a descent from the nominal rig can
+    settle in the wrong one. Each local minimum of the
     scan within _CANDIDATE_CHI2 of the best is a start (the chain level solved in closed form at
     each step, so the scan costs one evaluation per step)."""
     names = [c[1] for c in comps]

@@ -125,8 +125,7 @@ def parse_numbers(text: str) -> np.ndarray:
         values = np.array(tokens, dtype=float)
     except ValueError:
         values = None
-    if values is None or not (np.all(np.isfinite(values)) and
-                              np.all(np.abs(values) < SCPI_NAN * 0.999)):
+    if values is None or not np.all(np.abs(values) < SCPI_NAN * 0.999):  # NaN compares False
         return np.array([parse_number(t) for t in tokens], dtype=float)  # raises, naming it
     return values
 
