@@ -23,9 +23,16 @@ from dataclasses import asdict, dataclass
 
 import mujoco
 import numpy as np
+from mujoco import rollout
 
 from raptar_twin.arm import get_profile
-from raptar_twin.cell.scene import Obstacle, Scene, nominal_offset, scene_config
+from raptar_twin.cell.scene import (
+    CONTACT_SENSOR,
+    Obstacle,
+    Scene,
+    nominal_offset,
+    scene_config,
+)
 from raptar_twin.errors import RobotFault
 from raptar_twin.geometry import (
     euler_zyx_angles,
@@ -54,6 +61,7 @@ TWIN_TIMESTEP_S = 0.01
 # ~0.6 m lever arm this is a per-joint sigma of about 0.1e-3 / 3 / 0.6 rad.
 _REPEATABILITY_LEVER_M = 0.6
 INJECTABLE_FAULTS = ("reflex", "lost_link")
+_FULL_STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
 # The rig has one bracket: when its error is not redrawn daily it is drawn once, from this seed
 # (the default of ``placement.bracket_seed``).
 BRACKET_BUILD_SEED = 0
@@ -214,8 +222,16 @@ class TwinRobot:
         self.ddq_max_rad_s2 = np.array(profile.ddq_max_rad_s2)
         q0 = np.array(world.scenario.robot.home_q_rad if q_init_rad is None else q_init_rad)
         self._qadr, self._dadr = self.scene.qpos_adr, self.scene.dof_adr
-        self._q_view = _view(self.data.qpos, self._qadr)
         self._dq_view = _view(self.data.qvel, self._dadr)
+        # Roll-out bookkeeping: the state vector's columns of the arm's joints, the contact
+        # sensor's column, and the data the state listeners are handed during a replay.
+        self._state0 = np.empty(mujoco.mj_stateSize(self.model, _FULL_STATE))
+        q_at = mujoco.mj_stateSize(self.model, mujoco.mjtState.mjSTATE_TIME)
+        dq_at = mujoco.mj_stateSize(self.model, mujoco.mjtState.mjSTATE_TIME
+                                    | mujoco.mjtState.mjSTATE_QPOS)
+        self._q_cols, self._dq_cols = q_at + self._qadr, dq_at + self._dadr
+        self._contact_col = int(self.model.sensor_adr[self.model.sensor(CONTACT_SENSOR).id])
+        self._listener_data = mujoco.MjData(self.model)
         self.data.qpos[self._qadr] = q0
         self.data.ctrl[:] = q0
         mujoco.mj_forward(self.model, self.data)
@@ -279,26 +295,16 @@ class TwinRobot:
         n = int(math.ceil(trajectory.duration_s / self.dt_s))
         ref = trajectory.sample(np.arange(1, n + 1) * self.dt_s)
         ref[-1] = ref[-1] + self._repeatability_offset()
-        m, d = self.model, self.data
         t0 = self.clock.now_s()
-        listeners = tuple(self._state_listeners)
-        q_log = np.empty((n, len(self._qadr)))
-        dq_log = np.empty((n, len(self._dadr)))
         if pending is not None:  # a reflex: the motion stops half-way
             self._run_until_reflex(ref[: n // 2], t0, pending)
-        # The per-step loop is the twin's hot path: views into MjData, no fancy indexing.
-        ctrl, q_view, dq_view = d.ctrl, self._q_view, self._dq_view
-        step = mujoco.mj_step
-        for k in range(n):
-            ctrl[:] = ref[k]
-            step(m, d)
-            q_log[k] = q_view
-            dq_log[k] = dq_view
-            if d.ncon:
-                self._on_contact(k * self.dt_s)
-            if listeners and (k % self._listener_every == 0 or k == n - 1):
-                for listener in listeners:
-                    listener(t0 + (k + 1) * self.dt_s, d)
+        state, contact_step = self._roll_out(ref)
+        q_log, dq_log = state[:, self._q_cols], state[:, self._dq_cols]
+        if self._state_listeners:
+            self._replay_to_listeners(t0, q_log, n if contact_step is None else contact_step)
+        if contact_step is not None:
+            self._step_into_contact(ref, state, contact_step)
+            self._on_contact(contact_step * self.dt_s)
         self.clock.sleep(n * self.dt_s)
         self._placement = self._draw_placement()
         margin = np.minimum(q_log - self.scene.q_min_rad, self.scene.q_max_rad - q_log)
@@ -307,6 +313,43 @@ class TwinRobot:
                                float(np.max(np.abs(dq_log) / self.dq_max_rad_s)) if n else 0.0,
                                float(margin.min()) if n else math.inf,
                                float(np.max(np.abs(ddq) / self.ddq_max_rad_s2)) if n else 0.0)
+
+    def _roll_out(self, ref: np.ndarray) -> tuple[np.ndarray, int | None]:
+        """Step the commands ``ref`` (one per step) in a single call into MuJoCo, which keeps
+        the per-step Python overhead out of the twin's hot path: the full physics state after
+        every step, and the first step whose forward pass found a contact (None without one;
+        the steps after it are not meaningful). The data is left at the last step, bit for bit
+        what one ``mj_step`` per command gives."""
+        m, d = self.model, self.data
+        mujoco.mj_getState(m, d, self._state0, _FULL_STATE)
+        state, found = rollout.rollout(m, d, self._state0, ref[None],
+                                       initial_warmstart=d.qacc_warmstart[None])
+        d.ctrl[:] = ref[-1]
+        hit = np.flatnonzero(found[0, :, self._contact_col])
+        return state[0], (int(hit[0]) if hit.size else None)
+
+    def _step_into_contact(self, ref: np.ndarray, state: np.ndarray, k: int) -> None:
+        """Back to the state before step ``k`` and step it again, so the data holds the
+        contacts that step found (the rolled-out data has gone on past them)."""
+        m, d = self.model, self.data
+        mujoco.mj_setState(m, d, self._state0 if k == 0 else state[k - 1], _FULL_STATE)
+        d.ctrl[:] = ref[k]
+        mujoco.mj_step(m, d)
+
+    def _replay_to_listeners(self, t0: float, q_log: np.ndarray, n_steps: int) -> None:
+        """The state listeners' cadence (every ``LISTENER_EVERY_S`` and the last step) over the
+        first ``n_steps`` rolled-out steps; they read ``qpos`` (and mocap) of the data given."""
+        replay = self._listener_data
+        replay.qpos[:] = self.data.qpos
+        every = self._listener_every
+        last = n_steps - 1
+        for k in range(n_steps):
+            if k % every and k != last:
+                continue
+            replay.qpos[self._qadr] = q_log[k]
+            replay.time = t0 + (k + 1) * self.dt_s
+            for listener in self._state_listeners:
+                listener(replay.time, replay)
 
     def _run_until_reflex(self, ref: np.ndarray, t0: float, fault: tuple[str, str, float]) -> None:
         m, d = self.model, self.data

@@ -39,6 +39,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 ASSETS = resources.files("raptar_twin.assets")
 N_JOINTS = 7
+CONTACT_SENSOR = "contacts"  # sensor: how many contacts the last forward pass generated
 TABLE_TOP_Z_M = 0.02
 
 # Adjacent links touch by construction at their joints: never a collision.
@@ -178,6 +179,9 @@ def build_mjcf(config: SceneConfig):
                            rgba=[0.9, 0.1, 0.1, 0.6])
     for a, b in ADJACENT_LINK_PAIRS:
         root.contact.add("exclude", body1=panda.find("body", a), body2=panda.find("body", b))
+    # The number of contacts MuJoCo generated (every pair, no filter): the twin reads it per
+    # step from a whole motion rolled out in C (``CONTACT_SENSOR``).
+    root.sensor.add("contact", name=CONTACT_SENSOR, data="found")
     return root
 
 

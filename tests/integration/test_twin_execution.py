@@ -4,8 +4,11 @@ acceleration, faults are physical."""
 
 from __future__ import annotations
 
+import copy
 import math
+import re
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -146,3 +149,45 @@ def test_bench_planners_rows_for_the_three_planners():
         assert r["success_rate"] == 1.0 and r["time_mean_s"] > 0
         assert r["path_length_rad_mean"] > 0 and r["problems"] == 4
     assert "nanobind" not in result.stderr and "leaked" not in result.stderr
+
+
+def _step_by_step(robot: TwinRobot, trajectory) -> tuple[np.ndarray, np.ndarray, int | None]:
+    """What the twin's motion is by definition: one mj_step per command on a copy of its data,
+    with the contact check after every step."""
+    m, d = robot.model, copy.deepcopy(robot.data)
+    n = int(math.ceil(trajectory.duration_s / robot.dt_s))
+    ref = trajectory.sample(np.arange(1, n + 1) * robot.dt_s)
+    for k in range(n):
+        d.ctrl[:] = ref[k]
+        mujoco.mj_step(m, d)
+        if d.ncon:
+            return d.qpos.copy(), d.qvel.copy(), k
+    return d.qpos.copy(), d.qvel.copy(), None
+
+
+def test_rolled_out_motion_is_the_per_step_simulation_to_the_bit():
+    scenario = load_scenario(scenario_path("table4_8cm_20deg"))
+    planner = MotionPlanner(scenario, seed=0)
+    robot = TwinRobot(TwinWorld(scenario, calibration_error=NO_ERROR), SimClock(), rng=None)
+    for point in scan_points(scenario.grid)[:4]:
+        motion = planner.plan_point(point, robot.joint_positions())
+        q_ref, dq_ref, contact = _step_by_step(robot, motion.trajectory)
+        assert contact is None
+        robot.execute(motion.trajectory)
+        assert np.array_equal(robot.data.qpos, q_ref) and np.array_equal(robot.data.qvel, dq_ref)
+        robot.wait_settled()
+    # A contact stops the motion at the step the per-step check finds it, in that state.
+    point = scan_points(scenario.grid)[5]
+    motion = planner.plan_point(point, robot.joint_positions())
+    q_mid = motion.trajectory.sample(0.5 * motion.trajectory.duration_s)
+    box = Obstacle("stray_box", (0.015, 0.015, 0.015), tuple(planner.scene.fk(q_mid)[1][:3, 3]))
+    blocked = TwinRobot(TwinWorld(scenario, calibration_error=NO_ERROR, obstacles=(box,)),
+                        SimClock(), rng=None, q_init_rad=robot.joint_positions())
+    q_ref, _, contact = _step_by_step(blocked, motion.trajectory)
+    assert contact is not None
+    with pytest.raises(RobotFault) as info:
+        blocked.execute(motion.trajectory)
+    at_s = float(re.search(r"at t = ([0-9.]+) s", str(info.value)).group(1))
+    assert at_s == pytest.approx(contact * blocked.dt_s, abs=1e-9)
+    assert np.allclose(blocked.data.qpos, q_ref, atol=1e-12)
+    assert blocked.data.ncon > 0
