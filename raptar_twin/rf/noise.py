@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.special import chndtr, i0e, ndtri
 from scipy.stats import ncx2, norm
 
 # Above this non-centrality the tone dominates: use the Gaussian limit of the in-phase noise
@@ -20,6 +21,12 @@ from scipy.stats import ncx2, norm
 GAUSSIAN_LIMIT_NC = 1000.0
 # AVERAGE trace type: simulate at most this many sweeps (the average converges long before).
 AVERAGE_SIM_SWEEPS_MAX = 32
+# The 2-degree non-central chi-square quantile (``_ncx2_df2_isf``): Newton steps on the log of
+# the tail being matched, at most this many (two to four are typical; the rest go to scipy's own
+# isf). Below ``NEWTON_MIN_Q`` the upper tail 1 - F is not resolved well enough by the CDF, so
+# those (about one bin per trace) go to scipy's isf too.
+NEWTON_MAX_STEPS = 8
+NEWTON_MIN_Q = 1e-6
 TRACE_TYPES = ("WRIT", "MAXH", "MINH", "AVER")
 
 
@@ -45,11 +52,71 @@ def tone_plus_noise_isf(q: np.ndarray, signal_mw: np.ndarray, noise_mw: float) -
     zero = nc < 1e-12
     out[zero] = -noise_mw * np.log(q[zero])
     mid = ~zero & (nc <= GAUSSIAN_LIMIT_NC)
-    out[mid] = noise_mw / 2.0 * ncx2.isf(q[mid], 2, nc[mid])
+    out[mid] = noise_mw / 2.0 * _ncx2_df2_isf(q[mid], nc[mid])
     big = nc > GAUSSIAN_LIMIT_NC
     g = norm.isf(q[big])
     out[big] = (np.sqrt(s[big]) + math.sqrt(noise_mw / 2.0) * g) ** 2 + noise_mw / 2.0
     return np.maximum(out, 0.0)
+
+
+def _ncx2_df2_isf(q: np.ndarray, nc: np.ndarray) -> np.ndarray:
+    """``scipy.stats.ncx2.isf(q, 2, nc)`` to about 1e-11 relative, three times faster.
+
+    scipy's isf searches the CDF by bracketing; the quantile is instead found by Newton steps on
+    log S(x) - log q (upper half) or log F(x) - log(1 - q) (lower half), each tail taken from
+    ``chndtr`` where it is resolved, with the closed-form density of two degrees of freedom,
+    f(x) = exp(-(sqrt(x) - sqrt(nc))^2 / 2) i0e(sqrt(nc x)) / 2. Both logs are concave (the
+    density is log-concave for two or more degrees of freedom), so from the guess the steps
+    close in monotonically after at most one overshoot."""
+    x = np.empty_like(q)
+    rest = q < NEWTON_MIN_Q
+    upper = ~rest & (q <= 0.5)
+    lower = q > 0.5
+    for sel, is_upper in ((upper, True), (lower, False)):
+        qs, ncs = q[sel], nc[sel]
+        if is_upper:
+            target = np.log(qs)
+            guess = np.maximum(-2.0 * target, (np.sqrt(ncs) - ndtri(qs)) ** 2 + 1.0)
+        else:
+            p = 1.0 - qs
+            target = np.log(p)
+            guess = np.minimum(2.0 * p * np.exp(0.5 * np.minimum(ncs, 1400.0)),
+                               np.maximum(np.sqrt(ncs) + ndtri(p), 0.0) ** 2 + 1.0)
+        xs, done = _newton_quantile(guess, ncs, target, is_upper)
+        x[sel] = xs
+        rest[np.flatnonzero(sel)[~done]] = True
+    if rest.any():
+        x[rest] = ncx2.isf(q[rest], 2, nc[rest])
+    return x
+
+
+def _newton_quantile(x: np.ndarray, nc: np.ndarray, target: np.ndarray,
+                     upper: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Newton on log(tail(x)) = target (see ``_ncx2_df2_isf``); (x, converged mask)."""
+    x = x.copy()
+    done = np.zeros(len(x), dtype=bool)
+    active = np.arange(len(x))
+    for _ in range(NEWTON_MAX_STEPS):
+        xa, nca = x[active], nc[active]
+        cdf = chndtr(xa, 2.0, nca)
+        tail = 1.0 - cdf if upper else cdf
+        root_x = np.sqrt(xa)
+        f = 0.5 * np.exp(-0.5 * (root_x - np.sqrt(nca)) ** 2) * i0e(root_x * np.sqrt(nca))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            step = (np.log(tail) - target[active]) * tail / f
+        if not upper:
+            step = -step
+        ok = np.isfinite(step)
+        # Converged: the step is below what the tail resolves (1 - F to ~1e-16 absolute, F to
+        # ~1e-16 relative).
+        conv = ok & (np.abs(step) <= 4e-16 * (1.0 if upper else tail) / f + 1e-13 * xa)
+        # A step past zero (from far right in the lower tail) goes a quarter of the way instead.
+        x[active] = np.where(ok, np.maximum(xa + step, 0.25 * xa), xa)
+        done[active[conv]] = True
+        active = active[ok & ~conv]
+        if not active.size:
+            break
+    return x, done
 
 
 def held_trace_mw(signal_mw: np.ndarray, noise_mw: float, sweeps: int, trace_type: str,

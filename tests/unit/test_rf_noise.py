@@ -1,4 +1,5 @@
-"""Noise floor, exact MAX/MIN-HOLD sampling against brute-force sweeps, OU drift."""
+"""Noise floor, exact MAX/MIN-HOLD sampling against brute-force sweeps, the quantile it samples
+with, OU drift."""
 
 from __future__ import annotations
 
@@ -6,10 +7,20 @@ import math
 
 import numpy as np
 import pytest
+from scipy.special import gammainc
+from scipy.stats import ncx2
 
-from raptar_twin.rf.noise import OuDrift, held_trace_mw, noise_floor_dbm
+from raptar_twin.rf.noise import (
+    NEWTON_MIN_Q,
+    OuDrift,
+    _ncx2_df2_isf,
+    held_trace_mw,
+    noise_floor_dbm,
+)
 
 SAMPLES = 4000
+# The trace synthesis' own quantile against scipy's (which searches the CDF by bracketing).
+QUANTILE_REL_TOL = 1e-10
 
 
 def brute_force(signal_mw: float, noise_mw: float, sweeps: int, reduce, rng) -> np.ndarray:
@@ -95,3 +106,34 @@ def test_ou_drift_is_a_pure_function_of_lab_time():
     assert [b.offset_db(t) for t in (3000.0, 0.0, 50.0)] == [forward[2], forward[0], forward[1]]
     assert forward[0] != forward[2]
     assert OuDrift(0.0, 600.0, np.random.default_rng(0)).offset_db(3.0) == 0.0
+
+
+def _log_uniform(rng, lo: float, hi: float, n: int) -> np.ndarray:
+    return np.exp(rng.uniform(math.log(lo), math.log(hi), n))
+
+
+@pytest.mark.parametrize("q_lo,q_hi", [
+    (1e-12, NEWTON_MIN_Q),   # handed to scipy's isf
+    (NEWTON_MIN_Q, 1e-3),    # the MAX-HOLD upper tail
+    (1e-3, 0.5),
+])
+def test_upper_quantile_by_newton_equals_scipys_isf(q_lo, q_hi):
+    rng = np.random.default_rng(3)
+    q = _log_uniform(rng, q_lo, q_hi, 20_000)
+    nc = 10.0 ** rng.uniform(-12.0, 3.0, q.size)  # the range the synthesis hands it
+    got = _ncx2_df2_isf(q, nc)
+    np.testing.assert_allclose(got, ncx2.isf(q, 2, nc), rtol=QUANTILE_REL_TOL, atol=0.0)
+
+
+def test_lower_quantile_by_newton_inverts_the_poisson_mixture_cdf():
+    """In the lower half scipy's isf is itself off by up to 1e-7 (near F = 1e-9), so the
+    reference is the CDF as a Poisson mixture of central chi-square CDFs, summed directly."""
+    rng = np.random.default_rng(4)
+    p = _log_uniform(rng, 1e-9, 0.5, 400)  # P(X <= x)
+    nc = 10.0 ** rng.uniform(-12.0, 3.0, p.size)
+    x = _ncx2_df2_isf(1.0 - p, nc)
+    j = np.arange(2000)
+    log_w = (-0.5 * nc[:, None] + j * np.log(0.5 * nc[:, None])
+             - np.cumsum(np.log(np.maximum(j, 1)))[None, :])
+    cdf = np.sum(np.exp(log_w) * gammainc(j + 1, 0.5 * x[:, None]), axis=1)
+    np.testing.assert_allclose(cdf, 1.0 - (1.0 - p), rtol=QUANTILE_REL_TOL, atol=0.0)
