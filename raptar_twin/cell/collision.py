@@ -210,6 +210,8 @@ class CollisionChecker:
         # Per pair: how fast the two may approach (m per unit t); a tiny floor keeps pairs that
         # cannot approach (rate 0) out of the step without a division by zero.
         rate = adv.lever_pair @ abs_dq + 1e-300
+        # The step any unreported pair (farther than ADVANCE_MARGIN_M) allows; no pair's rate
+        # exceeds rate_any, so a reported pair farther than that would never bind either.
         far = (ADVANCE_MARGIN_M - adv.max_threshold) / rate_any
         span = float(np.max(abs_dq))
         look = ADVANCE_LOOKAHEAD_RAD / span  # one discrete grid step, in t
@@ -328,7 +330,9 @@ class _Advance:
         self.model = copy.copy(m0)
         m = self.model
         collidable = (m.geom_contype != 0) | (m.geom_conaffinity != 0)
-        m.geom_margin[collidable] = ADVANCE_MARGIN_M
+        # A pair is reported within the sum of its geoms' margins: half each reports every pair
+        # within ADVANCE_MARGIN_M and no farther one (those never bind a step: see radius()).
+        m.geom_margin[collidable] = ADVANCE_MARGIN_M / 2.0
         tool, link6 = checker._tool, checker._link6
         # Tool vs link6 (zero slack by design) goes through the q7 intervals instead: collision
         # bits that keep MuJoCo from generating that pair at all, every other pair unchanged (a
