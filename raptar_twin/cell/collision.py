@@ -70,6 +70,7 @@ ADVANCE_LOOKAHEAD_RAD = math.radians(1.0)
 Q7_CONTACT_M = 1e-5
 Q7_BLOCK_STEP_RAD = math.radians(0.05)
 Q7_REPORT_MARGIN_M = 0.02
+_array_min = np.minimum.reduce  # ndarray.min's Python wrapper costs more than the reduction
 
 
 @dataclass(frozen=True)
@@ -181,15 +182,22 @@ class CollisionChecker:
 
     def is_free(self, q_rad) -> bool:
         """True when every checked pair is farther apart than its threshold (module doc)."""
-        self._collide(q_rad)
-        n = self.data.ncon
+        # The planner's inner loop: every Python call here costs a visible share of the check.
+        m, d = self.model, self.data
+        self._q_view[:] = q_rad
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_collision(m, d)
+        n = d.ncon
         if n == 0:
             return True
         if self._extra_allowed:
             return not self._contacts()
-        c = self.data.contact
-        geom = c.geom[:n]
-        return not np.any(c.dist[:n] < self._threshold[geom[:, 0], geom[:, 1]])
+        contact = d.contact  # its arrays hold the ncon contacts
+        dist = contact.dist
+        if _array_min(dist) < 0.0:  # a penetration is below every pair's threshold (all >= 0)
+            return False
+        geom = contact.geom
+        return not (dist < self._threshold[geom[:, 0], geom[:, 1]]).any()
 
     # ---- whole edges: conservative advancement -------------------------------------------
 
