@@ -91,15 +91,16 @@ class IKSolver:
 
     def analytic_candidates(self, targets: dict[float, np.ndarray], q_start: np.ndarray):
         """All frankik branches over the q7 sweep, for both roll variants: (q (N,7), roll (N,))."""
-        qs, rolls = [], []
+        qs, rolls, counts = [], [], []
         q7_values = np.append(self.q7_sweep, np.clip(q_start[6], self.q_min[6], self.q_max[6]))
         for roll, T in targets.items():
-            for q7 in q7_values:
-                sols = frankik.ik_full(T, q_start, float(q7), False)
+            for q7 in q7_values.tolist():
+                sols = frankik.ik_full(T, q_start, q7, False)
                 qs.append(sols)
-                rolls.append(np.full(len(sols), roll))
+                rolls.append(roll)
+                counts.append(len(sols))
         q = np.concatenate(qs)
-        roll = np.concatenate(rolls)
+        roll = np.repeat(rolls, counts).astype(float)
         ok = ~np.isnan(q).any(axis=1)
         return q[ok], roll[ok]
 
@@ -139,15 +140,10 @@ class IKSolver:
         q_start = np.asarray(q_start, dtype=float)
         targets = self.flange_targets(T_world_probe)
         q_all, roll_all = self.analytic_candidates(targets, q_start)
-        rejections: list[Rejection] = []
-        in_limits = []
-        for q, roll in zip(q_all, roll_all):
-            reason = self._limit_violation(q)
-            if reason:
-                rejections.append(Rejection(tuple(q), reason))
-            else:
-                in_limits.append((q, roll))
-        motion = [float(np.linalg.norm(q - q_start)) for q, _ in in_limits]
+        outside = ((q_all < self.q_min) | (q_all > self.q_max)).any(axis=1)
+        rejections = [Rejection(tuple(q), self._limit_violation(q)) for q in q_all[outside]]
+        in_q, in_roll = q_all[~outside], roll_all[~outside]
+        motion = np.linalg.norm(in_q - q_start, axis=1)
         order = np.argsort(motion, kind="stable")
         admissible: list[Admissible] = []
         evaluated = 0
@@ -156,7 +152,7 @@ class IKSolver:
         for i in order:
             if len(admissible) >= budget:
                 break
-            q, roll = in_limits[i]
+            q, roll = in_q[i], in_roll[i]
             evaluated += 1
             q = self._polish(q, targets[float(roll)])
             reason, sigma = self._admissibility(q)
@@ -164,8 +160,8 @@ class IKSolver:
                 rejections.append(Rejection(tuple(q), reason))
                 continue
             clearance = self.checker.clearance_m(q) if clearance_mode else None
-            admissible.append(Admissible(tuple(q), motion[i], sigma, clearance, float(roll),
-                                         "frankik"))
+            admissible.append(Admissible(tuple(q), float(motion[i]), sigma, clearance,
+                                         float(roll), "frankik"))
         if not admissible and len(q_all):
             # Reachable but every analytic branch blocked: a continuation may find a
             # configuration between the q7 samples. With no analytic solution at all the pose is
@@ -178,7 +174,7 @@ class IKSolver:
         if not admissible:
             reason = _summarize(rejections, len(q_all))
         return IKResult(tuple(admissible), tuple(rejections), len(q_all),
-                        time.perf_counter() - t0, reason, len(in_limits) - evaluated)
+                        time.perf_counter() - t0, reason, len(in_q) - evaluated)
 
     def _polish(self, q: np.ndarray, T_target: np.ndarray) -> np.ndarray:
         T_reached, _ = self.scene.fk(q)
