@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 from scipy.special import chndtr, i0e, ndtri
-from scipy.stats import ncx2, norm
+from scipy.stats import ncx2
 
 # Above this non-centrality the tone dominates: use the Gaussian limit of the in-phase noise
 # (the quadrature part contributes its mean n/2); relative error < 1e-4 in power.
@@ -23,10 +23,11 @@ GAUSSIAN_LIMIT_NC = 1000.0
 AVERAGE_SIM_SWEEPS_MAX = 32
 # The 2-degree non-central chi-square quantile (``_ncx2_df2_isf``): Newton steps on the log of
 # the tail being matched, at most this many (two to four are typical; the rest go to scipy's own
-# isf). Below ``NEWTON_MIN_Q`` the upper tail 1 - F is not resolved well enough by the CDF, so
-# those (about one bin per trace) go to scipy's isf too.
+# isf). The upper tail 1 - F is resolved to ~1e-16 absolute, so the quantile to about
+# 2e-17 / q relative (2e-9 at q = 1e-8); below ``NEWTON_MIN_Q`` (a bin in thirty traces of a
+# 10^4-sweep MAX HOLD) scipy's isf takes over.
 NEWTON_MAX_STEPS = 8
-NEWTON_MIN_Q = 1e-6
+NEWTON_MIN_Q = 1e-8
 TRACE_TYPES = ("WRIT", "MAXH", "MINH", "AVER")
 
 
@@ -54,13 +55,14 @@ def tone_plus_noise_isf(q: np.ndarray, signal_mw: np.ndarray, noise_mw: float) -
     mid = ~zero & (nc <= GAUSSIAN_LIMIT_NC)
     out[mid] = noise_mw / 2.0 * _ncx2_df2_isf(q[mid], nc[mid])
     big = nc > GAUSSIAN_LIMIT_NC
-    g = norm.isf(q[big])
+    g = -ndtri(q[big])  # norm.isf without the rv_continuous wrapper
     out[big] = (np.sqrt(s[big]) + math.sqrt(noise_mw / 2.0) * g) ** 2 + noise_mw / 2.0
     return np.maximum(out, 0.0)
 
 
 def _ncx2_df2_isf(q: np.ndarray, nc: np.ndarray) -> np.ndarray:
-    """``scipy.stats.ncx2.isf(q, 2, nc)`` to about 1e-11 relative, three times faster.
+    """``scipy.stats.ncx2.isf(q, 2, nc)`` to 1e-10 relative (upper tail below q = 1e-6: to
+    ~2e-17 / q), two to three times faster.
 
     scipy's isf searches the CDF by bracketing; the quantile is instead found by Newton steps on
     log S(x) - log q (upper half) or log F(x) - log(1 - q) (lower half), each tail taken from
@@ -108,8 +110,8 @@ def _newton_quantile(x: np.ndarray, nc: np.ndarray, target: np.ndarray,
             step = -step
         ok = np.isfinite(step)
         # Converged: the step is below what the tail resolves (1 - F to ~1e-16 absolute, F to
-        # ~1e-16 relative).
-        conv = ok & (np.abs(step) <= 4e-16 * (1.0 if upper else tail) / f + 1e-13 * xa)
+        # ~1e-16 relative), or so small that this step's quadratic convergence leaves ~1e-14.
+        conv = ok & (np.abs(step) <= 4e-16 * (1.0 if upper else tail) / f + 1e-7 * xa)
         # A step past zero (from far right in the lower tail) goes a quarter of the way instead.
         x[active] = np.where(ok, np.maximum(xa + step, 0.25 * xa), xa)
         done[active[conv]] = True

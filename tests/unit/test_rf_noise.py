@@ -112,17 +112,19 @@ def _log_uniform(rng, lo: float, hi: float, n: int) -> np.ndarray:
     return np.exp(rng.uniform(math.log(lo), math.log(hi), n))
 
 
-@pytest.mark.parametrize("q_lo,q_hi", [
-    (1e-12, NEWTON_MIN_Q),   # handed to scipy's isf
-    (NEWTON_MIN_Q, 1e-3),    # the MAX-HOLD upper tail
-    (1e-3, 0.5),
+@pytest.mark.parametrize("q_lo,q_hi,rtol", [
+    (1e-12, NEWTON_MIN_Q, QUANTILE_REL_TOL),  # handed to scipy's isf
+    # 1 - F is resolved to ~1e-16 absolute: the quantile to ~2e-17 / q relative.
+    (NEWTON_MIN_Q, 1e-6, 4e-17 / NEWTON_MIN_Q),
+    (1e-6, 1e-3, QUANTILE_REL_TOL),           # the MAX-HOLD upper tail
+    (1e-3, 0.5, QUANTILE_REL_TOL),
 ])
-def test_upper_quantile_by_newton_equals_scipys_isf(q_lo, q_hi):
+def test_upper_quantile_by_newton_equals_scipys_isf(q_lo, q_hi, rtol):
     rng = np.random.default_rng(3)
     q = _log_uniform(rng, q_lo, q_hi, 20_000)
     nc = 10.0 ** rng.uniform(-12.0, 3.0, q.size)  # the range the synthesis hands it
     got = _ncx2_df2_isf(q, nc)
-    np.testing.assert_allclose(got, ncx2.isf(q, 2, nc), rtol=QUANTILE_REL_TOL, atol=0.0)
+    np.testing.assert_allclose(got, ncx2.isf(q, 2, nc), rtol=rtol, atol=0.0)
 
 
 def test_lower_quantile_by_newton_inverts_the_poisson_mixture_cdf():
