@@ -119,7 +119,7 @@ class ProbePoseSource(Protocol):
 class PhysicsStateSource(Protocol):
     """A simulated backend whose physics state can be watched (the twin robot)."""
 
-    model: Any  # mujoco.MjModel
+    display_model: Any  # mujoco.MjModel the listeners' data belongs to (the cell as drawn)
 
     def add_state_listener(self, listener: Callable[[float, Any], None]) -> None:
         """Call ``listener(sim_time_s, mjdata)`` during motion and at every settled pose."""

@@ -208,7 +208,11 @@ class TwinRobot:
                  q_init_rad=None, repeatability_m: float | None = None) -> None:
         self.world = world
         self.scene: Scene = world.scene
-        self.model = copy.copy(self.scene.model)  # own copy: its own integration step
+        # Physics steps the cell without its visual-only geoms (the same dynamics to the bit);
+        # observers get the full cell, whose qpos layout is the same.
+        self.model = copy.copy(self.scene.physics_model)  # own copy: its own integration step
+        self.display_model = self.scene.model
+        self._geom_names = tuple(self.model.geom(i).name for i in range(self.model.ngeom))
         self.model.opt.timestep = TWIN_TIMESTEP_S
         self.data = mujoco.MjData(self.model)
         self.clock = clock
@@ -231,7 +235,7 @@ class TwinRobot:
                                     | mujoco.mjtState.mjSTATE_QPOS)
         self._q_cols, self._dq_cols = q_at + self._qadr, dq_at + self._dadr
         self._contact_col = int(self.model.sensor_adr[self.model.sensor(CONTACT_SENSOR).id])
-        self._listener_data = mujoco.MjData(self.model)
+        self._listener_data = mujoco.MjData(self.display_model)
         self.data.qpos[self._qadr] = q0
         self.data.ctrl[:] = q0
         mujoco.mj_forward(self.model, self.data)
@@ -246,8 +250,17 @@ class TwinRobot:
         self._state_listeners: list[Callable[[float, mujoco.MjData], None]] = []
 
     def add_state_listener(self, listener: Callable[[float, mujoco.MjData], None]) -> None:
-        """Call ``listener(sim_time_s, data)`` every 50 ms of motion and at every settled pose."""
+        """Call ``listener(sim_time_s, data)`` every 50 ms of motion and at every settled pose;
+        ``data`` belongs to :attr:`display_model` and holds the joint positions (``qpos``)."""
         self._state_listeners.append(listener)
+
+    def _notify(self, t_s: float, q_rad: np.ndarray | None = None) -> None:
+        """The state listeners at ``t_s``: the arm at ``q_rad`` (default: the physics state)."""
+        data = self._listener_data
+        data.qpos[self._qadr] = self.data.qpos[self._qadr] if q_rad is None else q_rad
+        data.time = t_s
+        for listener in self._state_listeners:
+            listener(t_s, data)
 
     # --- state ---------------------------------------------------------------------------
     def joint_positions(self) -> np.ndarray:
@@ -339,17 +352,11 @@ class TwinRobot:
     def _replay_to_listeners(self, t0: float, q_log: np.ndarray, n_steps: int) -> None:
         """The state listeners' cadence (every ``LISTENER_EVERY_S`` and the last step) over the
         first ``n_steps`` rolled-out steps; they read ``qpos`` (and mocap) of the data given."""
-        replay = self._listener_data
-        replay.qpos[:] = self.data.qpos
         every = self._listener_every
         last = n_steps - 1
         for k in range(n_steps):
-            if k % every and k != last:
-                continue
-            replay.qpos[self._qadr] = q_log[k]
-            replay.time = t0 + (k + 1) * self.dt_s
-            for listener in self._state_listeners:
-                listener(replay.time, replay)
+            if k % every == 0 or k == last:
+                self._notify(t0 + (k + 1) * self.dt_s, q_log[k])
 
     def _run_until_reflex(self, ref: np.ndarray, t0: float, fault: tuple[str, str, float]) -> None:
         m, d = self.model, self.data
@@ -360,8 +367,7 @@ class TwinRobot:
                 self._on_contact(k * self.dt_s)
         self.clock.sleep(len(ref) * self.dt_s)
         self._hold_here()
-        for listener in self._state_listeners:
-            listener(t0 + len(ref) * self.dt_s, d)
+        self._notify(t0 + len(ref) * self.dt_s)
         _, message, self._recovery_s = fault
         self._fault = message
         raise RobotFault(f"{message} at t = {len(ref) * self.dt_s:.3f} s into the motion",
@@ -385,7 +391,7 @@ class TwinRobot:
         return self.rng.normal(0.0, sigma, len(self._qadr))
 
     def _on_contact(self, t_s: float) -> None:
-        d, names = self.data, self.scene.geom_names
+        d, names = self.data, self._geom_names
         worst = min(range(d.ncon), key=lambda i: d.contact[i].dist)
         c = d.contact[worst]
         a, b = names[c.geom1], names[c.geom2]
@@ -416,8 +422,7 @@ class TwinRobot:
             quiet = quiet + 1 if np.abs(dq_view).max() < speed_rad_s else 0
         settle_s = steps * self.dt_s
         self.clock.sleep(settle_s)
-        for listener in self._state_listeners:  # the settled pose the measurement is taken at
-            listener(self.clock.now_s(), d)
+        self._notify(self.clock.now_s())  # the settled pose the measurement is taken at
         return settle_s
 
     def stop(self) -> None:

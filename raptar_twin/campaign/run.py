@@ -430,7 +430,7 @@ def _recorder(bench: Bench, run_dir: Path, rrd: bool, view: bool, serve_viewer: 
     created = not run_dir.exists()
     run_dir.mkdir(parents=True, exist_ok=True)
     try:
-        recorder = RerunRecorder(bench.physics.model, run_dir / RRD_NAME if rrd else None,
+        recorder = RerunRecorder(bench.physics.display_model, run_dir / RRD_NAME if rrd else None,
                                  spawn_viewer=view, serve_viewer=serve_viewer,
                                  reference=reference)
     except RaptarError:

@@ -1,4 +1,5 @@
-"""MJCF assembly of the measurement cell: one model for planning (collision) and physics.
+"""MJCF assembly of the measurement cell: one model for planning (collision) and display, and
+the same cell without its visual-only geoms for physics (``Scene.physics_model``).
 
 ``assets/panda/panda.xml`` plus the small fixture files in ``assets/fixtures`` are composed with
 dm_control's ``mjcf`` attachment. The rig parameters (bracket Euler offsets and translation, riser,
@@ -19,7 +20,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from importlib import resources
 
 import mujoco
@@ -238,11 +239,9 @@ class Scene:
     def __init__(self, config: SceneConfig) -> None:
         root = build_mjcf(config)
         self.config = config
-        self.model = mujoco.MjModel.from_xml_string(root.to_xml_string(), root.get_assets())
+        self._mjcf = (root.to_xml_string(), root.get_assets())
+        self.model = _compiled(*self._mjcf)
         m = self.model
-        # Franka's controller compensates gravity including the configured tool payload; the
-        # twin's position actuators get the same help (static bodies are unaffected).
-        m.body_gravcomp[:] = 1.0
         self.T_offset = np.array(config.T_offset)
         self.joint_ids = np.array([m.joint(f"panda/joint{i + 1}").id for i in range(N_JOINTS)])
         self.qpos_adr = m.jnt_qposadr[self.joint_ids].copy()
@@ -256,6 +255,19 @@ class Scene:
         self._data = mujoco.MjData(m)
         mujoco.mj_kinematics(m, self._data)
         self._T_world_dut = self.site_pose(self._data, self.dut_site)  # static: compute once
+
+    @cached_property
+    def physics_model(self) -> mujoco.MjModel:
+        """The cell without its visual-only geoms (no contype, no conaffinity): the same bodies,
+        inertias, joints, sites and collision geoms, so the same dynamics to the bit, with less
+        kinematics per physics step. Geom ids differ from :attr:`model`'s; names do not."""
+        spec = mujoco.MjSpec.from_string(self._mjcf[0], assets=self._mjcf[1])
+        for geom in list(spec.geoms):
+            if geom.contype == 0 and geom.conaffinity == 0:
+                spec.delete(geom)
+        m = spec.compile()
+        _compensate_gravity(m)
+        return m
 
     @property
     def sphere_centre_m(self) -> np.ndarray:
@@ -277,6 +289,18 @@ class Scene:
 
     def flange_from_probe(self, T_world_probe: np.ndarray) -> np.ndarray:
         return T_world_probe @ invert(self.T_offset)
+
+
+def _compiled(xml: str, assets: dict) -> mujoco.MjModel:
+    m = mujoco.MjModel.from_xml_string(xml, assets)
+    _compensate_gravity(m)
+    return m
+
+
+def _compensate_gravity(m: mujoco.MjModel) -> None:
+    """Franka's controller compensates gravity including the configured tool payload; the twin's
+    position actuators get the same help (static bodies are unaffected)."""
+    m.body_gravcomp[:] = 1.0
 
 
 @lru_cache(maxsize=16)

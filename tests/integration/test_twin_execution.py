@@ -191,3 +191,26 @@ def test_rolled_out_motion_is_the_per_step_simulation_to_the_bit():
     assert at_s == pytest.approx(contact * blocked.dt_s, abs=1e-9)
     assert np.allclose(blocked.data.qpos, q_ref, atol=1e-12)
     assert blocked.data.ncon > 0
+
+
+def test_physics_without_visual_geoms_is_the_full_cells_physics_to_the_bit():
+    scenario = load_scenario(scenario_path("table4_8cm_20deg"))
+    planner = MotionPlanner(scenario, seed=0)
+    robot = TwinRobot(TwinWorld(scenario, calibration_error=NO_ERROR), SimClock(), rng=None)
+    full, physics = robot.scene.model, robot.model
+    assert physics.ngeom < full.ngeom and physics.nsite == full.nsite
+    collidable = (full.geom_contype != 0) | (full.geom_conaffinity != 0)
+    assert [physics.geom(i).name for i in range(physics.ngeom)] == \
+        [full.geom(int(i)).name for i in np.flatnonzero(collidable)]
+    motion = planner.plan_point(scan_points(scenario.grid)[3], robot.joint_positions())
+    m = copy.copy(full)
+    m.opt.timestep = robot.dt_s
+    d = mujoco.MjData(m)
+    d.qpos[:], d.ctrl[:] = robot.data.qpos, robot.data.ctrl
+    mujoco.mj_forward(m, d)
+    n = int(math.ceil(motion.trajectory.duration_s / robot.dt_s))
+    for q_cmd in motion.trajectory.sample(np.arange(1, n + 1) * robot.dt_s):
+        d.ctrl[:] = q_cmd
+        mujoco.mj_step(m, d)
+    robot.execute(motion.trajectory)
+    assert np.array_equal(robot.data.qpos, d.qpos) and np.array_equal(robot.data.qvel, d.qvel)
