@@ -215,9 +215,10 @@ class CollisionChecker:
         rate_any = float(np.max(adv.lever @ abs_dq))  # fastest point of any geom, m per unit t
         if rate_any == 0.0:
             return self.is_free(q_a)
-        # Per pair: how fast the two may approach (m per unit t); a tiny floor keeps pairs that
-        # cannot approach (rate 0) out of the step without a division by zero.
-        rate = adv.lever_pair @ abs_dq + 1e-300
+        # Per reported pair (flat index a * ngeom + b): how fast the two may approach (m per
+        # unit t); a tiny floor keeps pairs that cannot approach (rate 0) out of the step
+        # without a division by zero.
+        lever_pair, thr, stride = adv.lever_pair_flat, adv.threshold_flat, adv.geom_stride
         # The step any unreported pair (farther than ADVANCE_MARGIN_M) allows; no pair's rate
         # exceeds rate_any, so a reported pair farther than that would never bind either.
         far = (ADVANCE_MARGIN_M - adv.max_threshold) / rate_any
@@ -230,15 +231,15 @@ class CollisionChecker:
             q_view[:] = q_a + t * dq
             mujoco.mj_kinematics(m, d)
             mujoco.mj_collision(m, d)
-            n = d.ncon
-            if not n:
+            if not d.ncon:
                 return far
-            geom = d.contact.geom[:n]
-            g1, g2 = geom[:, 0], geom[:, 1]
-            slack = d.contact.dist[:n] - thr[g1, g2]
-            if slack.min() <= ADVANCE_TOUCH_M:
+            contact = d.contact  # its arrays hold the ncon contacts
+            pair = contact.geom @ stride
+            slack = contact.dist - thr[pair]
+            if _array_min(slack) <= ADVANCE_TOUCH_M:
                 return None
-            return min(far, float((slack / rate[g1, g2]).min()))
+            rate = lever_pair[pair] @ abs_dq + 1e-300
+            return min(far, float(_array_min(slack / rate)))
 
         if span > ADVANCE_PRECHECK_MIN_RAD:
             # An edge through an obstacle usually has a state inside it at a coarse probe, found
@@ -246,7 +247,7 @@ class CollisionChecker:
             for t in ADVANCE_PRECHECK_T:
                 if not self.is_free(q_a + t * dq):
                     return False
-        m, d, q_view, thr = adv.model, adv.data, adv.q_view, adv.threshold
+        m, d, q_view = adv.model, adv.data, adv.q_view
         t, r = 0.0, radius(0.0)
         checks = 1
         while r is not None and t + r < 1.0:
@@ -371,6 +372,11 @@ class _Advance:
                           np.arange(m.ngeom)[:, None], np.arange(m.ngeom)[None, :])
         self.lever_pair = np.where(k[None, None, :] >= lo[:, :, None],
                                    self.lever[distal], 0.0)
+        # The same tables indexed by the flat pair index geom_a * ngeom + geom_b (one gather
+        # per check instead of two-axis fancy indexing).
+        self.geom_stride = np.array([m.ngeom, 1])
+        self.lever_pair_flat = self.lever_pair.reshape(m.ngeom * m.ngeom, n_joints)
+        self.threshold_flat = self.threshold.ravel()
         tool_lever = float(self.lever[tool, 6].max()) if tool.any() else 0.0
         self.q7_blocked = (_tool_link6_blocked(checker, tool, link6, tool_lever,
                                                float(checker.scene.q_min_rad[6]),
