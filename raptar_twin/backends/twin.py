@@ -210,7 +210,7 @@ class TwinRobot:
         self.scene: Scene = world.scene
         # Physics steps the cell without its visual-only geoms (the same dynamics to the bit);
         # observers get the full cell, whose qpos layout is the same.
-        self.model = copy.copy(self.scene.physics_model)  # own copy: its own integration step
+        self.model = copy.copy(self.scene.collision_model)  # own copy: its own integration step
         self.display_model = self.scene.model
         self._geom_names = tuple(self.model.geom(i).name for i in range(self.model.ngeom))
         self.model.opt.timestep = TWIN_TIMESTEP_S

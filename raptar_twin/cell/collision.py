@@ -105,9 +105,11 @@ class CollisionChecker:
         self.min_clearance_m = float(min_clearance_m)
         self.self_clearance_m = (min(SELF_CLEARANCE_M, self.min_clearance_m)
                                  if self_clearance_m is None else float(self_clearance_m))
-        self.model = copy.copy(scene.model)
+        # The cell's collision geometry only (no visual-only geoms: less kinematics per check);
+        # its geom ids differ from the scene model's, so names come from here.
+        self.model = copy.copy(scene.collision_model)
         m = self.model
-        names = scene.geom_names
+        self.geom_names = names = tuple(m.geom(i).name for i in range(m.ngeom))
         collidable = (m.geom_contype != 0) | (m.geom_conaffinity != 0)
         static = m.body_weldid[m.geom_bodyid] == 0
         robot = np.array([n.startswith("panda/") for n in names])
@@ -275,7 +277,7 @@ class CollisionChecker:
 
     def check(self, q_rad, clearance: bool = False, distmax_m: float = 0.2) -> CollisionReport:
         self._collide(q_rad)
-        names = self.scene.geom_names
+        names = self.geom_names
         contacts = tuple(sorted((Contact(names[a], names[b], dist)
                                  for a, b, dist in self._contacts()),
                                 key=lambda c: c.distance_m))
@@ -298,7 +300,7 @@ class CollisionChecker:
             dist = mujoco.mj_geomDistance(m, d, a, b, best, self._fromto)
             if dist < best:
                 best, best_pair = dist, (a, b)
-        names = self.scene.geom_names
+        names = self.geom_names
         return best, (None if best_pair is None else (names[best_pair[0]], names[best_pair[1]]))
 
     def clearance_m(self, q_rad, distmax_m: float = 0.2) -> float:

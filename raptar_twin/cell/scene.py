@@ -1,5 +1,6 @@
-"""MJCF assembly of the measurement cell: one model for planning (collision) and display, and
-the same cell without its visual-only geoms for physics (``Scene.physics_model``).
+"""MJCF assembly of the measurement cell: one model for display and kinematics, and
+the same cell without its visual-only geoms for physics and collision checks
+(``Scene.collision_model``).
 
 ``assets/panda/panda.xml`` plus the small fixture files in ``assets/fixtures`` are composed with
 dm_control's ``mjcf`` attachment. The rig parameters (bracket Euler offsets and translation, riser,
@@ -257,10 +258,11 @@ class Scene:
         self._T_world_dut = self.site_pose(self._data, self.dut_site)  # static: compute once
 
     @cached_property
-    def physics_model(self) -> mujoco.MjModel:
+    def collision_model(self) -> mujoco.MjModel:
         """The cell without its visual-only geoms (no contype, no conaffinity): the same bodies,
-        inertias, joints, sites and collision geoms, so the same dynamics to the bit, with less
-        kinematics per physics step. Geom ids differ from :attr:`model`'s; names do not."""
+        inertias, joints, sites and collision geoms, so the same dynamics and contacts to the
+        bit, with less kinematics per physics step or collision check (the twin and
+        ``CollisionChecker`` use it). Geom ids differ from :attr:`model`'s; names do not."""
         spec = mujoco.MjSpec.from_string(self._mjcf[0], assets=self._mjcf[1])
         for geom in list(spec.geoms):
             if geom.contype == 0 and geom.conaffinity == 0:

@@ -198,7 +198,10 @@ def test_physics_without_visual_geoms_is_the_full_cells_physics_to_the_bit():
     planner = MotionPlanner(scenario, seed=0)
     robot = TwinRobot(TwinWorld(scenario, calibration_error=NO_ERROR), SimClock(), rng=None)
     full, physics = robot.scene.model, robot.model
-    assert physics.ngeom < full.ngeom and physics.nsite == full.nsite
+    assert physics.ngeom < full.ngeom
+    # Sites keep their ids (the probe, flange and DUT frames are read by id from either model).
+    assert [physics.site(i).name for i in range(physics.nsite)] == \
+        [full.site(i).name for i in range(full.nsite)]
     collidable = (full.geom_contype != 0) | (full.geom_conaffinity != 0)
     assert [physics.geom(i).name for i in range(physics.ngeom)] == \
         [full.geom(int(i)).name for i in np.flatnonzero(collidable)]

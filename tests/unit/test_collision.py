@@ -49,7 +49,7 @@ def _horn_into_dut_q(scenario, checker):
     depth_m = (rig.sphere_centre_m[2] - fixture_top_z) + 0.005
     T_probe = probe_pose(T_centre, 0.0, 0.0, 0.0) @ make_transform(None, (0, 0, depth_m))
     free = CollisionChecker(checker.scene, 0.0,
-                            extra_allowed=[(a, b) for a in checker.scene.geom_names
+                            extra_allowed=[(a, b) for a in checker.geom_names
                                            for b in ("dut/fixture", "table/top",
                                                      "absorbers/table_sheet")
                                            if a and a != b])
@@ -121,7 +121,7 @@ def test_free_exactly_when_the_measured_gap_exceeds_the_clearance(table_scenario
 
 
 def test_allowed_pairs_are_explicit(checker):
-    names = checker.scene.geom_names
+    names = checker.geom_names
     checked = {frozenset((names[a], names[b])) for a, b in checker.pairs}
     # Tool vs link6 is checked (MuJoCo's parent filter would have hidden it) ...
     link6 = [n for n in names if n.startswith("panda/link6")]
@@ -145,7 +145,7 @@ def test_random_configurations_report_consistently(checker):
         report = checker.check(q)
         assert checker.is_free(q) == report.free
         for c in report.contacts:
-            assert c.geom_a in checker.scene.geom_names and c.geom_b in checker.scene.geom_names
+            assert c.geom_a in checker.geom_names and c.geom_b in checker.geom_names
         n_colliding += not report.free
     assert 0 < n_colliding < 200
 
