@@ -10,7 +10,10 @@
 * campaign_13_radii: the full published campaign (``scenarios/campaign_13_radii.toml``) the same
   way, target 25 s without the report.
 Each reports the simulated lab time and the lab/wall ratio, and the CPU time of this process
-(less sensitive to a loaded machine than wall time).
+(less sensitive to a loaded machine than wall time). This VM's timings wander by 10-40 % between
+identical runs, even with nothing else running, so each part runs ``--repeat`` times and its
+summary gives the fastest run (what the code costs; the rest is interference) beside the
+slowest, and judges the target on the fastest.
 
 Usage: bench_campaign.py [plan_execute] [full_run] [campaign_13_radii] [--repeat N]
 """
@@ -93,6 +96,13 @@ def main() -> None:
             else:
                 parser.error(f"unknown part {key!r}")
         result[key] = runs
+        if key != "plan_execute":
+            times = [r["no_report_s"] for r in runs]
+            target = runs[0]["target_no_report_s"]
+            result[f"{key}_summary"] = {"runs": len(times), "fastest_no_report_s": min(times),
+                                        "slowest_no_report_s": max(times),
+                                        "target_no_report_s": target,
+                                        "meets_target": min(times) <= target}
     write_result("campaign", result)
 
 

@@ -86,8 +86,9 @@ def bench_ik(scenario) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeat", type=int, default=1,
-                        help="repeat the uniform pass (a noisy machine: report each)")
+    parser.add_argument("--repeat", type=int, default=5,
+                        help="repeat the uniform pass (a noisy machine: each is kept, the fastest "
+                             "and slowest summarized)")
     args = parser.parse_args()
     scenarios = [load_scenario(SCENARIOS / f"{n}.toml") for n in TABLE_IV]
     collision = {s.name: bench_collision(s) for s in scenarios}
@@ -100,9 +101,15 @@ def main() -> None:
         "collision_checks_per_s_min": min(v["checks_per_s"] for v in collision.values()),
         "collision_target_per_s": 50_000,
         "collision_uniform_riser_scene": uniform,
-        "collision_uniform_per_s_min": {
+        # Per margin setting over the riser scenes: the fastest pass (what the code costs on
+        # this VM, whose timings wander by 10-40 %) and the slowest.
+        "collision_uniform_per_s_best": {
+            key: min(max(p[name][key]["checks_per_s"] for p in uniform) for name in uniform[0])
+            for key in UNIFORM_TARGET_PER_S},
+        "collision_uniform_per_s_worst": {
             key: min(p[name][key]["checks_per_s"] for p in uniform for name in p)
             for key in UNIFORM_TARGET_PER_S},
+        "collision_uniform_target_per_s": UNIFORM_TARGET_PER_S,
         "ik": ik,
         "ik_median_ms_worst_scenario": max(all_ik_ms),
         "ik_target_median_ms": 2.0,

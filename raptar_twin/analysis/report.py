@@ -12,17 +12,26 @@ holds more than one radius):
 - ``plots/cuts[_rXXmm].png``         E- and H-plane cuts in dB below the peak, -3 dB widths
 - ``plots/pattern3d[_rXXmm].png``    3-D view of the sampled pattern (dB below the peak)
 - ``plots/error_histogram.png``      histogram of error_db = measured - reference (all radii)
+
+``plots/figures.json`` records, per plot file, a digest of what it was drawn from (the data, the
+options, the drawing code and matplotlib's version) and of the PNG written: a later
+:func:`write_report` on the same run directory draws only the plots whose inputs changed (or
+whose file is missing or was altered) and keeps the others as they are.
 """
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import io
+import json
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import matplotlib
 import numpy as np
 from matplotlib import colormaps
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -66,6 +75,7 @@ from raptar_twin.records import (
 
 REPORT_NAME = "report.md"
 PLOTS_DIR = "plots"
+FIGURES_MANIFEST = "figures.json"  # in PLOTS_DIR: what each plot was drawn from (module doc)
 #: Status colours (colour-blind-safe-ish: green / orange / red / purple).
 STATUS_COLOURS: dict[str, str] = {"measured": "#2ca02c", "invalid": "#ff7f0e",
                                   "unreachable": "#d62728", "fault": "#9467bd"}
@@ -97,12 +107,15 @@ def fmt_rho(value: float | None) -> str:
 
 
 def fmt_num(value: float | None, digits: int = 1) -> str:
-    return "n/a" if value is None or not math.isfinite(value) else f"{value:.{digits}f}"
+    """Fixed decimals, never "-0.0" (a value a hair below zero shows as zero)."""
+    if value is None or not math.isfinite(value):
+        return "n/a"
+    return f"{round(value, digits) + 0.0:.{digits}f}"
 
 
 def fmt_deg(value: float | None) -> str:
-    """Angles: one decimal, never "-0.0" (a peak a hair off boresight is at 0.0 deg)."""
-    return fmt_num(None if value is None else round(value, 1) + 0.0)
+    """Angles: one decimal (a peak a hair off boresight is at 0.0 deg)."""
+    return fmt_num(value)
 
 
 # --------------------------------------------------------------------------------------------
@@ -786,27 +799,131 @@ def report_figures(records: Iterable[PointRecord], reference: Reference | None,
     ``maps``, ``cuts``, ``pattern3d`` per radius, then ``error_histogram``); :func:`write_report`
     saves them as PNG. ``phi_reference``: the reference of a dual-polarization scan's e_phi
     readings (by scan index), which the H-plane cut then shows."""
+    specs = _figure_specs(records, reference, metrics, cut_thetas_deg, object_effect,
+                          phi_reference)
+    return {stem: spec.draw() for stem, spec in specs.items()}
+
+
+@dataclass(frozen=True)
+class _FigureSpec:
+    """One plot: how to draw it and everything the drawing reads (for its digest)."""
+
+    draw: Callable[[], Figure]
+    inputs: tuple
+    dpi: int = _DPI
+
+
+def _figure_specs(records: Iterable[PointRecord], reference: Reference | None,
+                  metrics: ScanMetrics, cut_thetas_deg: Sequence[float] | None,
+                  object_effect: ObjectEffect | None,
+                  phi_reference: Mapping[int, float] | None) -> dict[str, _FigureSpec]:
     records = list(records)
     latest, phi_groups = _co_and_phi_groups(records)
     ref = resolve_reference(latest, reference)
     errors = errors_by_index(latest, reference)
     groups = _radius_groups(latest)
     multi = len(groups) > 1
-    figures: dict[str, Figure] = {}
+    specs: dict[str, _FigureSpec] = {}
     for radius, group in groups.items():
         sfx = _suffix(radius, multi)
-        figures[f"grid_status{sfx}"] = grid_status_figure(group, radius)
-        figures[f"polar_cuts{sfx}"] = polar_cuts_figure(group, ref, radius, cut_thetas_deg)
-        figures[f"maps{sfx}"] = maps_figure(group, ref, errors, radius)
-        figures[f"cuts{sfx}"] = cuts_figure(group, ref, radius, phi_groups.get(radius, ()),
-                                            phi_reference)
-        figures[f"pattern3d{sfx}"] = pattern3d_figure(group, ref, radius)
+        mine = {r.index for r in group}
+        g_ref = {i: v for i, v in ref.items() if i in mine}
+        g_err = {i: v for i, v in errors.items() if i in mine}
+        phis = tuple(phi_groups.get(radius, ()))
+        phi_ref = (None if phi_reference is None else
+                   {r.index: phi_reference[r.index] for r in phis if r.index in phi_reference})
+        specs[f"grid_status{sfx}"] = _FigureSpec(
+            functools.partial(grid_status_figure, group, radius), ("grid_status", group, radius))
+        specs[f"polar_cuts{sfx}"] = _FigureSpec(
+            functools.partial(polar_cuts_figure, group, g_ref, radius, cut_thetas_deg),
+            ("polar_cuts", group, g_ref, radius, cut_thetas_deg))
+        specs[f"maps{sfx}"] = _FigureSpec(
+            functools.partial(maps_figure, group, g_ref, g_err, radius),
+            ("maps", group, g_ref, g_err, radius))
+        specs[f"cuts{sfx}"] = _FigureSpec(
+            functools.partial(cuts_figure, group, g_ref, radius, phis, phi_ref),
+            ("cuts", group, g_ref, radius, phis, phi_ref))
+        specs[f"pattern3d{sfx}"] = _FigureSpec(
+            functools.partial(pattern3d_figure, group, g_ref, radius),
+            ("pattern3d", group, g_ref, radius))
         if object_effect is not None and object_effect.effect_db:
-            figures[f"rf_objects{sfx}"] = object_effect_figure(group, object_effect.effect_db,
-                                                               radius, object_effect.names)
-    figures["error_histogram"] = error_histogram_figure([errors[i] for i in sorted(errors)],
-                                                        metrics)
-    return figures
+            specs[f"rf_objects{sfx}"] = _FigureSpec(
+                functools.partial(object_effect_figure, group, object_effect.effect_db, radius,
+                                  object_effect.names),
+                ("rf_objects", group, object_effect.effect_db, radius, object_effect.names))
+    hist = [errors[i] for i in sorted(errors)]
+    specs["error_histogram"] = _FigureSpec(
+        functools.partial(error_histogram_figure, hist, metrics),
+        ("error_histogram", hist, metrics))
+    return specs
+
+
+def _canonical(value: Any) -> Any:
+    """A JSON-able form of a figure input that changes whenever the value does."""
+    if isinstance(value, PointRecord):
+        return value.to_json()
+    if isinstance(value, Mapping):
+        return [[_canonical(k), _canonical(v)] for k, v in sorted(value.items(), key=repr)]
+    if isinstance(value, (list, tuple)):
+        return [_canonical(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return [str(value.dtype), list(value.shape), hashlib.sha256(value.tobytes()).hexdigest()]
+    if value is None or isinstance(value, (str, bool, int)):
+        return value
+    return repr(value)  # floats (exact), frozen dataclasses such as the metrics
+
+
+@functools.lru_cache(maxsize=1)
+def _drawing_code_digest() -> str:
+    """The drawing code (this module and the modules whose figures or cut helpers it uses) and
+    matplotlib's version: a change to either redraws every plot."""
+    from raptar_twin.analysis import convergence, cuts
+
+    h = hashlib.sha256(matplotlib.__version__.encode())
+    for module in (__file__, cuts.__file__, convergence.__file__):
+        h.update(Path(module).read_bytes())
+    return h.hexdigest()
+
+
+def _inputs_digest(spec: _FigureSpec) -> str:
+    payload = json.dumps([_drawing_code_digest(), spec.dpi, _canonical(spec.inputs)])
+    return hashlib.sha256(payload.encode()).hexdigest()
+
+
+def _read_manifest(plots: Path) -> dict:
+    try:
+        manifest = json.loads((plots / FIGURES_MANIFEST).read_text())
+    except (OSError, ValueError):
+        return {}  # none yet, or unreadable: every plot is drawn
+    return manifest if isinstance(manifest, dict) else {}
+
+
+def _write_figures(plots: Path, specs: Mapping[str, _FigureSpec]) -> list[Path]:
+    """Save each plot whose inputs differ from the manifest's (or whose PNG is missing or not
+    the one recorded); keep the rest; rewrite the manifest."""
+    old = _read_manifest(plots)
+    manifest: dict[str, dict[str, str]] = {}
+    written = []
+    for stem, spec in specs.items():
+        path = plots / f"{stem}.png"
+        inputs = _inputs_digest(spec)
+        entry = old.get(path.name)
+        png = _file_digest(path)
+        if not (isinstance(entry, dict) and entry.get("inputs") == inputs
+                and png is not None and entry.get("png") == png):
+            _save(spec.draw(), path, dpi=spec.dpi)
+            png = _file_digest(path)
+        manifest[path.name] = {"inputs": inputs, "png": png}
+        written.append(path)
+    write_text_atomic(plots / FIGURES_MANIFEST, json.dumps(manifest, indent=1, sort_keys=True))
+    return written
+
+
+def _file_digest(path: Path) -> str | None:
+    try:
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+    except OSError:
+        return None
 
 
 def write_report(run_dir: str | Path, records: Iterable[PointRecord],
@@ -837,12 +954,13 @@ def write_report(run_dir: str | Path, records: Iterable[PointRecord],
     latest = [r for _, r in sorted(latest_by_index(records).items())]
     if completeness is None:
         completeness = check_completeness(records, range(metrics.points))
-    figures = report_figures(records, reference, metrics, cut_thetas_deg, object_effect,
-                             phi_reference)
-    written = [_save(fig, plots / f"{stem}.png") for stem, fig in figures.items()]
+    specs = _figure_specs(records, reference, metrics, cut_thetas_deg, object_effect,
+                          phi_reference)
     if convergence is not None:
-        written.append(_save(convergence_figure(convergence), plots / CONVERGENCE_PLOT,
-                             dpi=CONVERGENCE_DPI))
+        specs[Path(CONVERGENCE_PLOT).stem] = _FigureSpec(
+            functools.partial(convergence_figure, convergence), ("convergence", convergence),
+            CONVERGENCE_DPI)
+    written = _write_figures(plots, specs)
     text = render_report_md(scenario_name, metrics, completeness, meta,
                             [p.name for p in written], repeat,
                             faults=[r for r in records if r.status == "fault"],

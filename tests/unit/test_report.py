@@ -9,8 +9,10 @@ import numpy as np
 import pytest
 from matplotlib import image as mpimg
 
+from raptar_twin.analysis import report as report_module
 from raptar_twin.analysis.metrics import compute_scan_metrics, repeat_scan_mae
 from raptar_twin.analysis.report import (
+    FIGURES_MANIFEST,
     fmt_db,
     fmt_num,
     fmt_rho,
@@ -74,9 +76,10 @@ def test_write_report_produces_plots_and_metric_tables(tmp_path):
     report = write_report(tmp_path, records, ref, metrics, "4 cm / 15 deg",
                           {"seed": 1, "versions": {"numpy": np.__version__}})
     assert report == tmp_path / "report.md"
-    names = {p.name for p in (tmp_path / "plots").iterdir()}
+    names = {p.name for p in (tmp_path / "plots").glob("*.png")}
     assert names == {"grid_status.png", "polar_cuts.png", "maps.png", "cuts.png",
                      "pattern3d.png", "error_histogram.png"}
+    assert (tmp_path / "plots" / FIGURES_MANIFEST).is_file()
     for name in names:
         assert_png(tmp_path / "plots" / name)
 
@@ -149,3 +152,54 @@ def test_pure_modules_import_no_backend(module):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.strip()
     assert out == "", f"{module} pulled in {out}"
+
+
+def _pngs(run_dir):
+    return {p.name: p.read_bytes() for p in (run_dir / "plots").glob("*.png")}
+
+
+def test_report_draws_only_the_plots_whose_inputs_changed(tmp_path, monkeypatch):
+    records = scan(seed=7, radii=(0.04, 0.15))
+    ref = reference_for(records)
+    metrics = compute_scan_metrics(records, ref)
+    write_report(tmp_path, records, ref, metrics, "two radii", {})
+    first = _pngs(tmp_path)
+    drawn = []
+    real_save = report_module._save
+    monkeypatch.setattr(report_module, "_save",
+                        lambda fig, path, dpi=150: drawn.append(path.name) or real_save(fig, path, dpi))
+    # The same run again: nothing to draw, report.md still rewritten with every plot.
+    write_report(tmp_path, records, ref, metrics, "two radii again", {})
+    assert drawn == [] and _pngs(tmp_path) == first
+    text = (tmp_path / "report.md").read_text()
+    assert "two radii again" in text and all(f"(plots/{n})" in text for n in first)
+    # A new reference at the 15 cm points only: the plots drawn from it at 15 cm, and the
+    # histogram of all errors, are redrawn; the 4 cm set and both grid-status plots stay.
+    shifted = {key: v + (0.5 if key[2] == 0.15 else 0.0) for key, v in ref.items()}
+    metrics2 = compute_scan_metrics(records, shifted)
+    write_report(tmp_path, records, shifted, metrics2, "two radii", {})
+    assert set(drawn) == {"polar_cuts_r150mm.png", "maps_r150mm.png", "cuts_r150mm.png",
+                          "pattern3d_r150mm.png", "error_histogram.png"}
+    after = _pngs(tmp_path)
+    assert all(after[n] == first[n] for n in first if n not in drawn)
+    assert after["maps_r150mm.png"] != first["maps_r150mm.png"]  # (peak-normalized views may not)
+    # A deleted or altered plot file is drawn again, to the same bytes as before.
+    drawn.clear()
+    (tmp_path / "plots" / "grid_status_r40mm.png").unlink()
+    (tmp_path / "plots" / "maps_r40mm.png").write_bytes(b"edited")
+    write_report(tmp_path, records, shifted, metrics2, "two radii", {})
+    assert sorted(drawn) == ["grid_status_r40mm.png", "maps_r40mm.png"]
+    assert _pngs(tmp_path) == after
+
+
+def test_report_plots_are_the_figures_report_figures_draws(tmp_path):
+    """The kept-or-drawn bookkeeping changes no pixel: each PNG is its Figure saved."""
+    records = scan(seed=8)
+    ref = reference_for(records)
+    metrics = compute_scan_metrics(records, ref)
+    write_report(tmp_path, records, ref, metrics, "one radius", {})
+    figures = report_module.report_figures(records, ref, metrics)
+    for stem, fig in figures.items():
+        report_module._save(fig, tmp_path / f"{stem}.png")
+        assert (tmp_path / f"{stem}.png").read_bytes() == \
+            (tmp_path / "plots" / f"{stem}.png").read_bytes(), stem

@@ -251,9 +251,11 @@ def test_measurement_settings_come_from_the_scenario():
     assert s.description == scenario.description and "8 cm" in s.description
 
 
-def test_angles_never_read_minus_zero():
+def test_numbers_never_read_minus_zero():
     assert fmt_deg(-0.04) == "0.0" and fmt_deg(-0.0) == "0.0"
     assert fmt_deg(-0.06) == "-0.1" and fmt_deg(None) == "n/a"
+    assert fmt_num(-0.004, 2) == "0.00" and fmt_num(-0.0004, 3) == "0.000"
+    assert fmt_num(-0.006, 2) == "-0.01" and fmt_num(float("nan")) == "n/a"
 
 
 def test_frequencies_in_their_largest_whole_unit():
