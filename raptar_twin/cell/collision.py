@@ -345,14 +345,11 @@ class _Advance:
         # within ADVANCE_MARGIN_M and no farther one (those never bind a step: see radius()).
         m.geom_margin[collidable] = ADVANCE_MARGIN_M / 2.0
         tool, link6 = checker._tool, checker._link6
-        # Tool vs link6 (zero slack by design) goes through the q7 intervals instead: collision
-        # bits that keep MuJoCo from generating that pair at all, every other pair unchanged (a
-        # pair collides when contype of one meets conaffinity of the other); with other bits in
-        # the scene the pair is generated and ignored (infinite slack below).
-        if np.all(m.geom_contype[collidable] == 1) and np.all(m.geom_conaffinity[collidable] == 1):
-            m.geom_conaffinity[collidable] = 7
-            m.geom_contype[collidable & link6] = m.geom_conaffinity[collidable & link6] = 2
-            m.geom_contype[collidable & tool] = m.geom_conaffinity[collidable & tool] = 4
+        # Tool vs link6 (zero slack by design) goes through the q7 intervals instead: the pair is
+        # generated and ignored (infinite slack below). Collision bits that would keep MuJoCo
+        # from generating it are not an option: set on the compiled model (tool 4/4, link6 2/2,
+        # the rest 1/7), they also dropped tool vs link0, link1 and the absorbers, and link6 vs
+        # link0, even in penetration.
         self.data = mujoco.MjData(m)
         self.q_view = _qpos_view(self.data, checker._qadr)
         # Allowed extra pairs never limit the step (infinite slack).

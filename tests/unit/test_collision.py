@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import mujoco
 import numpy as np
 import pytest
@@ -308,3 +310,39 @@ def test_is_free_is_the_pairwise_threshold_rule(table_scenario, min_clearance_m)
     assert verdicts == [_free_by_pair_distances(checker, q) for q in qs]
     assert 0.2 < np.mean(verdicts[:250]) < 0.8  # both outcomes are exercised
     assert not all(verdicts[400:]) and any(verdicts[400:])  # q7 crosses the housing
+
+
+def test_the_advancement_model_reports_every_pair_the_checker_checks(table_scenario):
+    """Within its margin the wide-margin copy reports exactly the pairs the checker's own rules
+    generate (a copy with only the margins changed), tool vs link6 included: a pair it missed
+    would let an edge through that obstacle be certified."""
+    checker = CollisionChecker(nominal_scene(table_scenario.rig), 0.002)
+    adv = checker._advance or checker._build_advance()
+    plain = copy.copy(checker.model)
+    plain.geom_margin[:] = adv.model.geom_margin
+    names = checker.geom_names
+
+    def reported(m, q):
+        d = mujoco.MjData(m)
+        d.qpos[checker.scene.qpos_adr] = q
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_collision(m, d)
+        return {frozenset((names[a], names[b])) for a, b in d.contact.geom}
+
+    rng = np.random.default_rng(11)
+    lo, hi = checker.scene.q_min_rad, checker.scene.q_max_rad
+    seen = set()
+    for _ in range(200):
+        q = np.clip(HOME + rng.uniform(-1.0, 1.0, 7), lo, hi)
+        pairs = reported(adv.model, q)
+        assert pairs == reported(plain, q), q.tolist()
+        seen |= pairs
+    # The sample reaches the pairs that bit tricks had lost: the tool near the robot's base and
+    # near the absorbers, the bracket over link6.
+    tool = ("panda/horn/", "panda/mixer/", "panda/bracket/")
+
+    def has(first, second):
+        return any(any(a.startswith(first) for a in p) and any(b.startswith(second) for b in p)
+                   for p in seen)
+
+    assert has(tool, "panda/link0") and has(tool, "absorbers/") and has(tool, "panda/link6")
