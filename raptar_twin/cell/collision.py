@@ -338,18 +338,26 @@ class _Advance:
 
     def __init__(self, checker: CollisionChecker) -> None:
         m0 = checker.model
-        self.model = copy.copy(m0)
-        m = self.model
+        tool, link6 = checker._tool, checker._link6
+        # Tool vs link6 (zero slack by design) goes through the q7 intervals instead, so this
+        # copy is compiled with those body pairs excluded (the same geoms, in the same order).
+        # Collision bits set on a compiled model are not an option: tool 4/4, link6 2/2 and the
+        # rest 1/7 also dropped tool vs link0, link1 and the absorbers, and link6 vs link0, even
+        # in penetration.
+        spec = checker.scene.collision_spec()
+        bodies = lambda mask: sorted({m0.body(int(b)).name for b in m0.geom_bodyid[mask]})  # noqa: E731
+        for a in bodies(link6):
+            for b in bodies(tool):
+                spec.add_exclude(bodyname1=a, bodyname2=b)
+        self.model = m = spec.compile()
+        if m.ngeom != m0.ngeom or m.nq != m0.nq:
+            raise RuntimeError("the advancement model does not match the checker's")
         collidable = (m.geom_contype != 0) | (m.geom_conaffinity != 0)
+        m.geom_margin[:] = 0.0
+        m.geom_gap[:] = 0.0
         # A pair is reported within the sum of its geoms' margins: half each reports every pair
         # within ADVANCE_MARGIN_M and no farther one (those never bind a step: see radius()).
         m.geom_margin[collidable] = ADVANCE_MARGIN_M / 2.0
-        tool, link6 = checker._tool, checker._link6
-        # Tool vs link6 (zero slack by design) goes through the q7 intervals instead: the pair is
-        # generated and ignored (infinite slack below). Collision bits that would keep MuJoCo
-        # from generating it are not an option: set on the compiled model (tool 4/4, link6 2/2,
-        # the rest 1/7), they also dropped tool vs link0, link1 and the absorbers, and link6 vs
-        # link0, even in penetration.
         self.data = mujoco.MjData(m)
         self.q_view = _qpos_view(self.data, checker._qadr)
         # Allowed extra pairs never limit the step (infinite slack).

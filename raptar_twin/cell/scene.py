@@ -263,13 +263,18 @@ class Scene:
         inertias, joints, sites and collision geoms, so the same dynamics and contacts to the
         bit, with less kinematics per physics step or collision check (the twin and
         ``CollisionChecker`` use it). Geom ids differ from :attr:`model`'s; names do not."""
+        m = self.collision_spec().compile()
+        _compensate_gravity(m)
+        return m
+
+    def collision_spec(self) -> mujoco.MjSpec:
+        """A fresh, editable spec of :attr:`collision_model` (for variants compiled with more
+        collision rules, such as excluded body pairs)."""
         spec = mujoco.MjSpec.from_string(self._mjcf[0], assets=self._mjcf[1])
         for geom in list(spec.geoms):
             if geom.contype == 0 and geom.conaffinity == 0:
                 spec.delete(geom)
-        m = spec.compile()
-        _compensate_gravity(m)
-        return m
+        return spec
 
     @property
     def sphere_centre_m(self) -> np.ndarray:

@@ -314,8 +314,8 @@ def test_is_free_is_the_pairwise_threshold_rule(table_scenario, min_clearance_m)
 
 def test_the_advancement_model_reports_every_pair_the_checker_checks(table_scenario):
     """Within its margin the wide-margin copy reports exactly the pairs the checker's own rules
-    generate (a copy with only the margins changed), tool vs link6 included: a pair it missed
-    would let an edge through that obstacle be certified."""
+    generate (a copy with only the margins changed), but tool vs link6 (the q7 intervals' pair):
+    a pair it missed would let an edge through that obstacle be certified."""
     checker = CollisionChecker(nominal_scene(table_scenario.rig), 0.002)
     adv = checker._advance or checker._build_advance()
     plain = copy.copy(checker.model)
@@ -331,18 +331,25 @@ def test_the_advancement_model_reports_every_pair_the_checker_checks(table_scena
 
     rng = np.random.default_rng(11)
     lo, hi = checker.scene.q_min_rad, checker.scene.q_max_rad
-    seen = set()
+    tool = ("panda/horn/", "panda/mixer/", "panda/bracket/")
+
+    def tool_link6(pair) -> bool:
+        return (any(n.startswith(tool) for n in pair)
+                and any(n.startswith("panda/link6") for n in pair))
+
+    seen, skipped = set(), 0
     for _ in range(200):
         q = np.clip(HOME + rng.uniform(-1.0, 1.0, 7), lo, hi)
-        pairs = reported(adv.model, q)
-        assert pairs == reported(plain, q), q.tolist()
+        pairs, expected = reported(adv.model, q), reported(plain, q)
+        skipped += sum(map(tool_link6, expected))
+        assert pairs == {p for p in expected if not tool_link6(p)}, q.tolist()
         seen |= pairs
-    # The sample reaches the pairs that bit tricks had lost: the tool near the robot's base and
-    # near the absorbers, the bracket over link6.
-    tool = ("panda/horn/", "panda/mixer/", "panda/bracket/")
+    assert skipped > 0  # the bracket does pass over link6 in the sample
 
     def has(first, second):
         return any(any(a.startswith(first) for a in p) and any(b.startswith(second) for b in p)
                    for p in seen)
 
-    assert has(tool, "panda/link0") and has(tool, "absorbers/") and has(tool, "panda/link6")
+    # The pairs collision bits on the compiled model had lost: the tool near the robot's base
+    # and near the absorbers.
+    assert has(tool, "panda/link0") and has(tool, "absorbers/")
