@@ -806,11 +806,15 @@ def report_figures(records: Iterable[PointRecord], reference: Reference | None,
 
 @dataclass(frozen=True)
 class _FigureSpec:
-    """One plot: how to draw it and everything the drawing reads (for its digest)."""
+    """One plot: its figure function with every argument it reads (the digest is taken of the
+    function's name and those arguments, so nothing it reads can be left out of it)."""
 
-    draw: Callable[[], Figure]
-    inputs: tuple
+    draw: functools.partial
     dpi: int = _DPI
+
+    @property
+    def inputs(self) -> tuple:
+        return (self.draw.func.__name__, self.draw.args, sorted(self.draw.keywords.items()))
 
 
 def _figure_specs(records: Iterable[PointRecord], reference: Reference | None,
@@ -832,30 +836,22 @@ def _figure_specs(records: Iterable[PointRecord], reference: Reference | None,
         phis = tuple(phi_groups.get(radius, ()))
         phi_ref = (None if phi_reference is None else
                    {r.index: phi_reference[r.index] for r in phis if r.index in phi_reference})
-        specs[f"grid_status{sfx}"] = _FigureSpec(
-            functools.partial(grid_status_figure, group, radius), ("grid_status", group, radius))
-        specs[f"polar_cuts{sfx}"] = _FigureSpec(
-            functools.partial(polar_cuts_figure, group, g_ref, radius, cut_thetas_deg),
-            ("polar_cuts", group, g_ref, radius, cut_thetas_deg))
-        specs[f"maps{sfx}"] = _FigureSpec(
-            functools.partial(maps_figure, group, g_ref, g_err, radius),
-            ("maps", group, g_ref, g_err, radius))
-        specs[f"cuts{sfx}"] = _FigureSpec(
-            functools.partial(cuts_figure, group, g_ref, radius, phis, phi_ref),
-            ("cuts", group, g_ref, radius, phis, phi_ref))
-        specs[f"pattern3d{sfx}"] = _FigureSpec(
-            functools.partial(pattern3d_figure, group, g_ref, radius),
-            ("pattern3d", group, g_ref, radius))
+        specs[f"grid_status{sfx}"] = _spec(grid_status_figure, group, radius)
+        specs[f"polar_cuts{sfx}"] = _spec(polar_cuts_figure, group, g_ref, radius, cut_thetas_deg)
+        specs[f"maps{sfx}"] = _spec(maps_figure, group, g_ref, g_err, radius)
+        specs[f"cuts{sfx}"] = _spec(cuts_figure, group, g_ref, radius, phis, phi_ref)
+        specs[f"pattern3d{sfx}"] = _spec(pattern3d_figure, group, g_ref, radius)
         if object_effect is not None and object_effect.effect_db:
-            specs[f"rf_objects{sfx}"] = _FigureSpec(
-                functools.partial(object_effect_figure, group, object_effect.effect_db, radius,
-                                  object_effect.names),
-                ("rf_objects", group, object_effect.effect_db, radius, object_effect.names))
-    hist = [errors[i] for i in sorted(errors)]
-    specs["error_histogram"] = _FigureSpec(
-        functools.partial(error_histogram_figure, hist, metrics),
-        ("error_histogram", hist, metrics))
+            specs[f"rf_objects{sfx}"] = _spec(object_effect_figure, group,
+                                              object_effect.effect_db, radius,
+                                              object_effect.names)
+    specs["error_histogram"] = _spec(error_histogram_figure,
+                                     [errors[i] for i in sorted(errors)], metrics)
     return specs
+
+
+def _spec(figure: Callable[..., Figure], *args: Any, dpi: int = _DPI) -> _FigureSpec:
+    return _FigureSpec(functools.partial(figure, *args), dpi)
 
 
 def _canonical(value: Any) -> Any:
@@ -957,9 +953,8 @@ def write_report(run_dir: str | Path, records: Iterable[PointRecord],
     specs = _figure_specs(records, reference, metrics, cut_thetas_deg, object_effect,
                           phi_reference)
     if convergence is not None:
-        specs[Path(CONVERGENCE_PLOT).stem] = _FigureSpec(
-            functools.partial(convergence_figure, convergence), ("convergence", convergence),
-            CONVERGENCE_DPI)
+        specs[Path(CONVERGENCE_PLOT).stem] = _spec(convergence_figure, convergence,
+                                                   dpi=CONVERGENCE_DPI)
     written = _write_figures(plots, specs)
     text = render_report_md(scenario_name, metrics, completeness, meta,
                             [p.name for p in written], repeat,
