@@ -109,7 +109,7 @@ class CollisionChecker:
         # its geom ids differ from the scene model's, so names come from here.
         self.model = copy.copy(scene.collision_model)
         m = self.model
-        self.geom_names = names = tuple(m.geom(i).name for i in range(m.ngeom))
+        self.geom_names = names = scene.collision_geom_names
         collidable = (m.geom_contype != 0) | (m.geom_conaffinity != 0)
         static = m.body_weldid[m.geom_bodyid] == 0
         robot = np.array([n.startswith("panda/") for n in names])
@@ -345,9 +345,10 @@ class _Advance:
         # rest 1/7 also dropped tool vs link0, link1 and the absorbers, and link6 vs link0, even
         # in penetration.
         spec = checker.scene.collision_spec()
-        bodies = lambda mask: sorted({m0.body(int(b)).name for b in m0.geom_bodyid[mask]})  # noqa: E731
-        for a in bodies(link6):
-            for b in bodies(tool):
+        link6_bodies, tool_bodies = ({m0.body(int(b)).name for b in m0.geom_bodyid[mask]}
+                                     for mask in (link6, tool))
+        for a in sorted(link6_bodies):
+            for b in sorted(tool_bodies):
                 spec.add_exclude(bodyname1=a, bodyname2=b)
         self.model = m = spec.compile()
         if m.ngeom != m0.ngeom or m.nq != m0.nq:

@@ -241,8 +241,8 @@ class Scene:
         root = build_mjcf(config)
         self.config = config
         self._mjcf = (root.to_xml_string(), root.get_assets())
-        self.model = _compiled(*self._mjcf)
-        m = self.model
+        self.model = m = mujoco.MjModel.from_xml_string(*self._mjcf)
+        _compensate_gravity(m)
         self.T_offset = np.array(config.T_offset)
         self.joint_ids = np.array([m.joint(f"panda/joint{i + 1}").id for i in range(N_JOINTS)])
         self.qpos_adr = m.jnt_qposadr[self.joint_ids].copy()
@@ -266,6 +266,12 @@ class Scene:
         m = self.collision_spec().compile()
         _compensate_gravity(m)
         return m
+
+    @cached_property
+    def collision_geom_names(self) -> tuple[str, ...]:
+        """Geom names of :attr:`collision_model`, by its geom ids."""
+        m = self.collision_model
+        return tuple(m.geom(i).name for i in range(m.ngeom))
 
     def collision_spec(self) -> mujoco.MjSpec:
         """A fresh, editable spec of :attr:`collision_model` (for variants compiled with more
@@ -296,12 +302,6 @@ class Scene:
 
     def flange_from_probe(self, T_world_probe: np.ndarray) -> np.ndarray:
         return T_world_probe @ invert(self.T_offset)
-
-
-def _compiled(xml: str, assets: dict) -> mujoco.MjModel:
-    m = mujoco.MjModel.from_xml_string(xml, assets)
-    _compensate_gravity(m)
-    return m
 
 
 def _compensate_gravity(m: mujoco.MjModel) -> None:
