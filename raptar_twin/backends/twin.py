@@ -212,7 +212,6 @@ class TwinRobot:
         # observers get the full cell, whose qpos layout is the same.
         self.model = copy.copy(self.scene.collision_model)  # own copy: its own integration step
         self.display_model = self.scene.model
-        self._geom_names = tuple(self.model.geom(i).name for i in range(self.model.ngeom))
         self.model.opt.timestep = TWIN_TIMESTEP_S
         self.data = mujoco.MjData(self.model)
         self.clock = clock
@@ -315,9 +314,7 @@ class TwinRobot:
         q_log, dq_log = state[:, self._q_cols], state[:, self._dq_cols]
         if self._state_listeners:
             self._replay_to_listeners(t0, q_log, n if contact_step is None else contact_step)
-        if contact_step is not None:
-            self._step_into_contact(ref, state, contact_step)
-            self._on_contact(contact_step * self.dt_s)
+        self._stop_at_contact(ref, state, contact_step)
         self.clock.sleep(n * self.dt_s)
         self._placement = self._draw_placement()
         margin = np.minimum(q_log - self.scene.q_min_rad, self.scene.q_max_rad - q_log)
@@ -341,13 +338,17 @@ class TwinRobot:
         hit = np.flatnonzero(found[0, :, self._contact_col])
         return state[0], (int(hit[0]) if hit.size else None)
 
-    def _step_into_contact(self, ref: np.ndarray, state: np.ndarray, k: int) -> None:
-        """Back to the state before step ``k`` and step it again, so the data holds the
-        contacts that step found (the rolled-out data has gone on past them)."""
+    def _stop_at_contact(self, ref: np.ndarray, state: np.ndarray, k: int | None) -> None:
+        """With a contact at step ``k`` of a roll-out: back to the state before that step, step
+        it again so the data holds the contacts it found (the rolled-out data has gone on past
+        them), and fault naming them."""
+        if k is None:
+            return
         m, d = self.model, self.data
         mujoco.mj_setState(m, d, self._state0 if k == 0 else state[k - 1], _FULL_STATE)
         d.ctrl[:] = ref[k]
         mujoco.mj_step(m, d)
+        self._on_contact(k * self.dt_s)
 
     def _replay_to_listeners(self, t0: float, q_log: np.ndarray, n_steps: int) -> None:
         """The state listeners' cadence (every ``LISTENER_EVERY_S`` and the last step) over the
@@ -359,12 +360,8 @@ class TwinRobot:
                 self._notify(t0 + (k + 1) * self.dt_s, q_log[k])
 
     def _run_until_reflex(self, ref: np.ndarray, t0: float, fault: tuple[str, str, float]) -> None:
-        m, d = self.model, self.data
-        for k in range(len(ref)):
-            d.ctrl[:] = ref[k]
-            mujoco.mj_step(m, d)
-            if d.ncon:
-                self._on_contact(k * self.dt_s)
+        if len(ref):
+            self._stop_at_contact(ref, *self._roll_out(ref))
         self.clock.sleep(len(ref) * self.dt_s)
         self._hold_here()
         self._notify(t0 + len(ref) * self.dt_s)
@@ -391,7 +388,7 @@ class TwinRobot:
         return self.rng.normal(0.0, sigma, len(self._qadr))
 
     def _on_contact(self, t_s: float) -> None:
-        d, names = self.data, self._geom_names
+        d, names = self.data, self.scene.collision_geom_names
         worst = min(range(d.ncon), key=lambda i: d.contact[i].dist)
         c = d.contact[worst]
         a, b = names[c.geom1], names[c.geom2]
