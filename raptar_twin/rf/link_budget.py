@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
@@ -84,6 +84,24 @@ class LinkBudget:
     chain_error_db: float = 0.0  # as-built chain level error (RfConfig.chain_level_error_db)
 
 
+class _DirectPath(NamedTuple):
+    """The direct path of one probe/DUT pose pair (what ``link_budget`` builds the rest on)."""
+
+    R_probe: np.ndarray
+    p_probe_m: np.ndarray
+    R_dut: np.ndarray
+    p_dut_m: np.ndarray
+    range_m: float
+    angles_rad: tuple  # (theta_dut, phi_dut, theta_probe, phi_probe)
+    gain_dut_dbi: float
+    gain_probe_dbi: float
+    copol_cos: float  # co-polar cosine of the two polarization vectors
+    coupling: complex  # the direct path's complex coupling (``_coupling``)
+    free_space_db: float
+    polarization_db: float
+    power_dbm: float
+
+
 class SecondarySource(Protocol):
     """A scatterer near the DUT that re-radiates part of the DUT's field (``rf.installation``).
 
@@ -134,7 +152,7 @@ class RfModel:
         c = float(np.clip(e_dut @ e_probe, -1.0, 1.0))
         return (th_d, ph_d, th_p, ph_p), g_d, g_p, c
 
-    def _direct(self, T_world_probe: np.ndarray, T_world_dut: np.ndarray):
+    def _direct(self, T_world_probe: np.ndarray, T_world_dut: np.ndarray) -> _DirectPath:
         """The direct path: poses split, range, ray angles and gains, coupling, and its power."""
         cfg = self.config
         R_p, p_p = _split(T_world_probe)
@@ -149,8 +167,8 @@ class RfModel:
         pol_db = 10.0 * math.log10(c * c + self._xpd * (1.0 - c * c))
         losses_db = cfg.mixer_conversion_loss_db + cfg.cable_loss_db
         direct_dbm = cfg.tx_power_dbm + g_d + g_p + free_space_db + pol_db - losses_db
-        return (R_p, p_p, R_d, p_d, r, angles, g_d, g_p, c, c0, free_space_db, pol_db,
-                direct_dbm)
+        return _DirectPath(R_p, p_p, R_d, p_d, r, angles, g_d, g_p, c, c0, free_space_db, pol_db,
+                           direct_dbm)
 
     def link_budget(self, T_world_probe: np.ndarray, T_world_dut: np.ndarray) -> LinkBudget:
         cfg = self.config
@@ -238,7 +256,7 @@ class RfModel:
     def free_space_power_dbm(self, T_world_probe: np.ndarray, T_world_dut: np.ndarray) -> float:
         """Direct path only: the idealized free-space reference (no multipath, no noise), the
         same number as ``link_budget(...).direct_power_dbm`` without the multipath paths."""
-        return self._direct(T_world_probe, T_world_dut)[-1]
+        return self._direct(T_world_probe, T_world_dut).power_dbm
 
     def received_power_dbm(self, T_world_probe: np.ndarray, T_world_dut: np.ndarray,
                            rng: np.random.Generator | None = None, rbw_hz: float = DEFAULT_RBW_HZ) -> float:
