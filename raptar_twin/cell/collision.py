@@ -44,7 +44,9 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from raptar_twin.cell.levers import geom_levers
 from raptar_twin.cell.scene import Scene
+from raptar_twin.cell.wrist_map import BLOCKED, FREE, UNSURE, wrist_map
 
 SELF_CLEARANCE_M = 0.001  # link-link (and tool vs links 0-5) margin, see the module doc
 # Conservative advancement (module doc): pairs farther apart than this are not reported, so their
@@ -142,6 +144,9 @@ class CollisionChecker:
         self._fromto = np.zeros(6)
         self._tool, self._link6 = tool, link6
         self._advance = None  # built on the first certify_edge (most checkers never need it)
+        # The wrist map and a model without its pairs, set up on the first is_free.
+        self._wrist_verdict = self._set_up_wrist
+        self._wrist_model = self._wrist_data = self._wrist_q_view = None
 
     def _checked_pairs(self) -> tuple[tuple[int, int], ...]:
         """Geom pairs MuJoCo's filters let through (mirrors mj_collision's rules)."""
@@ -185,8 +190,14 @@ class CollisionChecker:
     def is_free(self, q_rad) -> bool:
         """True when every checked pair is farther apart than its threshold (module doc)."""
         # The planner's inner loop: every Python call here costs a visible share of the check.
-        m, d = self.model, self.data
-        self._q_view[:] = q_rad
+        verdict = self._wrist_verdict(q_rad)
+        if verdict == BLOCKED:
+            return False
+        if verdict == FREE:  # the wrist's pairs are apart: MuJoCo checks the others
+            m, d, q_view = self._wrist_model, self._wrist_data, self._wrist_q_view
+        else:
+            m, d, q_view = self.model, self.data, self._q_view
+        q_view[:] = q_rad
         mujoco.mj_kinematics(m, d)
         mujoco.mj_collision(m, d)
         n = d.ncon
@@ -200,6 +211,21 @@ class CollisionChecker:
             return False
         geom = contact.geom
         return not (dist < self._threshold[geom[:, 0], geom[:, 1]]).any()
+
+    def _set_up_wrist(self, q_rad) -> int:
+        """First is_free: the scene's wrist map for these thresholds, and this checker's copy of
+        the model without the wrist's pairs (the same margins); UNSURE for good without a map."""
+        wrist = wrist_map(self)
+        if wrist is None:
+            self._wrist_verdict = _always_unsure
+            return UNSURE
+        m = copy.copy(self.scene.collision_model_excluding(wrist.body_pairs))
+        m.geom_margin[:] = self.model.geom_margin
+        m.geom_gap[:] = self.model.geom_gap
+        self._wrist_model, self._wrist_data = m, mujoco.MjData(m)
+        self._wrist_q_view = _qpos_view(self._wrist_data, self._qadr)
+        self._wrist_verdict = wrist.verdict
+        return wrist.verdict(q_rad)
 
     # ---- whole edges: conservative advancement -------------------------------------------
 
@@ -313,6 +339,10 @@ class CollisionChecker:
         return self.min_distance(distmax_m, self.environment_pairs)[0]
 
 
+def _always_unsure(q_rad) -> int:
+    return UNSURE
+
+
 def _qpos_view(data: mujoco.MjData, adr: np.ndarray) -> np.ndarray:
     """The arm's qpos entries as a live view when contiguous (the compiled cell), else a
     writable stand-in that copies through on assignment."""
@@ -344,15 +374,10 @@ class _Advance:
         # Collision bits set on a compiled model are not an option: tool 4/4, link6 2/2 and the
         # rest 1/7 also dropped tool vs link0, link1 and the absorbers, and link6 vs link0, even
         # in penetration.
-        spec = checker.scene.collision_spec()
         link6_bodies, tool_bodies = ({m0.body(int(b)).name for b in m0.geom_bodyid[mask]}
                                      for mask in (link6, tool))
-        for a in sorted(link6_bodies):
-            for b in sorted(tool_bodies):
-                spec.add_exclude(bodyname1=a, bodyname2=b)
-        self.model = m = spec.compile()
-        if m.ngeom != m0.ngeom or m.nq != m0.nq:
-            raise RuntimeError("the advancement model does not match the checker's")
+        self.model = m = copy.copy(checker.scene.collision_model_excluding(
+            [(a, b) for a in link6_bodies for b in tool_bodies]))
         collidable = (m.geom_contype != 0) | (m.geom_conaffinity != 0)
         m.geom_margin[:] = 0.0
         m.geom_gap[:] = 0.0
@@ -370,7 +395,7 @@ class _Advance:
         self.threshold = thr
         finite = np.isfinite(thr)
         self.max_threshold = float(np.max(thr[finite])) if finite.any() else 0.0
-        self.lever, chain_len = _geom_levers(m, checker.scene.joint_ids)
+        self.lever, chain_len = geom_levers(m, checker.scene.joint_ids)
         # A link pair's relative motion: only the joints the distal geom has beyond the proximal
         # geom's chain (a serial arm: chains are prefixes of one another).
         n_joints = self.lever.shape[1]
@@ -397,38 +422,6 @@ class _Advance:
         lo, hi = min(q7_a, q7_b), max(q7_a, q7_b)
         b = self.q7_blocked
         return not np.any((b[:, 0] <= hi) & (b[:, 1] >= lo))
-
-
-def _geom_levers(m: mujoco.MjModel, joint_ids) -> tuple[np.ndarray, np.ndarray]:
-    """(ngeom, 7) upper bounds of the distance from joint k's axis to any point of each geom,
-    over every configuration, and the number of arm joints each geom's body sits behind.
-
-    Joint k's anchor and joint k+1's anchor are fixed in link k, so the anchor-to-anchor lengths
-    are constants; the distance from axis k to a point is at most the distance to anchor k, at
-    most the sum of those lengths down the chain, plus anchor-to-geom-centre, plus the geom's
-    bounding radius."""
-    d = mujoco.MjData(m)
-    mujoco.mj_kinematics(m, d)
-    joint_ids = [int(j) for j in joint_ids]
-    anchors = d.xanchor[joint_ids]
-    seg = np.linalg.norm(np.diff(anchors, axis=0), axis=1)  # anchor k -> anchor k+1
-    index = {j: k for k, j in enumerate(joint_ids)}
-    lever = np.zeros((m.ngeom, len(joint_ids)))
-    chain_len = np.zeros(m.ngeom, dtype=int)
-    for g in range(m.ngeom):
-        body, last = int(m.geom_bodyid[g]), -1
-        while body != 0:
-            for j in range(m.body_jntadr[body], m.body_jntadr[body] + m.body_jntnum[body]):
-                if j in index:
-                    last = max(last, index[j])
-            body = int(m.body_parentid[body])
-        if last < 0:
-            continue  # static
-        chain_len[g] = last + 1
-        tail = float(np.linalg.norm(d.geom_xpos[g] - anchors[last])) + float(m.geom_rbound[g])
-        for k in range(last + 1):
-            lever[g, k] = float(seg[k:last].sum()) + tail
-    return lever, chain_len
 
 
 def _tool_link6_blocked(checker: CollisionChecker, tool, link6, lever_m: float, q7_lo: float,

@@ -273,6 +273,24 @@ class Scene:
         m = self.collision_model
         return tuple(m.geom(i).name for i in range(m.ngeom))
 
+    def collision_model_excluding(self, body_pairs) -> mujoco.MjModel:
+        """:attr:`collision_model` compiled with these body pairs (names) excluded from
+        collision as well: the same geoms in the same order (compiled once per set of pairs;
+        copy it before changing it)."""
+        key = tuple(sorted(tuple(sorted(pair)) for pair in body_pairs))
+        cache = self.__dict__.setdefault("_excluding", {})
+        if key not in cache:
+            spec = self.collision_spec()
+            for a, b in key:
+                spec.add_exclude(bodyname1=a, bodyname2=b)
+            m = spec.compile()
+            _compensate_gravity(m)
+            base = self.collision_model
+            if m.ngeom != base.ngeom or m.nq != base.nq:
+                raise RuntimeError("a collision model with excluded pairs lost geoms or joints")
+            cache[key] = m
+        return cache[key]
+
     def collision_spec(self) -> mujoco.MjSpec:
         """A fresh, editable spec of :attr:`collision_model` (for variants compiled with more
         collision rules, such as excluded body pairs)."""
