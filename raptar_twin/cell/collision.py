@@ -146,7 +146,7 @@ class CollisionChecker:
         self._advance = None  # built on the first certify_edge (most checkers never need it)
         # The wrist map and a model without its pairs, set up on the first is_free.
         self._wrist_verdict = self._set_up_wrist
-        self._wrist_model = self._wrist_data = self._wrist_q_view = None
+        self._wrist = self._wrist_model = self._wrist_data = self._wrist_q_view = None
 
     def _checked_pairs(self) -> tuple[tuple[int, int], ...]:
         """Geom pairs MuJoCo's filters let through (mirrors mj_collision's rules)."""
@@ -224,7 +224,7 @@ class CollisionChecker:
         m.geom_gap[:] = self.model.geom_gap
         self._wrist_model, self._wrist_data = m, mujoco.MjData(m)
         self._wrist_q_view = _qpos_view(self._wrist_data, self._qadr)
-        self._wrist_verdict = wrist.verdict
+        self._wrist, self._wrist_verdict = wrist, wrist.verdict
         return wrist.verdict(q_rad)
 
     # ---- whole edges: conservative advancement -------------------------------------------
@@ -236,8 +236,14 @@ class CollisionChecker:
         undecided within the check budget (grazing pairs), see the module doc."""
         adv = self._advance or self._build_advance()
         q_a = np.asarray(q_a, dtype=float)
-        dq = np.asarray(q_b, dtype=float) - q_a
-        if not adv.q7_span_free(q_a[6], q_a[6] + dq[6]):
+        q_b = np.asarray(q_b, dtype=float)
+        dq = q_b - q_a
+        if self._wrist_verdict == self._set_up_wrist:
+            self._set_up_wrist(q_a)
+        # The wrist map certifies the wrist's pairs over the whole edge when its (q6, q7) span
+        # lies in FREE cells: then the advancement leaves them out (fewer close pairs).
+        wrist_free = self._wrist is not None and self._wrist.span_free(q_a, q_b)
+        if not wrist_free and not adv.q7_span_free(q_a[6], q_b[6]):
             return False
         abs_dq = np.abs(dq)
         rate_any = float(np.max(adv.lever @ abs_dq))  # fastest point of any geom, m per unit t
@@ -275,7 +281,8 @@ class CollisionChecker:
             for t in ADVANCE_PRECHECK_T:
                 if not self.is_free(q_a + t * dq):
                     return False
-        m, d, q_view = adv.model, adv.data, adv.q_view
+        m, d, q_view = (adv.without_wrist(self) if wrist_free
+                        else (adv.model, adv.data, adv.q_view))
         t, r = 0.0, radius(0.0)
         checks = 1
         while r is not None and t + r < 1.0:
@@ -386,6 +393,7 @@ class _Advance:
         m.geom_margin[collidable] = ADVANCE_MARGIN_M / 2.0
         self.data = mujoco.MjData(m)
         self.q_view = _qpos_view(self.data, checker._qadr)
+        self._without_wrist = None
         # Allowed extra pairs never limit the step (infinite slack).
         thr = checker._threshold.copy()
         for pair in checker._extra_allowed:
@@ -416,6 +424,16 @@ class _Advance:
                                                float(checker.scene.q_max_rad[6]))
                            if tool.any() and link6.any() and tool_lever > 0.0
                            else np.zeros((0, 2)))
+
+    def without_wrist(self, checker: CollisionChecker):
+        """(model, data, qpos view): this model with the wrist map's pairs excluded as well."""
+        if self._without_wrist is None:
+            m = copy.copy(checker.scene.collision_model_excluding(checker._wrist.body_pairs))
+            m.geom_margin[:] = self.model.geom_margin
+            m.geom_gap[:] = 0.0
+            d = mujoco.MjData(m)
+            self._without_wrist = (m, d, _qpos_view(d, checker._qadr))
+        return self._without_wrist
 
     def q7_span_free(self, q7_a: float, q7_b: float) -> bool:
         """No q7 between the two (inclusive) where tool vs link6 may touch."""

@@ -76,6 +76,17 @@ class Grid:
             code = self.codes[i * self.n7 + j]
         return code
 
+    def box_free(self, i0: int, i1: int, j0: int, j1: int) -> bool:
+        """Every cell of rows i0..i1 and columns j0..j1 (inclusive, inside the grid) is FREE;
+        unfilled coarse cells among them are filled first."""
+        n7, top6, top7 = self.n7, self._top6, self._top7
+        for i in range(i0 - i0 % top6, i1 + 1, top6):
+            for j in range(j0 - j0 % top7, j1 + 1, top7):
+                if self.codes[i * n7 + j] == _UNFILLED:
+                    self._fill(i, j)
+        codes = self.codes
+        return all(max(codes[r * n7 + j0:r * n7 + j1 + 1]) == FREE for r in range(i0, i1 + 1))
+
     def filled_fraction(self) -> float:
         return 1.0 - self.codes.count(_UNFILLED) / len(self.codes)
 
@@ -119,34 +130,54 @@ class WristMap:
                  body_pairs: tuple[tuple[str, str], ...]) -> None:
         self.tool_link6, self.link5 = tool_link6, link5
         self.body_pairs = body_pairs  # what it decides, as body-name pairs
-        # The checker's inner loop reads both grids here at once (one call, plain floats).
         if tool_link6.q7_lo_rad != link5.q7_lo_rad:
             raise ValueError("the wrist grids must start at the same q7")
-        self._lo6, self._lo7 = link5.q6_lo_rad, link5.q7_lo_rad
-        self._inv6, self._inv7 = 1.0 / link5.cell6_rad, 1.0 / tool_link6.cell7_rad
-        self._ratio7 = round(link5.cell7_rad / tool_link6.cell7_rad)
-        self._n6 = link5.n6
-        self._n7 = min(tool_link6.n7, link5.n7 * self._ratio7)
-        self._n7_link5 = link5.n7
-        self._a, self._b = tool_link6.codes, link5.codes
+        self.verdict = self._verdict_function()
 
-    def verdict(self, q_rad) -> int:
-        """``FREE`` / ``BLOCKED`` / ``UNSURE`` for a configuration (only q6 and q7 matter)."""
-        x = (float(q_rad[5]) - self._lo6) * self._inv6
-        y = (float(q_rad[6]) - self._lo7) * self._inv7
-        if not (0.0 <= x < self._n6 and 0.0 <= y < self._n7):
-            return UNSURE
-        j = int(y)
-        a = self._a[j]
-        if a == _UNFILLED:
-            a = self.tool_link6.verdict(0.0, float(q_rad[6]))
-        if a == BLOCKED:
-            return BLOCKED
-        k = int(x) * self._n7_link5 + j // self._ratio7
-        b = self._b[k]
-        if b == _UNFILLED:
-            b = self.link5.verdict(float(q_rad[5]), float(q_rad[6]))
-        return b if b == BLOCKED else max(a, b)
+    def _verdict_function(self):
+        """``verdict(q_rad) -> FREE / BLOCKED / UNSURE`` (only q6 and q7 matter). The checker's
+        inner loop: one call reads both grids, with every constant a local of the closure."""
+        a_grid, b_grid = self.tool_link6, self.link5
+        a_codes, b_codes = a_grid.codes, b_grid.codes
+        lo6, lo7 = b_grid.q6_lo_rad, b_grid.q7_lo_rad
+        inv6, inv7 = 1.0 / b_grid.cell6_rad, 1.0 / a_grid.cell7_rad
+        ratio7 = round(b_grid.cell7_rad / a_grid.cell7_rad)  # fine q7 cells per coarse one
+        n6, n7, b_n7 = b_grid.n6, min(a_grid.n7, b_grid.n7 * ratio7), b_grid.n7
+
+        def verdict(q_rad) -> int:
+            try:
+                q6, q7 = q_rad.item(5), q_rad.item(6)
+            except AttributeError:  # a sequence, not an array
+                q6, q7 = float(q_rad[5]), float(q_rad[6])
+            x = (q6 - lo6) * inv6
+            y = (q7 - lo7) * inv7
+            if not (0.0 <= x < n6 and 0.0 <= y < n7):
+                return UNSURE
+            j = int(y)
+            a = a_codes[j]
+            if a == _UNFILLED:
+                a = a_grid.verdict(0.0, q7)
+            if a == BLOCKED:
+                return BLOCKED
+            b = b_codes[int(x) * b_n7 + j // ratio7]
+            if b == _UNFILLED:
+                b = b_grid.verdict(q6, q7)
+            return b if b == BLOCKED else max(a, b)
+
+        return verdict
+
+    def span_free(self, q_a, q_b) -> bool:
+        """Every configuration of the straight edge q_a -> q_b keeps the wrist's pairs beyond
+        their thresholds: the cells of the box its (q6, q7) span covers are all FREE."""
+        a, b = self.tool_link6, self.link5
+        x0, x1 = sorted(((float(q[Q6]) - b.q6_lo_rad) / b.cell6_rad for q in (q_a, q_b)))
+        y0, y1 = sorted(((float(q[Q7]) - a.q7_lo_rad) / a.cell7_rad for q in (q_a, q_b)))
+        ratio7 = round(b.cell7_rad / a.cell7_rad)
+        if not (0.0 <= x0 and x1 < b.n6 and 0.0 <= y0 and y1 < min(a.n7, b.n7 * ratio7)):
+            return False
+        j0, j1 = int(y0), int(y1)
+        return (a.box_free(0, 0, j0, j1)
+                and b.box_free(int(x0), int(x1), j0 // ratio7, j1 // ratio7))
 
     def fill_all(self) -> None:
         self.tool_link6.fill_all()
