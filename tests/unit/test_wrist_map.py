@@ -158,3 +158,27 @@ def test_allowed_extra_pairs_turn_the_map_off(scenario):
     assert wm.wrist_map(checker) is None
     assert checker.is_free(HOME)
     assert checker._wrist_model is None
+
+
+def test_an_edge_whose_span_is_free_keeps_the_wrist_pairs_apart(scenario):
+    """``span_free`` lets the certifier leave the wrist's pairs out of a whole edge: every state
+    of such an edge, densely sampled, keeps them beyond their thresholds by exact distance."""
+    checker = CollisionChecker(nominal_scene(scenario.rig), 0.002)
+    wrist = wm.wrist_map(checker)
+    rng = np.random.default_rng(4)
+    lo, hi = PROFILE.q_min_rad, PROFILE.q_max_rad
+    free_edges = refused = 0
+    for _ in range(300):
+        q_a = rng.uniform(lo, hi)
+        q_b = np.clip(q_a + rng.uniform(-0.4, 0.4, 7), lo, hi)
+        if not wrist.span_free(q_a, q_b):
+            refused += 1
+            continue
+        free_edges += 1
+        for t in np.linspace(0.0, 1.0, 41):
+            assert _wrist_free_exactly(checker, q_a + t * (q_b - q_a))
+    assert free_edges > 50 and refused > 50
+    # An edge whose end is blocked is never free.
+    q_blocked = next(q for q in rng.uniform(lo, hi, (200, 7))
+                     if wrist.verdict(q) == wm.BLOCKED)
+    assert not wrist.span_free(HOME, q_blocked)
