@@ -29,6 +29,12 @@ Three queries:
   the threshold make the steps shrink, and past a check budget the result is None (undecided)
   and the caller falls back to its discrete check.
 
+Both queries first ask the scene's wrist map (:mod:`raptar_twin.cell.wrist_map`) about the pairs
+among link5, link6, link7 and the tool, whose relative pose depends on q6 and q7 alone: a
+configuration in a BLOCKED cell is not free without asking MuJoCo, one in a FREE cell is checked
+on a model copy without those body pairs, and an edge whose (q6, q7) box is all FREE cells is
+advanced on such a copy (no q7 intervals needed); anything else goes the plain way.
+
 Allowed pairs (never checked): adjacent links (MJCF excludes in ``scene.py``), geoms welded to
 the same body (the bracket, mixer and horn ride on the flange, welded to link7), and static
 fixtures among themselves. ``extra_allowed`` adds more by geom name.

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import copy
 import math
+import threading
 import weakref
 
 import mujoco
@@ -63,6 +64,8 @@ class Grid:
         self.n6, self.n7 = coarse6 * self._top6, coarse7 * top
         self.codes = bytearray([_UNFILLED]) * (self.n6 * self.n7)
         self._classifier = classifier
+        # Checkers in several threads may share a map; its classifier has one MjData.
+        self._fill_lock = threading.Lock()
 
     def verdict(self, q6_rad: float, q7_rad: float) -> int:
         x = (q6_rad - self.q6_lo_rad) / self.cell6_rad
@@ -102,6 +105,11 @@ class Grid:
         return self.codes.count(code) / filled if filled else 0.0
 
     def _fill(self, i0: int, j0: int) -> None:
+        with self._fill_lock:
+            if self.codes[i0 * self.n7 + j0] == _UNFILLED:  # not filled by another thread
+                self._refine(i0, j0)
+
+    def _refine(self, i0: int, j0: int) -> None:
         cells, size6, size7 = [(i0, j0)], self._top6, self._top7
         classify = self._classifier.classify
         while cells:
