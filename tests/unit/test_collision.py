@@ -17,6 +17,7 @@ from raptar_twin.scenario.grid import sphere_centre_transform
 from raptar_twin.scenario.spec import HOME_Q_RAD, IKSpec, load_scenario
 
 from ..conftest import scenario_path
+from .collision_rules import free_by_pair_distances, reported_pairs
 
 HOME = np.array(HOME_Q_RAD)
 
@@ -281,20 +282,6 @@ def test_tool_vs_link6_blocks_the_joint7_range_where_they_touch(checker):
     assert checker.certify_edge(q_a, q_b) is False
 
 
-def _free_by_pair_distances(checker: CollisionChecker, q) -> bool:
-    """The checker's rule from first principles: every checked pair at least its threshold apart
-    (exact distances, mj_geomDistance), whatever MuJoCo's contact generation does."""
-    m, d = checker.model, checker.data
-    d.qpos[checker.scene.qpos_adr] = q
-    mujoco.mj_kinematics(m, d)
-    fromto = np.zeros(6)
-    for a, b in checker.pairs:
-        threshold = checker._threshold[a, b]
-        if mujoco.mj_geomDistance(m, d, a, b, threshold + 0.01, fromto) < threshold:
-            return False
-    return True
-
-
 @pytest.mark.parametrize("min_clearance_m", [0.0, 0.002])
 def test_is_free_is_the_pairwise_threshold_rule(table_scenario, min_clearance_m):
     """Uniform configurations, near home, and q7 swept at home (the bracket passes over the
@@ -307,7 +294,7 @@ def test_is_free_is_the_pairwise_threshold_rule(table_scenario, min_clearance_m)
     for q7 in np.linspace(prof.q_min_rad[6], prof.q_max_rad[6], 150):
         qs.append(np.r_[HOME[:6], q7])
     verdicts = [checker.is_free(q) for q in qs]
-    assert verdicts == [_free_by_pair_distances(checker, q) for q in qs]
+    assert verdicts == [free_by_pair_distances(checker, q) for q in qs]
     assert 0.2 < np.mean(verdicts[:250]) < 0.8  # both outcomes are exercised
     assert not all(verdicts[400:]) and any(verdicts[400:])  # q7 crosses the housing
 
@@ -320,14 +307,6 @@ def test_the_advancement_model_reports_every_pair_the_checker_checks(table_scena
     adv = checker._advance or checker._build_advance()
     plain = copy.copy(checker.model)
     plain.geom_margin[:] = adv.model.geom_margin
-    names = checker.geom_names
-
-    def reported(m, q):
-        d = mujoco.MjData(m)
-        d.qpos[checker.scene.qpos_adr] = q
-        mujoco.mj_kinematics(m, d)
-        mujoco.mj_collision(m, d)
-        return {frozenset((names[a], names[b])) for a, b in d.contact.geom}
 
     rng = np.random.default_rng(11)
     lo, hi = checker.scene.q_min_rad, checker.scene.q_max_rad
@@ -340,7 +319,7 @@ def test_the_advancement_model_reports_every_pair_the_checker_checks(table_scena
     seen, skipped = set(), 0
     for _ in range(200):
         q = np.clip(HOME + rng.uniform(-1.0, 1.0, 7), lo, hi)
-        pairs, expected = reported(adv.model, q), reported(plain, q)
+        pairs, expected = reported_pairs(checker, adv.model, q), reported_pairs(checker, plain, q)
         skipped += sum(map(tool_link6, expected))
         assert pairs == {p for p in expected if not tool_link6(p)}, q.tolist()
         seen |= pairs

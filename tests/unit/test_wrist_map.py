@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import copy
 
-import mujoco
 import numpy as np
 import pytest
 
@@ -16,6 +15,7 @@ from raptar_twin.cell.scene import Scene, nominal_scene, scene_config
 from raptar_twin.scenario.spec import HOME_Q_RAD, load_scenario
 
 from ..conftest import scenario_path
+from .collision_rules import free_by_pair_distances, reported_pairs
 
 HOME = np.array(HOME_Q_RAD)
 PROFILE = get_profile("panda")
@@ -27,16 +27,7 @@ def scenario():
 
 
 def _wrist_free_exactly(checker: CollisionChecker, q) -> bool:
-    """Every wrist pair at least its threshold apart, from exact distances (mj_geomDistance)."""
-    m, d = checker.model, checker.data
-    d.qpos[checker.scene.qpos_adr] = q
-    mujoco.mj_kinematics(m, d)
-    fromto = np.zeros(6)
-    for a, b in wm.wrist_pairs(checker):
-        threshold = checker._threshold[a, b]
-        if mujoco.mj_geomDistance(m, d, a, b, threshold + 0.01, fromto) < threshold:
-            return False
-    return True
+    return free_by_pair_distances(checker, q, wm.wrist_pairs(checker))
 
 
 def _cells_next_to_unsure(grid: wm.Grid, reach: int = 3) -> np.ndarray:
@@ -117,18 +108,11 @@ def test_the_model_without_the_wrist_pairs_reports_every_other_pair(scenario):
     full = copy.copy(checker.model)
     reduced.geom_margin[:] = full.geom_margin[:] = 0.1
 
-    def reported(m, q):
-        d = mujoco.MjData(m)
-        d.qpos[checker.scene.qpos_adr] = q
-        mujoco.mj_kinematics(m, d)
-        mujoco.mj_collision(m, d)
-        return {frozenset((names[a], names[b])) for a, b in d.contact.geom}
-
     rng = np.random.default_rng(3)
     seen_wrist = 0
     for q in rng.uniform(PROFILE.q_min_rad, PROFILE.q_max_rad, (200, 7)):
-        full_pairs = reported(full, q)
-        assert reported(reduced, q) == full_pairs - wrist
+        full_pairs = reported_pairs(checker, full, q)
+        assert reported_pairs(checker, reduced, q) == full_pairs - wrist
         seen_wrist += bool(full_pairs & wrist)
     assert seen_wrist > 100
 
