@@ -129,9 +129,9 @@ class IKSolver:
         sigma = self.sigma_min(q)
         if sigma <= self.spec.sigma_min:
             return f"near singular: sigma_min(J) {sigma:.4f} <= {self.spec.sigma_min}", sigma
-        report = self.checker.check(q)
-        if not report.free:
-            return f"collision/clearance: {report.describe()}", sigma
+        # is_free is check().free at a fraction of the cost; check() only to name the contact.
+        if not self.checker.is_free(q):
+            return f"collision/clearance: {self.checker.check(q).describe()}", sigma
         return None, sigma
 
     # --- solve --------------------------------------------------------------------------------
