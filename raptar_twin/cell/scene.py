@@ -254,6 +254,7 @@ class Scene:
         self.q_max_rad = m.jnt_range[self.joint_ids, 1].copy()
         self.geom_names = tuple(m.geom(i).name for i in range(m.ngeom))
         self._data = mujoco.MjData(m)
+        self._excluding: dict[tuple, mujoco.MjModel] = {}  # collision_model_excluding's models
         mujoco.mj_kinematics(m, self._data)
         self._T_world_dut = self.site_pose(self._data, self.dut_site)  # static: compute once
 
@@ -278,7 +279,7 @@ class Scene:
         collision as well: the same geoms in the same order (compiled once per set of pairs;
         copy it before changing it)."""
         key = tuple(sorted(tuple(sorted(pair)) for pair in body_pairs))
-        cache = self.__dict__.setdefault("_excluding", {})
+        cache = self._excluding
         if key not in cache:
             spec = self.collision_spec()
             for a, b in key:

@@ -47,6 +47,7 @@ WRIST_MAP_EPS_M = 1e-4
 WRIST_MAP_REPORT_M = 0.05
 Q6, Q7 = 5, 6  # joint indices
 _ANY_Q6 = 1e3  # the q7-only grid: one row wide enough for every q6
+_array_min = np.minimum.reduce  # ndarray.min's Python wrapper costs more than the reduction
 
 
 class Grid:
@@ -297,7 +298,7 @@ class _Classifier:
             flat = contact.geom[:n] @ self.stride
             slack = contact.dist[:n] - self.thr[flat]  # +inf for pairs not decided here
             b = bound[flat]
-            if float(np.min(slack + b)) < -WRIST_MAP_EPS_M:
+            if float(_array_min(slack + b)) < -WRIST_MAP_EPS_M:
                 return BLOCKED
-            lower = min(lower, float(np.min(slack - b)))
+            lower = min(lower, float(_array_min(slack - b)))
         return FREE if lower > WRIST_MAP_EPS_M else UNSURE
