@@ -384,9 +384,11 @@ class _Advance:
         tool, link6 = checker._tool, checker._link6
         # Tool vs link6 (zero slack by design) goes through the q7 intervals instead, so this
         # copy is compiled with those body pairs excluded (the same geoms, in the same order).
-        # Collision bits set on a compiled model are not an option: tool 4/4, link6 2/2 and the
-        # rest 1/7 also dropped tool vs link0, link1 and the absorbers, and link6 vs link0, even
-        # in penetration.
+        # Not collision bits set on the compiled model: MuJoCo's broad phase first filters body
+        # pairs by the per-body OR of the geoms' bits compiled into body_contype /
+        # body_conaffinity, so geom bits changed afterwards (tool 4/4, link6 2/2, the rest 1/7)
+        # dropped tool vs link0, link1 and the absorbers, and link6 vs link0, even in
+        # penetration (none is missing once the body bits are recomputed as well).
         link6_bodies, tool_bodies = ({m0.body(int(b)).name for b in m0.geom_bodyid[mask]}
                                      for mask in (link6, tool))
         self.model = m = copy.copy(checker.scene.collision_model_excluding(

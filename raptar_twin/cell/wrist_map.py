@@ -257,6 +257,8 @@ class _Classifier:
         m = copy.copy(checker.model)
         keep = np.zeros(m.ngeom, dtype=bool)
         keep[[g for pair in pairs for g in pair]] = True
+        # Clearing geoms' bits only removes pairs: the compiled per-body bits the broad phase
+        # filters by first stay a superset of what the kept geoms need.
         m.geom_contype[~keep] = 0
         m.geom_conaffinity[~keep] = 0
         m.geom_margin[:] = 0.0
