@@ -68,7 +68,7 @@ class Grid:
         # Checkers in several threads may share a map; its classifier has one MjData.
         self._fill_lock = threading.Lock()
 
-    def verdict(self, q6_rad: float, q7_rad: float) -> int:
+    def verdict_at(self, q6_rad: float, q7_rad: float) -> int:
         x = (q6_rad - self.q6_lo_rad) / self.cell6_rad
         y = (q7_rad - self.q7_lo_rad) / self.cell7_rad
         if not (0.0 <= x < self.n6 and 0.0 <= y < self.n7):
@@ -165,12 +165,12 @@ class WristMap:
             j = int(y)
             a = a_codes[j]
             if a == _UNFILLED:
-                a = a_grid.verdict(0.0, q7)
+                a = a_grid.verdict_at(0.0, q7)
             if a == BLOCKED:
                 return BLOCKED
             b = b_codes[int(x) * b_n7 + j // ratio7]
             if b == _UNFILLED:
-                b = b_grid.verdict(q6, q7)
+                b = b_grid.verdict_at(q6, q7)
             return b if b == BLOCKED else max(a, b)
 
         return verdict
