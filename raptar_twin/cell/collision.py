@@ -225,11 +225,8 @@ class CollisionChecker:
         if wrist is None:
             self._wrist_verdict = _always_unsure
             return UNSURE
-        m = copy.copy(self.scene.collision_model_excluding(wrist.body_pairs))
-        m.geom_margin[:] = self.model.geom_margin
-        m.geom_gap[:] = self.model.geom_gap
-        self._wrist_model, self._wrist_data = m, mujoco.MjData(m)
-        self._wrist_q_view = _qpos_view(self._wrist_data, self._qadr)
+        self._wrist_model, self._wrist_data, self._wrist_q_view = _copy_excluding(
+            self, wrist.body_pairs, like=self.model)
         self._wrist, self._wrist_verdict = wrist, wrist.verdict
         return wrist.verdict(q_rad)
 
@@ -356,6 +353,16 @@ def _always_unsure(q_rad) -> int:
     return UNSURE
 
 
+def _copy_excluding(checker: CollisionChecker, body_pairs, like: mujoco.MjModel):
+    """(model, data, qpos view): the scene's collision model with these body pairs excluded as
+    well, carrying the margins and gaps of ``like`` (a model with the same geoms)."""
+    m = copy.copy(checker.scene.collision_model_excluding(body_pairs))
+    m.geom_margin[:] = like.geom_margin
+    m.geom_gap[:] = like.geom_gap
+    d = mujoco.MjData(m)
+    return m, d, _qpos_view(d, checker._qadr)
+
+
 def _qpos_view(data: mujoco.MjData, adr: np.ndarray) -> np.ndarray:
     """The arm's qpos entries as a live view when contiguous (the compiled cell), else a
     writable stand-in that copies through on assignment."""
@@ -436,11 +443,8 @@ class _Advance:
     def without_wrist(self, checker: CollisionChecker):
         """(model, data, qpos view): this model with the wrist map's pairs excluded as well."""
         if self._without_wrist is None:
-            m = copy.copy(checker.scene.collision_model_excluding(checker._wrist.body_pairs))
-            m.geom_margin[:] = self.model.geom_margin
-            m.geom_gap[:] = 0.0
-            d = mujoco.MjData(m)
-            self._without_wrist = (m, d, _qpos_view(d, checker._qadr))
+            self._without_wrist = _copy_excluding(checker, checker._wrist.body_pairs,
+                                                  like=self.model)
         return self._without_wrist
 
     def q7_span_free(self, q7_a: float, q7_b: float) -> bool:
