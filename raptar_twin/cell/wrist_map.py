@@ -141,6 +141,10 @@ class WristMap:
         self.body_pairs = body_pairs  # what it decides, as body-name pairs
         if tool_link6.q7_lo_rad != link5.q7_lo_rad:
             raise ValueError("the wrist grids must start at the same q7")
+        # Both grids index q7 from the same start: a fine (tool vs link6) column j lies in
+        # link5's column j // ratio7; configurations past either grid's end are UNSURE.
+        self._ratio7 = round(link5.cell7_rad / tool_link6.cell7_rad)
+        self._n7 = min(tool_link6.n7, link5.n7 * self._ratio7)
         self.verdict = self._verdict_function()
 
     def _verdict_function(self):
@@ -150,8 +154,7 @@ class WristMap:
         a_codes, b_codes = a_grid.codes, b_grid.codes
         lo6, lo7 = b_grid.q6_lo_rad, b_grid.q7_lo_rad
         inv6, inv7 = 1.0 / b_grid.cell6_rad, 1.0 / a_grid.cell7_rad
-        ratio7 = round(b_grid.cell7_rad / a_grid.cell7_rad)  # fine q7 cells per coarse one
-        n6, n7, b_n7 = b_grid.n6, min(a_grid.n7, b_grid.n7 * ratio7), b_grid.n7
+        ratio7, n6, n7, b_n7 = self._ratio7, b_grid.n6, self._n7, b_grid.n7
 
         def verdict(q_rad) -> int:
             try:
@@ -181,12 +184,11 @@ class WristMap:
         a, b = self.tool_link6, self.link5
         x0, x1 = sorted(((float(q[Q6]) - b.q6_lo_rad) / b.cell6_rad for q in (q_a, q_b)))
         y0, y1 = sorted(((float(q[Q7]) - a.q7_lo_rad) / a.cell7_rad for q in (q_a, q_b)))
-        ratio7 = round(b.cell7_rad / a.cell7_rad)
-        if not (0.0 <= x0 and x1 < b.n6 and 0.0 <= y0 and y1 < min(a.n7, b.n7 * ratio7)):
+        if not (0.0 <= x0 and x1 < b.n6 and 0.0 <= y0 and y1 < self._n7):
             return False
         j0, j1 = int(y0), int(y1)
         return (a.box_free(0, 0, j0, j1)
-                and b.box_free(int(x0), int(x1), j0 // ratio7, j1 // ratio7))
+                and b.box_free(int(x0), int(x1), j0 // self._ratio7, j1 // self._ratio7))
 
     def fill_all(self) -> None:
         self.tool_link6.fill_all()
@@ -218,10 +220,8 @@ def wrist_pairs(checker) -> list[tuple[int, int]]:
     return [(a, b) for a, b in checker.pairs if group[a] and group[b]]
 
 
-def wrist_body_pairs(checker) -> tuple[tuple[str, str], ...]:
-    m = checker.model
-    return tuple(sorted({tuple(sorted((_body_name(m, a), _body_name(m, b))))
-                         for a, b in wrist_pairs(checker)}))
+def _body_pairs(m: mujoco.MjModel, pairs) -> tuple[tuple[str, str], ...]:
+    return tuple(sorted({tuple(sorted((_body_name(m, a), _body_name(m, b)))) for a, b in pairs}))
 
 
 def _body_name(m: mujoco.MjModel, geom: int) -> str:
@@ -245,7 +245,7 @@ def _new_map(checker, pairs: list[tuple[int, int]]) -> WristMap:
                              lever, chain_len),
                  float(lo[Q6]), float(lo[Q7]), WRIST_MAP_CELL_RAD, WRIST_MAP_CELL_RAD,
                  coarse(Q6, WRIST_MAP_CELL_RAD), coarse(Q7, WRIST_MAP_CELL_RAD), split6=True)
-    return WristMap(tool_link6, link5, wrist_body_pairs(checker))
+    return WristMap(tool_link6, link5, _body_pairs(checker.model, pairs))
 
 
 class _Classifier:
