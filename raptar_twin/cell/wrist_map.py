@@ -21,7 +21,7 @@ over the joint-7 housing (which it keeps at every q7), and link5 vs link7 and th
 (q6, q7). Each is filled one coarse cell (``2**WRIST_MAP_LEVELS`` finest cells wide) at a time,
 when a check first lands in it: the cell is classified at its centre and split in four while
 undecided, down to the finest cells. A scan near home fills a few coarse cells; uniform samples of
-the whole range fill all of them once (about half a second).
+the whole range fill all of them once (1.2-2.4 s on the 2-core machine).
 """
 
 from __future__ import annotations
