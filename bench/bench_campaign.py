@@ -31,7 +31,7 @@ from raptar_twin.backends.clock import SimClock
 from raptar_twin.backends.twin import TwinRobot, TwinWorld
 from raptar_twin.campaign.run import run_campaign
 from raptar_twin.campaign.rundir import finish_run
-from raptar_twin.motion.planner import MotionPlanner
+from raptar_twin.motion.point_motion import MotionPlanner
 from raptar_twin.scenario.grid import scan_points
 from raptar_twin.scenario.spec import load_scenario
 

@@ -22,8 +22,8 @@ from _common import SCENARIOS, TABLE_IV, dense_path_free, stat, write_result
 
 from raptar_twin.cell.collision import CollisionChecker
 from raptar_twin.errors import PlanningFailure
-from raptar_twin.motion.planner import MotionPlanner
-from raptar_twin.motion.planner_bench import target_pairs
+from raptar_twin.motion.point_motion import MotionPlanner
+from raptar_twin.motion.planner_comparison import target_pairs
 from raptar_twin.scenario.grid import scan_points
 from raptar_twin.scenario.spec import load_scenario
 
@@ -80,7 +80,7 @@ def bench_alone(scenario, planner: str, dense: bool) -> dict:
     for q_a, q_b in pairs:
         t0 = time.perf_counter()
         try:
-            result = motion.planner.plan(q_a, q_b, straight_line_first=False)
+            result = motion.point_motion.plan(q_a, q_b, straight_line_first=False)
         except PlanningFailure as exc:
             failures.append(str(exc))
             continue

@@ -20,7 +20,7 @@ from dataclasses import replace
 from _common import SCENARIOS, write_result
 
 from raptar_twin.campaign.dry_run import motion_time_s, plan_motions
-from raptar_twin.motion.planner import MotionPlanner
+from raptar_twin.motion.point_motion import MotionPlanner
 from raptar_twin.scenario.grid import measurements, scan_points
 from raptar_twin.scenario.spec import load_scenario
 

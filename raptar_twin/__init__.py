@@ -25,8 +25,8 @@ _EXPORTS: dict[str, str] = {
     "ScanPoint": "raptar_twin.scenario.grid",
     "scan_points": "raptar_twin.scenario.grid",
     # backends
-    "Bench": "raptar_twin.backends.bench",
-    "build_bench": "raptar_twin.backends.bench",
+    "Bench": "raptar_twin.backends.campaign_backends",
+    "build_bench": "raptar_twin.backends.campaign_backends",
     "ScanObserver": "raptar_twin.backends.protocols",
     "ScanObserverBase": "raptar_twin.backends.protocols",
     # campaigns

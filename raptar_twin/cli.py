@@ -168,7 +168,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_bench_planners(args: argparse.Namespace) -> int:
-    from raptar_twin.motion.planner_bench import bench_planners
+    from raptar_twin.motion.planner_comparison import bench_planners
     from raptar_twin.scenario.spec import load_scenario
 
     scenarios = [load_scenario(p) for p in args.scenarios]

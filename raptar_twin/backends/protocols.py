@@ -1,6 +1,6 @@
 """Backend protocols: what the scan controller may call, nothing more.
 
-The controller is typed only against these; :func:`raptar_twin.backends.bench.build_bench` constructs
+The controller is typed only against these; :func:`raptar_twin.backends.campaign_backends.build_bench` constructs
 the concrete backends (twin or hardware). Runtime-checkable so wiring code can assert what it was
 handed. Observers of a scan (progress, recording, the twin's per-point seeding) implement
 :class:`ScanObserver`; :class:`ScanObserverBase` gives no-op defaults.
@@ -18,7 +18,7 @@ from raptar_twin.records import PointRecord
 from raptar_twin.scenario.grid import ScanPoint
 
 if TYPE_CHECKING:
-    from raptar_twin.motion.planner import PointMotion
+    from raptar_twin.motion.point_motion import PointMotion
     from raptar_twin.motion.trajectory import TimedTrajectory
 
 __all__ = ["Acquisition", "AnalyzerSettings", "Clock", "ConvergedDwell", "PhysicsStateSource",

@@ -36,7 +36,7 @@ from raptar_twin.backends.protocols import (
 )
 from raptar_twin.campaign.journal import Journal
 from raptar_twin.errors import InstrumentError, RobotFault, ScanStopped
-from raptar_twin.motion.planner import MotionPlanner, PointMotion
+from raptar_twin.motion.point_motion import MotionPlanner, PointMotion
 from raptar_twin.records import PointRecord, check_completeness, utc_now_iso
 from raptar_twin.rf.validity import check_power
 from raptar_twin.scenario.grid import ScanPoint

@@ -17,7 +17,7 @@ import numpy as np
 
 from raptar_twin.backends.pxa.scpi import auto_sweep_time_s
 from raptar_twin.campaign.order import serpentine_points, visiting_order
-from raptar_twin.motion.planner import MotionPlanner, PointMotion
+from raptar_twin.motion.point_motion import MotionPlanner, PointMotion
 from raptar_twin.scenario.grid import ScanPoint
 from raptar_twin.scenario.sampling import sampling_adequacy
 from raptar_twin.scenario.spec import Scenario

@@ -34,7 +34,7 @@ def _point_order(scenario: Scenario) -> tuple[ScanPoint, ...]:
         return points
     cached = _TOURS.get(scenario.hash)
     if cached is None:
-        from raptar_twin.motion.planner import MotionPlanner
+        from raptar_twin.motion.point_motion import MotionPlanner
         from raptar_twin.motion.tour import optimized_tour
 
         cached = optimized_tour(MotionPlanner(scenario, seed=0), points).points

@@ -33,7 +33,7 @@ from dataclasses import asdict, dataclass, fields
 import numpy as np
 
 from raptar_twin.arm import RobotProfile, get_profile
-from raptar_twin.backends.bench import TWIN, connect_analyzer, connect_franka
+from raptar_twin.backends.campaign_backends import TWIN, connect_analyzer, connect_franka
 from raptar_twin.errors import PlanningFailure, RaptarError, RobotFault
 from raptar_twin.scenario.spec import Scenario
 
@@ -205,7 +205,7 @@ def run_preflight(scenario: Scenario, robot_url: str, analyzer_resource: str, *,
     ScenarioError for a malformed ``franka://`` URL."""
     from raptar_twin.campaign.dry_run import plan as plan_scan
     from raptar_twin.cell.safety import SafetyShadow
-    from raptar_twin.motion.planner import MotionPlanner
+    from raptar_twin.motion.point_motion import MotionPlanner
 
     if not (timeout_s > 0 and math.isfinite(timeout_s)):
         raise ValueError(f"timeout_s must be a positive number, got {timeout_s!r}")

@@ -1,7 +1,7 @@
 """A whole campaign as one call: :func:`run_campaign` (new or resumed) and :func:`open_run`.
 
 The orchestration the CLI, the studies, the HIL tests and a notebook share. It takes a
-:class:`~raptar_twin.backends.bench.Bench` (or builds one from backend addresses), opens the run
+:class:`~raptar_twin.backends.campaign_backends.Bench` (or builds one from backend addresses), opens the run
 directory's journal, lets the scan controller drive the backends with the observers watching,
 then writes the exports, metrics and report. It neither prints nor exits: faults propagate as
 :class:`~raptar_twin.errors.RobotFault` / :class:`~raptar_twin.errors.InstrumentError` with the
@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from raptar_twin.backends.bench import TWIN, Bench, build_bench
+from raptar_twin.backends.campaign_backends import TWIN, Bench, build_bench
 from raptar_twin.backends.protocols import ScanObserver
 from raptar_twin.campaign import provenance, rundir
 from raptar_twin.campaign.journal import (
@@ -327,7 +327,7 @@ def _scan(scenario: Scenario, bench: Bench, run_dir: Path, *, resume: bool, seed
     """The scan loop inside the run directory; returns (wall_s, lab_s, notes)."""
     from raptar_twin.campaign.controller import ScanController, analyzer_settings
     from raptar_twin.campaign.observers import ScanProgress
-    from raptar_twin.motion.planner import MotionPlanner
+    from raptar_twin.motion.point_motion import MotionPlanner
 
     reference = rundir.reference_powers(scenario)
     # Every refusal (a finished run, another scenario, a run in progress) before any file is

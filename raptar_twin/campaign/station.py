@@ -19,7 +19,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
-from raptar_twin.backends.bench import FRANKA_SCHEME, TWIN
+from raptar_twin.backends.campaign_backends import FRANKA_SCHEME, TWIN
 from raptar_twin.campaign.run import RUNS_ROOT
 from raptar_twin.errors import ScenarioError
 

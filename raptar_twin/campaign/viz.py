@@ -49,7 +49,7 @@ from raptar_twin.errors import RaptarError
 from raptar_twin.records import CO_POLARIZATION, PointRecord
 
 if TYPE_CHECKING:  # motion pulls in planning (OMPL); the recorder only reads T_world_probe
-    from raptar_twin.motion.planner import PointMotion
+    from raptar_twin.motion.point_motion import PointMotion
 
 #: Fixed P_rx colour scale (dBm): covers the paper's maxima (-26 .. -30 dBm) down to ~40 dB SNR,
 #: fixed so a point's colour never changes as the run proceeds. Values outside are clipped.

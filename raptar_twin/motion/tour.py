@@ -29,8 +29,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from raptar_twin.errors import PlanningFailure
-from raptar_twin.motion.planner import MotionPlanner
-from raptar_twin.motion.planning import plan_with_fallback
+from raptar_twin.motion.point_motion import MotionPlanner
+from raptar_twin.motion.joint_planner import plan_with_fallback
 from raptar_twin.motion.trajectory import straight_duration_s, time_parameterize
 from raptar_twin.scenario.grid import ScanPoint
 

@@ -62,7 +62,7 @@ MAX_SCENARIO_BYTES = 1_000_000
 SCAN_ORDERS = ("rows", "serpentine", "optimized")
 IK_SELECTIONS = ("least_motion", "max_clearance")
 # The geometric OMPL planners a scenario may name (every one the ompl 2.0.1 wheel binds; EST, SBL,
-# LazyPRM*, ... are not bound). raptar_twin.motion.planning maps the names to OMPL classes.
+# LazyPRM*, ... are not bound). raptar_twin.motion.joint_planner maps the names to OMPL classes.
 PLANNER_NAMES = (
     "RRTConnect", "RRT", "RRTstar", "InformedRRTstar", "SORRTstar", "AORRTC", "BITstar",
     "PRM", "PRMstar", "FMT", "BFMT", "KPIECE1", "BKPIECE1", "LBKPIECE1",

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import pytest
 
-from raptar_twin.backends.bench import CONNECT_TIMEOUT_S, build_bench, connect_analyzer
+from raptar_twin.backends.campaign_backends import CONNECT_TIMEOUT_S, build_bench, connect_analyzer
 from raptar_twin.campaign.preflight import run_preflight
 from raptar_twin.campaign.run import run_campaign
 from raptar_twin.scenario.spec import parse_scenario

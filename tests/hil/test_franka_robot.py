@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from raptar_twin.arm import FR3, HOME_Q_RAD
-from raptar_twin.backends.bench import connect_franka
+from raptar_twin.backends.campaign_backends import connect_franka
 from raptar_twin.backends.clock import SimClock
 from raptar_twin.backends.franka import (
     FRANKY_JOINT_TOLERANCE_RAD,

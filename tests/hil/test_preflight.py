@@ -9,7 +9,7 @@ import time
 import numpy as np
 import pytest
 
-from raptar_twin.backends.bench import visa_tcp_endpoint
+from raptar_twin.backends.campaign_backends import visa_tcp_endpoint
 from raptar_twin.backends.clock import WallClock
 from raptar_twin.backends.pxa.emulator import StaticPoseSource, VirtualPXA
 from raptar_twin.backends.pxa.server import serve_analyzer

@@ -18,7 +18,7 @@ from raptar_twin.backends.franka import FrankaRobot
 from raptar_twin.cell.collision import CollisionChecker
 from raptar_twin.cell.safety import SafetyShadow
 from raptar_twin.errors import SafetyViolation
-from raptar_twin.motion.planner import MotionPlanner
+from raptar_twin.motion.point_motion import MotionPlanner
 from raptar_twin.motion.trajectory import time_parameterize
 from raptar_twin.scenario.grid import scan_points
 from raptar_twin.scenario.spec import load_scenario

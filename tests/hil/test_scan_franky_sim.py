@@ -13,14 +13,14 @@ import numpy as np
 import pytest
 
 from raptar_twin.arm import get_profile
-from raptar_twin.backends.bench import build_bench
+from raptar_twin.backends.campaign_backends import build_bench
 from raptar_twin.backends.franka import FRANKY_JOINT_TOLERANCE_RAD
 from raptar_twin.backends.protocols import ScanObserverBase
 from raptar_twin.campaign.journal import Journal
 from raptar_twin.campaign.run import run_campaign
 from raptar_twin.campaign.rundir import reference_powers
 from raptar_twin.errors import RobotFault
-from raptar_twin.motion.planner import MotionPlanner
+from raptar_twin.motion.point_motion import MotionPlanner
 from raptar_twin.scenario.grid import scan_points
 from raptar_twin.scenario.spec import parse_scenario
 

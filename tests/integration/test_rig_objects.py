@@ -17,8 +17,8 @@ from raptar_twin.backends.twin import CalibrationError, TwinRobot, TwinWorld
 from raptar_twin.cell.collision import CollisionChecker
 from raptar_twin.cell.scene import Scene, build_mjcf, nominal_scene, scene_config
 from raptar_twin.errors import RobotFault, ScenarioError
-from raptar_twin.motion.planner import MotionPlanner
-from raptar_twin.motion.planning import plan_with_fallback
+from raptar_twin.motion.point_motion import MotionPlanner
+from raptar_twin.motion.joint_planner import plan_with_fallback
 from raptar_twin.motion.trajectory import time_parameterize
 from raptar_twin.scenario.grid import scan_points
 from raptar_twin.scenario.spec import load_scenario, parse_scenario

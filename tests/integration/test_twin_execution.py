@@ -19,8 +19,8 @@ from raptar_twin.cell.collision import CollisionChecker
 from raptar_twin.cell.scene import Obstacle
 from raptar_twin.errors import RobotFault
 from raptar_twin.geometry import pose_error
-from raptar_twin.motion.planner import MotionPlanner
-from raptar_twin.motion.planning import plan_with_fallback
+from raptar_twin.motion.point_motion import MotionPlanner
+from raptar_twin.motion.joint_planner import plan_with_fallback
 from raptar_twin.scenario.grid import scan_points
 from raptar_twin.scenario.spec import load_scenario
 

@@ -12,7 +12,7 @@ from raptar_twin.backends.pxa.emulator import standalone_emulator
 from raptar_twin.backends.pxa.server import serve_analyzer
 from raptar_twin.backends.twin import CalibrationError, TwinRobot, TwinWorld
 from raptar_twin.errors import RobotFault, ScenarioError
-from raptar_twin.motion.planner import MotionPlanner
+from raptar_twin.motion.point_motion import MotionPlanner
 from raptar_twin.records import PointRecord
 from raptar_twin.scenario.grid import scan_points
 from raptar_twin.scenario.spec import FaultSpec, load_scenario, parse_scenario

@@ -17,7 +17,8 @@ ARCHITECTURE = PKG.parent / "docs" / "architecture.md"
 
 # Bottom to top; a module may import its own layer and the layers below it, never above.
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("base", ("errors", "geometry", "files", "records", "arm", "analyzer_limits")),
+    ("base", ("errors", "geometry", "files", "records", "arm", "analyzer_limits", "run_layout",
+              "exit_codes")),
     ("rf", ("rf",)),
     ("scenario", ("scenario",)),
     ("cell", ("cell",)),
@@ -31,7 +32,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
 )
 # Each external stack is imported by exactly one module.
 OWNERS = {
-    "ompl": "motion/planning.py",
+    "ompl": "motion/joint_planner.py",
     "pyvisa": "backends/pxa/driver.py",
     "franky": "backends/franka.py",
     "rerun": "campaign/viz.py",

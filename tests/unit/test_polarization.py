@@ -252,7 +252,7 @@ def test_the_phi_target_is_the_theta_target_rolled_90_deg_about_boresight(tmp_pa
 
 
 def test_an_unreachable_roll_names_the_polarization():
-    from raptar_twin.motion.planner import _for_roll
+    from raptar_twin.motion.point_motion import _for_roll
 
     point = scan_points(parse_scenario(scenario_text(), "s.toml").grid)[0]
     assert _for_roll(point, "no IK") == "no IK"

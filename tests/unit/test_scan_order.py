@@ -20,7 +20,7 @@ from raptar_twin.campaign.order import (
     visiting_order,
 )
 from raptar_twin.errors import ScenarioError
-from raptar_twin.motion.planner import MotionPlanner
+from raptar_twin.motion.point_motion import MotionPlanner
 from raptar_twin.motion.tour import (
     _nearest_neighbour,
     _path_cost,

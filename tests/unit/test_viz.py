@@ -23,7 +23,7 @@ from rerun.chunk import RrdReader
 from raptar_twin.campaign.viz import STATUS_RGB, RerunRecorder, power_color, sanitize
 from raptar_twin.errors import RaptarError
 from raptar_twin.motion.ik import IKResult
-from raptar_twin.motion.planner import PointMotion
+from raptar_twin.motion.point_motion import PointMotion
 from raptar_twin.records import PointRecord
 from raptar_twin.scenario.grid import ScanPoint
 

@@ -16,7 +16,7 @@ from raptar_twin.cell.scene import Scene, nominal_scene
 from raptar_twin.errors import PlanningFailure
 from raptar_twin.geometry import probe_pose
 from raptar_twin.motion.ik import IKResult, IKSolver
-from raptar_twin.motion.planning import (
+from raptar_twin.motion.joint_planner import (
     JointSpacePlanner,
     PlanResult,
     plan_with_fallback,

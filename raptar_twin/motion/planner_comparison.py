@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from raptar_twin.errors import PlanningFailure
-from raptar_twin.motion.planner import MotionPlanner
-from raptar_twin.motion.planning import JointSpacePlanner
+from raptar_twin.motion.point_motion import MotionPlanner
+from raptar_twin.motion.joint_planner import JointSpacePlanner
 from raptar_twin.scenario.grid import scan_points
 from raptar_twin.scenario.spec import Scenario
 

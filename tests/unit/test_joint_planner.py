@@ -1,4 +1,4 @@
-"""planning.py on synthetic joint-space worlds (no scene): obstacles are boxes in (q1, q2)."""
+"""joint_planner.py on synthetic joint-space worlds (no scene): obstacles are boxes in (q1, q2)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import pytest
 
 from raptar_twin.arm import PANDA
 from raptar_twin.errors import PlanningFailure
-from raptar_twin.motion.planning import (
+from raptar_twin.motion.joint_planner import (
     PLANNERS,
     JointSpacePlanner,
     PlanResult,
@@ -265,7 +265,7 @@ def test_cli_style_use_prints_nothing_and_no_nanobind_leak_report():
     """OMPL's console chatter is silenced and no OMPL object survives to interpreter exit."""
     script = textwrap.dedent(f"""
         import numpy as np
-        from raptar_twin.motion.planning import JointSpacePlanner, plan_with_fallback
+        from raptar_twin.motion.joint_planner import JointSpacePlanner, plan_with_fallback
         from raptar_twin.arm import PANDA
         def is_valid(q):
             return not (-0.3 < q[0] < 0.3 and -0.8 < q[1] < 1.2)
