@@ -33,7 +33,7 @@ from raptar_twin.campaign.run import run_campaign
 from raptar_twin.campaign.rundir import finish_run
 from raptar_twin.motion.point_motion import MotionPlanner
 from raptar_twin.scenario.grid import scan_points
-from raptar_twin.scenario.spec import load_scenario
+from raptar_twin.scenario.loader import load_scenario
 
 NAME = "table4_5cm_10deg"
 TARGET_NO_REPORT_S = {NAME: 5.0, "campaign_13_radii": 25.0}

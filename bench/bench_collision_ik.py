@@ -31,7 +31,7 @@ from raptar_twin.cell.scene import Scene, nominal_scene, scene_config
 from raptar_twin.cell.wrist_map import BLOCKED, FREE, UNSURE, wrist_map
 from raptar_twin.motion.ik import IKSolver
 from raptar_twin.scenario.grid import nominal_probe_poses
-from raptar_twin.scenario.spec import load_scenario
+from raptar_twin.scenario.loader import load_scenario
 
 UNIFORM_TARGET_PER_S = {"no_margin": 100_000, "margin": 50_000}
 VERDICTS = (("free", FREE), ("blocked", BLOCKED), ("unsure", UNSURE))

@@ -21,7 +21,7 @@ from _common import RESULTS, write_result
 from raptar_twin.backends.pxa.scpi import auto_sweep_time_s
 from raptar_twin.campaign.journal import JOURNAL_NAME, read_journal
 from raptar_twin.rf.noise import dbm_to_mw, noise_floor_dbm, tone_plus_noise_isf
-from raptar_twin.scenario.spec import load_scenario
+from raptar_twin.scenario.loader import load_scenario
 from raptar_twin.studies.dwell import (
     ADAPTIVE,
     dwell_table_markdown,

@@ -25,7 +25,7 @@ from raptar_twin.errors import PlanningFailure
 from raptar_twin.motion.point_motion import MotionPlanner
 from raptar_twin.motion.planner_comparison import target_pairs
 from raptar_twin.scenario.grid import scan_points
-from raptar_twin.scenario.spec import load_scenario
+from raptar_twin.scenario.loader import load_scenario
 
 TARGET_MEDIAN_MS = 10.0
 TARGET_P95_MS = 100.0

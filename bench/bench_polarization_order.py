@@ -22,7 +22,7 @@ from _common import SCENARIOS, write_result
 from raptar_twin.campaign.dry_run import motion_time_s, plan_motions
 from raptar_twin.motion.point_motion import MotionPlanner
 from raptar_twin.scenario.grid import measurements, scan_points
-from raptar_twin.scenario.spec import load_scenario
+from raptar_twin.scenario.loader import load_scenario
 
 
 def main() -> None:

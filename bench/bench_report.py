@@ -26,7 +26,7 @@ from raptar_twin.analysis.report import _DPI, report_figures
 from raptar_twin.campaign.rundir import reference_powers
 from raptar_twin.records import PointRecord
 from raptar_twin.scenario.grid import scan_points
-from raptar_twin.scenario.spec import load_scenario
+from raptar_twin.scenario.loader import load_scenario
 
 SCENARIOS = ("table4_8cm_20deg", "table4_5cm_10deg", "campaign_13_radii")
 NOISE_DB = 0.3

@@ -17,7 +17,8 @@ from _common import SCENARIOS, TABLE_IV, write_result
 
 from raptar_twin.campaign.dry_run import plan
 from raptar_twin.campaign.order import visiting_order
-from raptar_twin.scenario.spec import Scenario, load_scenario, parse_scenario
+from raptar_twin.scenario.loader import load_scenario
+from raptar_twin.scenario.spec import Scenario, parse_scenario
 
 
 def optimized_variant(scenario: Scenario) -> Scenario:

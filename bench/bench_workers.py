@@ -22,7 +22,7 @@ from dataclasses import asdict
 
 from _common import SCENARIOS, write_result
 
-from raptar_twin.scenario.spec import load_scenario
+from raptar_twin.scenario.loader import load_scenario
 from raptar_twin.studies.sweep import run_sweep
 
 TARGET_SPEEDUP = 1.7

@@ -19,9 +19,9 @@ __version__ = "0.1.0"
 _EXPORTS: dict[str, str] = {
     # scenarios
     "Scenario": "raptar_twin.scenario.spec",
-    "load_scenario": "raptar_twin.scenario.spec",
+    "load_scenario": "raptar_twin.scenario.loader",
     "parse_scenario": "raptar_twin.scenario.spec",
-    "shipped_scenario_names": "raptar_twin.scenario.spec",
+    "shipped_scenario_names": "raptar_twin.scenario.loader",
     "ScanPoint": "raptar_twin.scenario.grid",
     "scan_points": "raptar_twin.scenario.grid",
     # backends

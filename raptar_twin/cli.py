@@ -58,7 +58,7 @@ def _out_dir(given: str | None, prefix: str) -> Path:
 
 
 def _checked_planner(name: str | None) -> str | None:
-    from raptar_twin.scenario.spec import resolve_planner_name
+    from raptar_twin.scenario.motion_spec import resolve_planner_name
 
     if name is None:
         return None
@@ -80,7 +80,7 @@ def _progress_callback(desc: str, quiet: bool):
 
 def cmd_validate(args: argparse.Namespace) -> int:
     from raptar_twin.scenario.grid import scan_points
-    from raptar_twin.scenario.spec import load_scenario
+    from raptar_twin.scenario.loader import load_scenario
 
     scenario = load_scenario(args.scenario)
     points = scan_points(scenario.grid)
@@ -93,7 +93,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 def cmd_plan(args: argparse.Namespace) -> int:
     from raptar_twin.campaign.dry_run import plan
-    from raptar_twin.scenario.spec import load_scenario
+    from raptar_twin.scenario.loader import load_scenario
 
     scenario = load_scenario(args.scenario)
     progress, bar = _progress_callback("plan", args.json)
@@ -124,7 +124,7 @@ def _announce(line: str) -> None:
 def cmd_run(args: argparse.Namespace) -> int:
     from raptar_twin.campaign.provenance import command_line_invocation
     from raptar_twin.campaign.run import default_run_dir, run_campaign
-    from raptar_twin.scenario.spec import load_scenario
+    from raptar_twin.scenario.loader import load_scenario
 
     station = _station(args)
     scenario = load_scenario(args.scenario)
@@ -169,7 +169,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def cmd_bench_planners(args: argparse.Namespace) -> int:
     from raptar_twin.motion.planner_comparison import bench_planners
-    from raptar_twin.scenario.spec import load_scenario
+    from raptar_twin.scenario.loader import load_scenario
 
     scenarios = [load_scenario(p) for p in args.scenarios]
     names = [_checked_planner(n.strip()) for n in args.planners.split(",") if n.strip()] \
@@ -361,7 +361,7 @@ def cmd_serve_analyzer(args: argparse.Namespace,
 
 def cmd_preflight(args: argparse.Namespace) -> int:
     from raptar_twin.campaign.preflight import run_preflight
-    from raptar_twin.scenario.spec import load_scenario
+    from raptar_twin.scenario.loader import load_scenario
 
     station = _station(args)
     scenario = load_scenario(args.scenario)
@@ -414,7 +414,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     from raptar_twin.scenario.impairments import PROFILES
-    from raptar_twin.scenario.spec import load_scenario
+    from raptar_twin.scenario.loader import load_scenario
     from raptar_twin.studies.sweep import budget_table_markdown, run_sweep
 
     scenario = load_scenario(args.scenario)
@@ -453,7 +453,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_dwell_study(args: argparse.Namespace) -> int:
-    from raptar_twin.scenario.spec import load_scenario
+    from raptar_twin.scenario.loader import load_scenario
     from raptar_twin.studies.dwell import dwell_table_markdown, run_dwell_study
 
     scenario = load_scenario(args.scenario)
@@ -485,7 +485,7 @@ def cmd_dwell_study(args: argparse.Namespace) -> int:
 
 def cmd_selftest(args: argparse.Namespace) -> int:
     """Exit 0 when the peak is where expected, 1 when not."""
-    from raptar_twin.scenario.spec import load_scenario
+    from raptar_twin.scenario.loader import load_scenario
     from raptar_twin.studies.selftest import run_selftest
 
     scenario = load_scenario(args.scenario)
@@ -500,7 +500,7 @@ def cmd_selftest(args: argparse.Namespace) -> int:
 
 def cmd_check(args: argparse.Namespace) -> int:
     """Exit 0 when every band holds, 4 when any is violated."""
-    from raptar_twin.scenario.spec import load_scenario
+    from raptar_twin.scenario.loader import load_scenario
     from raptar_twin.studies import check
 
     scenarios = [load_scenario(s) for s in args.scenarios]

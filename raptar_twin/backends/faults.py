@@ -21,7 +21,7 @@ import numpy as np
 from raptar_twin.backends.protocols import ScanObserverBase
 from raptar_twin.records import PointRecord
 from raptar_twin.scenario.grid import ScanPoint
-from raptar_twin.scenario.spec import FaultSpec
+from raptar_twin.scenario.faults_spec import FaultSpec
 
 #: Seed stream of the random reflexes (the twin's robot and analyzer use streams 1 and 2).
 REFLEX_STREAM = 3

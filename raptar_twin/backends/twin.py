@@ -44,7 +44,8 @@ from raptar_twin.geometry import (
     rot_z,
 )
 from raptar_twin.motion.trajectory import TimedTrajectory
-from raptar_twin.scenario.spec import PlacementSpec, Scenario
+from raptar_twin.scenario.placement_spec import PlacementSpec
+from raptar_twin.scenario.spec import Scenario
 
 SETTLE_SPEED_RAD_S = 2e-4  # every joint slower than this ...
 SETTLE_HOLD_S = 0.1  # ... for this long counts as settled

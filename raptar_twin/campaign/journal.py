@@ -49,7 +49,7 @@ from raptar_twin.scenario.spec import scenario_text_hash
 
 if TYPE_CHECKING:
     from raptar_twin.scenario.grid import ScanPoint
-    from raptar_twin.scenario.spec import GridSpec
+    from raptar_twin.scenario.grid_spec import GridSpec
 
 JOURNAL_NAME = "journal.jsonl"
 META_NAME = "meta.json"

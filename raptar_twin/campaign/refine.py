@@ -31,7 +31,7 @@ from raptar_twin.records import (
     point_key,
 )
 from raptar_twin.scenario.grid import ScanPoint, scan_points
-from raptar_twin.scenario.spec import GridSpec
+from raptar_twin.scenario.grid_spec import GridSpec
 
 _SCORE_FLOOR_DB = 1e-9  # a cell whose neighbours are predicted exactly has nothing to add
 

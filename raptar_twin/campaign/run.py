@@ -47,7 +47,8 @@ from raptar_twin.records import (
     check_completeness,
     point_key,
 )
-from raptar_twin.scenario.spec import Scenario, load_scenario
+from raptar_twin.scenario.loader import load_scenario
+from raptar_twin.scenario.spec import Scenario
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure

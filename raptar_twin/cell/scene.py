@@ -34,7 +34,8 @@ from raptar_twin.geometry import (
     quat_wxyz_from_matrix,
 )
 from raptar_twin.scenario.objects import object_pose
-from raptar_twin.scenario.spec import DutSpec, ProbeSpec, RigObject, RigSpec
+from raptar_twin.scenario.probe_spec import ProbeSpec
+from raptar_twin.scenario.rig_spec import DutSpec, RigObject, RigSpec
 
 # dm_control imports glfw for rendering, which warns on a headless machine; we never render.
 os.environ.setdefault("MUJOCO_GL", "egl")

@@ -28,7 +28,7 @@ import numpy as np
 from raptar_twin.arm import RobotProfile
 from raptar_twin.cell.collision import CollisionChecker
 from raptar_twin.geometry import pose_error, roll_about_z
-from raptar_twin.scenario.spec import IKSpec
+from raptar_twin.scenario.motion_spec import IKSpec
 
 POSE_TOLERANCE_M = 1e-9  # analytic solutions are exact to ~1e-12; polish anything worse
 POSE_TOLERANCE_RAD = 1e-9

@@ -67,8 +67,8 @@ from ompl import geometric as og
 from ompl import util as ou
 
 from raptar_twin.errors import PlanningFailure, unknown_choice
-from raptar_twin.scenario.spec import PLANNER_NAMES
-from raptar_twin.scenario.spec import resolve_planner_name as scenario_planner_name
+from raptar_twin.scenario.motion_spec import PLANNER_NAMES
+from raptar_twin.scenario.motion_spec import resolve_planner_name as scenario_planner_name
 
 if TYPE_CHECKING:
     from raptar_twin.arm import RobotProfile

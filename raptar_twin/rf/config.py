@@ -16,7 +16,8 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 
-from raptar_twin.errors import ScenarioError, unknown_choice
+from raptar_twin.errors import ScenarioError
+from raptar_twin.toml_table import Table
 
 SPEED_OF_LIGHT_M_PER_S = 299_792_458.0
 
@@ -174,25 +175,16 @@ def _problems(c: RfConfig):
 
 
 def rf_config_from_mapping(values: Mapping[str, object], file: str = "<rf>", path: str = "rf") -> RfConfig:
-    """Build an RfConfig from a TOML-like table, raising ScenarioError naming the field."""
-    valid = {f.name for f in fields(RfConfig)}
-    defaults = RfConfig()
-    clean: dict[str, object] = {}
-    for key, value in values.items():
-        if key not in valid:
-            raise ScenarioError(file, f"{path}.{key}", unknown_choice("RF parameter", key, valid))
-        default = getattr(defaults, key)
-        if isinstance(default, bool) or isinstance(default, str):
-            ok = isinstance(value, type(default))
-        else:
-            ok = isinstance(value, (int, float)) and not isinstance(value, bool)
-        if not ok:
-            raise ScenarioError(file, f"{path}.{key}", f"must be {type(default).__name__}, got {value!r}")
-        if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 64:
-            raise ScenarioError(file, f"{path}.{key}", "must be a number of sensible size, got an "
-                                f"integer of {value.bit_length()} bits")
-        clean[key] = float(value) if isinstance(default, float) else value
+    """Build an RfConfig from a TOML-like table, raising ScenarioError naming the field: names
+    and types through the one table validator, the physics through :class:`RfConfig` itself."""
+    return rf_config_from_table(Table(file, path, dict(values)))
+
+
+def rf_config_from_table(table: Table) -> RfConfig:
+    """The ``[rf]`` table read by the one table validator: every key a field of RfConfig of
+    the field's type; what RfConfig itself refuses names the table."""
+    clean = table.plain_fields(RfConfig(), "RF parameter")
     try:
         return RfConfig(**clean)
     except ValueError as exc:
-        raise ScenarioError(file, path, str(exc)) from None
+        raise ScenarioError(table.file, table.path, str(exc)) from None

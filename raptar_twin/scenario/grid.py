@@ -31,7 +31,8 @@ import numpy as np
 
 from raptar_twin.geometry import make_transform, probe_pose
 from raptar_twin.records import CO_POLARIZATION
-from raptar_twin.scenario.spec import GridSpec, Scenario
+from raptar_twin.scenario.grid_spec import GridSpec
+from raptar_twin.scenario.spec import Scenario
 
 #: Probe roll about its boresight that puts its E-field along each polarization's unit vector.
 POLARIZATION_ROLL_DEG: dict[str, float] = {"theta": 0.0, "phi": 90.0}

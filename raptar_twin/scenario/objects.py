@@ -9,7 +9,7 @@ import numpy as np
 from raptar_twin.geometry import euler_zyx_matrix, make_transform
 from raptar_twin.rf.config import RfConfig
 from raptar_twin.rf.objects import PlateScatterer
-from raptar_twin.scenario.spec import RigObject, RigSpec
+from raptar_twin.scenario.rig_spec import RigObject, RigSpec
 
 
 def object_pose(obj: RigObject, sphere_centre_m) -> np.ndarray:

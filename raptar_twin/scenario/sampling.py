@@ -26,7 +26,8 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
-from raptar_twin.scenario.spec import DutSpec, Scenario, dut_body_points_m
+from raptar_twin.scenario.rig_spec import DutSpec, dut_body_points_m
+from raptar_twin.scenario.spec import Scenario
 
 #: Modes beyond k r0 that carry the evanescent tail of the field (Hansen's n1 = 10).
 EXTRA_MODES = 10

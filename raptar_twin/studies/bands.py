@@ -12,7 +12,7 @@ import math
 import statistics
 from collections.abc import Mapping, Sequence
 
-from raptar_twin.scenario.spec import BAND_METRICS
+from raptar_twin.scenario.expect_spec import BAND_METRICS
 
 #: Smallest half-margin per metric (dB, or 1 for rho): measurement resolution of the twin.
 MARGIN_FLOOR = {"mae_db": 0.05, "rmse_db": 0.05, "pearson": 0.001, "max_prx_dbm": 0.2,

@@ -32,12 +32,8 @@ from raptar_twin.errors import ScenarioError
 from raptar_twin.files import write_json_atomic, write_text_atomic
 from raptar_twin.records import PointRecord
 from raptar_twin.scenario.impairments import dump_toml
-from raptar_twin.scenario.spec import (
-    ADAPTIVE_DWELL_FIELDS,
-    AcquisitionSpec,
-    Scenario,
-    parse_scenario,
-)
+from raptar_twin.scenario.acquisition_spec import ADAPTIVE_DWELL_FIELDS, AcquisitionSpec
+from raptar_twin.scenario.spec import Scenario, parse_scenario
 from raptar_twin.studies.sweep import CampaignTask, run_tasks
 
 DEFAULT_DWELLS_S = (1.0, 2.0, 5.0, 10.0, 20.0)

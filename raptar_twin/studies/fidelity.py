@@ -555,7 +555,7 @@ def run_reproduce(out_dir: str | Path, *, scenario_dir: str | Path | None = None
         profile_overlay,
         rig_fingerprint,
     )
-    from raptar_twin.scenario.spec import load_scenario
+    from raptar_twin.scenario.loader import load_scenario
 
     for key, value, low in (("intra", n_intra, 1), ("days", n_days, 1), ("manual", n_manual, 1),
                             ("draws", n_draws, 1)):

@@ -154,7 +154,7 @@ def check_run(run_dir: str | Path) -> SelfTestResult:
     from raptar_twin.campaign.journal import JOURNAL_NAME, SCENARIO_NAME, read_journal
     from raptar_twin.campaign.rundir import load_metrics
     from raptar_twin.records import latest_by_index
-    from raptar_twin.scenario.spec import load_scenario
+    from raptar_twin.scenario.loader import load_scenario
 
     run_dir = Path(run_dir)
     scenario = load_scenario(run_dir / SCENARIO_NAME)

@@ -13,7 +13,7 @@ import os
 
 import pytest
 
-from raptar_twin.scenario.spec import load_scenario
+from raptar_twin.scenario.loader import load_scenario
 
 
 def pytest_collection_modifyitems(config, items):

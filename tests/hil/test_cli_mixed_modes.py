@@ -14,7 +14,8 @@ import numpy as np
 from raptar_twin.campaign.journal import JOURNAL_NAME, read_journal
 from raptar_twin.cell.scene import nominal_scene
 from raptar_twin.rf import build_rf_model
-from raptar_twin.scenario.spec import HOME_Q_RAD, load_scenario
+from raptar_twin.arm import HOME_Q_RAD
+from raptar_twin.scenario.loader import load_scenario
 
 from ..cli_helpers import run_cli
 

@@ -20,7 +20,7 @@ from raptar_twin.backends.franka import (
 from raptar_twin.backends.protocols import RobotBackend
 from raptar_twin.errors import RobotFault
 from raptar_twin.motion.trajectory import time_parameterize
-from raptar_twin.scenario.spec import load_scenario
+from raptar_twin.scenario.loader import load_scenario
 from tests.conftest import scenario_path
 from tests.hil.conftest import random_loopback_host
 

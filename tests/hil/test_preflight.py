@@ -16,7 +16,7 @@ from raptar_twin.backends.pxa.server import serve_analyzer
 from raptar_twin.campaign.preflight import PreflightReport, run_preflight
 from raptar_twin.errors import InstrumentError, RobotFault, ScenarioError
 from raptar_twin.rf import build_rf_model
-from raptar_twin.scenario.spec import load_scenario
+from raptar_twin.scenario.loader import load_scenario
 from tests.hil.conftest import random_loopback_host
 
 TIMEOUT_S = 2.0

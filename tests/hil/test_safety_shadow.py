@@ -21,7 +21,7 @@ from raptar_twin.errors import SafetyViolation
 from raptar_twin.motion.point_motion import MotionPlanner
 from raptar_twin.motion.trajectory import time_parameterize
 from raptar_twin.scenario.grid import scan_points
-from raptar_twin.scenario.spec import load_scenario
+from raptar_twin.scenario.loader import load_scenario
 from tests.conftest import scenario_path
 
 LAB_SCALING = 0.05  # the lab's quasi-static 5 %

@@ -14,7 +14,8 @@ from pathlib import Path
 import pytest
 
 from raptar_twin.campaign.journal import JOURNAL_NAME, read_journal
-from raptar_twin.scenario.spec import BAND_METRICS, load_scenario
+from raptar_twin.scenario.expect_spec import BAND_METRICS
+from raptar_twin.scenario.loader import load_scenario
 
 from ..cli_helpers import run_cli
 from ..conftest import TABLE_IV, scenario_path

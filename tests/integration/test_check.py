@@ -8,7 +8,8 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
-from raptar_twin.scenario.spec import BAND_METRICS, load_scenario
+from raptar_twin.scenario.expect_spec import BAND_METRICS
+from raptar_twin.scenario.loader import load_scenario
 
 from ..cli_helpers import run_cli
 from ..conftest import scenario_path

@@ -15,7 +15,7 @@ import tomli_w
 from raptar_twin.campaign.journal import JOURNAL_NAME, read_journal
 from raptar_twin.scenario.as_built import AsBuilt, profile_document, rig_fingerprint
 from raptar_twin.scenario.impairments import dump_toml
-from raptar_twin.scenario.spec import load_scenario
+from raptar_twin.scenario.loader import load_scenario
 
 from ..cli_helpers import run_cli
 from ..conftest import SCENARIO_DIR, TABLE_IV

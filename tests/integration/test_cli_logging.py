@@ -12,7 +12,7 @@ import json
 import re
 
 from raptar_twin.backends.pxa.driver import LOG_ANSWER_CHARS
-from raptar_twin.scenario.spec import load_scenario
+from raptar_twin.scenario.loader import load_scenario
 
 from ..cli_helpers import run_cli, small_scenario
 

@@ -10,7 +10,7 @@ import pytest
 
 from raptar_twin.campaign.journal import JOURNAL_NAME, read_journal
 from raptar_twin.records import check_completeness
-from raptar_twin.scenario.spec import load_scenario
+from raptar_twin.scenario.loader import load_scenario
 
 from ..cli_helpers import run_cli
 from ..conftest import scenario_path

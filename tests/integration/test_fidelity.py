@@ -22,7 +22,7 @@ from raptar_twin.scenario.impairments import (
     SEMI_ANECHOIC_LAB,
     dump_toml,
 )
-from raptar_twin.scenario.spec import load_scenario
+from raptar_twin.scenario.loader import load_scenario
 from raptar_twin.studies.fidelity import (
     FIGURE_ROLES,
     LABELS,

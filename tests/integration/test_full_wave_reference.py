@@ -18,7 +18,7 @@ from raptar_twin.rf.pattern_io import (
     write_hfss_ffd,
 )
 from raptar_twin.rf.patterns import DutPattern, TablePattern, sample_pattern
-from raptar_twin.scenario.spec import load_scenario
+from raptar_twin.scenario.loader import load_scenario
 
 from ..cli_helpers import run_cli
 

@@ -20,7 +20,7 @@ from raptar_twin.backends.pxa.server import serve_analyzer
 from raptar_twin.campaign.journal import JOURNAL_NAME, read_journal
 from raptar_twin.geometry import make_transform, probe_pose
 from raptar_twin.rf import build_rf_model
-from raptar_twin.scenario.spec import RecoverySpec
+from raptar_twin.scenario.faults_spec import RecoverySpec
 
 from ..cli_helpers import run_cli, small_scenario
 from ..conftest import scenario_path

@@ -21,7 +21,8 @@ from raptar_twin.motion.point_motion import MotionPlanner
 from raptar_twin.motion.joint_planner import plan_with_fallback
 from raptar_twin.motion.trajectory import time_parameterize
 from raptar_twin.scenario.grid import scan_points
-from raptar_twin.scenario.spec import load_scenario, parse_scenario
+from raptar_twin.scenario.loader import load_scenario
+from raptar_twin.scenario.spec import parse_scenario
 
 from ..cli_helpers import run_cli
 from ..conftest import scenario_path

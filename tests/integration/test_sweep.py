@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from raptar_twin.scenario.impairments import SEMI_ANECHOIC_LAB, apply_profile
-from raptar_twin.scenario.spec import load_scenario
+from raptar_twin.scenario.loader import load_scenario
 from raptar_twin.studies.sweep import (
     ALL,
     IDEAL,

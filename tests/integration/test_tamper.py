@@ -15,7 +15,7 @@ import pytest
 
 from raptar_twin.records import PointRecord
 from raptar_twin.scenario.grid import scan_points
-from raptar_twin.scenario.spec import load_scenario
+from raptar_twin.scenario.loader import load_scenario
 
 from ..cli_helpers import run_cli
 from .test_refusals import _refused, _snapshot

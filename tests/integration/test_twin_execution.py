@@ -22,7 +22,7 @@ from raptar_twin.geometry import pose_error
 from raptar_twin.motion.point_motion import MotionPlanner
 from raptar_twin.motion.joint_planner import plan_with_fallback
 from raptar_twin.scenario.grid import scan_points
-from raptar_twin.scenario.spec import load_scenario
+from raptar_twin.scenario.loader import load_scenario
 
 from ..cli_helpers import run_cli
 from ..conftest import TABLE_IV, scenario_path

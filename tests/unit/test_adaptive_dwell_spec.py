@@ -14,7 +14,9 @@ from raptar_twin.scenario.sampling import (
     dut_board_min_sphere_radius_m,
     sampling_adequacy,
 )
-from raptar_twin.scenario.spec import AcquisitionSpec, load_scenario, parse_scenario
+from raptar_twin.scenario.acquisition_spec import AcquisitionSpec
+from raptar_twin.scenario.loader import load_scenario
+from raptar_twin.scenario.spec import parse_scenario
 
 BASE = """
 name = "dwell"

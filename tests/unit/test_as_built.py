@@ -19,7 +19,8 @@ from raptar_twin.scenario.as_built import (
     rig_fingerprint,
     scenario_as_built,
 )
-from raptar_twin.scenario.spec import load_scenario, parse_scenario
+from raptar_twin.scenario.loader import load_scenario
+from raptar_twin.scenario.spec import parse_scenario
 
 from ..conftest import scenario_path
 

@@ -14,7 +14,9 @@ from raptar_twin.cell.scene import Obstacle, Scene, nominal_scene, scene_config
 from raptar_twin.geometry import make_transform, probe_pose, quat_wxyz_from_matrix
 from raptar_twin.motion.ik import IKSolver
 from raptar_twin.scenario.grid import sphere_centre_transform
-from raptar_twin.scenario.spec import HOME_Q_RAD, IKSpec, load_scenario
+from raptar_twin.arm import HOME_Q_RAD
+from raptar_twin.scenario.loader import load_scenario
+from raptar_twin.scenario.motion_spec import IKSpec
 
 from ..conftest import scenario_path
 from .collision_rules import free_by_pair_distances, reported_pairs

@@ -15,7 +15,9 @@ from raptar_twin.errors import RobotFault, ScenarioError
 from raptar_twin.motion.point_motion import MotionPlanner
 from raptar_twin.records import PointRecord
 from raptar_twin.scenario.grid import scan_points
-from raptar_twin.scenario.spec import FaultSpec, load_scenario, parse_scenario
+from raptar_twin.scenario.faults_spec import FaultSpec
+from raptar_twin.scenario.loader import load_scenario
+from raptar_twin.scenario.spec import parse_scenario
 
 from ..conftest import scenario_path
 

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from raptar_twin import geometry as g
 from raptar_twin.scenario.grid import nominal_probe_poses, scan_points
-from raptar_twin.scenario.spec import load_scenario
+from raptar_twin.scenario.loader import load_scenario
 
 from ..conftest import shipped_scenarios
 

@@ -5,7 +5,8 @@ from __future__ import annotations
 import pytest
 
 from raptar_twin.scenario.grid import scan_points
-from raptar_twin.scenario.spec import load_scenario, parse_scenario
+from raptar_twin.scenario.loader import load_scenario
+from raptar_twin.scenario.spec import parse_scenario
 
 from ..conftest import TABLE_IV, scenario_path
 

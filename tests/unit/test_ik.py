@@ -12,7 +12,8 @@ from raptar_twin.cell.scene import nominal_scene
 from raptar_twin.geometry import pose_error, roll_about_z
 from raptar_twin.motion.ik import IKSolver
 from raptar_twin.scenario.grid import nominal_probe_poses, scan_points
-from raptar_twin.scenario.spec import load_scenario, parse_scenario
+from raptar_twin.scenario.loader import load_scenario
+from raptar_twin.scenario.spec import parse_scenario
 
 from ..conftest import TABLE_IV, scenario_path
 

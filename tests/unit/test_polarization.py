@@ -113,7 +113,7 @@ def test_validate_refuses_a_bad_polarization_in_one_line(tmp_path):
 
 
 def test_the_shipped_dual_polarization_scenario_measures_both():
-    from raptar_twin.scenario.spec import load_scenario
+    from raptar_twin.scenario.loader import load_scenario
 
     scenario = load_scenario("table4_8cm_20deg_dualpol")
     assert scenario.grid.polarizations == ("theta", "phi")
@@ -321,7 +321,7 @@ def test_summary_reads_the_discrimination_where_the_co_polar_pole_reading_peaks(
 
 def test_the_visiting_order_holds_every_measurement_and_stores_each_index_once():
     from raptar_twin.campaign.order import order_meta, stored_order, visiting_order
-    from raptar_twin.scenario.spec import load_scenario
+    from raptar_twin.scenario.loader import load_scenario
 
     scenario = load_scenario("table4_8cm_20deg_dualpol")
     order = visiting_order(scenario)

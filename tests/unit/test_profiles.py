@@ -27,7 +27,8 @@ from raptar_twin.scenario.impairments import (
     dump_toml,
     get_profile,
 )
-from raptar_twin.scenario.spec import PlacementSpec, load_scenario
+from raptar_twin.scenario.loader import load_scenario
+from raptar_twin.scenario.placement_spec import PlacementSpec
 from raptar_twin.studies.fidelity import (
     PAPER,
     PAPER_REPEATABILITY_DB,

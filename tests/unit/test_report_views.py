@@ -28,7 +28,7 @@ from raptar_twin.analysis.report import (
     write_report,
 )
 from raptar_twin.records import PointRecord, check_completeness
-from raptar_twin.scenario.spec import load_scenario
+from raptar_twin.scenario.loader import load_scenario
 
 THETAS_DEG = (0.0, 15.0, 30.0, 45.0, 60.0)
 DPHI_DEG = 15.0

@@ -9,13 +9,9 @@ import pytest
 
 from raptar_twin.errors import ScenarioError
 from raptar_twin.rf.config import RfConfig
-from raptar_twin.scenario.spec import (
-    PROBE_PRESETS,
-    DutSpec,
-    ProbeSpec,
-    dut_clearance_radius_m,
-    parse_scenario,
-)
+from raptar_twin.scenario.probe_spec import PROBE_PRESETS, ProbeSpec
+from raptar_twin.scenario.rig_spec import DutSpec, dut_clearance_radius_m
+from raptar_twin.scenario.spec import parse_scenario
 
 GRID = '''name = "own_cell"
 [grid]

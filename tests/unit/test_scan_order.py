@@ -115,7 +115,7 @@ def test_stored_order_is_used_on_resume_and_must_be_a_permutation():
 
 
 def test_loading_an_optimized_scenario_computes_no_tour():
-    code = ("import sys; from raptar_twin.scenario.spec import load_scenario; "
+    code = ("import sys; from raptar_twin.scenario.loader import load_scenario; "
             "from raptar_twin.scenario.grid import scan_points; "
             f"s = load_scenario({str(scenario_path('table4_8cm_20deg'))!r}); "
             "scan_points(s.grid); "

@@ -7,7 +7,9 @@ import dataclasses
 import pytest
 
 from raptar_twin.errors import ScenarioError
-from raptar_twin.scenario.spec import BAND_METRICS, load_scenario, parse_scenario
+from raptar_twin.scenario.expect_spec import BAND_METRICS
+from raptar_twin.scenario.loader import load_scenario
+from raptar_twin.scenario.spec import parse_scenario
 
 from ..cli_helpers import run_cli
 from ..conftest import shipped_scenarios

@@ -466,7 +466,7 @@ def test_viewer_without_display_fails_with_one_line_error(model, tmp_path, monke
 
 def test_nominal_scene_geoms_all_recorded(tmp_path):
     from raptar_twin.cell import scene as scene_mod
-    from raptar_twin.scenario.spec import RigSpec
+    from raptar_twin.scenario.rig_spec import RigSpec
 
     scene = scene_mod.nominal_scene(RigSpec())
     rrd = tmp_path / "run.rrd"

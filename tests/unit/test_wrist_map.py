@@ -12,7 +12,8 @@ from raptar_twin.arm import get_profile
 from raptar_twin.cell import wrist_map as wm
 from raptar_twin.cell.collision import CollisionChecker, _always_unsure
 from raptar_twin.cell.scene import Scene, nominal_scene, scene_config
-from raptar_twin.scenario.spec import HOME_Q_RAD, load_scenario
+from raptar_twin.arm import HOME_Q_RAD
+from raptar_twin.scenario.loader import load_scenario
 
 from ..conftest import scenario_path
 from .collision_rules import free_by_pair_distances, reported_pairs
