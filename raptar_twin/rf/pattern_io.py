@@ -27,14 +27,13 @@ Errors name the file and line (ScenarioError), as for any other input file.
 from __future__ import annotations
 
 import csv
-import os
 import re
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from raptar_twin.errors import ScenarioError, unknown_choice
+from raptar_twin.files import write_text_atomic
 from raptar_twin.rf.patterns import TablePattern
 
 PATTERN_FORMATS = ("csv", "cst", "hfss", "ffd")
@@ -43,19 +42,6 @@ _FREQ_UNITS_HZ = {"hz": 1.0, "khz": 1e3, "mhz": 1e6, "ghz": 1e9, "thz": 1e12}
 #: Free-space wave impedance (ohm), for the .ffd fields' gain.
 ETA0_OHM = 376.730313668
 FFD_SUFFIX = ".ffd"
-
-
-def _atomic_write(path: str | Path, text: str) -> None:
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def _table(path, theta, phi, gain, name: str) -> TablePattern:
@@ -89,7 +75,7 @@ def _unique_directions(path, theta, phi, line_nos) -> None:
 def write_pattern_csv(path: str | Path, pattern: TablePattern) -> None:
     t, p, g = pattern.samples()
     rows = [",".join(CSV_HEADER)] + [f"{a:.9g},{b:.9g},{c:.9g}" for a, b, c in zip(t, p, g)]
-    _atomic_write(path, "\n".join(rows) + "\n")
+    write_text_atomic(path, "\n".join(rows) + "\n")
 
 
 def read_pattern_csv(path: str | Path) -> TablePattern:
@@ -122,7 +108,7 @@ def write_cst_farfield(path: str | Path, pattern: TablePattern, quantity: str = 
     head = f"{'Theta [deg.]':<16}{'Phi   [deg.]':<16}{f'Abs({quantity})[dBi   ]':<24}"
     lines = [head, "-" * len(head)]
     lines += [f"{a:16.3f}{b:16.3f}{c:24.6e}" for a, b, c in zip(t, p, g)]
-    _atomic_write(path, "\n".join(lines) + "\n")
+    write_text_atomic(path, "\n".join(lines) + "\n")
 
 
 def read_cst_farfield(path: str | Path) -> TablePattern:
@@ -162,7 +148,7 @@ def write_hfss_csv(path: str | Path, pattern: TablePattern, freq_hz: float | Non
     for a, b, c in zip(t, p, g):
         vals = ([f"{freq_hz / 1e9:.9g}"] if freq_hz is not None else []) + [f"{b:.9g}", f"{a:.9g}", f"{c:.12g}"]
         rows.append(",".join(vals))
-    _atomic_write(path, "\n".join(rows) + "\n")
+    write_text_atomic(path, "\n".join(rows) + "\n")
 
 
 def read_hfss_csv(path: str | Path, freq_hz: float | None = None) -> TablePattern:
@@ -241,7 +227,7 @@ def write_hfss_ffd(path: str | Path, pattern: TablePattern, freq_hz: float,
              f"Frequency {freq_hz:.12g}"]
     lines += [f"{a:.12e} 0 {b:.12e} 0" for a, b in zip((amplitude * e_t).ravel(),
                                                       (amplitude * e_p).ravel())]
-    _atomic_write(path, "\n".join(lines) + "\n")
+    write_text_atomic(path, "\n".join(lines) + "\n")
 
 
 def _ffd_axis(path, lines: list[str], line_no: int, what: str) -> np.ndarray:

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import stat
+
 import numpy as np
 import pytest
 
@@ -12,6 +15,7 @@ from raptar_twin.rf.pattern_io import (
     load_pattern,
     write_cst_farfield,
     write_hfss_csv,
+    write_hfss_ffd,
     write_pattern_csv,
 )
 from raptar_twin.rf.patterns import sample_pattern
@@ -104,3 +108,21 @@ def test_missing_file_and_unknown_format(tmp_path, table):
     write_pattern_csv(tmp_path / "p.csv", table)
     with pytest.raises(ScenarioError, match="valid choices"):
         load_pattern(tmp_path / "p.csv", "ffs")
+
+
+@pytest.mark.parametrize("name,writer", [
+    ("p.csv", write_pattern_csv),
+    ("p.cst.txt", write_cst_farfield),
+    ("p.hfss.csv", write_hfss_csv),
+    ("p.ffd", lambda path, pattern: write_hfss_ffd(path, pattern, 60.5e9)),
+])
+def test_pattern_files_get_the_umask_mode_and_leave_no_temp_file(tmp_path, table, name, writer):
+    """Pattern files go through the package's one writer: mode 0644 under umask 022 (a
+    temp file made with mkstemp would keep 0600 after the rename)."""
+    old = os.umask(0o022)
+    try:
+        writer(tmp_path / name, table)
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE((tmp_path / name).stat().st_mode) == 0o644
+    assert [p.name for p in tmp_path.iterdir()] == [name]
