@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from importlib.resources import files
 from pathlib import Path
 
-from raptar_twin.errors import unknown_choice
+from raptar_twin.errors import UnknownChoiceError, unknown_choice
 
 N_JOINTS = 7
 
@@ -101,8 +101,9 @@ PANDA_MJCF_PATH: Path = Path(str(files("raptar_twin.assets").joinpath("panda", "
 
 
 def get_profile(name: str) -> RobotProfile:
-    """Look a profile up by name ("panda", "fr3"); unknown names raise ValueError listing the choices."""
+    """Look a profile up by name ("panda", "fr3"); unknown names raise UnknownChoiceError (a
+    ValueError) listing the choices."""
     try:
         return PROFILES[name]
     except (KeyError, TypeError):
-        raise ValueError(unknown_choice("robot profile", name, PROFILES)) from None
+        raise UnknownChoiceError(unknown_choice("robot profile", name, PROFILES)) from None

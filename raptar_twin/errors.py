@@ -61,3 +61,27 @@ def unknown_choice(what: str, value: object, choices: Iterable[str]) -> str:
     """Return a one-line message for a value that is not one of the valid choices."""
     valid = ", ".join(sorted(choices))
     return f"unknown {what} {value!r}; valid choices: {valid}"
+
+
+# Refusals of input that are also ValueErrors: code that catches ValueError around these calls
+# (to name the file and field of the input) keeps working, and what nothing catches still
+# reaches the user as a RaptarError.
+class UnknownChoiceError(RaptarError, ValueError):
+    """A name (planner, robot profile, impairment group) that is not one of the valid choices."""
+
+
+class MeshFileError(RaptarError, ValueError):
+    """A mesh file (STL or OBJ) cannot be used as a part of the cell."""
+
+
+class PatternError(RaptarError, ValueError):
+    """An antenna pattern table is unusable (not a finite, regular theta-phi grid)."""
+
+
+class RecordFieldError(RaptarError, ValueError):
+    """One field of a journal record is invalid: names the field and the problem."""
+
+    def __init__(self, field: str, problem: str) -> None:
+        self.field = field
+        self.problem = problem
+        super().__init__(f"{field}: {problem}")

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from typing import Any
 
-from raptar_twin.errors import ScenarioError
+from raptar_twin.errors import RecordFieldError, ScenarioError
 
 #: Record statuses. "measured": acquired and passed the validity check; "invalid": acquired
 #: but failed it (power out of the link-budget bounds, malformed trace); "unreachable": IK or
@@ -102,22 +102,22 @@ def _as_float(name: str, value: Any, *, allow_none: bool = False) -> float | Non
     if value is None:
         if allow_none:
             return None
-        raise ValueError(f"{name}: required, got None")
+        raise RecordFieldError(name, "required, got None")
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"{name}: expected a number, got {value!r}")
+        raise RecordFieldError(name, f"expected a number, got {value!r}")
     try:
         out = float(value)
     except OverflowError:  # an integer too large for a float (a hand-edited journal)
-        raise ValueError(f"{name}: must be finite, got an integer of {value.bit_length()} bits") from None
+        raise RecordFieldError(name, f"must be finite, got an integer of {value.bit_length()} bits") from None
     if not math.isfinite(out):
-        raise ValueError(f"{name}: must be finite, got {out!r}")
+        raise RecordFieldError(name, f"must be finite, got {out!r}")
     return out
 
 
 def _as_bool(name: str, value: Any) -> bool:
     value = _native(value)
     if not isinstance(value, bool):
-        raise ValueError(f"{name}: expected true/false, got {value!r}")
+        raise RecordFieldError(name, f"expected true/false, got {value!r}")
     return value
 
 
@@ -127,9 +127,9 @@ def _as_vector(name: str, value: Any, length: int) -> tuple[float, ...] | None:
     try:
         items = list(value)
     except TypeError:
-        raise ValueError(f"{name}: expected a list of {length} numbers, got {value!r}") from None
+        raise RecordFieldError(name, f"expected a list of {length} numbers, got {value!r}") from None
     if len(items) != length:
-        raise ValueError(f"{name}: expected {length} numbers, got {len(items)}")
+        raise RecordFieldError(name, f"expected {length} numbers, got {len(items)}")
     return tuple(_as_float(f"{name}[{i}]", v) for i, v in enumerate(items))  # type: ignore[misc]
 
 
@@ -138,13 +138,13 @@ def _as_series(name: str, value: Any, max_length: int) -> tuple[float, ...] | No
     if value is None:
         return None
     if isinstance(value, (str, bytes, Mapping)):
-        raise ValueError(f"{name}: expected a list of numbers, got {value!r}")
+        raise RecordFieldError(name, f"expected a list of numbers, got {value!r}")
     try:
         items = list(value)
     except TypeError:
-        raise ValueError(f"{name}: expected a list of numbers, got {value!r}") from None
+        raise RecordFieldError(name, f"expected a list of numbers, got {value!r}") from None
     if len(items) > max_length:
-        raise ValueError(f"{name}: at most {max_length} numbers, got {len(items)}")
+        raise RecordFieldError(name, f"at most {max_length} numbers, got {len(items)}")
     return tuple(_as_float(f"{name}[{i}]", v) for i, v in enumerate(items))  # type: ignore[misc]
 
 
@@ -193,7 +193,7 @@ class PointRecord:
         set_ = object.__setattr__
         index = _native(self.index)
         if isinstance(index, bool) or not isinstance(index, int) or index < 0:
-            raise ValueError(f"index: expected an integer >= 0, got {self.index!r}")
+            raise RecordFieldError("index", f"expected an integer >= 0, got {self.index!r}")
         set_(self, "index", int(index))
         for name in ("phi_deg", "theta_deg", "radius_m", "lab_time_s", "motion_s", "settle_s",
                      "dwell_s", "acquire_s", "planning_ms", "path_length_rad"):
@@ -209,30 +209,30 @@ class PointRecord:
                                                      self.dwell_increments_db,
                                                      MAX_DWELL_INCREMENTS))
         if self.polarization not in POLARIZATIONS:
-            raise ValueError(f"polarization: unknown {self.polarization!r}; valid choices: "
+            raise RecordFieldError("polarization", f"unknown {self.polarization!r}; valid choices: "
                              + ", ".join(POLARIZATIONS))
         if self.status not in STATUSES:
-            raise ValueError(f"status: unknown {self.status!r}; valid choices: "
+            raise RecordFieldError("status", f"unknown {self.status!r}; valid choices: "
                              + ", ".join(STATUSES))
         if not 0.0 <= self.theta_deg <= 180.0:
-            raise ValueError(f"theta_deg: must be in [0, 180], got {self.theta_deg}")
+            raise RecordFieldError("theta_deg", f"must be in [0, 180], got {self.theta_deg}")
         if self.radius_m <= 0.0:
-            raise ValueError(f"radius_m: must be > 0, got {self.radius_m}")
+            raise RecordFieldError("radius_m", f"must be > 0, got {self.radius_m}")
         for name in ("motion_s", "settle_s", "dwell_s", "acquire_s", "planning_ms",
                      "path_length_rad"):
             if getattr(self, name) < 0.0:
-                raise ValueError(f"{name}: must be >= 0, got {getattr(self, name)}")
+                raise RecordFieldError(name, f"must be >= 0, got {getattr(self, name)}")
         if self.valid != (self.status == "measured"):
-            raise ValueError(f"valid: must be {self.status == 'measured'} for status "
+            raise RecordFieldError("valid", f"must be {self.status == 'measured'} for status "
                              f"{self.status!r}")
         if self.status == "measured" and self.power_dbm is None:
-            raise ValueError("power_dbm: required for status 'measured'")
+            raise RecordFieldError("power_dbm", "required for status 'measured'")
         if self.status != "measured" and not self.reason:
-            raise ValueError(f"reason: required for status {self.status!r}")
+            raise RecordFieldError("reason", f"required for status {self.status!r}")
         for name in ("reason", "wall_time_utc", "planner"):
             value = getattr(self, name)
             if value is not None and not isinstance(value, str):
-                raise ValueError(f"{name}: expected a string, got {value!r}")
+                raise RecordFieldError(name, f"expected a string, got {value!r}")
 
     # -- serialization -------------------------------------------------------------------
 
@@ -299,9 +299,8 @@ class PointRecord:
                 raise ScenarioError(source, required, "missing required field")
         try:
             record = cls(**{k: v for k, v in data.items() if k != CHECKSUM_FIELD})
-        except ValueError as exc:
-            name, _, problem = str(exc).partition(": ")
-            raise ScenarioError(source, name, problem or str(exc)) from None
+        except RecordFieldError as exc:
+            raise ScenarioError(source, exc.field, exc.problem) from None
         except TypeError as exc:
             raise ScenarioError(source, "record", str(exc)) from None
         verify_checksum(data, record, source, required=require_checksum)

@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from raptar_twin.errors import ScenarioError, unknown_choice
+from raptar_twin.errors import PatternError, ScenarioError, unknown_choice
 from raptar_twin.files import write_text_atomic
 from raptar_twin.rf.patterns import TablePattern
 
@@ -202,7 +202,7 @@ def read_hfss_csv(path: str | Path, freq_hz: float | None = None) -> TablePatter
 # --- HFSS far-field data (.ffd) --------------------------------------------------------------------
 def _uniform_axis(values: np.ndarray, what: str) -> tuple[float, float, int]:
     if values.size > 1 and not np.allclose(np.diff(values), values[1] - values[0], atol=1e-9):
-        raise ValueError(f"an .ffd file needs uniformly spaced {what} values")
+        raise PatternError(f"an .ffd file needs uniformly spaced {what} values")
     return float(values[0]), float(values[-1]), int(values.size)
 
 

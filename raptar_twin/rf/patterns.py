@@ -16,6 +16,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from scipy.interpolate import RegularGridInterpolator
 
+from raptar_twin.errors import PatternError
 from raptar_twin.rf.config import SPEED_OF_LIGHT_M_PER_S, RfConfig
 
 # Aperture theory has no back radiation; real horns radiate ~40-50 dB below the peak behind.
@@ -70,15 +71,15 @@ class TablePattern:
         p = np.asarray(self.phi_deg, dtype=float)
         g = np.asarray(self.gain_dbi_grid, dtype=float)
         if t.ndim != 1 or p.ndim != 1 or g.shape != (t.size, p.size):
-            raise ValueError(f"gain grid shape {g.shape} != (len(theta), len(phi)) = ({t.size}, {p.size})")
+            raise PatternError(f"gain grid shape {g.shape} != (len(theta), len(phi)) = ({t.size}, {p.size})")
         if t.size < 2:
-            raise ValueError("a pattern table needs at least two theta values")
+            raise PatternError("a pattern table needs at least two theta values")
         if np.any(np.diff(t) <= 0) or np.any(np.diff(p) <= 0):
-            raise ValueError("theta and phi values must be strictly increasing")
+            raise PatternError("theta and phi values must be strictly increasing")
         if t[0] < 0 or t[-1] > 180 or p[0] < 0 or p[-1] >= 360:
-            raise ValueError("theta must lie in [0, 180] deg and phi in [0, 360) deg")
+            raise PatternError("theta must lie in [0, 180] deg and phi in [0, 360) deg")
         if not np.all(np.isfinite(g)):
-            raise ValueError("gain values must be finite")
+            raise PatternError("gain values must be finite")
         for name, arr in (("theta_deg", t), ("phi_deg", p), ("gain_dbi_grid", g)):
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
@@ -96,7 +97,7 @@ class TablePattern:
         t, p = _normalize_angles(np.ravel(theta_deg), np.ravel(phi_deg))
         g = np.asarray(gain_dbi, dtype=float).ravel()
         if not (t.size == p.size == g.size) or t.size == 0:
-            raise ValueError("theta, phi and gain need the same, non-zero number of samples")
+            raise PatternError("theta, phi and gain need the same, non-zero number of samples")
         # At the poles every phi is the same direction; keep them as separate grid nodes.
         ut, up = np.unique(t), np.unique(p)
         grid = np.full((ut.size, up.size), np.nan)
@@ -106,7 +107,7 @@ class TablePattern:
             if np.isnan(old):
                 grid[i, j] = v
             elif abs(old - v) > DUPLICATE_TOLERANCE_DB:
-                raise ValueError(f"conflicting gains {old:g} and {v:g} dBi at theta={ut[i]:g}, phi={up[j]:g} deg")
+                raise PatternError(f"conflicting gains {old:g} and {v:g} dBi at theta={ut[i]:g}, phi={up[j]:g} deg")
         # A pole is one direction: exports that list it at only some phi (CST's theta -180..180
         # layout) are completed with the mean of the pole samples present.
         for i in (0, ut.size - 1):
@@ -115,8 +116,8 @@ class TablePattern:
         missing = int(np.isnan(grid).sum())
         if missing:
             i, j = np.argwhere(np.isnan(grid))[0]
-            raise ValueError(f"not a regular (theta, phi) grid: {missing} of {grid.size} combinations "
-                             f"missing, e.g. theta={ut[i]:g}, phi={up[j]:g} deg")
+            raise PatternError(f"not a regular (theta, phi) grid: {missing} of {grid.size} combinations "
+                               f"missing, e.g. theta={ut[i]:g}, phi={up[j]:g} deg")
         return cls(ut, up, grid, name)
 
     def samples(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

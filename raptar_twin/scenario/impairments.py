@@ -82,7 +82,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from raptar_twin.errors import ScenarioError, unknown_choice
+from raptar_twin.errors import ScenarioError, UnknownChoiceError, unknown_choice
 from raptar_twin.scenario.spec import Scenario, parse_scenario
 
 Value = float | bool | str
@@ -125,7 +125,7 @@ class Profile:
         on = set(self.groups if enabled is None else enabled)
         unknown = on - set(self.groups)
         if unknown:
-            raise ValueError(unknown_choice("impairment", sorted(unknown)[0], self.groups))
+            raise UnknownChoiceError(unknown_choice("impairment", sorted(unknown)[0], self.groups))
         out: dict[str, dict[str, Value]] = {}
         for s in self.settings:
             value = s.value if s.group is None or s.group in on else s.off

@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from raptar_twin.errors import MeshFileError
+
 MESH_SUFFIXES = (".stl", ".obj")
 #: A mesh whose vertices lie within this of one plane has no volume (MuJoCo's convex hull and
 #: inertia need a solid).
@@ -53,24 +55,24 @@ class TriangleMesh:
 
 def read_mesh(path: Path, scale: float = 1.0) -> TriangleMesh:
     """Read ``path`` (by its suffix) and scale its coordinates by ``scale`` (e.g. 0.001 for a
-    file in millimetres). ValueError / OSError say what is wrong with the file."""
+    file in millimetres). MeshFileError (a ValueError) / OSError say what is wrong with the file."""
     suffix = path.suffix.lower()
     if suffix not in MESH_SUFFIXES:
-        raise ValueError(f"{path.name}: unknown mesh format {suffix or '(no suffix)'!r}; valid: "
-                         + ", ".join(MESH_SUFFIXES))
+        raise MeshFileError(f"{path.name}: unknown mesh format {suffix or '(no suffix)'!r}; valid: "
+                            + ", ".join(MESH_SUFFIXES))
     with open(path, "rb") as fh:
         data = fh.read(MAX_MESH_BYTES + 1)
     if len(data) > MAX_MESH_BYTES:
-        raise ValueError(f"{path.name}: larger than {MAX_MESH_BYTES} bytes")
+        raise MeshFileError(f"{path.name}: larger than {MAX_MESH_BYTES} bytes")
     vertices, faces = _read_obj(data) if suffix == ".obj" else _read_stl(data)
     if len(faces) == 0:
-        raise ValueError(f"{path.name}: no triangles")
+        raise MeshFileError(f"{path.name}: no triangles")
     if len(vertices) > MAX_VERTICES:
-        raise ValueError(f"{path.name}: {len(vertices)} vertices; at most {MAX_VERTICES}")
+        raise MeshFileError(f"{path.name}: {len(vertices)} vertices; at most {MAX_VERTICES}")
     if not np.all(np.isfinite(vertices)):
-        raise ValueError(f"{path.name}: non-finite vertex coordinates")
+        raise MeshFileError(f"{path.name}: non-finite vertex coordinates")
     if faces.min() < 0 or faces.max() >= len(vertices):
-        raise ValueError(f"{path.name}: a face names a vertex that does not exist")
+        raise MeshFileError(f"{path.name}: a face names a vertex that does not exist")
     return TriangleMesh(vertices * float(scale), faces)
 
 
@@ -84,10 +86,10 @@ def _read_stl(data: bytes) -> tuple[np.ndarray, np.ndarray]:
     try:
         text = data.decode("ascii")
     except UnicodeDecodeError:
-        raise ValueError("neither binary STL (size does not match its triangle count) nor "
-                         "ASCII STL") from None
+        raise MeshFileError("neither binary STL (size does not match its triangle count) nor "
+                            "ASCII STL") from None
     if not text.lstrip().lower().startswith("solid"):
-        raise ValueError("not an STL file (ASCII STL starts with 'solid')")
+        raise MeshFileError("not an STL file (ASCII STL starts with 'solid')")
     coords = []
     for line in text.splitlines():
         parts = line.split()
@@ -95,9 +97,9 @@ def _read_stl(data: bytes) -> tuple[np.ndarray, np.ndarray]:
             try:
                 coords.append([float(p) for p in parts[1:4]])
             except ValueError:
-                raise ValueError(f"bad vertex line {line.strip()!r}") from None
+                raise MeshFileError(f"bad vertex line {line.strip()!r}") from None
     if len(coords) % 3:
-        raise ValueError("ASCII STL vertex count is not a multiple of 3")
+        raise MeshFileError("ASCII STL vertex count is not a multiple of 3")
     return _merge(np.array(coords, dtype=float).reshape(-1, 3))
 
 
@@ -113,7 +115,7 @@ def _read_obj(data: bytes) -> tuple[np.ndarray, np.ndarray]:
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise ValueError(f"OBJ is not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+        raise MeshFileError(f"OBJ is not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     vertices, faces = [], []
     for number, line in enumerate(text.splitlines(), 1):
         parts = line.split()
@@ -129,5 +131,5 @@ def _read_obj(data: bytes) -> tuple[np.ndarray, np.ndarray]:
                 idx = [i - 1 if i > 0 else len(vertices) + i for i in idx]
                 faces.extend([idx[0], idx[k], idx[k + 1]] for k in range(1, len(idx) - 1))
         except (ValueError, IndexError):
-            raise ValueError(f"line {number}: cannot read {line.strip()!r}") from None
+            raise MeshFileError(f"line {number}: cannot read {line.strip()!r}") from None
     return np.array(vertices, dtype=float).reshape(-1, 3), np.array(faces, dtype=int).reshape(-1, 3)

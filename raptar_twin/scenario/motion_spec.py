@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 from raptar_twin.arm import HOME_Q_RAD
 from raptar_twin.arm import PROFILES as ROBOT_PROFILES
-from raptar_twin.errors import unknown_choice
+from raptar_twin.errors import UnknownChoiceError, unknown_choice
 from raptar_twin.toml_table import Table
 
 
@@ -19,11 +19,13 @@ PLANNER_NAMES = (
     "PRM", "PRMstar", "FMT", "BFMT", "KPIECE1", "BKPIECE1", "LBKPIECE1",
 )
 
+
 def resolve_planner_name(name: str) -> str:
-    """The canonical planner name (case-insensitive match) or ValueError listing the choices."""
+    """The canonical planner name (case-insensitive match), or UnknownChoiceError (a ValueError)
+    listing the choices."""
     by_lower = {n.lower(): n for n in PLANNER_NAMES}
     if name.lower() not in by_lower:
-        raise ValueError(unknown_choice("planner", name, PLANNER_NAMES))
+        raise UnknownChoiceError(unknown_choice("planner", name, PLANNER_NAMES))
     return by_lower[name.lower()]
 
 
