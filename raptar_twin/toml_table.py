@@ -143,6 +143,11 @@ class Table:
             raise self.error(key, "must be a non-empty array of tables ([[...]])")
         return [Table(self.file, f"{self._name(key)}[{i}]", v) for i, v in enumerate(value)]
 
+    def finished(self, spec: Any) -> Any:
+        """``spec`` (the section built from this table) once :meth:`finish` found no unknown key."""
+        self.finish()
+        return spec
+
     def finish(self) -> None:
         unknown = sorted(set(self.data) - self.seen)
         if unknown:

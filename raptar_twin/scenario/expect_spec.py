@@ -74,23 +74,19 @@ def read_expect(t: Table) -> ExpectSpec:
         if low > high:
             raise t.error(metric, f"band [{low}, {high}] has low above high")
         bands.append((metric, float(low), float(high)))
-    spec = ExpectSpec(
+    return t.finished(ExpectSpec(
         coverage_min=t.number("coverage_min", None, ge=0.0, le=1.0),
         repeat_mae_db_max=t.number("repeat_mae_db_max", None, gt=0.0),
         bands=tuple(bands),
         baseline=_baseline_tolerances(t.table("baseline")),
-    )
-    t.finish()
-    return spec
+    ))
 
 
 def _baseline_tolerances(t: Table) -> BaselineTolerances:
     d = BaselineTolerances()
-    spec = BaselineTolerances(
+    return t.finished(BaselineTolerances(
         power_diff_db_max=t.number("power_diff_db_max", d.power_diff_db_max, ge=0.0, le=60.0),
         mae_drift_db_max=t.number("mae_drift_db_max", d.mae_drift_db_max, ge=0.0, le=60.0),
         pearson_drift_max=t.number("pearson_drift_max", d.pearson_drift_max, ge=0.0, le=2.0),
         coverage_drop_max=t.number("coverage_drop_max", d.coverage_drop_max, ge=0.0, le=1.0),
-    )
-    t.finish()
-    return spec
+    ))

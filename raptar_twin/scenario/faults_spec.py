@@ -74,7 +74,7 @@ def _point_indices(t: Table, key: str, points: int) -> tuple[int, ...]:
 
 def read_faults(t: Table, points: int) -> FaultSpec:
     d = FaultSpec()
-    spec = FaultSpec(
+    return t.finished(FaultSpec(
         reflex_at=_point_indices(t, "reflex_at", points),
         reflex_probability=t.number("reflex_probability", d.reflex_probability, ge=0.0, le=0.5),
         reflex_recovery_s=t.number("reflex_recovery_s", d.reflex_recovery_s, ge=0.0, le=600.0),
@@ -84,18 +84,14 @@ def read_faults(t: Table, points: int) -> FaultSpec:
         garbled_trace_at=_point_indices(t, "garbled_trace_at", points),
         dut_off_at=_point_indices(t, "dut_off_at", points),
         dut_off_s=t.number("dut_off_s", d.dut_off_s, gt=0.0, le=3600.0),
-    )
-    t.finish()
-    return spec
+    ))
 
 
 def read_recovery(t: Table) -> RecoverySpec:
     d = RecoverySpec()
-    spec = RecoverySpec(
+    return t.finished(RecoverySpec(
         point_attempts=t.number("point_attempts", d.point_attempts, integer=True, ge=1, le=10),
         reacquire_invalid=t.number("reacquire_invalid", d.reacquire_invalid, integer=True,
                                    ge=0, le=10),
         reacquire_wait_s=t.number("reacquire_wait_s", d.reacquire_wait_s, ge=0.0, le=3600.0),
-    )
-    t.finish()
-    return spec
+    ))

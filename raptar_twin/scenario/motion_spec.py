@@ -57,34 +57,28 @@ class PlanningSpec:
 
 def read_robot(t: Table) -> RobotSpec:
     d = RobotSpec()
-    spec = RobotSpec(
+    return t.finished(RobotSpec(
         profile=t.string("profile", d.profile, choices=tuple(ROBOT_PROFILES)),
         scaling=t.number("scaling", d.scaling, gt=0.0, le=1.0),
         home_q_rad=t.numbers("home_q_rad", d.home_q_rad, length=7),
         repeatability_m=t.number("repeatability_m", d.repeatability_m, ge=0.0, le=0.01),
         safety_clearance_m=t.number("safety_clearance_m", d.safety_clearance_m, ge=0.0, le=0.1),
-    )
-    t.finish()
-    return spec
+    ))
 
 
 def read_ik(t: Table) -> IKSpec:
     d = IKSpec()
-    spec = IKSpec(
+    return t.finished(IKSpec(
         selection=t.string("selection", d.selection, choices=IK_SELECTIONS),
         min_clearance_m=t.number("min_clearance_m", d.min_clearance_m, ge=0.0, le=0.1),
         sigma_min=t.number("sigma_min", d.sigma_min, ge=0.0, le=1.0),
         q7_samples=t.number("q7_samples", d.q7_samples, integer=True, ge=1, le=720),
-    )
-    t.finish()
-    return spec
+    ))
 
 
 def read_planning(t: Table) -> PlanningSpec:
     d = PlanningSpec()
-    spec = PlanningSpec(
+    return t.finished(PlanningSpec(
         planner=t.string("planner", d.planner, choices=PLANNER_NAMES),
         timeout_s=t.number("timeout_s", d.timeout_s, gt=0.0, le=600.0),
-    )
-    t.finish()
-    return spec
+    ))

@@ -157,7 +157,7 @@ def read_rig(t: Table) -> RigSpec:
         riser_height_m = t.number("riser_height_m", d.riser_height_m, gt=0.0, le=0.5)
         centre = _within_reach(t, "dut_fixture_center_m", d.dut_fixture_center_m)
         antenna = _within_reach(t, "antenna_reference_m", d.antenna_reference_m)
-    spec = RigSpec(
+    return t.finished(RigSpec(
         riser=riser,
         riser_height_m=riser_height_m,
         dut_fixture_center_m=centre,
@@ -169,9 +169,7 @@ def read_rig(t: Table) -> RigSpec:
         corner_reflector=t.boolean("corner_reflector", d.corner_reflector),
         dut=dut,
         objects=objects,
-    )
-    t.finish()
-    return spec
+    ))
 
 
 def _mesh_ref(t: Table, what: str) -> MeshRef:

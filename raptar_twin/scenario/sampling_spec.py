@@ -20,9 +20,7 @@ class SamplingSpec:
 
 def read_sampling(t: Table) -> SamplingSpec:
     d = SamplingSpec()
-    spec = SamplingSpec(
+    return t.finished(SamplingSpec(
         min_sphere_radius_m=t.number("min_sphere_radius_m", d.min_sphere_radius_m, gt=0.0, le=1.0),
         amplitude_error_db=t.number("amplitude_error_db", d.amplitude_error_db, gt=0.0, le=10.0),
-    )
-    t.finish()
-    return spec
+    ))
