@@ -13,13 +13,10 @@ import pytest
 
 from raptar_twin.backends.clock import SimClock
 from raptar_twin.backends.pxa.driver import PxaAnalyzer
-from raptar_twin.backends.pxa.emulator import (
-    SCREEN_DEPTH_DB,
-    StaticPoseSource,
-    VirtualPXA,
-    find_peaks,
-)
+from raptar_twin.backends.pxa.emulator import StaticPoseSource, VirtualPXA
+from raptar_twin.backends.pxa.markers import find_peaks
 from raptar_twin.backends.pxa.scpi import auto_sweep_time_s
+from raptar_twin.backends.pxa.sweep import SCREEN_DEPTH_DB
 from raptar_twin.cli import cmd_serve_analyzer
 from raptar_twin.rf import RfConfig, build_rf_model
 

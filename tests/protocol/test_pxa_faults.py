@@ -8,7 +8,7 @@ import time
 import pytest
 
 from raptar_twin.backends.pxa.driver import PxaAnalyzer
-from raptar_twin.backends.pxa.emulator import TRACE_FAULTS
+from raptar_twin.backends.pxa.injected_faults import TRACE_FAULTS
 from raptar_twin.backends.pxa.scpi import AnalyzerSettings
 from raptar_twin.errors import InstrumentError
 from raptar_twin.rf.validity import check_power

@@ -157,6 +157,7 @@ def test_the_table_is_complete_and_matches_the_emulator(model):
     assert sorted(set(implemented) - set(documented)) == [], "emulator commands missing from docs/scpi.md"
     for header, row in documented.items():
         assert implemented[header].suffixes == row.suffixes, header
+        assert implemented[header].form == row.form, header
 
 
 @pytest.mark.parametrize("row", ROWS, ids=str)

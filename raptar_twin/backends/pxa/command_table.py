@@ -1,0 +1,173 @@
+"""The SCPI command table of the virtual PXA: which header maps to which handler, in which form.
+
+Every header is in manual notation, as ``docs/scpi.md`` lists it (the conformance test compares
+the two, form included). A handler answers ``handler(arg, query)``, or ``handler(suffix, arg,
+query)`` when ``per_suffix``; the table refuses a form the header does not have before the
+handler runs (-113, or the command's own refusal). The instrument settings are one row each in
+``SETTINGS``: the state field, the argument validator, the reply format and the valid range.
+"""
+
+from __future__ import annotations
+
+import functools
+import re
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from raptar_twin.analyzer_limits import (
+    CENTER_RANGE_HZ,
+    HOLD_COUNT_RANGE,
+    MIXER_BANDS_HZ,
+    RBW_RANGE_HZ,
+    REFERENCE_LEVEL_RANGE_DBM,
+    SPAN_RANGE_HZ,
+    SWEEP_POINTS_RANGE,
+    VBW_RANGE_HZ,
+)
+from raptar_twin.backends.pxa.markers import MARKERS
+from raptar_twin.backends.pxa.scpi_syntax import (
+    ScpiError,
+    bool_arg,
+    compile_header,
+    data_format_arg,
+    enum_arg,
+    format_bool,
+    format_data_format,
+    format_nr1,
+    format_nr3,
+    parse_number_arg,
+    undefined_header,
+)
+
+if TYPE_CHECKING:
+    from raptar_twin.backends.pxa.emulator import VirtualPXA
+
+#: The forms of docs/scpi.md: both, query only, command with a parameter, command without one.
+FORMS = ("set/query", "query", "set", "event")
+Reply = bytes | str | None
+
+
+@dataclass(frozen=True)
+class ScpiCommand:
+    """One supported header in manual notation (as ``docs/scpi.md`` lists it) and its handler."""
+
+    header: str
+    handler: Callable[..., Reply]
+    form: str = "set/query"
+    suffixes: tuple[int, int] = (1, 1)  # valid numeric suffixes of the '<n>' node (none = 1)
+    per_suffix: bool = False
+    #: The error the header used in the form it lacks raises (None: -113 "Undefined header").
+    wrong_form: Callable[[], ScpiError] | None = None
+
+    def __post_init__(self) -> None:
+        if self.form not in FORMS:
+            raise ValueError(f"{self.header}: form {self.form!r} is not one of {FORMS}")
+
+    def allows(self, query: bool) -> bool:
+        return self.form in ("set/query", "query") if query else self.form != "query"
+
+
+@dataclass(frozen=True)
+class SettingParam:
+    """An instrument setting: the ``InstrumentState`` field, its validator and reply format."""
+
+    attr: str
+    parse: Callable[[str], object]
+    fmt: Callable[[object], str]
+    low: float | None = None
+    high: float | None = None
+    regrid: bool = False  # changing it re-grids the trace (clears it)
+
+
+SETTINGS: dict[str, SettingParam] = {
+    "[:SENSe]:FREQuency:CENTer": SettingParam("center_hz", parse_number_arg, format_nr3, *CENTER_RANGE_HZ, True),
+    "[:SENSe]:FREQuency:SPAN": SettingParam("span_hz", parse_number_arg, format_nr3, *SPAN_RANGE_HZ, True),
+    "[:SENSe]:BANDwidth|BWIDth[:RESolution]": SettingParam("rbw_hz", parse_number_arg, format_nr3, *RBW_RANGE_HZ),
+    "[:SENSe]:BANDwidth|BWIDth:VIDeo": SettingParam("vbw_hz", parse_number_arg, format_nr3, *VBW_RANGE_HZ),
+    "[:SENSe]:DETector:TRACe<n>": SettingParam("detector", enum_arg(("AVERage", "NEGative", "NORMal", "POSitive",
+                                                                     "SAMPle", "QPEak", "EAVerage", "RAVerage")), str),
+    ":TRACe<n>:TYPE": SettingParam("trace_type", enum_arg(("WRITe", "AVERage", "MAXHold", "MINHold")), str),
+    "[:SENSe]:SWEep:POINts": SettingParam("sweep_points", parse_number_arg, format_nr1, *SWEEP_POINTS_RANGE, True),
+    "[:SENSe]:AVERage:COUNt": SettingParam("hold_count", parse_number_arg, format_nr1, *HOLD_COUNT_RANGE),
+    ":DISPlay:WINDow<n>:TRACe:Y[:SCALe]:RLEVel": SettingParam("reference_level_dbm", parse_number_arg, format_nr3,
+                                                               *REFERENCE_LEVEL_RANGE_DBM),
+    ":FORMat[:TRACe][:DATA]": SettingParam("data_format", data_format_arg, format_data_format),
+    ":FORMat:BORDer": SettingParam("byte_order", enum_arg(("NORMal", "SWAPped")), str),
+    "[:SENSe]:FEED": SettingParam("input_port", enum_arg(("RF", "EMIXer")), str),
+    "[:SENSe]:MIXer:BAND": SettingParam("mixer_band", enum_arg(tuple(MIXER_BANDS_HZ)), str),
+    ":INITiate:CONTinuous": SettingParam("continuous", bool_arg, format_bool),
+}
+INT_ATTRS = {"sweep_points", "hold_count"}
+TRANSFER_ATTRS = {"data_format", "byte_order"}  # how traces are sent, not how they are measured
+
+
+def build_commands(pxa: VirtualPXA) -> list[ScpiCommand]:
+    """The commands of one virtual PXA, bound to its parts."""
+    status, markers, markers_n = pxa.status, pxa.markers, (1, MARKERS)
+    sweep_time_is_coupled = functools.partial(
+        ScpiError, -221, "Settings conflict;sweep time is auto-coupled in the virtual PXA")
+    commands = [
+        ScpiCommand("*IDN", pxa.identify, "query"),
+        ScpiCommand("*RST", pxa.preset, "event"),
+        ScpiCommand("*CLS", status.cls, "event"),
+        ScpiCommand("*OPC", status.opc),
+        ScpiCommand("*WAI", status.wai, "event"),
+        ScpiCommand("*ESR", status.esr_query, "query"),
+        ScpiCommand("*ESE", status.ese_cmd),
+        ScpiCommand("*SRE", status.sre_cmd),
+        ScpiCommand("*STB", status.stb_query, "query"),
+        ScpiCommand(":ABORt", pxa.abort, "event"),
+        ScpiCommand(":SYSTem:ERRor[:NEXT]", status.next_error, "query"),
+        ScpiCommand(":SYSTem:ERRor:ALL", status.all_errors, "query"),
+        ScpiCommand(":INITiate[:IMMediate]", pxa.initiate, "event"),
+        ScpiCommand(":INITiate:RESTart", pxa.initiate, "event"),
+        ScpiCommand("[:SENSe]:SWEep:TIME", pxa.sweep_time, "query", wrong_form=sweep_time_is_coupled),
+        ScpiCommand(":TRACe:CLEar", pxa.clear_trace, "set"),
+        ScpiCommand(":TRACe[:DATA]", pxa.trace_data, "query"),
+        ScpiCommand(":CALCulate:MARKer<n>:MAXimum", markers.peak_search, "event", markers_n, True),
+        ScpiCommand(":CALCulate:MARKer<n>:MAXimum:NEXT", markers.next_peak, "event", markers_n, True),
+        ScpiCommand(":CALCulate:MARKer<n>:X", markers.x, "set/query", markers_n, True),
+        ScpiCommand(":CALCulate:MARKer<n>:Y", markers.y, "query", markers_n, True),
+        ScpiCommand(":CALCulate:MARKer<n>:STATe", markers.marker_state, "set/query", markers_n, True),
+        ScpiCommand(":CALCulate:MARKer<n>:MODE", markers.mode, "set/query", markers_n, True),
+        ScpiCommand(":CALCulate:MARKer<n>:TRACe", markers.trace, "set/query", markers_n, True),
+        ScpiCommand(":CALCulate:MARKer:AOFF", markers.all_off, "event"),
+    ]
+    commands += [ScpiCommand(header, functools.partial(pxa.set_or_query, spec))
+                 for header, spec in SETTINGS.items()]
+    return commands
+
+
+class CommandTable:
+    """The compiled headers, matched in table order."""
+
+    def __init__(self, commands: list[ScpiCommand]) -> None:
+        self._table = [(compile_header(c.header), c) for c in commands]
+
+    @property
+    def commands(self) -> tuple[ScpiCommand, ...]:
+        return tuple(c for _, c in self._table)
+
+    def commands_for(self, header: str) -> list[ScpiCommand]:
+        """The commands an absolute header (no '?', no argument) resolves to (one, or none)."""
+        return [c for rx, c in self._table if rx.match(header.strip().upper())]
+
+    def run(self, head: str, arg: str) -> Reply:
+        """Run one absolute header (upper case, '?' for a query) with its argument."""
+        query = head.endswith("?")
+        if query:
+            head = head[:-1]
+        match: re.Match[str] | None = None
+        for rx, command in self._table:
+            match = rx.match(head)
+            if match:
+                break
+        else:
+            raise undefined_header()
+        n = next((int(g) for g in match.groups() if g), 1)
+        if not command.suffixes[0] <= n <= command.suffixes[1]:
+            raise ScpiError(-114, "Header suffix out of range")
+        if not command.allows(query):
+            raise (command.wrong_form or undefined_header)()
+        return command.handler(n, arg, query) if command.per_suffix else command.handler(arg, query)
