@@ -61,3 +61,14 @@ def unknown_choice(what: str, value: object, choices: Iterable[str]) -> str:
     """Return a one-line message for a value that is not one of the valid choices."""
     valid = ", ".join(sorted(choices))
     return f"unknown {what} {value!r}; valid choices: {valid}"
+
+
+# The spectrum analyzer's refusals that are also ValueErrors: the driver catches ValueError around
+# its parsers and validators to name the setting or the answer, and what nothing catches still
+# reaches the user as a RaptarError.
+class AnalyzerSettingError(RaptarError, ValueError):
+    """An analyzer setting, driver option or dwell rule outside what it accepts (names it)."""
+
+
+class MalformedAnswer(InstrumentError, ValueError):
+    """An instrument answer (a number, a token, a trace) that is not a clean value."""

@@ -13,7 +13,7 @@ import functools
 import re
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 from raptar_twin.analyzer_limits import (
     CENTER_RANGE_HZ,
@@ -25,7 +25,7 @@ from raptar_twin.analyzer_limits import (
     SWEEP_POINTS_RANGE,
     VBW_RANGE_HZ,
 )
-from raptar_twin.backends.pxa.markers import MARKERS
+from raptar_twin.backends.pxa.markers import MARKERS, Markers
 from raptar_twin.backends.pxa.scpi_syntax import (
     ScpiError,
     bool_arg,
@@ -39,9 +39,7 @@ from raptar_twin.backends.pxa.scpi_syntax import (
     parse_number_arg,
     undefined_header,
 )
-
-if TYPE_CHECKING:
-    from raptar_twin.backends.pxa.emulator import VirtualPXA
+from raptar_twin.backends.pxa.status_model import StatusModel
 
 #: The forms of docs/scpi.md: both, query only, command with a parameter, command without one.
 FORMS = ("set/query", "query", "set", "event")
@@ -102,7 +100,23 @@ INT_ATTRS = {"sweep_points", "hold_count"}
 TRANSFER_ATTRS = {"data_format", "byte_order"}  # how traces are sent, not how they are measured
 
 
-def build_commands(pxa: VirtualPXA) -> list[ScpiCommand]:
+class Instrument(Protocol):
+    """What the table binds to: the parts of the virtual PXA and its own handlers."""
+
+    status: StatusModel
+    markers: Markers
+
+    def identify(self, arg: str, query: bool) -> str: ...
+    def preset(self, arg: str = "", query: bool = False) -> None: ...
+    def abort(self, arg: str, query: bool) -> None: ...
+    def initiate(self, arg: str, query: bool) -> None: ...
+    def sweep_time(self, arg: str, query: bool) -> str: ...
+    def clear_trace(self, arg: str, query: bool) -> None: ...
+    def trace_data(self, arg: str, query: bool) -> bytes | str: ...
+    def set_or_query(self, spec: SettingParam, arg: str, query: bool) -> str | None: ...
+
+
+def build_commands(pxa: Instrument) -> list[ScpiCommand]:
     """The commands of one virtual PXA, bound to its parts."""
     status, markers, markers_n = pxa.status, pxa.markers, (1, MARKERS)
     sweep_time_is_coupled = functools.partial(

@@ -72,7 +72,7 @@ from raptar_twin.backends.pxa.scpi import (
     strict_int_range,
     strict_range,
 )
-from raptar_twin.errors import InstrumentError
+from raptar_twin.errors import AnalyzerSettingError, InstrumentError
 
 log = logging.getLogger(__name__)
 
@@ -111,13 +111,13 @@ class ScpiSetting:
         return self.set_cmd is None
 
     def set_command(self, value: object) -> str:
-        """The exact command that sets ``value`` (validated; raises ValueError naming the setting)."""
+        """The exact command that sets ``value`` (validated; raises AnalyzerSettingError naming the setting)."""
         if self.set_cmd is None:
             raise AttributeError(f"{self.name} is read-only")
         try:
             clean = self.validator(value) if self.validator else value
         except ValueError as exc:
-            raise ValueError(f"{self.name}: {exc}") from None
+            raise AnalyzerSettingError(f"{self.name}: {exc}") from None
         return self.set_cmd.format(self.fmt(clean))
 
     def __get__(self, obj, objtype=None):
@@ -188,9 +188,9 @@ class PxaAnalyzer:
     def __init__(self, resource: str, timeout_s: float = 10.0, visa_library: str = "@py", *,
                  power_extraction: str = "peak", observer: Observer | None = None) -> None:
         if not timeout_s > 0:
-            raise ValueError(f"timeout_s must be > 0, got {timeout_s!r}")
+            raise AnalyzerSettingError(f"timeout_s must be > 0, got {timeout_s!r}")
         if power_extraction not in POWER_EXTRACTIONS:
-            raise ValueError(f"power_extraction must be one of {', '.join(POWER_EXTRACTIONS)}")
+            raise AnalyzerSettingError(f"power_extraction must be one of {', '.join(POWER_EXTRACTIONS)}")
         self.resource = resource
         self.timeout_s = float(timeout_s)
         self.power_extraction = power_extraction
@@ -366,7 +366,7 @@ class PxaAnalyzer:
 
     def acquire(self, dwell_s: float, clock: Clock) -> Acquisition:
         if not (isinstance(dwell_s, (int, float)) and math.isfinite(dwell_s) and dwell_s > 0):
-            raise ValueError(f"dwell_s must be a positive number, got {dwell_s!r}")
+            raise AnalyzerSettingError(f"dwell_s must be a positive number, got {dwell_s!r}")
         s = self._settings
         if s is None or self._sweep_time is None:
             raise InstrumentError("configure() the analyzer before acquiring")

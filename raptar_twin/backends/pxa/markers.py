@@ -79,6 +79,12 @@ class Markers:
         if marker.mode == "OFF":
             self._place(marker, self._sweeper.state.sweep_points // 2)
 
+    def _switch(self, marker: Marker, on: bool) -> None:
+        if on:
+            self._turn_on(marker)
+        else:
+            marker.mode = "OFF"
+
     def _trace_db(self) -> np.ndarray:
         self._sweeper.materialize()
         return 10.0 * np.log10(self._sweeper.trace_mw)
@@ -122,20 +128,14 @@ class Markers:
         marker = self._markers[n - 1]
         if query:
             return "0" if marker.mode == "OFF" else "1"
-        if bool_arg(arg):
-            self._turn_on(marker)
-        else:
-            marker.mode = "OFF"
+        self._switch(marker, bool_arg(arg))
         return None
 
     def mode(self, n: int, arg: str, query: bool) -> str | None:
         marker = self._markers[n - 1]
         if query:
             return marker.mode
-        if _MARKER_MODE(arg) == "POS":
-            self._turn_on(marker)
-        else:
-            marker.mode = "OFF"
+        self._switch(marker, _MARKER_MODE(arg) == "POS")
         return None
 
     def trace(self, n: int, arg: str, query: bool) -> str | None:

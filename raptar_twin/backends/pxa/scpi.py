@@ -31,6 +31,7 @@ from raptar_twin.analyzer_limits import (  # noqa: E402
     TRACE_TYPES,
     VBW_RANGE_HZ,
 )
+from raptar_twin.errors import AnalyzerSettingError, MalformedAnswer
 
 # A SCPI instrument answers 9.91E37 for "not a number".
 SCPI_NAN = 9.91e37
@@ -52,7 +53,7 @@ def auto_sweep_time_s(span_hz: float, rbw_hz: float, vbw_hz: float, points: int)
 
 
 
-# --- validators (pymeasure spirit: each returns the cleaned value or raises ValueError) ---------
+# --- validators (pymeasure spirit: each returns the cleaned value or raises AnalyzerSettingError) ---
 Validator = Callable[[object], object]
 
 
@@ -63,10 +64,10 @@ def strict_range(low: float, high: float, unit: str = "") -> Validator:
 
     def check(value: object) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-            raise ValueError(f"must be a number in [{low:g}, {high:g}]{suffix}, got {value!r}")
+            raise AnalyzerSettingError(f"must be a number in [{low:g}, {high:g}]{suffix}, got {value!r}")
         v = float(value)
         if not math.isfinite(v) or not low <= v <= high:
-            raise ValueError(f"must be in [{low:g}, {high:g}]{suffix}, got {v:g}")
+            raise AnalyzerSettingError(f"must be in [{low:g}, {high:g}]{suffix}, got {v:g}")
         return v
 
     return check
@@ -77,11 +78,11 @@ def strict_int_range(low: int, high: int) -> Validator:
 
     def check(value: object) -> int:
         if isinstance(value, bool):
-            raise ValueError(f"must be an integer in [{low}, {high}], got {value!r}")
+            raise AnalyzerSettingError(f"must be an integer in [{low}, {high}], got {value!r}")
         if isinstance(value, (float, np.floating)) and float(value).is_integer():
             value = int(value)
         if not isinstance(value, (int, np.integer)) or not low <= int(value) <= high:
-            raise ValueError(f"must be an integer in [{low}, {high}], got {value!r}")
+            raise AnalyzerSettingError(f"must be an integer in [{low}, {high}], got {value!r}")
         return int(value)
 
     return check
@@ -94,7 +95,7 @@ def strict_discrete_set(values: Sequence[str]) -> Validator:
     def check(value: object) -> str:
         if isinstance(value, str) and value.strip().upper() in canonical:
             return canonical[value.strip().upper()]
-        raise ValueError(f"must be one of {', '.join(values)}, got {value!r}")
+        raise AnalyzerSettingError(f"must be one of {', '.join(values)}, got {value!r}")
 
     return check
 
@@ -102,18 +103,18 @@ def strict_discrete_set(values: Sequence[str]) -> Validator:
 def strict_bool(value: object) -> bool:
     if isinstance(value, (bool, np.bool_)):
         return bool(value)
-    raise ValueError(f"must be true or false, got {value!r}")
+    raise AnalyzerSettingError(f"must be true or false, got {value!r}")
 
 
-# --- response parsers (raise ValueError on anything that is not a clean value) ----------------
+# --- response parsers (raise MalformedAnswer on anything that is not a clean value) -----------
 def parse_number(text: str) -> float:
     """Parse an NR1/NR2/NR3 response ("+6.05000000E+010"); reject NaN, inf and SCPI's 9.91E37."""
     try:
         v = float(text.strip())
     except ValueError:
-        raise ValueError(f"not a number: {text!r}") from None
+        raise MalformedAnswer(f"not a number: {text!r}") from None
     if not math.isfinite(v) or abs(v) >= SCPI_NAN * 0.999:
-        raise ValueError(f"not a finite number: {text!r}")
+        raise MalformedAnswer(f"not a finite number: {text!r}")
     return v
 
 
@@ -133,7 +134,7 @@ def parse_numbers(text: str) -> np.ndarray:
 def parse_int(text: str) -> int:
     v = parse_number(text)
     if not v.is_integer():
-        raise ValueError(f"not an integer: {text!r}")
+        raise MalformedAnswer(f"not an integer: {text!r}")
     return int(v)
 
 
@@ -143,13 +144,13 @@ def parse_bool(text: str) -> bool:
         return True
     if t in ("0", "OFF"):
         return False
-    raise ValueError(f"not a boolean: {text!r}")
+    raise MalformedAnswer(f"not a boolean: {text!r}")
 
 
 def parse_token(text: str) -> str:
     t = text.strip().strip('"').upper()
     if not t:
-        raise ValueError("empty response")
+        raise MalformedAnswer("empty response")
     return t
 
 
@@ -160,7 +161,7 @@ def parse_data_format(text: str) -> str:
         return "ASC"
     if t in ("REAL,32",):
         return "REAL,32"
-    raise ValueError(f"unsupported data format {text!r}; supported: {', '.join(DATA_FORMATS)}")
+    raise MalformedAnswer(f"unsupported data format {text!r}; supported: {', '.join(DATA_FORMATS)}")
 
 
 def format_number(value: float | int) -> str:
@@ -220,12 +221,12 @@ class AnalyzerSettings:
             try:
                 object.__setattr__(self, name, check(getattr(self, name)))
             except ValueError as exc:
-                raise ValueError(f"{name}: {exc}") from None
+                raise AnalyzerSettingError(f"{name}: {exc}") from None
         if self.input_port == "EMIX":
             low, high = MIXER_BANDS_HZ[self.mixer_band]
             start, stop = self.center_hz - self.span_hz / 2, self.center_hz + self.span_hz / 2
             if start < low or stop > high:
-                raise ValueError(
+                raise AnalyzerSettingError(
                     f"center_hz/span_hz: sweep {start:g}..{stop:g} Hz leaves mixer band "
                     f"{self.mixer_band} ({low:g}..{high:g} Hz)"
                 )
@@ -283,12 +284,12 @@ class ConvergedDwell:
         for name in ("min_s", "max_s", "tolerance_db", "poll_s"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-                raise ValueError(f"{name}: must be a positive number, got {v!r}")
+                raise AnalyzerSettingError(f"{name}: must be a positive number, got {v!r}")
         if self.max_s < self.min_s:
-            raise ValueError(f"max_s: must be >= min_s ({self.min_s:g}), got {self.max_s:g}")
+            raise AnalyzerSettingError(f"max_s: must be >= min_s ({self.min_s:g}), got {self.max_s:g}")
         if isinstance(self.stable_reads, bool) or not isinstance(self.stable_reads, int) \
                 or self.stable_reads < 1:
-            raise ValueError(f"stable_reads: must be an integer >= 1, got {self.stable_reads!r}")
+            raise AnalyzerSettingError(f"stable_reads: must be an integer >= 1, got {self.stable_reads!r}")
 
     def converged(self, increments_db: Sequence[float]) -> bool:
         """The last ``stable_reads`` increments are each below the tolerance."""
@@ -318,18 +319,19 @@ def analyze_trace(
 
     ``extraction``: "peak" = the largest trace point (a MAX-HOLD tone's level, robust to a small
     DUT frequency offset); "center" = the point nearest the centre frequency (a marker at fc).
-    Raises ValueError for a trace that is empty, non-finite or outside any displayable level.
+    Raises MalformedAnswer (a ValueError) for a trace that is empty, non-finite or outside any
+    displayable level.
     """
     if extraction not in POWER_EXTRACTIONS:
-        raise ValueError(f"extraction must be one of {', '.join(POWER_EXTRACTIONS)}, got {extraction!r}")
+        raise AnalyzerSettingError(f"extraction must be one of {', '.join(POWER_EXTRACTIONS)}, got {extraction!r}")
     t = np.asarray(trace_dbm, dtype=float)
     if t.ndim != 1 or t.size == 0:
-        raise ValueError("trace is empty")
+        raise MalformedAnswer("trace is empty")
     if not np.all(np.isfinite(t)):
-        raise ValueError("trace contains non-finite values")
+        raise MalformedAnswer("trace contains non-finite values")
     low, high = PLAUSIBLE_TRACE_DBM
     if t.min() < low or t.max() > high:
-        raise ValueError(f"trace values outside [{low:g}, {high:g}] dBm")
+        raise MalformedAnswer(f"trace values outside [{low:g}, {high:g}] dBm")
     f = trace_frequencies_hz(center_hz, span_hz, t.size)
     i = int(np.argmax(t)) if extraction == "peak" else int(np.argmin(np.abs(f - center_hz)))
     away = np.abs(f - f[i]) > FLOOR_EXCLUSION_RBW * rbw_hz
