@@ -85,3 +85,14 @@ class RecordFieldError(RaptarError, ValueError):
         self.field = field
         self.problem = problem
         super().__init__(f"{field}: {problem}")
+
+
+# The spectrum analyzer's refusals that are also ValueErrors: the driver catches ValueError around
+# its parsers and validators to name the setting or the answer, and what nothing catches still
+# reaches the user as a RaptarError.
+class AnalyzerSettingError(RaptarError, ValueError):
+    """An analyzer setting, driver option or dwell rule outside what it accepts (names it)."""
+
+
+class MalformedAnswer(InstrumentError, ValueError):
+    """An instrument answer (a number, a token, a trace) that is not a clean value."""
