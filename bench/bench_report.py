@@ -22,7 +22,8 @@ import numpy as np
 from _common import write_result
 
 from raptar_twin.analysis.metrics import compute_scan_metrics
-from raptar_twin.analysis.report import _DPI, report_figures
+from raptar_twin.analysis.figure_canvas import FIGURE_DPI as _DPI
+from raptar_twin.analysis.report_figures import report_figures
 from raptar_twin.campaign.rundir import reference_powers
 from raptar_twin.records import PointRecord
 from raptar_twin.scenario.grid import scan_points

@@ -40,8 +40,8 @@ _EXPORTS: dict[str, str] = {
     "run_status": "raptar_twin.campaign.status",
     "resolve_station": "raptar_twin.campaign.station",
     # analysis
-    "report_figures": "raptar_twin.analysis.report",
-    "beam_comparisons": "raptar_twin.analysis.report",
+    "report_figures": "raptar_twin.analysis.report_figures",
+    "beam_comparisons": "raptar_twin.analysis.beam_series",
     "repeat_scan_mae": "raptar_twin.analysis.metrics",
     "export_dataset": "raptar_twin.analysis.export",
     "load_reference_file": "raptar_twin.analysis.reference_files",

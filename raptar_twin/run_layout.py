@@ -30,6 +30,7 @@ class RunLayout:
     RECORDING: ClassVar[str] = "run.rrd"
     PLOTS: ClassVar[str] = "plots"
     FIGURE_CACHE: ClassVar[str] = "figures.json"  # inside PLOTS
+    FRAMES: ClassVar[str] = "frames.json"  # the DUT and probe frames the analysis reads
     REPLAY_CSV: ClassVar[str] = "replay.csv"
     REPLAY_JSON: ClassVar[str] = "replay.json"
     REPLAY_PLOT: ClassVar[str] = "plots/replay_residuals.png"
@@ -80,6 +81,10 @@ class RunLayout:
     @property
     def figure_cache(self) -> Path:
         return self.plots / self.FIGURE_CACHE
+
+    @property
+    def frames(self) -> Path:
+        return self.run_dir / self.FRAMES
 
     @property
     def replay_csv(self) -> Path:

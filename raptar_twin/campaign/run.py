@@ -112,7 +112,8 @@ class RunResult:
         radii also ``convergence``)."""
         from raptar_twin.analysis.convergence import convergence_figure
         from raptar_twin.analysis.metrics import compute_scan_metrics
-        from raptar_twin.analysis.report import PHI_READING, report_figures
+        from raptar_twin.analysis.beam_series import PHI_READING
+        from raptar_twin.analysis.report_figures import report_figures
 
         reference = rundir.reference_powers(self.scenario)
         metrics = compute_scan_metrics(self.records, reference,

@@ -1,6 +1,11 @@
 """A campaign's run directory around the scan loop: the journal opened or resumed, the twin's
 reference, and after the scan the exports, the labelled dataset (``run.nc``), metrics and report
-(``finish_run``, which ``report`` re-runs on an existing directory)."""
+(``finish_run``, which ``report`` re-runs on an existing directory).
+
+The twin's reference needs the DUT's pose in the nominal cell and, at the executed poses, the
+probe's pose at each journaled joint configuration: both are recorded in ``frames.json`` when
+the run is made (:mod:`raptar_twin.analysis.run_frames`), so a report of a finished run reads
+them and compiles no MuJoCo cell; a run without the record gets it rebuilt."""
 
 from __future__ import annotations
 
@@ -8,56 +13,78 @@ import json
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from raptar_twin.analysis.beam_series import PHI_READING, beam_comparisons
 from raptar_twin.analysis.convergence import RadiusConvergence, radius_convergence
 from raptar_twin.analysis.metrics import compute_scan_metrics, resolve_reference
 from raptar_twin.analysis.polarization import polarization_summary
 from raptar_twin.analysis.reference_csv import write_reference_csv
 from raptar_twin.analysis.reference_files import TWIN_REFERENCE
-from raptar_twin.analysis.report import (
-    PHI_READING,
-    MeasurementSettings,
-    ObjectEffect,
-    beam_comparisons,
-    write_report,
-)
+from raptar_twin.analysis.report import write_report
+from raptar_twin.analysis.report_inputs import MeasurementSettings, ObjectEffect, ReportInputs
+from raptar_twin.analysis.run_frames import RunFrames, joints_key, read_run_frames, write_run_frames
 from raptar_twin.campaign.journal import (
-    JOURNAL_NAME,
-    SCAN_CSV_NAME,
     Journal,
     export_scan_csv,
     load_meta,
     read_journal,
 )
 from raptar_twin.campaign.refine import expected_indices, journaled_points
-from raptar_twin.cell.scene import nominal_scene
 from raptar_twin.errors import ScenarioError
 from raptar_twin.files import write_bytes_atomic, write_json_atomic
 from raptar_twin.records import CO_POLARIZATION, check_completeness, point_key
 from raptar_twin.rf import build_rf_model
 from raptar_twin.rf.link_budget import RfModel
 from raptar_twin.rf.reference import free_space_reference
+from raptar_twin.run_layout import RunLayout
 from raptar_twin.scenario.grid import nominal_probe_poses, scan_points
 from raptar_twin.scenario.objects import rf_plates
 from raptar_twin.scenario.spec import Scenario
 
-REFERENCE_NAME = "reference.csv"
-METRICS_NAME = "metrics.json"
+#: Kept for the campaign modules (run, status) that still name metrics.json by this constant.
+METRICS_NAME = RunLayout.METRICS
 
 
-def reference_powers(scenario: Scenario, points=None,
-                     polarization: str = CO_POLARIZATION, dut_pattern=None) -> dict[int, float]:
+def build_run_frames(scenario: Scenario, records) -> RunFrames:
+    """The frames of :mod:`~raptar_twin.analysis.run_frames` from the nominal MuJoCo cell."""
+    from raptar_twin.cell.joint_poses import poses_at_joints
+    from raptar_twin.cell.scene import nominal_scene
+
+    scene = nominal_scene(scenario.rig)
+    poses = {joints_key(r.q_rad): poses_at_joints(scene, r.q_rad)[1]
+             for r in records if r.q_rad is not None}
+    return RunFrames(scenario.hash, scene.dut_pose(), poses)
+
+
+def run_frames(run_dir: Path, scenario: Scenario, records) -> RunFrames:
+    """The run's recorded frames when they cover ``records``; else rebuilt and recorded."""
+    layout = RunLayout(Path(run_dir))
+    frames = read_run_frames(layout)
+    if frames is None or not frames.covers(scenario.hash, records):
+        frames = build_run_frames(scenario, records)
+        write_run_frames(layout, frames)
+    return frames
+
+
+def _nominal_dut_pose(scenario: Scenario):
+    from raptar_twin.cell.scene import nominal_scene
+
+    return nominal_scene(scenario.rig).dut_pose()
+
+
+def reference_powers(scenario: Scenario, points=None, polarization: str = CO_POLARIZATION,
+                     dut_pattern=None, dut_pose=None) -> dict[int, float]:
     """Idealized free-space reference at the nominal poses, keyed by scan index (of the grid,
     or of ``points``, e.g. with a run's added points), with the probe rolled for
     ``polarization``. ``dut_pattern``: a far-field pattern (e.g. a full-wave export) in place
     of the scenario's DUT; the probe's pattern and polarization and the rest of the link stay
-    the scenario's."""
+    the scenario's. ``dut_pose``: T_world_dut (default: the nominal cell's, built for it)."""
     points = scan_points(scenario.grid) if points is None else points
     points = [replace(p, polarization=polarization) for p in points]
     model = build_rf_model(scenario.rf, base_dir=scenario.base_dir)
     if dut_pattern is not None:
         model = RfModel(model.config, dut_pattern, model.probe_pattern, model.reflectors,
                         aperture=model.aperture, secondary_sources=model.secondary_sources)
-    dut = nominal_scene(scenario.rig).dut_pose()
+    dut = _nominal_dut_pose(scenario) if dut_pose is None else dut_pose
     powers = free_space_reference(model, points, dut, nominal_probe_poses(scenario, points))
     return {p.index: float(v) for p, v in zip(points, powers)}
 
@@ -66,22 +93,21 @@ REFERENCE_AT = ("commanded", "executed")
 
 
 def executed_reference_powers(scenario: Scenario, records, points,
-                              polarization: str = CO_POLARIZATION) -> dict[int, float]:
+                              polarization: str = CO_POLARIZATION,
+                              frames: RunFrames | None = None) -> dict[int, float]:
     """The free-space reference at the *executed* probe poses: forward kinematics of each
     point's journaled joints (its last record that has them) in the nominal scene, i.e. the
     lab's kinematics and bracket; a point without joints keeps its commanded pose. This removes
-    the robot's placement error from the comparison (position compensation), not the rig's."""
-    import numpy as np
-
+    the robot's placement error from the comparison (position compensation), not the rig's.
+    ``frames``: the run's recorded frames (default: built from the nominal cell)."""
+    frames = build_run_frames(scenario, records) if frames is None else frames
     points = [replace(p, polarization=polarization) for p in points]
     joints = {r.index: r.q_rad for r in records
               if r.q_rad is not None and r.polarization == polarization}
-    scene = nominal_scene(scenario.rig)
-    poses = [scene.fk(np.asarray(joints[p.index], dtype=float))[1].copy()
-             if p.index in joints else T
+    poses = [frames.probe_pose(joints[p.index]) if p.index in joints else T
              for p, T in zip(points, nominal_probe_poses(scenario, points))]
     model = build_rf_model(scenario.rf, base_dir=scenario.base_dir)
-    powers = free_space_reference(model, points, scene.dut_pose(), poses)
+    powers = free_space_reference(model, points, frames.dut_pose, poses)
     return {p.index: float(v) for p, v in zip(points, powers)}
 
 
@@ -141,23 +167,65 @@ def finish_run(run_dir: Path, scenario: Scenario, *, reference: dict | None = No
     if reference_at not in REFERENCE_AT:
         raise ScenarioError("<report>", "reference_at",
                             f"must be one of {', '.join(REFERENCE_AT)}, got {reference_at!r}")
-    run_dir = Path(run_dir)
-    records = read_journal(run_dir / JOURNAL_NAME).records
+    layout = RunLayout(Path(run_dir))
+    records = read_journal(layout.journal).records
     points = journaled_points(scenario.grid, records)  # the grid and any points refine added
+    frames = run_frames(layout.run_dir, scenario, records)
     executed = reference is None and reference_at == "executed"
-    if reference is None:
-        reference = (executed_reference_powers(scenario, records, points) if executed
-                     else reference_powers(scenario, points))
+    references = _references(scenario, records, points, frames, reference, external, executed)
+    reference = references[CO_POLARIZATION]
     if not external:
-        write_reference_csv(run_dir / REFERENCE_NAME,
-                            [(p.phi_deg, p.theta_deg, p.radius_m) for p in points],
+        write_reference_csv(layout.reference, [(p.phi_deg, p.theta_deg, p.radius_m)
+                                               for p in points],
                             [reference[p.index] for p in points])
-    export_scan_csv(records, run_dir / SCAN_CSV_NAME)
-    polarizations = scenario.grid.polarizations
+    export_scan_csv(records, layout.scan_csv)
     completeness = check_completeness(records, expected_indices(scenario.grid, records),
-                                      polarizations)
+                                      scenario.grid.polarizations)
     metrics = compute_scan_metrics(records, reference, expected=len(points))
+    source = _reference_source(external, executed, reference_source)
+    convergence = radius_convergence(records, scenario.analysis.convergence_threshold_db
+                                     if convergence_threshold_db is None
+                                     else convergence_threshold_db)
+    summary = _polarization_summary(scenario, records, references, len(points))
     result = metrics.to_json_dict() | {"completeness": completeness.to_json_dict()}
+    result |= {"reference": source,
+               "radius_convergence": convergence.to_json_dict() if convergence else None}
+    if summary is not None:
+        result["polarization"] = summary.to_json_dict()
+    # Peak direction and -3 dB widths per radius, measured and reference (cheap: numpy cuts).
+    result["beam"] = [b.to_json_dict() for b in beam_comparisons(
+        records, reference, references.get(PHI_READING))]
+    write_run_dataset(layout.run_dir, scenario, records, points, references, external,
+                      reference_source=source, convergence=convergence)
+    write_json_atomic(layout.metrics, result)
+    if write_plots:
+        write_report(layout.run_dir, ReportInputs(
+            records, reference, metrics, scenario.name, load_meta(layout.run_dir),
+            completeness=completeness, object_effect=object_rf_effect(scenario, frames.dut_pose),
+            base_points=scenario.grid.point_count if scenario.grid.refine else None,
+            polarization=summary, reference_source=source, convergence=convergence,
+            settings=MeasurementSettings.of(scenario), phi_reference=references.get(PHI_READING)))
+    return result
+
+
+def _references(scenario: Scenario, records, points, frames: RunFrames, reference: dict | None,
+                external: bool, executed: bool) -> dict[str, dict]:
+    """Per polarization: the co-polar reference is the run's (the twin's when none is given);
+    the others are the twin's, with the probe rolled (an external reference file is co-polar
+    only, so an external run has none for them)."""
+    def twin(polarization: str) -> dict[int, float]:
+        if executed:
+            return executed_reference_powers(scenario, records, points, polarization, frames)
+        return reference_powers(scenario, points, polarization, dut_pose=frames.dut_pose)
+
+    co = twin(CO_POLARIZATION) if reference is None else reference
+    return {CO_POLARIZATION: co} | {p: {} if external else twin(p)
+                                    for p in scenario.grid.polarizations if p != CO_POLARIZATION}
+
+
+def _reference_source(external: bool, executed: bool, reference_source: dict | None) -> dict:
+    """The reference's file, type and description, as metrics.json, run.nc and the report name
+    it."""
     source = dict(TWIN_REFERENCE) if not external else dict(reference_source or {
         "file": "(not named)", "type": "external", "description": "external reference"})
     if executed:
@@ -165,48 +233,28 @@ def finish_run(run_dir: Path, scenario: Scenario, *, reference: dict | None = No
                                  "(forward kinematics of the journaled joints)")
     if not external:
         source["reference_at"] = "executed" if executed else "commanded"
-    convergence = radius_convergence(records, scenario.analysis.convergence_threshold_db
-                                     if convergence_threshold_db is None
-                                     else convergence_threshold_db)
-    result |= {"reference": source,
-               "radius_convergence": convergence.to_json_dict() if convergence else None}
-    # Per polarization: the co-polar reference is the run's; the others are the twin's, with
-    # the probe rolled (an external reference file is co-polar only).
-    references = {CO_POLARIZATION: reference} | {
-        p: {} if external else executed_reference_powers(scenario, records, points, p)
-        if executed else reference_powers(scenario, points, p)
-        for p in polarizations if p != CO_POLARIZATION}
-    summary = None
-    if len(polarizations) > 1:
-        by_index = {p: resolve_reference(records, ref) if p == CO_POLARIZATION else ref
-                    for p, ref in references.items()}  # an external one may be by coordinates
-        summary = polarization_summary(records, by_index, len(points),
-                                       -scenario.rf.cross_pol_floor_db)
-        result["polarization"] = summary.to_json_dict()
-    # Peak direction and -3 dB widths per radius, measured and reference (cheap: numpy cuts).
-    result["beam"] = [b.to_json_dict() for b in beam_comparisons(
-        records, reference, references.get(PHI_READING))]
-    write_run_dataset(run_dir, scenario, records, points, references, external,
-                      reference_source=source, convergence=convergence)
-    write_json_atomic(run_dir / METRICS_NAME, result)
-    if write_plots:
-        write_report(run_dir, records, reference, metrics, scenario.name, load_meta(run_dir),
-                     completeness=completeness, object_effect=object_rf_effect(scenario),
-                     base_points=scenario.grid.point_count if scenario.grid.refine else None,
-                     polarization=summary, reference_source=source,
-                     convergence=convergence, settings=MeasurementSettings.of(scenario),
-                     phi_reference=references.get(PHI_READING))
-    return result
+    return source
 
 
-def object_rf_effect(scenario: Scenario) -> ObjectEffect | None:
+def _polarization_summary(scenario: Scenario, records, references: dict[str, dict],
+                          expected: int):
+    """A dual-polarization run's co-/cross-polar summary (None for a single polarization)."""
+    if len(scenario.grid.polarizations) < 2:
+        return None
+    by_index = {p: resolve_reference(records, ref) if p == CO_POLARIZATION else ref
+                for p, ref in references.items()}  # an external one may be by coordinates
+    return polarization_summary(records, by_index, expected, -scenario.rf.cross_pol_floor_db)
+
+
+def object_rf_effect(scenario: Scenario, dut_pose=None) -> ObjectEffect | None:
     """The noise-free twin with minus without the objects' RF roles at the nominal probe poses
-    (None when no object has one): what the report shows of a fascia or a drone arm."""
+    (None when no object has one): what the report shows of a fascia or a drone arm.
+    ``dut_pose``: T_world_dut (default: the nominal cell's, built for it)."""
     plates = rf_plates(scenario.rig, scenario.rf)
     if not plates:
         return None
     points = scan_points(scenario.grid)
-    dut = nominal_scene(scenario.rig).dut_pose()
+    dut = _nominal_dut_pose(scenario) if dut_pose is None else dut_pose
     poses = nominal_probe_poses(scenario, points)
     with_roles = build_rf_model(scenario.rf, base_dir=scenario.base_dir, plates=plates)
     without = build_rf_model(scenario.rf, base_dir=scenario.base_dir)
@@ -222,7 +270,7 @@ def write_run_dataset(run_dir: Path, scenario: Scenario, records, points,
     """run.nc: the effective record per grid point and polarization as a labelled array (see
     analysis.dataset). ``references``: per polarization, keyed by index or coordinates. The
     reference's file and type and the radius convergence are dataset attributes."""
-    from raptar_twin.analysis.dataset import DATASET_NAME, build_dataset, write_dataset
+    from raptar_twin.analysis.dataset import build_dataset, write_dataset
 
     polarizations = scenario.grid.polarizations
     by_key: dict[tuple[int, str], float | None] = {}
@@ -252,7 +300,7 @@ def write_run_dataset(run_dir: Path, scenario: Scenario, records, points,
                             {k: v for k, v in by_key.items() if v is not None}, attrs,
                             [(p.index, p.phi_deg, p.theta_deg, p.radius_m) for p in points],
                             polarizations)
-    return write_dataset(dataset, run_dir / DATASET_NAME)
+    return write_dataset(dataset, RunLayout(run_dir).dataset)
 
 
 def _reference_attrs(source: dict | None) -> dict:
@@ -275,7 +323,7 @@ def _convergence_attrs(convergence: RadiusConvergence | None) -> dict:
 
 def load_metrics(run_dir: Path) -> dict:
     """metrics.json of a run directory (ScenarioError if missing or malformed)."""
-    path = Path(run_dir) / METRICS_NAME
+    path = RunLayout(Path(run_dir)).metrics
     try:
         metrics = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:

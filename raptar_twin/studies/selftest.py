@@ -398,6 +398,7 @@ class ScanModel:
         the journaled joints (forward kinematics), where the arm really went; a point without
         one is taken at its commanded pose."""
         from raptar_twin.geometry import offset_transform, probe_pose
+        from raptar_twin.records import point_key
         from raptar_twin.rf import build_rf_model
         from raptar_twin.scenario.grid import sphere_centre_transform
         from raptar_twin.scenario.objects import rf_plates
@@ -409,7 +410,7 @@ class ScanModel:
         self.T_dut = sphere_centre_transform(scenario)
         self.points = list(points)  # (phi_deg, theta_deg, radius_m)
         executed = executed_probe_poses or {}
-        self.T_flange = [executed.get(_key(p, t, r), probe_pose(self.T_dut, p, t, r))
+        self.T_flange = [executed.get(point_key(p, t, r), probe_pose(self.T_dut, p, t, r))
                          @ _invert(self.T_offset) for p, t, r in self.points]
 
     def pattern_dbm(self, yaw_deg: float, pitch_deg: float):
@@ -422,19 +423,13 @@ class ScanModel:
                          for F in self.T_flange])
 
 
-def _key(phi_deg: float, theta_deg: float, radius_m: float) -> tuple[float, float, float]:
-    return round(phi_deg % 360.0, 6), round(theta_deg, 6), round(radius_m, 6)
-
-
 def executed_probe_poses(scenario: Scenario, records) -> dict:
-    """{(phi, theta, radius): nominal-rig probe pose at the record's journaled joints}."""
-    import numpy as np
-
+    """{point_key(phi, theta, radius): nominal-rig probe pose at the record's journaled
+    joints}."""
+    from raptar_twin.cell import joint_poses
     from raptar_twin.cell.scene import nominal_scene
 
-    scene = nominal_scene(scenario.rig)
-    return {_key(r.phi_deg, r.theta_deg, r.radius_m): scene.fk(np.asarray(r.q_rad, float))[1].copy()
-            for r in records if r.q_rad is not None}
+    return joint_poses.executed_probe_poses(nominal_scene(scenario.rig), records)
 
 
 def _invert(T):

@@ -25,6 +25,7 @@ import numpy as np
 
 from raptar_twin.analyzer_limits import HOLD_COUNT_RANGE
 from raptar_twin.backends.pxa.scpi import auto_sweep_time_s
+from raptar_twin.cell.joint_poses import poses_at_joints
 from raptar_twin.cell.scene import nominal_scene
 from raptar_twin.errors import ScenarioError
 from raptar_twin.geometry import invert, make_transform, offset_transform, roll_about_z
@@ -105,7 +106,7 @@ class TwinPredictor:
         to_flange = invert(self.T_offset_nominal)
         out = []
         for r, T_target in zip(valid, targets):
-            flange, _ = self.scene.fk(np.asarray(r.q_rad, dtype=float))
+            flange, _ = poses_at_joints(self.scene, r.q_rad)
             # The scan may reach a target rolled 180 deg about the boresight (the same
             # measurement to a linearly polarized horn): the plan is the variant it executed.
             planned = min((roll_about_z(T_target, roll) @ to_flange for roll in (0.0, math.pi)),

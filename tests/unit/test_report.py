@@ -9,17 +9,15 @@ import numpy as np
 import pytest
 from matplotlib import image as mpimg
 
-from raptar_twin.analysis import report as report_module
+from raptar_twin.analysis import figure_cache
+from raptar_twin.analysis.figure_canvas import save_png
 from raptar_twin.analysis.metrics import compute_scan_metrics, repeat_scan_mae
-from raptar_twin.analysis.report import (
-    FIGURES_MANIFEST,
-    fmt_db,
-    fmt_num,
-    fmt_rho,
-    render_report_md,
-    write_report,
-)
+from raptar_twin.analysis.number_format import fmt_db, fmt_num, fmt_rho
+from raptar_twin.analysis.report import render_report_md, write_report
+from raptar_twin.analysis.report_figures import report_figures
+from raptar_twin.analysis.report_inputs import ReportInputs
 from raptar_twin.records import PointRecord, check_completeness
+from raptar_twin.run_layout import RunLayout
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 MIN_PLOT_PIXELS = 200  # a real figure is hundreds of pixels wide, never a stub
@@ -73,13 +71,13 @@ def test_write_report_produces_plots_and_metric_tables(tmp_path):
     records = scan(seed=1)
     ref = reference_for(records)
     metrics = compute_scan_metrics(records, ref, expected=len(records))
-    report = write_report(tmp_path, records, ref, metrics, "4 cm / 15 deg",
-                          {"seed": 1, "versions": {"numpy": np.__version__}})
+    report = write_report(tmp_path, ReportInputs(
+        records, ref, metrics, "4 cm / 15 deg", {"seed": 1, "versions": {"numpy": np.__version__}}))
     assert report == tmp_path / "report.md"
     names = {p.name for p in (tmp_path / "plots").glob("*.png")}
     assert names == {"grid_status.png", "polar_cuts.png", "maps.png", "cuts.png",
                      "pattern3d.png", "error_histogram.png"}
-    assert (tmp_path / "plots" / FIGURES_MANIFEST).is_file()
+    assert (tmp_path / "plots" / RunLayout.FIGURE_CACHE).is_file()
     for name in names:
         assert_png(tmp_path / "plots" / name)
 
@@ -105,7 +103,7 @@ def test_write_report_produces_plots_and_metric_tables(tmp_path):
 def test_report_with_several_radii_writes_one_set_per_radius(tmp_path):
     records = scan(seed=2, radii=(0.04, 0.15))
     metrics = compute_scan_metrics(records, reference_for(records))
-    write_report(tmp_path, records, reference_for(records), metrics, "two radii", {})
+    write_report(tmp_path, ReportInputs(records, reference_for(records), metrics, "two radii"))
     names = {p.name for p in (tmp_path / "plots").iterdir()}
     for stem in ("grid_status", "polar_cuts", "maps"):
         assert {f"{stem}_r40mm.png", f"{stem}_r150mm.png"} <= names
@@ -117,7 +115,7 @@ def test_report_with_several_radii_writes_one_set_per_radius(tmp_path):
 def test_report_without_reference_still_complete_with_na(tmp_path):
     records = scan(seed=3, unreachable=(), invalid=())
     metrics = compute_scan_metrics(records)
-    write_report(tmp_path, records, None, metrics, "no-ref", {})
+    write_report(tmp_path, ReportInputs(records, None, metrics, "no-ref", {}))
     for name in ("grid_status.png", "polar_cuts.png", "maps.png", "error_histogram.png"):
         assert_png(tmp_path / "plots" / name)
     text = (tmp_path / "report.md").read_text()
@@ -130,8 +128,8 @@ def test_report_carries_repeat_scan_mae_and_chosen_cuts(tmp_path):
     a, b = scan(seed=4), scan(seed=5)
     repeat = repeat_scan_mae(a, b)
     metrics = compute_scan_metrics(a, reference_for(a))
-    write_report(tmp_path, a, reference_for(a), metrics, "repeat", {}, repeat=repeat,
-                 cut_thetas_deg=[15.0])
+    write_report(tmp_path, ReportInputs(a, reference_for(a), metrics, "repeat", {}, repeat=repeat,
+                                        cut_thetas_deg=[15.0]))
     text = (tmp_path / "report.md").read_text()
     assert f"| {fmt_db(repeat.mae_db)} | {repeat.points_compared} |" in text
     assert_png(tmp_path / "plots" / "polar_cuts.png")
@@ -140,7 +138,8 @@ def test_report_carries_repeat_scan_mae_and_chosen_cuts(tmp_path):
 def test_render_escapes_table_breaking_names():
     records = scan(seed=6, unreachable=(), invalid=())
     m = compute_scan_metrics(records)
-    text = render_report_md("a|b", m, check_completeness(records, range(len(records))), {}, [])
+    completeness = check_completeness(records, range(len(records)))
+    text = render_report_md(ReportInputs(records, None, m, "a|b", completeness=completeness), [])
     assert "# Scan report: a\\|b" in text
 
 
@@ -162,14 +161,14 @@ def test_report_draws_only_the_plots_whose_inputs_changed(tmp_path, monkeypatch)
     records = scan(seed=7, radii=(0.04, 0.15))
     ref = reference_for(records)
     metrics = compute_scan_metrics(records, ref)
-    write_report(tmp_path, records, ref, metrics, "two radii", {})
+    write_report(tmp_path, ReportInputs(records, ref, metrics, "two radii", {}))
     first = _pngs(tmp_path)
     drawn = []
-    real_save = report_module._save
-    monkeypatch.setattr(report_module, "_save",
+    real_save = figure_cache.save_png
+    monkeypatch.setattr(figure_cache, "save_png",
                         lambda fig, path, dpi=150: drawn.append(path.name) or real_save(fig, path, dpi))
     # The same run again: nothing to draw, report.md still rewritten with every plot.
-    write_report(tmp_path, records, ref, metrics, "two radii again", {})
+    write_report(tmp_path, ReportInputs(records, ref, metrics, "two radii again", {}))
     assert drawn == [] and _pngs(tmp_path) == first
     text = (tmp_path / "report.md").read_text()
     assert "two radii again" in text and all(f"(plots/{n})" in text for n in first)
@@ -177,7 +176,7 @@ def test_report_draws_only_the_plots_whose_inputs_changed(tmp_path, monkeypatch)
     # histogram of all errors, are redrawn; the 4 cm set and both grid-status plots stay.
     shifted = {key: v + (0.5 if key[2] == 0.15 else 0.0) for key, v in ref.items()}
     metrics2 = compute_scan_metrics(records, shifted)
-    write_report(tmp_path, records, shifted, metrics2, "two radii", {})
+    write_report(tmp_path, ReportInputs(records, shifted, metrics2, "two radii", {}))
     assert set(drawn) == {"polar_cuts_r150mm.png", "maps_r150mm.png", "cuts_r150mm.png",
                           "pattern3d_r150mm.png", "error_histogram.png"}
     after = _pngs(tmp_path)
@@ -187,7 +186,7 @@ def test_report_draws_only_the_plots_whose_inputs_changed(tmp_path, monkeypatch)
     drawn.clear()
     (tmp_path / "plots" / "grid_status_r40mm.png").unlink()
     (tmp_path / "plots" / "maps_r40mm.png").write_bytes(b"edited")
-    write_report(tmp_path, records, shifted, metrics2, "two radii", {})
+    write_report(tmp_path, ReportInputs(records, shifted, metrics2, "two radii", {}))
     assert sorted(drawn) == ["grid_status_r40mm.png", "maps_r40mm.png"]
     assert _pngs(tmp_path) == after
 
@@ -197,9 +196,9 @@ def test_report_plots_are_the_figures_report_figures_draws(tmp_path):
     records = scan(seed=8)
     ref = reference_for(records)
     metrics = compute_scan_metrics(records, ref)
-    write_report(tmp_path, records, ref, metrics, "one radius", {})
-    figures = report_module.report_figures(records, ref, metrics)
+    write_report(tmp_path, ReportInputs(records, ref, metrics, "one radius", {}))
+    figures = report_figures(records, ref, metrics)
     for stem, fig in figures.items():
-        report_module._save(fig, tmp_path / f"{stem}.png")
+        save_png(fig, tmp_path / f"{stem}.png")
         assert (tmp_path / f"{stem}.png").read_bytes() == \
             (tmp_path / "plots" / f"{stem}.png").read_bytes(), stem

@@ -12,21 +12,13 @@ from matplotlib.text import Text
 
 from raptar_twin.analysis.cuts import beamwidth_deg, principal_cut
 from raptar_twin.analysis.metrics import compute_scan_metrics
-from raptar_twin.analysis.report import (
-    MeasurementSettings,
-    beam_comparisons,
-    cuts_figure,
-    fmt_deg,
-    fmt_hz,
-    fmt_num,
-    grid_status_figure,
-    maps_figure,
-    object_effect_figure,
-    pattern3d_figure,
-    render_report_md,
-    report_figures,
-    write_report,
-)
+from raptar_twin.analysis.beam_series import beam_comparisons
+from raptar_twin.analysis.map_figures import grid_status_figure, maps_figure, object_effect_figure
+from raptar_twin.analysis.number_format import fmt_deg, fmt_hz, fmt_num
+from raptar_twin.analysis.pattern_figures import cuts_figure, pattern3d_figure
+from raptar_twin.analysis.report import render_report_md, write_report
+from raptar_twin.analysis.report_figures import report_figures
+from raptar_twin.analysis.report_inputs import MeasurementSettings, ReportInputs
 from raptar_twin.records import PointRecord, check_completeness
 from raptar_twin.scenario.spec import load_scenario
 
@@ -210,8 +202,9 @@ def test_report_figures_include_the_views_per_radius_and_the_beam_table_a_row_ea
     for stem in ("cuts", "pattern3d"):
         assert {f"{stem}_r80mm", f"{stem}_r150mm"} <= set(figures)
     assert sum(ax.name == "3d" for ax in figures["pattern3d_r80mm"].axes) == 2
-    text = render_report_md("two radii", metrics, check_completeness(records, range(240)), {},
-                            [], beams=beam_comparisons(records, ref))
+    completeness = check_completeness(records, range(240))
+    text = render_report_md(ReportInputs(records, ref, metrics, "two radii",
+                                         completeness=completeness), [])
     assert "## Beam: peak direction and -3 dB widths" in text
     assert "| 8 | (" in text and "| 15 | (" in text  # one beam row per radius
 
@@ -222,7 +215,7 @@ def test_report_md_beam_table_and_measurement_settings(tmp_path):
     metrics = compute_scan_metrics(records, ref)
     settings = MeasurementSettings("8 cm shell | lab B", 60.5e9, 20e6, 1e6, 3e5, 1001,
                                    "fixed", 20.0, 1.0, 20.0, 60.5e9)
-    write_report(tmp_path, records, ref, metrics, "views", {}, settings=settings)
+    write_report(tmp_path, ReportInputs(records, ref, metrics, "views", {}, settings=settings))
     assert {"cuts.png", "pattern3d.png"} <= {p.name for p in (tmp_path / "plots").iterdir()}
     text = (tmp_path / "report.md").read_text()
     width = fmt_num(GRID_BEAMWIDTH_DEG)
@@ -237,8 +230,9 @@ def test_report_md_beam_table_and_measurement_settings(tmp_path):
         assert row in settings_part
     adaptive = MeasurementSettings("", 60.5e9, 20e6, 1e6, 1e6, 1001, "adaptive", 20.0, 2.0,
                                    12.0, 60.5e9)
-    text = render_report_md("views", metrics, check_completeness(records, range(120)), {}, [],
-                            settings=adaptive)
+    text = render_report_md(ReportInputs(records, ref, metrics, "views",
+                                         completeness=check_completeness(records, range(120)),
+                                         settings=adaptive), [])
     assert "| dwell | adaptive, 2-12 s per point |" in text
 
 
