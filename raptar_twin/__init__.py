@@ -35,6 +35,8 @@ _EXPORTS: dict[str, str] = {
     "open_run": "raptar_twin.campaign.run",
     "report_run": "raptar_twin.campaign.run",
     "RunResult": "raptar_twin.campaign.run",
+    "RunOptions": "raptar_twin.campaign.run_options",
+    "StopRequest": "raptar_twin.campaign.stop_request",
     "PointRecord": "raptar_twin.records",
     "run_preflight": "raptar_twin.campaign.preflight",
     "run_status": "raptar_twin.campaign.status",

@@ -19,7 +19,6 @@ It never learns whether it drives the twin or the lab: everything it touches com
 from __future__ import annotations
 
 import logging
-import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
@@ -35,6 +34,7 @@ from raptar_twin.backends.protocols import (
     SpectrumAnalyzer,
 )
 from raptar_twin.campaign.journal import Journal
+from raptar_twin.campaign.stop_request import StopSignal
 from raptar_twin.errors import InstrumentError, RobotFault, ScanStopped
 from raptar_twin.motion.point_motion import MotionPlanner, PointMotion
 from raptar_twin.records import PointRecord, check_completeness, utc_now_iso
@@ -69,18 +69,27 @@ def converged_dwell(scenario: Scenario) -> ConvergedDwell:
                           stable_reads=acq.dwell_stable_reads, poll_s=acq.dwell_poll_s)
 
 
+@dataclass(frozen=True)
+class ScanDevices:
+    """What a scan drives: the robot, the analyzer, and the clock both run on."""
+
+    robot: RobotBackend
+    analyzer: SpectrumAnalyzer
+    clock: Clock
+
+
 class ScanController:
     def __init__(self, scenario: Scenario, points: Sequence[ScanPoint], planner: MotionPlanner,
-                 robot: RobotBackend, analyzer: SpectrumAnalyzer, clock: Clock,
-                 journal: Journal, observers: Iterable[ScanObserver] = (),
+                 devices: ScanDevices, journal: Journal, observers: Iterable[ScanObserver] = (),
                  probe_position: Callable[[], np.ndarray] | None = None,
-                 stop: threading.Event | None = None) -> None:
+                 stop: StopSignal | None = None) -> None:
         self.scenario = scenario
         self.points = tuple(points)
         self.planner = planner
-        self.robot = robot
-        self.analyzer = analyzer
-        self.clock = clock
+        self.devices = devices
+        self.robot = devices.robot
+        self.analyzer = devices.analyzer
+        self.clock = devices.clock
         self.journal = journal
         self.observers = tuple(observers)
         self.probe_position = probe_position

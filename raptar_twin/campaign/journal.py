@@ -45,16 +45,19 @@ from raptar_twin.records import (
     point_label,
     verify_checksum,
 )
+from raptar_twin.run_layout import RunLayout
 from raptar_twin.scenario.spec import scenario_text_hash
 
 if TYPE_CHECKING:
     from raptar_twin.scenario.grid import ScanPoint
     from raptar_twin.scenario.spec import GridSpec
 
-JOURNAL_NAME = "journal.jsonl"
-META_NAME = "meta.json"
-SCENARIO_NAME = "scenario.toml"
-SCAN_CSV_NAME = "scan.csv"
+# The run directory's names live in RunLayout; these aliases serve modules that still import
+# them from here.
+JOURNAL_NAME = RunLayout.JOURNAL
+META_NAME = RunLayout.META
+SCENARIO_NAME = RunLayout.SCENARIO
+SCAN_CSV_NAME = RunLayout.SCAN_CSV
 #: Bumped when the record layout changes incompatibly; stored in meta.json. 2: every line
 #: carries its checksum (``records.CHECKSUM_FIELD``).
 JOURNAL_SCHEMA_VERSION = 2
@@ -87,17 +90,7 @@ def read_journal(path: str | os.PathLike[str], points: Sequence[ScanPoint] | Non
     of the run directory's scenario copy (unchecked when there is none).
     """
     path = Path(path)
-    require_checksum = _layout_version(path.parent) >= 2
-    if points is None and grid is None:
-        grid = _copy_grid(path.parent)
-    if points is None and grid is not None:
-        from raptar_twin.scenario.grid import scan_points
-
-        points = scan_points(grid)
-    expected = None if points is None else {
-        p.index: point_key(p.phi_deg, p.theta_deg, p.radius_m) for p in points}
-    refined = _RefinedCheck(grid, len(points)) if grid is not None and grid.refine else None
-    polarizations = None if grid is None else grid.polarizations
+    checks = _RecordChecks.of(path, points, grid)
     data = path.read_bytes() if path.exists() else b""
     records: list[PointRecord] = []
     settled_at: dict[tuple[int, str], int] = {}  # (index, polarization) -> its terminal line
@@ -109,34 +102,17 @@ def read_journal(path: str | os.PathLike[str], points: Sequence[ScanPoint] | Non
         if newline == -1:  # no trailing newline: the write was cut short
             return JournalContents(tuple(records), pos, data[pos:].decode("utf-8", "replace"))
         raw = data[pos:newline]
-        is_last = newline == len(data) - 1
         if not raw.strip():  # a blank line carries nothing (a hand edit, a concatenation)
             pos = newline + 1
             continue
         try:
             parsed = json.loads(raw.decode("utf-8"))
         except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-            if is_last:  # newline-terminated garbage at the end: still a torn tail
+            if newline == len(data) - 1:  # newline-terminated garbage at the end: torn tail
                 return JournalContents(tuple(records), pos, raw.decode("utf-8", "replace"))
             raise ScenarioError(str(path), f"line {line_no}",
                                 f"corrupt journal line (not the last line): {exc}") from None
-        try:
-            # The checksum last: an edited coordinate is named by its field, not the digest.
-            content = parsed
-            if isinstance(parsed, dict):
-                content = {k: v for k, v in parsed.items() if k != CHECKSUM_FIELD}
-            record = PointRecord.from_dict(content, str(path))
-            if refined is not None and record.index >= len(expected):
-                refined.check(record)
-            elif expected is not None:
-                _check_grid_point(record, expected)
-            if polarizations is not None and record.polarization not in polarizations:
-                raise ScenarioError("<record>", "polarization", f"{record.polarization!r} is not "
-                                    "measured by the run's grid (polarizations: "
-                                    + ", ".join(polarizations) + ")")
-            verify_checksum(parsed, record, str(path), required=require_checksum)
-        except ScenarioError as exc:
-            raise ScenarioError(str(path), f"line {line_no}.{exc.field}", exc.problem) from None
+        record = checks.record(parsed, line_no)
         if record.scan_key in settled_at:
             raise ScenarioError(str(path), f"line {line_no}.index",
                                 f"point {point_label(record.scan_key)} was already settled "
@@ -147,6 +123,56 @@ def read_journal(path: str | os.PathLike[str], points: Sequence[ScanPoint] | Non
         records.append(record)
         pos = newline + 1
     return JournalContents(tuple(records), pos, None)
+
+
+@dataclass(frozen=True)
+class _RecordChecks:
+    """What each journal line is checked against: the grid's coordinates by index, the
+    refinement lattice, the grid's polarizations and whether a checksum is required."""
+
+    path: Path
+    expected: dict[int, tuple[float, float, float]] | None
+    refined: _RefinedCheck | None
+    polarizations: tuple[str, ...] | None
+    require_checksum: bool
+
+    @classmethod
+    def of(cls, path: Path, points: Sequence[ScanPoint] | None,
+           grid: GridSpec | None) -> _RecordChecks:
+        require_checksum = _layout_version(path.parent) >= 2
+        if points is None and grid is None:
+            grid = _copy_grid(path.parent)
+        if points is None and grid is not None:
+            from raptar_twin.scenario.grid import scan_points
+
+            points = scan_points(grid)
+        expected = None if points is None else {
+            p.index: point_key(p.phi_deg, p.theta_deg, p.radius_m) for p in points}
+        refined = _RefinedCheck(grid, len(points)) if grid is not None and grid.refine else None
+        return cls(path, expected, refined, None if grid is None else grid.polarizations,
+                   require_checksum)
+
+    def record(self, parsed: Any, line_no: int) -> PointRecord:
+        """The record of one parsed line, every check passed (refusals name the line)."""
+        try:
+            # The checksum last: an edited coordinate is named by its field, not the digest.
+            content = parsed
+            if isinstance(parsed, dict):
+                content = {k: v for k, v in parsed.items() if k != CHECKSUM_FIELD}
+            record = PointRecord.from_dict(content, str(self.path))
+            if self.refined is not None and record.index >= len(self.expected):
+                self.refined.check(record)
+            elif self.expected is not None:
+                _check_grid_point(record, self.expected)
+            if self.polarizations is not None and record.polarization not in self.polarizations:
+                raise ScenarioError("<record>", "polarization", f"{record.polarization!r} is not "
+                                    "measured by the run's grid (polarizations: "
+                                    + ", ".join(self.polarizations) + ")")
+            verify_checksum(parsed, record, str(self.path), required=self.require_checksum)
+        except ScenarioError as exc:
+            raise ScenarioError(str(self.path), f"line {line_no}.{exc.field}",
+                                exc.problem) from None
+        return record
 
 
 class _RefinedCheck:
@@ -189,8 +215,8 @@ def _copy_grid(run_dir: Path) -> GridSpec | None:
     made from; None without a copy or a meta.json."""
     from raptar_twin.scenario.spec import parse_scenario
 
-    copy = run_dir / SCENARIO_NAME
-    if not (copy.exists() and (run_dir / META_NAME).exists()):
+    copy = RunLayout(run_dir).scenario
+    if not (copy.exists() and RunLayout(run_dir).meta.exists()):
         return None
     check_scenario_copy(run_dir, load_meta(run_dir).get("scenario_hash"))
     return parse_scenario(copy.read_bytes().decode("utf-8"), str(copy)).grid
@@ -199,11 +225,11 @@ def _copy_grid(run_dir: Path) -> GridSpec | None:
 def _layout_version(run_dir: Path) -> int:
     """journal_schema_version of the run in ``run_dir`` (meta.json or its key missing: the
     current one); one this version cannot read is refused."""
-    if not (run_dir / META_NAME).exists():
+    if not RunLayout(run_dir).meta.exists():
         return JOURNAL_SCHEMA_VERSION
     version = load_meta(run_dir).get("journal_schema_version", JOURNAL_SCHEMA_VERSION)
     if not _readable(version):
-        raise ScenarioError(str(run_dir / META_NAME), "journal_schema_version",
+        raise ScenarioError(str(RunLayout(run_dir).meta), "journal_schema_version",
                             f"is {version!r}, this version reads {_READABLE_TEXT}")
     return version
 
@@ -256,7 +282,7 @@ class Journal:
 
     def __init__(self, run_dir: Path, fh: io.BufferedWriter, records: Sequence[PointRecord]):
         self.run_dir = run_dir
-        self.path = run_dir / JOURNAL_NAME
+        self.path = RunLayout(run_dir).journal
         self._fh = fh
         self._records: list[PointRecord] = list(records)
         self._settled = set(done_keys(records))
@@ -265,12 +291,12 @@ class Journal:
 
     @staticmethod
     def _open_locked(run_dir: Path) -> io.BufferedWriter:
-        fh = open(run_dir / JOURNAL_NAME, "ab")
+        fh = open(RunLayout(run_dir).journal, "ab")
         try:
             fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
             fh.close()
-            raise ScenarioError(str(run_dir), JOURNAL_NAME,
+            raise ScenarioError(str(run_dir), RunLayout.JOURNAL,
                                 "in use by another running raptar-twin process") from None
         return fh
 
@@ -285,17 +311,17 @@ class Journal:
         run_dir = Path(run_dir)
         check_new_run(run_dir)
         if scenario_text_hash(scenario_text) != scenario_hash:
-            raise ScenarioError(str(run_dir / SCENARIO_NAME), "scenario_hash",
+            raise ScenarioError(str(RunLayout(run_dir).scenario), "scenario_hash",
                                 "does not match the scenario text given")
         if "scenario_hash" in meta and meta["scenario_hash"] != scenario_hash:
-            raise ScenarioError(str(run_dir / META_NAME), "scenario_hash",
+            raise ScenarioError(str(RunLayout(run_dir).meta), "scenario_hash",
                                 "meta carries a different scenario hash")
         run_dir.mkdir(parents=True, exist_ok=True)
-        write_text_atomic(run_dir / SCENARIO_NAME, scenario_text)
+        write_text_atomic(RunLayout(run_dir).scenario, scenario_text)
         full_meta = dict(meta)
         full_meta["scenario_hash"] = scenario_hash
         full_meta["journal_schema_version"] = JOURNAL_SCHEMA_VERSION
-        write_json_atomic(run_dir / META_NAME, full_meta)
+        write_json_atomic(RunLayout(run_dir).meta, full_meta)
         fh = cls._open_locked(run_dir)
         os.fsync(fh.fileno())
         fsync_dir(run_dir)
@@ -314,11 +340,11 @@ class Journal:
         check_resumable(run_dir, scenario_hash)
         fh = cls._open_locked(run_dir)
         try:
-            contents = read_journal(run_dir / JOURNAL_NAME)
+            contents = read_journal(RunLayout(run_dir).journal)
             size = os.fstat(fh.fileno()).st_size
             dropped = size - contents.good_bytes
             if dropped:
-                os.truncate(run_dir / JOURNAL_NAME, contents.good_bytes)
+                os.truncate(RunLayout(run_dir).journal, contents.good_bytes)
                 os.fsync(fh.fileno())
         except BaseException:
             fh.close()
@@ -355,10 +381,10 @@ class Journal:
         """Merge ``updates`` into meta.json (atomically); the scenario hash cannot change."""
         meta = load_meta(self.run_dir)
         if "scenario_hash" in updates and updates["scenario_hash"] != meta["scenario_hash"]:
-            raise ScenarioError(str(self.run_dir / META_NAME), "scenario_hash",
+            raise ScenarioError(str(RunLayout(self.run_dir).meta), "scenario_hash",
                                 "cannot be changed")
         meta.update(updates)
-        write_json_atomic(self.run_dir / META_NAME, meta)
+        write_json_atomic(RunLayout(self.run_dir).meta, meta)
         return meta
 
     def close(self) -> None:
@@ -375,8 +401,8 @@ class Journal:
 def check_new_run(run_dir: str | os.PathLike[str]) -> None:
     """Refuse (before anything is written) a new run into a directory that holds one."""
     run_dir = Path(run_dir)
-    if (run_dir / JOURNAL_NAME).exists() or (run_dir / META_NAME).exists():
-        raise ScenarioError(str(run_dir), JOURNAL_NAME,
+    if RunLayout(run_dir).journal.exists() or RunLayout(run_dir).meta.exists():
+        raise ScenarioError(str(run_dir), RunLayout.JOURNAL,
                             "run directory already holds a run; resume it or pick a new "
                             "run directory")
 
@@ -386,7 +412,7 @@ def check_resumable(run_dir: str | os.PathLike[str], scenario_hash: str) -> dict
     journal version, with a tampered scenario copy or journal, or that another process is
     writing. Returns its meta."""
     run_dir = Path(run_dir)
-    meta_path = run_dir / META_NAME
+    meta_path = RunLayout(run_dir).meta
     meta = load_meta(run_dir)
     stored = meta.get("scenario_hash")
     if stored != scenario_hash:
@@ -402,13 +428,13 @@ def check_resumable(run_dir: str | os.PathLike[str], scenario_hash: str) -> dict
                             f"versions {_READABLE_TEXT}); start a new run")
     check_scenario_copy(run_dir, stored)
     check_not_in_use(run_dir)
-    read_journal(run_dir / JOURNAL_NAME)
+    read_journal(RunLayout(run_dir).journal)
     return meta
 
 
 def check_scenario_copy(run_dir: str | os.PathLike[str], scenario_hash: str | None) -> None:
     """The run directory's scenario.toml is the text meta.json was made from."""
-    scenario_copy = Path(run_dir) / SCENARIO_NAME
+    scenario_copy = RunLayout(run_dir).scenario
     if not scenario_copy.exists():
         return
     try:
@@ -422,21 +448,21 @@ def check_scenario_copy(run_dir: str | os.PathLike[str], scenario_hash: str | No
 
 def check_not_in_use(run_dir: str | os.PathLike[str]) -> None:
     """No other process holds the journal's lock (a run in progress)."""
-    path = Path(run_dir) / JOURNAL_NAME
+    path = RunLayout(run_dir).journal
     if not path.exists():
         return
     with open(path, "rb") as fh:
         try:
             fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
-            raise ScenarioError(str(run_dir), JOURNAL_NAME,
+            raise ScenarioError(str(run_dir), RunLayout.JOURNAL,
                                 "in use by another running raptar-twin process") from None
         fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
 
 
 def load_meta(run_dir: str | os.PathLike[str]) -> dict[str, Any]:
     """Read meta.json of a run directory (ScenarioError if missing or malformed)."""
-    path = Path(run_dir) / META_NAME
+    path = RunLayout(run_dir).meta
     if not path.exists():
         raise ScenarioError(str(path), "-", "missing; not a raptar-twin run directory")
     try:

@@ -29,10 +29,19 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from raptar_twin.campaign.journal import META_NAME, load_meta
+from raptar_twin.campaign.journal import load_meta
+from raptar_twin.campaign.stop_request import Terminated, stop_exit_code
 from raptar_twin.errors import InstrumentError, RobotFault, ScanStopped, ScenarioError
+from raptar_twin.exit_codes import (
+    EXIT_BAD_INPUT,
+    EXIT_FAULT,
+    EXIT_OK,
+    EXIT_OTHER,
+    EXIT_SIGINT,
+)
 from raptar_twin.files import write_json_atomic
 from raptar_twin.records import utc_now_iso
+from raptar_twin.run_layout import RunLayout
 
 log = logging.getLogger(__name__)
 
@@ -40,8 +49,8 @@ DISTRIBUTION = "raptar-twin"
 #: Exit statuses a session records; "running" until the process records its end.
 EXIT_STATUSES = ("running", "finished", "stopped", "fault", "bad_input", "error")
 #: The CLI's exit code for each outcome (docs/architecture.md, CLI contract).
-EXIT_CODES = {"finished": 0, "bad_input": 2, "fault": 3, "error": 1}
-EXIT_SIGINT = 130
+EXIT_CODES = {"finished": EXIT_OK, "bad_input": EXIT_BAD_INPUT, "fault": EXIT_FAULT,
+              "error": EXIT_OTHER}
 #: A checkout's dirty flag looks only at what the installed package is built from.
 _PACKAGE_PATHS = ("raptar_twin", "assets", "scenarios", "pyproject.toml")
 GIT_TIMEOUT_S = 5.0
@@ -223,14 +232,15 @@ def analyzer_record(analyzer: Any) -> dict[str, Any]:
     return out
 
 
-def exit_of(exc: BaseException | None, stop: Any = None,
+def exit_of(exc: BaseException | None, stop: object = None,
             measured: bool = True) -> dict[str, Any]:
-    """The exit a session records: status, the CLI's exit code, and the message."""
+    """The exit a session records: status, the CLI's exit code, and the message. ``stop``: the
+    scan's stop request (a :class:`~raptar_twin.campaign.stop_request.StopRequest` names the
+    exit code of the stop)."""
     if exc is None:
-        return {"status": "finished", "exit_code": 0 if measured else 1}
-    signalled = getattr(exc, "stop_exit_code", None)  # e.g. the CLI's second SIGTERM
-    if isinstance(exc, (ScanStopped, KeyboardInterrupt)) or signalled is not None:
-        code = signalled if signalled is not None else getattr(stop, "exit_code", None)
+        return {"status": "finished", "exit_code": EXIT_OK if measured else EXIT_OTHER}
+    if isinstance(exc, (ScanStopped, KeyboardInterrupt, Terminated)):
+        code = stop_exit_code(exc, stop)
         if code is None and isinstance(exc, KeyboardInterrupt):
             code = EXIT_SIGINT
         return {"status": "stopped", "exit_code": code,  # None: an API caller's own stop
@@ -291,14 +301,14 @@ class RunSession:
         meta = load_meta(self.run_dir)
         sessions = list(meta.get("sessions") or ())
         if self.index >= len(sessions):
-            raise ScenarioError(str(self.run_dir / META_NAME), "sessions",
+            raise ScenarioError(str(RunLayout(self.run_dir).meta), "sessions",
                                 f"session {self.index} is missing (edited while running?)")
         sessions[self.index] = {**sessions[self.index], **fields}
         self._write(self.run_dir, meta | {"sessions": sessions, **(top or {})})
 
     @staticmethod
     def _write(run_dir: Path, meta: Mapping[str, Any]) -> None:
-        write_json_atomic(run_dir / META_NAME, dict(meta))
+        write_json_atomic(RunLayout(run_dir).meta, dict(meta))
 
 
 def last_exit(meta: Mapping[str, Any]) -> dict[str, Any] | None:

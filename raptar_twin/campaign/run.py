@@ -12,27 +12,26 @@ from __future__ import annotations
 
 import logging
 import math
-import threading
 import time
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from raptar_twin.backends.campaign_backends import TWIN, Bench, build_bench
+from raptar_twin.backends.campaign_backends import Bench, build_bench
 from raptar_twin.backends.protocols import ScanObserver
 from raptar_twin.campaign import provenance, rundir
 from raptar_twin.campaign.journal import (
-    JOURNAL_NAME,
-    META_NAME,
-    SCENARIO_NAME,
     check_new_run,
     check_resumable,
     load_meta,
     read_journal,
 )
 from raptar_twin.campaign.order import order_meta, stored_order, visiting_order
+from raptar_twin.campaign.observers import ScanProgress
 from raptar_twin.campaign.refine import expected_indices, journaled_points
+from raptar_twin.campaign.run_options import RunOptions
+from raptar_twin.campaign.stop_request import StopSignal
 from raptar_twin.errors import (
     InstrumentError,
     RaptarError,
@@ -47,6 +46,7 @@ from raptar_twin.records import (
     check_completeness,
     point_key,
 )
+from raptar_twin.run_layout import RunLayout
 from raptar_twin.scenario.spec import Scenario, load_scenario
 
 if TYPE_CHECKING:
@@ -54,7 +54,6 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 RUNS_ROOT = "runs"
-RRD_NAME = "run.rrd"
 #: The keys of ``run --json`` (and of :attr:`RunResult.summary`), in order.
 SUMMARY_KEYS: tuple[str, ...] = (
     "scenario", "points", "measured", "coverage", "mae_db", "rmse_db", "std_db", "pearson",
@@ -99,9 +98,9 @@ class RunResult:
     def dataset(self) -> Any:
         """``run.nc`` of the run directory as an ``xarray.Dataset``: the labelled array of every
         grid point (see :mod:`raptar_twin.analysis.dataset`)."""
-        from raptar_twin.analysis.dataset import DATASET_NAME, open_dataset
+        from raptar_twin.analysis.dataset import open_dataset
 
-        path = self.run_dir / DATASET_NAME
+        path = RunLayout(self.run_dir).dataset
         if not path.exists():
             raise ScenarioError(str(path), "-", "missing; run `raptar-twin report` on this run "
                                 "directory to build it")
@@ -146,12 +145,12 @@ def open_run(run_dir: str | Path) -> RunResult:
     reader's checks (checksums, coordinates against the grid) is refused."""
     run_dir = Path(run_dir)
     meta = load_meta(run_dir)
-    scenario = load_scenario(run_dir / SCENARIO_NAME)
+    scenario = load_scenario(RunLayout(run_dir).scenario)
     if meta.get("scenario_hash") != scenario.hash:
-        raise ScenarioError(str(run_dir / SCENARIO_NAME), "scenario_hash",
+        raise ScenarioError(str(RunLayout(run_dir).scenario), "scenario_hash",
                             "the scenario copy does not match meta.json")
-    records = read_journal(run_dir / JOURNAL_NAME, grid=scenario.grid).records
-    metrics_path = run_dir / rundir.METRICS_NAME
+    records = read_journal(RunLayout(run_dir).journal, grid=scenario.grid).records
+    metrics_path = RunLayout(run_dir).metrics
     metrics = rundir.load_metrics(run_dir) if metrics_path.exists() else {}
     return RunResult(run_dir, scenario, records, metrics, meta, _lab_end_s(records))
 
@@ -238,59 +237,51 @@ def _lab_end_s(records: Iterable[PointRecord]) -> float:
     return max((r.lab_time_s for r in records), default=0.0)
 
 
-def run_campaign(scenario: Scenario, bench: Bench | None = None, *, out: str | Path | None = None,
-                 resume: bool = False, seed: int = 0, day: int = 0, robot: str = TWIN,
-                 analyzer: str = TWIN, rrd: bool = True, view: bool = False,
-                 serve_viewer: bool = False, announce: Callable[[str], None] | None = None,
-                 observers: Iterable[ScanObserver] = (), progress: bool | None = None,
-                 stop: threading.Event | None = None,
-                 invocation: Mapping[str, Any] | None = None, plots: bool = True) -> RunResult:
-    """Run ``scenario`` into ``out`` (default :func:`default_run_dir`) and return the result.
+def run_campaign(scenario: Scenario, bench: Bench | None = None,
+                 options: RunOptions | None = None, *, observers: Iterable[ScanObserver] = (),
+                 announce: Callable[[str], None] | None = None, stop: StopSignal | None = None,
+                 invocation: Mapping[str, Any] | None = None, **settings: Any) -> RunResult:
+    """Run ``scenario`` as ``options`` say (a :class:`RunOptions`, by default its defaults;
+    keyword ``settings`` are its fields, e.g. ``out=``, ``seed=``, and override it) and return
+    the result.
 
-    ``bench``: the backends to drive; when None they are built from ``robot`` / ``analyzer``
-    (``"twin"``, ``"franka://HOST"``, a VISA resource) with ``seed`` and ``day`` and closed at
-    the end (a bench passed in stays open: its owner closes it). ``resume``: continue the run in
-    ``out``; its seed and day come from its meta.json, the twin restarts where the last
-    measurement left the arm. ``rrd``: write ``run.rrd`` (twin only); ``view``: also stream to a
-    live rerun viewer; ``serve_viewer``: serve the recording to viewers that connect over the
-    network (a gRPC server and a web viewer; twin only), whose addresses go to ``announce``
-    before the scan starts. ``progress``: a progress bar (None: when someone watches, see
-    :mod:`raptar_twin.campaign.observers`). ``stop``: when set (from another thread, a signal
+    ``bench``: the backends to drive; when None they are built from the options' ``robot`` /
+    ``analyzer`` with its ``seed`` and ``day`` and closed at the end (a bench passed in stays
+    open: its owner closes it). A resumed twin restarts where the last measurement left the
+    arm. ``announce`` gets the viewer addresses of ``serve_viewer`` before the scan starts.
+    ``observers`` watch every point. ``stop``: when set (from another thread, a signal
     handler), the scan stops before its next point with :class:`~raptar_twin.errors.ScanStopped`
-    and the journal intact; an ``exit_code`` attribute on it is the exit code meta.json records
-    for the stop (the CLI's signal handler sets 130 or 143). ``invocation``: what started the
-    run, for meta.json (the CLI passes its command line); by default this call and its
-    arguments. meta.json gets one session per start or resumption, with its backends, the
-    analyzer's identity and settings read back, and how it ended (see
-    :mod:`raptar_twin.campaign.provenance`). ``plots=False``: metrics, exports and run.nc but
-    no report (``report`` draws it later), for runs nobody looks at.
+    and the journal intact; a :class:`~raptar_twin.campaign.stop_request.StopRequest` names the
+    exit code meta.json records for the stop (the CLI's signal handler sets 130 or 143).
+    ``invocation``: what started the run, for meta.json (the CLI passes its command line); by
+    default this call and its options. meta.json gets one session per start or resumption, with
+    its backends, the analyzer's identity and settings read back, and how it ended (see
+    :mod:`raptar_twin.campaign.provenance`).
     """
-    run_dir = Path(out) if out is not None else default_run_dir(scenario.name)
-    if resume and out is None:
+    options = replace(options or RunOptions(), **settings)
+    run_dir = Path(options.out) if options.out is not None else default_run_dir(scenario.name)
+    if options.resume and options.out is None:
         raise ScenarioError("<run>", "out", "resuming needs the run directory to continue")
     observers = tuple(observers)
     session = provenance.RunSession(invocation if invocation is not None else
                                     provenance.api_invocation("raptar_twin.run_campaign", {
                                         "scenario": scenario.source, "bench": bench is not None,
-                                        "out": out, "resume": resume, "seed": seed, "day": day,
-                                        "robot": robot, "analyzer": analyzer, "rrd": rrd,
-                                        "view": view, "serve_viewer": serve_viewer,
+                                        **options.recorded_arguments(),
                                         "observers": len(observers)}))
     owned = bench is None
     if owned:
-        seed, day, q_init, lab_start_s = _resume_point(run_dir, seed, day) if resume \
-            else (seed, day, None, 0.0)
-        bench = build_bench(scenario, robot=robot, analyzer=analyzer, seed=seed, day=day,
-                            q_init_rad=q_init, lab_start_s=lab_start_s)
+        options, q_init, lab_start_s = _resume_point(run_dir, options) if options.resume \
+            else (options, None, 0.0)
+        bench = build_bench(scenario, robot=options.robot, analyzer=options.analyzer,
+                            seed=options.seed, day=options.day, q_init_rad=q_init,
+                            lab_start_s=lab_start_s)
     try:
-        wall_s, lab_s, notes = _scan(scenario, bench, run_dir, resume=resume, seed=seed, day=day,
-                                     rrd=rrd, view=view, serve_viewer=serve_viewer,
-                                     announce=announce, observers=observers,
-                                     progress=progress, stop=stop, session=session)
-        records = read_journal(run_dir / JOURNAL_NAME).records
+        job = _ScanJob(scenario, bench, run_dir, options, observers, announce, stop, session)
+        wall_s, lab_s, notes = _scan(job)
+        records = read_journal(RunLayout(run_dir).journal).records
         # Recorded before the report, so that run.nc carries the session's end as well.
         session.end(provenance.exit_of(None, measured=any(r.valid for r in records)))
-        metrics = rundir.finish_run(run_dir, scenario, write_plots=plots)
+        metrics = rundir.finish_run(run_dir, scenario, write_plots=options.plots)
     except BaseException as exc:
         _end_quietly(session, provenance.exit_of(exc, stop))
         raise
@@ -310,56 +301,46 @@ def _end_quietly(session: provenance.RunSession, exit_record: dict) -> None:
                     exit_record.get("status"), exc)
 
 
-def _resume_point(run_dir: Path, seed: int, day: int):
-    """(seed, day, q_init_rad, lab_start_s) of a run to resume: the arm is still where the last
-    measurement left it, the lab clock at the last record."""
+def _resume_point(run_dir: Path, options: RunOptions):
+    """(options, q_init_rad, lab_start_s) of a run to resume: its seed and day from its
+    meta.json, the arm still where the last measurement left it, the lab clock at the last
+    record."""
     meta = load_meta(run_dir)
-    previous = read_journal(run_dir / JOURNAL_NAME).records
+    previous = read_journal(RunLayout(run_dir).journal).records
     measured = [r for r in previous if r.q_rad is not None]
-    return (meta.get("seed", seed), meta.get("day", day),
-            measured[-1].q_rad if measured else None, _lab_end_s(previous))
+    resumed = replace(options, seed=meta.get("seed", options.seed),
+                      day=meta.get("day", options.day))
+    return resumed, measured[-1].q_rad if measured else None, _lab_end_s(previous)
 
 
-def _scan(scenario: Scenario, bench: Bench, run_dir: Path, *, resume: bool, seed: int, day: int,
-          rrd: bool, view: bool, observers: tuple[ScanObserver, ...], progress: bool | None,
-          serve_viewer: bool = False, announce: Callable[[str], None] | None = None,
-          stop: threading.Event | None = None, session: provenance.RunSession):
+@dataclass(frozen=True)
+class _ScanJob:
+    """One scan inside its run directory: what is scanned, on what, watched by whom."""
+
+    scenario: Scenario
+    bench: Bench
+    run_dir: Path
+    options: RunOptions
+    observers: tuple[ScanObserver, ...]
+    announce: Callable[[str], None] | None
+    stop: StopSignal | None
+    session: provenance.RunSession
+
+
+def _scan(job: _ScanJob):
     """The scan loop inside the run directory; returns (wall_s, lab_s, notes)."""
-    from raptar_twin.campaign.controller import ScanController, analyzer_settings
-    from raptar_twin.campaign.observers import ScanProgress
-    from raptar_twin.motion.point_motion import MotionPlanner
-
-    reference = rundir.reference_powers(scenario)
-    # Every refusal (a finished run, another scenario, a run in progress) before any file is
-    # touched; the recorder then comes before the journal, so that a viewer that cannot start
-    # leaves no half-made run directory.
-    if resume:
-        previous = check_resumable(run_dir, scenario.hash)
-        points = stored_order(scenario, previous, str(run_dir / META_NAME))
-    else:
-        check_new_run(run_dir)
-        points = visiting_order(scenario)
+    scenario, bench, run_dir, resume = job.scenario, job.bench, job.run_dir, job.options.resume
+    points = _points_to_visit(job)
     # With [grid.refine] the budget counts too: status and the progress bar show an upper bound.
     planned = len(points) + (scenario.grid.refine.budget_points if scenario.grid.refine else 0)
-    first = session.entry("start", bench.description, 0)
-    # The top level describes the start (and, once ended, the latest exit); ``sessions`` the
-    # start and every resumption, each with its own backends.
-    meta = {"scenario": scenario.name, "points": planned, "seed": seed, "day": day,
-            "backends": bench.description, "rig": bench.rig, "versions": first["versions"],
-            "project": first["project"], "invocation": first["invocation"],
-            "started_utc": first["started_utc"], "ended_utc": None, "exit": first["exit"],
-            "sessions": [first], **order_meta(scenario, points)}
-    recorder = _recorder(bench, run_dir, rrd, view, serve_viewer, reference) \
-        if (rrd or view or serve_viewer) else None
-    if recorder is not None and recorder.served_urls is not None and announce is not None:
-        grpc_url, web_url = recorder.served_urls
-        announce(f"viewer: open {web_url} in a browser, or run `rerun --connect {grpc_url}`")
+    meta = _start_meta(job, points, planned)
+    recorder = _announced_recorder(job)
     opened = rundir.open_journal(scenario, run_dir, meta, resume)
     try:
         if resume:
-            session.begin_resumption(run_dir, bench.description, len(opened.done))
+            job.session.begin_resumption(run_dir, bench.description, len(opened.done))
         else:
-            session.begun_with(run_dir, meta)
+            job.session.begun_with(run_dir, meta)
     except BaseException:
         opened.journal.close()
         raise
@@ -369,22 +350,14 @@ def _scan(scenario: Scenario, bench: Bench, run_dir: Path, *, resume: bool, seed
     if bench.faults is not None:  # faults already met in an earlier session do not fire again
         bench.faults.replay(opened.journal.records)
     notes = (f"{run_dir}: {opened.note}",) if opened.note else ()
-    bar = ScanProgress(planned, len(opened.done), bench.clock, enabled=progress)
-    watching: list[ScanObserver] = [bar, *bench.observers, *observers]
+    bar = ScanProgress(planned, len(opened.done), bench.clock, enabled=job.options.progress)
+    watching: list[ScanObserver] = [bar, *bench.observers, *job.observers]
     if recorder is not None:
         for record in opened.journal.records:  # a resumed run.rrd starts over: replay
             recorder.on_point(record, None)
         watching.append(recorder)
-    controller = ScanController(scenario, points, MotionPlanner(scenario, seed=seed),
-                                bench.robot, bench.analyzer, bench.clock, opened.journal,
-                                watching, probe_position=bench.probe_position_m
-                                if bench.pose_source is not None else None, stop=stop)
     try:
-        bench.analyzer.configure(analyzer_settings(scenario))
-        session.record_analyzer(bench.analyzer)  # its identity and the settings it reports
-        outcome = controller.run(skip=opened.done, configure=False)
-        if scenario.grid.refine is not None:
-            outcome = _refine(scenario, controller, opened.journal, stop, outcome.wall_s)
+        outcome = _measure(job, points, opened, watching)
     except (RobotFault, InstrumentError) as exc:
         raise type(exc)(f"{exc}; the journal is intact: resume the run in {run_dir}") from exc
     finally:
@@ -395,7 +368,63 @@ def _scan(scenario: Scenario, bench: Bench, run_dir: Path, *, resume: bool, seed
     return outcome.wall_s, outcome.lab_time_s, notes
 
 
-def _refine(scenario: Scenario, base: Any, journal: Any, stop: threading.Event | None,
+def _points_to_visit(job: _ScanJob) -> tuple:
+    """The points in visiting order, after every refusal (a finished run, another scenario, a
+    run in progress) and before any file is touched."""
+    if job.options.resume:
+        previous = check_resumable(job.run_dir, job.scenario.hash)
+        return tuple(stored_order(job.scenario, previous, str(RunLayout(job.run_dir).meta)))
+    check_new_run(job.run_dir)
+    return tuple(visiting_order(job.scenario))
+
+
+def _start_meta(job: _ScanJob, points, planned: int) -> dict[str, Any]:
+    """meta.json of a new run. The top level describes the start (and, once ended, the
+    latest exit); ``sessions`` the start and every resumption, each with its own backends."""
+    bench, options = job.bench, job.options
+    first = job.session.entry("start", bench.description, 0)
+    return {"scenario": job.scenario.name, "points": planned, "seed": options.seed,
+            "day": options.day, "backends": bench.description, "rig": bench.rig,
+            "versions": first["versions"], "project": first["project"],
+            "invocation": first["invocation"], "started_utc": first["started_utc"],
+            "ended_utc": None, "exit": first["exit"], "sessions": [first],
+            **order_meta(job.scenario, points)}
+
+
+def _announced_recorder(job: _ScanJob):
+    """The rerun recorder (None when nothing records), its viewer addresses announced. It comes
+    before the journal, so that a viewer that cannot start leaves no half-made run directory."""
+    options = job.options
+    if not (options.rrd or options.view or options.serve_viewer):
+        return None
+    recorder = _recorder(job.bench, job.run_dir, options,
+                         rundir.reference_powers(job.scenario))
+    if recorder is not None and recorder.served_urls is not None and job.announce is not None:
+        grpc_url, web_url = recorder.served_urls
+        job.announce(f"viewer: open {web_url} in a browser, or run `rerun --connect {grpc_url}`")
+    return recorder
+
+
+def _measure(job: _ScanJob, points, opened, watching: list[ScanObserver]):
+    """The grid (and its refinement) measured by one controller; the scan's outcome."""
+    from raptar_twin.campaign.controller import ScanController, ScanDevices, analyzer_settings
+    from raptar_twin.motion.point_motion import MotionPlanner
+
+    scenario, bench = job.scenario, job.bench
+    devices = ScanDevices(bench.robot, bench.analyzer, bench.clock)
+    controller = ScanController(scenario, points, MotionPlanner(scenario, seed=job.options.seed),
+                                devices, opened.journal, watching,
+                                probe_position=bench.probe_position_m
+                                if bench.pose_source is not None else None, stop=job.stop)
+    bench.analyzer.configure(analyzer_settings(scenario))
+    job.session.record_analyzer(bench.analyzer)  # its identity and the settings it reports
+    outcome = controller.run(skip=opened.done, configure=False)
+    if scenario.grid.refine is not None:
+        outcome = _refine(scenario, controller, opened.journal, job.stop, outcome.wall_s)
+    return outcome
+
+
+def _refine(scenario: Scenario, base: Any, journal: Any, stop: StopSignal | None,
             wall_before_s: float):
     """``[grid.refine]`` after the base grid: one added point at a time, each chosen from the
     journal so far and measured by the same controller as any grid point."""
@@ -406,8 +435,7 @@ def _refine(scenario: Scenario, base: Any, journal: Any, stop: threading.Event |
     while (point := next_refinement(scenario.grid, journal.records)) is not None:
         if stop is not None and stop.is_set():
             raise ScanStopped(f"stopped before added point {point.index} on request")
-        ScanController(scenario, (point,), base.planner, base.robot, base.analyzer, base.clock,
-                       journal, base.observers, probe_position=base.probe_position,
+        ScanController(scenario, (point,), base.planner, base.devices, journal, base.observers, probe_position=base.probe_position,
                        stop=stop).run(configure=False)
     records = journal.records
     completeness = check_completeness(records, expected_indices(scenario.grid, records),
@@ -416,12 +444,11 @@ def _refine(scenario: Scenario, base: Any, journal: Any, stop: threading.Event |
                        base.clock.now_s(), wall_before_s + time.perf_counter() - t_wall)
 
 
-def _recorder(bench: Bench, run_dir: Path, rrd: bool, view: bool, serve_viewer: bool,
-              reference: dict[int, float]):
+def _recorder(bench: Bench, run_dir: Path, options: RunOptions, reference: dict[int, float]):
     """The rerun recorder of a simulated bench (None for a real arm), created before the run
     directory's files: a viewer that cannot start must not leave a half-made run directory."""
     if bench.physics is None:
-        if serve_viewer:
+        if options.serve_viewer:
             raise ScenarioError("<run>", "serve_viewer", "the recording is made of the twin's "
                                 "physics; with a real arm there is nothing to serve")
         return None
@@ -430,8 +457,9 @@ def _recorder(bench: Bench, run_dir: Path, rrd: bool, view: bool, serve_viewer: 
     created = not run_dir.exists()
     run_dir.mkdir(parents=True, exist_ok=True)
     try:
-        recorder = RerunRecorder(bench.physics.display_model, run_dir / RRD_NAME if rrd else None,
-                                 spawn_viewer=view, serve_viewer=serve_viewer,
+        recorder = RerunRecorder(bench.physics.display_model,
+                                 RunLayout(run_dir).recording if options.rrd else None,
+                                 spawn_viewer=options.view, serve_viewer=options.serve_viewer,
                                  reference=reference)
     except RaptarError:
         if created and not any(run_dir.iterdir()):

@@ -116,8 +116,13 @@ def test_no_import_cycles():
             visit(node)
 
 
+def _is_cli(module: str) -> bool:
+    return module == "raptar_twin.cli" or module.startswith("raptar_twin.cli.")
+
+
 def test_nothing_imports_the_cli():
-    importers = {MODULES[p] for p in MODULES if "raptar_twin.cli" in _internal_imports(p)}
+    importers = {MODULES[p] for p in MODULES
+                 if any(_is_cli(m) for m in _internal_imports(p)) and not _is_cli(MODULES[p])}
     assert importers <= {"raptar_twin.__main__"}, importers
 
 

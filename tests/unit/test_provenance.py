@@ -16,6 +16,7 @@ import pytest
 
 import raptar_twin
 from raptar_twin.campaign import provenance
+from raptar_twin.campaign.stop_request import StopRequest
 from raptar_twin.errors import InstrumentError, RobotFault, ScanStopped, ScenarioError
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -102,8 +103,8 @@ def test_versions_cover_every_declared_dependency_and_theirs():
 def test_exit_statuses_and_their_exit_codes():
     assert provenance.exit_of(None) == {"status": "finished", "exit_code": 0}
     assert provenance.exit_of(None, measured=False) == {"status": "finished", "exit_code": 1}
-    stop = threading.Event()
-    stop.exit_code = 143
+    stop = StopRequest()
+    stop.set(143)
     stopped = provenance.exit_of(ScanStopped("stopped before point 3 on request"), stop)
     assert stopped == {"status": "stopped", "exit_code": 143,
                        "message": "stopped before point 3 on request"}
