@@ -61,3 +61,8 @@ def unknown_choice(what: str, value: object, choices: Iterable[str]) -> str:
     """Return a one-line message for a value that is not one of the valid choices."""
     valid = ", ".join(sorted(choices))
     return f"unknown {what} {value!r}; valid choices: {valid}"
+
+
+class InvalidArgument(RaptarError, ValueError):
+    """A library call's argument is out of its range (a refusal a user can meet through a CLI
+    flag); also a ValueError, so callers that catch ValueError keep working."""

@@ -34,6 +34,7 @@ from raptar_twin.backends.protocols import (
     RobotBackend,
     ScanObserver,
     ScanObserverBase,
+    SeededDraws,
     SpectrumAnalyzer,
 )
 from raptar_twin.errors import InstrumentError, RaptarError, ScenarioError
@@ -92,7 +93,8 @@ class TwinSeeding(ScanObserverBase):
     """Seeds every simulated random draw of a point from (seed, device, point index), so a resumed
     run draws exactly what the uninterrupted run would have drawn."""
 
-    def __init__(self, seed: int, robot: Any = None, emulator: Any = None) -> None:
+    def __init__(self, seed: int, robot: SeededDraws | None = None,
+                 emulator: SeededDraws | None = None) -> None:
         self.seed, self.robot, self.emulator = seed, robot, emulator
 
     def on_point_start(self, point: ScanPoint) -> None:

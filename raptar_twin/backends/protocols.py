@@ -22,7 +22,7 @@ if TYPE_CHECKING:
     from raptar_twin.motion.trajectory import TimedTrajectory
 
 __all__ = ["Acquisition", "AnalyzerSettings", "Clock", "ConvergedDwell", "PhysicsStateSource",
-           "ProbePoseSource", "RobotBackend", "ScanObserver", "ScanObserverBase",
+           "ProbePoseSource", "RobotBackend", "ScanObserver", "ScanObserverBase", "SeededDraws",
            "SpectrumAnalyzer"]
 
 
@@ -124,6 +124,18 @@ class PhysicsStateSource(Protocol):
     def add_state_listener(self, listener: Callable[[float, Any], None]) -> None:
         """Call ``listener(sim_time_s, mjdata)`` during motion and at every settled pose."""
         ...
+
+
+@runtime_checkable
+class SeededDraws(Protocol):
+    """A simulated backend whose random draws all come from ``rng`` (None: it draws nothing).
+
+    The campaign replaces the generator at the start of every point with one seeded from (run
+    seed, device, point), so a resumed run draws exactly what the uninterrupted run would have
+    drawn; the twin robot and the virtual PXA implement it.
+    """
+
+    rng: np.random.Generator | None
 
 
 @runtime_checkable

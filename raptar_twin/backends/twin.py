@@ -202,7 +202,9 @@ def _view(buffer: np.ndarray, adr: np.ndarray) -> np.ndarray:
 
 
 class TwinRobot:
-    """RobotBackend over the as-built MuJoCo world (physics, position actuators)."""
+    """RobotBackend over the as-built MuJoCo world (physics, position actuators); its
+    repeatability and manual-placement draws come from ``rng``
+    (:class:`~raptar_twin.backends.protocols.SeededDraws`)."""
 
     def __init__(self, world: TwinWorld, clock, rng: np.random.Generator | None = None, *,
                  q_init_rad=None, repeatability_m: float | None = None) -> None:

@@ -34,7 +34,7 @@ import numpy as np
 
 from raptar_twin.arm import RobotProfile, get_profile
 from raptar_twin.backends.campaign_backends import TWIN, connect_analyzer, connect_franka
-from raptar_twin.errors import PlanningFailure, RaptarError, RobotFault
+from raptar_twin.errors import InvalidArgument, PlanningFailure, RaptarError, RobotFault
 from raptar_twin.scenario.spec import Scenario
 
 CATEGORIES = ("robot", "analyzer", "plan")
@@ -208,7 +208,7 @@ def run_preflight(scenario: Scenario, robot_url: str, analyzer_resource: str, *,
     from raptar_twin.motion.point_motion import MotionPlanner
 
     if not (timeout_s > 0 and math.isfinite(timeout_s)):
-        raise ValueError(f"timeout_s must be a positive number, got {timeout_s!r}")
+        raise InvalidArgument(f"timeout_s must be a positive number, got {timeout_s!r}")
     t_wall = time.perf_counter()
     profile = get_profile(scenario.robot.profile)
     checks: list[PreflightCheck] = []

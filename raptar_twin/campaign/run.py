@@ -30,6 +30,7 @@ from raptar_twin.campaign.journal import (
 from raptar_twin.campaign.order import order_meta, stored_order, visiting_order
 from raptar_twin.campaign.observers import ScanProgress
 from raptar_twin.campaign.refine import expected_indices, journaled_points
+from raptar_twin.campaign.report_reference import ReportReference
 from raptar_twin.campaign.run_options import RunOptions
 from raptar_twin.campaign.stop_request import StopSignal
 from raptar_twin.errors import (
@@ -175,8 +176,6 @@ def report_run(run_dir: str | Path, reference: str | Path | None = None, *,
     poses) or ``"executed"`` (the twin's reference at the probe poses of the journaled joints,
     :func:`~raptar_twin.campaign.rundir.executed_reference_powers`; not with an external
     reference, which is given at the grid's coordinates)."""
-    from raptar_twin.analysis.reference_files import load_reference_file
-
     if reference_at not in rundir.REFERENCE_AT:
         raise ScenarioError("<report>", "reference_at", f"must be one of "
                             f"{', '.join(rundir.REFERENCE_AT)}, got {reference_at!r}")
@@ -190,26 +189,37 @@ def report_run(run_dir: str | Path, reference: str | Path | None = None, *,
         raise ScenarioError("<report>", "convergence_threshold_db", "must be a finite number "
                             f"> 0 dB, got {convergence_threshold_db!r}")
     run = open_run(run_dir)
-    powers, source, notes = None, None, ()
+    chosen, notes = ReportReference(at=reference_at), ()
     if reference is not None:
-        loaded = load_reference_file(reference, reference_type, freq_hz=run.scenario.rf.freq_hz)
-        powers = loaded.powers_dbm
-        if loaded.pattern is not None:
-            points = journaled_points(run.scenario.grid, run.records)
-            by_index = rundir.reference_powers(run.scenario, points, dut_pattern=loaded.pattern)
-            powers = {point_key(p.phi_deg, p.theta_deg, p.radius_m): by_index[p.index]
-                      for p in points}
-        matched, measured = _check_reference_coverage(run.records, powers, str(reference),
-                                                      min_reference_coverage)
-        source = loaded.to_json_dict()
-        notes = (f"{reference}: {loaded.description}; covers {matched} of {measured} measured "
-                 "points",)
-    metrics = rundir.finish_run(run.run_dir, run.scenario, reference=powers,
-                                external=powers is not None, reference_source=source,
+        chosen, notes = _external_reference(run, reference, reference_type,
+                                            min_reference_coverage)
+    metrics = rundir.finish_run(run.run_dir, run.scenario, reference=chosen.powers_dbm,
+                                external=chosen.external, reference_source=chosen.source,
                                 convergence_threshold_db=convergence_threshold_db,
-                                reference_at=reference_at)
+                                reference_at=chosen.at)
     return RunResult(run.run_dir, run.scenario, run.records, metrics, run.meta, run.lab_s,
                      notes=notes)
+
+
+def _external_reference(run: RunResult, reference: str | Path, reference_type: str,
+                        min_reference_coverage: float) -> tuple[ReportReference, tuple[str, ...]]:
+    """The external reference file as the report's reference (a far-field pattern through the
+    twin's link at the run's nominal poses), once it covers enough of the measured points; and
+    the note that says how much it covers."""
+    from raptar_twin.analysis.reference_files import load_reference_file
+
+    loaded = load_reference_file(reference, reference_type, freq_hz=run.scenario.rf.freq_hz)
+    powers = loaded.powers_dbm
+    if loaded.pattern is not None:
+        points = journaled_points(run.scenario.grid, run.records)
+        by_index = rundir.reference_powers(run.scenario, points, dut_pattern=loaded.pattern)
+        powers = {point_key(p.phi_deg, p.theta_deg, p.radius_m): by_index[p.index]
+                  for p in points}
+    matched, measured = _check_reference_coverage(run.records, powers, str(reference),
+                                                  min_reference_coverage)
+    notes = (f"{reference}: {loaded.description}; covers {matched} of {measured} measured "
+             "points",)
+    return ReportReference(powers, loaded.to_json_dict()), notes
 
 
 def reference_coverage(records: Iterable[PointRecord],

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable, Sequence
 from dataclasses import asdict
 from pathlib import Path
 
@@ -125,13 +126,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                            profile=PROFILES[profile], groups=groups, extra=extra,
                            scheduler=args.scheduler, workers=args.workers, out_dir=out_dir,
                            progress=progress)
-    if args.json:
-        emit_json({"scenario": result.scenario, "profile": result.profile,
-                    "samples": result.samples, "seed": result.seed,
-                    "rows": [asdict(r) for r in result.rows], "out_dir": str(out_dir)})
-    else:
-        print(budget_table_markdown(result.rows))
-        print(f"\n{out_dir / 'sweep.md'}, {out_dir / 'sweep.png'}")
+    _print_study(args, {"scenario": result.scenario, "profile": result.profile,
+                        "samples": result.samples, "seed": result.seed,
+                        "rows": [asdict(r) for r in result.rows], "out_dir": str(out_dir)},
+                 lambda: budget_table_markdown(result.rows),
+                 (out_dir / "sweep.md", out_dir / "sweep.png"))
     return EXIT_OK
 
 
@@ -156,14 +155,22 @@ def cmd_dwell_study(args: argparse.Namespace) -> int:
                                  seeds=args.seeds, seed=args.seed, day=args.day,
                                  scheduler=args.scheduler, workers=args.workers, out_dir=out_dir,
                                  progress=progress)
-    if args.json:
-        emit_json({"scenario": result.scenario, "seeds": result.seeds, "seed": result.seed,
-                    "day": result.day, "rows": [asdict(r) for r in result.rows],
-                    "out_dir": str(out_dir)})
-    else:
-        print(dwell_table_markdown(result.rows))
-        print(f"\n{out_dir / 'dwell_study.md'}, {out_dir / 'dwell_study.png'}")
+    _print_study(args, {"scenario": result.scenario, "seeds": result.seeds, "seed": result.seed,
+                        "day": result.day, "rows": [asdict(r) for r in result.rows],
+                        "out_dir": str(out_dir)},
+                 lambda: dwell_table_markdown(result.rows),
+                 (out_dir / "dwell_study.md", out_dir / "dwell_study.png"))
     return EXIT_OK
+
+
+def _print_study(args: argparse.Namespace, summary: dict, table: Callable[[], str],
+                 files: Sequence[Path]) -> None:
+    """A study's ``--json`` object, or its markdown table and the files it wrote."""
+    if args.json:
+        emit_json(summary)
+    else:
+        print(table())
+        print("\n" + ", ".join(map(str, files)))
 
 
 def cmd_selftest(args: argparse.Namespace) -> int:

@@ -9,13 +9,11 @@ import pytest
 from ruckig import InputParameter, Ruckig, Trajectory
 
 from raptar_twin.arm import FR3, HOME_Q_RAD, PANDA
-from raptar_twin.backends.franka import (
-    FCI_COMMAND_PORT,
+from raptar_twin.backends.franka import FCI_COMMAND_PORT, model_info_from_urdf, parse_franka_url
+from raptar_twin.backends.franka_motion import (
     OFF_PATH_MAX_RAD,
     SEGMENT_LIMIT_FLOOR,
     check_joint_limits,
-    model_info_from_urdf,
-    parse_franka_url,
     planned_rest_points,
     remaining_rest_points,
     segment_limits,
