@@ -96,3 +96,8 @@ class AnalyzerSettingError(RaptarError, ValueError):
 
 class MalformedAnswer(InstrumentError, ValueError):
     """An instrument answer (a number, a token, a trace) that is not a clean value."""
+
+
+class InvalidArgument(RaptarError, ValueError):
+    """A library call's argument is out of its range (a refusal a user can meet through a CLI
+    flag); also a ValueError, so callers that catch ValueError keep working."""
