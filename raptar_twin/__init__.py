@@ -51,8 +51,11 @@ _EXPORTS: dict[str, str] = {
     # studies
     "run_selftest": "raptar_twin.studies.selftest",
     "run_sweep": "raptar_twin.studies.sweep",
+    "SweepOptions": "raptar_twin.studies.sweep",
     "run_dwell_study": "raptar_twin.studies.dwell",
-    "run_reproduce": "raptar_twin.studies.fidelity",
+    "DwellStudyOptions": "raptar_twin.studies.dwell",
+    "run_reproduce": "raptar_twin.studies.reproduce",
+    "ReproduceOptions": "raptar_twin.studies.reproduce",
     "replay_run": "raptar_twin.studies.replay",
     "ReplayResult": "raptar_twin.studies.replay",
     "calibrate_runs": "raptar_twin.studies.calibrate",

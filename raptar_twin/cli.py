@@ -381,9 +381,9 @@ def cmd_preflight(args: argparse.Namespace) -> int:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from raptar_twin.studies.fidelity import (
+    from raptar_twin.studies.reproduce import ReproduceOptions, run_reproduce
+    from raptar_twin.studies.reproduce_report import (
         held_out_markdown,
-        run_reproduce,
         tables_markdown,
         targets_markdown,
     )
@@ -391,10 +391,11 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     out_dir = _out_dir(args.out, "reproduce")
     progress, bar = _progress_callback("reproduce", args.json)
     with bar:
-        result = run_reproduce(out_dir, scenario_dir=args.scenario_dir, n_intra=args.intra,
-                               n_days=args.days, n_manual=args.manual, n_draws=args.draws,
-                               seed=args.seed, day=args.day, scheduler=args.scheduler,
-                               workers=args.workers, profiles=args.profiles, progress=progress)
+        result = run_reproduce(out_dir, ReproduceOptions(
+            scenario_dir=args.scenario_dir, n_intra=args.intra, n_days=args.days,
+            n_manual=args.manual, n_draws=args.draws, seed=args.seed, day=args.day,
+            scheduler=args.scheduler, workers=args.workers, profiles=args.profiles),
+            progress=progress)
     if args.json:
         held = result.held_out
         _emit_json({"out_dir": str(out_dir), "targets": [asdict(t) for t in result.targets],
@@ -415,7 +416,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 def cmd_sweep(args: argparse.Namespace) -> int:
     from raptar_twin.scenario.impairments import PROFILES
     from raptar_twin.scenario.spec import load_scenario
-    from raptar_twin.studies.sweep import budget_table_markdown, run_sweep
+    from raptar_twin.studies.sweep import SweepOptions, budget_table_markdown, run_sweep
 
     scenario = load_scenario(args.scenario)
     extra, profile = None, args.profile
@@ -438,10 +439,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     out_dir = _out_dir(args.out, f"sweep-{scenario.name}")
     progress, bar = _progress_callback("sweep", args.json)
     with bar:
-        result = run_sweep(scenario, samples=args.samples, seed=args.seed,
-                           profile=PROFILES[profile], groups=groups, extra=extra,
-                           scheduler=args.scheduler, workers=args.workers, out_dir=out_dir,
-                           progress=progress)
+        result = run_sweep(scenario, SweepOptions(
+            samples=args.samples, seed=args.seed, profile=PROFILES[profile],
+            groups=None if groups is None else tuple(groups), extra=extra,
+            scheduler=args.scheduler, workers=args.workers), out_dir=out_dir, progress=progress)
     if args.json:
         _emit_json({"scenario": result.scenario, "profile": result.profile,
                     "samples": result.samples, "seed": result.seed,
@@ -454,7 +455,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 def cmd_dwell_study(args: argparse.Namespace) -> int:
     from raptar_twin.scenario.spec import load_scenario
-    from raptar_twin.studies.dwell import dwell_table_markdown, run_dwell_study
+    from raptar_twin.studies.dwell import DwellStudyOptions, dwell_table_markdown, run_dwell_study
 
     scenario = load_scenario(args.scenario)
     lists = {}
@@ -467,12 +468,11 @@ def cmd_dwell_study(args: argparse.Namespace) -> int:
     out_dir = _out_dir(args.out, f"dwell-study-{scenario.name}")
     progress, bar = _progress_callback("dwell-study", args.json)
     with bar:
-        result = run_dwell_study(scenario, dwells_s=lists["--dwells"],
-                                 adaptive=not args.no_adaptive,
-                                 adaptive_min_s=lists["--adaptive-min-s"],
-                                 seeds=args.seeds, seed=args.seed, day=args.day,
-                                 scheduler=args.scheduler, workers=args.workers, out_dir=out_dir,
-                                 progress=progress)
+        result = run_dwell_study(scenario, DwellStudyOptions(
+            dwells_s=tuple(lists["--dwells"]), adaptive=not args.no_adaptive,
+            adaptive_min_s=tuple(lists["--adaptive-min-s"]), seeds=args.seeds, seed=args.seed,
+            day=args.day, scheduler=args.scheduler, workers=args.workers), out_dir=out_dir,
+            progress=progress)
     if args.json:
         _emit_json({"scenario": result.scenario, "seeds": result.seeds, "seed": result.seed,
                     "day": result.day, "rows": [asdict(r) for r in result.rows],

@@ -44,6 +44,7 @@ import numpy as np
 
 from raptar_twin.errors import ScenarioError, unknown_choice
 from raptar_twin.files import write_bytes_atomic
+from raptar_twin.run_layout import RunLayout
 from raptar_twin.scenario.as_built import (
     GROUP_INDEX,
     PARAMETER_GROUPS,
@@ -347,11 +348,11 @@ def calibrate_runs(run_dirs: Sequence[str | Path], *, groups: Sequence[str] = DE
     for r in runs[1:]:
         other = rig_fingerprint(r.scenario)
         if other != fingerprint:
-            raise ScenarioError(str(r.run_dir / "scenario.toml"), "rig",
+            raise ScenarioError(str(RunLayout(r.run_dir).scenario), "rig",
                                 f"a different rig ({other}) than {runs[0].run_dir} "
                                 f"({fingerprint}); calibrate runs of one rig together")
     if "dut_pattern_scale" in groups and any(r.scenario.rf.dut_pattern_file for r in runs):
-        raise ScenarioError(str(runs[0].run_dir / "scenario.toml"), "rf.dut_pattern_file",
+        raise ScenarioError(str(RunLayout(runs[0].run_dir).scenario), "rf.dut_pattern_file",
                             "dut_pattern_scale scales the built-in DUT pattern's beamwidths; "
                             "a pattern file has none")
     problem = _Problem(runs)

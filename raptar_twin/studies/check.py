@@ -22,14 +22,15 @@ from pathlib import Path
 from typing import Any
 
 from raptar_twin.analysis.metrics import repeat_scan_mae
-from raptar_twin.campaign.journal import JOURNAL_NAME, read_journal
+from raptar_twin.campaign.journal import read_journal
 from raptar_twin.campaign.run import open_run
 from raptar_twin.errors import InstrumentError, RobotFault, ScenarioError
 from raptar_twin.files import write_json_atomic, write_text_atomic
 from raptar_twin.records import PointRecord
+from raptar_twin.run_layout import RunLayout
 from raptar_twin.scenario.spec import Scenario
 from raptar_twin.studies.bands import suggest_bands
-from raptar_twin.studies.sweep import CampaignTask, run_campaign_task, run_tasks
+from raptar_twin.studies.dask_runner import CampaignTask, run_campaign_task, run_tasks
 
 BASELINE_INDEX = "baseline.json"
 REPEAT_SEED_OFFSET = 1
@@ -126,7 +127,7 @@ def _judge(scenario: Scenario, run: dict[str, Any], repeat: dict[str, Any] | Non
 
 
 def _records(run_dir: str | Path) -> tuple[PointRecord, ...]:
-    return read_journal(Path(run_dir) / JOURNAL_NAME).records
+    return read_journal(RunLayout(Path(run_dir)).journal).records
 
 
 # --- baselines ------------------------------------------------------------------------------------
@@ -142,7 +143,7 @@ def _baseline_run(baseline: Path, scenario: Scenario) -> Path:
         hashes = json.loads(index.read_text(encoding="utf-8")).get("scenarios", {})
     except (json.JSONDecodeError, UnicodeDecodeError, AttributeError) as exc:
         raise ScenarioError(str(index), "-", f"unreadable baseline index: {exc}") from None
-    if scenario.name not in hashes or not (run_dir / JOURNAL_NAME).is_file():
+    if scenario.name not in hashes or not RunLayout(run_dir).journal.is_file():
         raise ScenarioError(str(baseline), scenario.name, "no accepted run of this scenario; "
                             "baselined: " + (", ".join(sorted(hashes)) or "none"))
     if hashes[scenario.name] != scenario.hash:

@@ -9,7 +9,7 @@ reference, and the repeat-scan MAE between the runs of consecutive seeds (a repe
 same day with a new seed); as a table (``dwell_study.md``, ``dwell_study.json``) and a plot of
 both accuracies against lab time (``dwell_study.png``).
 
-The campaigns run on Dask through :func:`raptar_twin.studies.sweep.run_tasks`; results are
+The campaigns run on Dask through :func:`raptar_twin.studies.dask_runner.run_tasks`; results are
 ordered by (setting, seed), so the table does not depend on the number of workers.
 """
 
@@ -27,10 +27,11 @@ from typing import Any
 import numpy as np
 
 from raptar_twin.analysis.metrics import repeat_scan_mae
-from raptar_twin.campaign.journal import JOURNAL_NAME, read_journal
+from raptar_twin.campaign.journal import read_journal
 from raptar_twin.errors import ScenarioError
 from raptar_twin.files import write_json_atomic, write_text_atomic
 from raptar_twin.records import PointRecord
+from raptar_twin.run_layout import RunLayout
 from raptar_twin.scenario.impairments import dump_toml
 from raptar_twin.scenario.spec import (
     ADAPTIVE_DWELL_FIELDS,
@@ -38,7 +39,9 @@ from raptar_twin.scenario.spec import (
     Scenario,
     parse_scenario,
 )
-from raptar_twin.studies.sweep import CampaignTask, run_tasks
+from raptar_twin.studies.dask_runner import CampaignTask, run_tasks
+from raptar_twin.studies.figure_files import save_figure
+from raptar_twin.studies.number_format import fixed
 
 DEFAULT_DWELLS_S = (1.0, 2.0, 5.0, 10.0, 20.0)
 DEFAULT_SEEDS = 3
@@ -102,7 +105,7 @@ def _stat(values: Sequence[float | None]) -> tuple[float | None, float | None]:
 
 
 def _records(run_dir: str) -> tuple[PointRecord, ...]:
-    return read_journal(Path(run_dir) / JOURNAL_NAME).records
+    return read_journal(RunLayout(Path(run_dir)).journal).records
 
 
 #: A setting: (fixed dwell s, None) or (None, adaptive dwell_min_s override or None).
@@ -149,19 +152,15 @@ class DwellStudyResult:
                 "runs": [{k: v for k, v in r.items() if k != "run_dir"} for r in self.results]}
 
 
-def _f(v: float | None, digits: int = 3) -> str:
-    return "-" if v is None else f"{v:.{digits}f}"
-
-
 def dwell_table_markdown(rows: Sequence[DwellRow]) -> str:
     lines = ["| setting | runs | lab time min | dwell used s (mean / max) | MAE dB (mean +- sd) | "
              "repeat-scan MAE dB (mean +- sd) |", "|---|---:|---:|---:|---:|---:|"]
     for r in rows:
         n = f"{r.runs}" + (f" ({r.failed} faulted)" if r.failed else "")
         lab = None if r.lab_s_mean is None else r.lab_s_mean / 60.0
-        lines.append(f"| {r.setting} | {n} | {_f(lab, 1)} | {_f(r.dwell_used_s_mean, 2)} / "
-                     f"{_f(r.dwell_used_s_max, 2)} | {_f(r.mae_db_mean)} +- {_f(r.mae_db_std)} | "
-                     f"{_f(r.repeat_mae_db_mean)} +- {_f(r.repeat_mae_db_std)} |")
+        lines.append(f"| {r.setting} | {n} | {fixed(lab, 1)} | {fixed(r.dwell_used_s_mean, 2)} / "
+                     f"{fixed(r.dwell_used_s_max, 2)} | {fixed(r.mae_db_mean, 3)} +- {fixed(r.mae_db_std, 3)} | "
+                     f"{fixed(r.repeat_mae_db_mean, 3)} +- {fixed(r.repeat_mae_db_std, 3)} |")
     return "\n".join(lines)
 
 
@@ -194,37 +193,57 @@ def write_dwell_plot(rows: Sequence[DwellRow], path: Path, title: str) -> None:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path)
     plt.close(fig)
 
 
-def run_dwell_study(scenario: Scenario, *, dwells_s: Sequence[float] = DEFAULT_DWELLS_S,
-                    adaptive: bool = True, adaptive_min_s: Sequence[float] = (),
-                    seeds: int = DEFAULT_SEEDS, seed: int = 0, day: int = 0,
-                    scheduler: str | None = None, workers: int | None = None,
-                    out_dir: str | Path | None = None,
-                    progress: Callable[[int, int], None] | None = None) -> DwellStudyResult:
-    """The dwell study (module docstring); writes dwell_study.{json,md,png} if ``out_dir``.
+@dataclass(frozen=True)
+class DwellStudyOptions:
+    """The settings a dwell study compares and the runs of each.
 
     ``adaptive_min_s`` adds adaptive settings with these ``dwell_min_s`` (a floor trades lab
-    time for a MAX-HOLD bias closer to a long dwell's). The run directories are kept under ``out_dir/runs`` (else in a temporary directory that is
-    removed once the repeat-scan MAE has been read from them).
-    """
-    if not 2 <= seeds <= MAX_SEEDS:
+    time for a MAX-HOLD bias closer to a long dwell's)."""
+
+    dwells_s: Sequence[float] = DEFAULT_DWELLS_S
+    adaptive: bool = True
+    adaptive_min_s: Sequence[float] = ()
+    seeds: int = DEFAULT_SEEDS  # noise seeds per setting, from ``seed``
+    seed: int = 0
+    day: int = 0
+    scheduler: str | None = None  # a running Dask scheduler; None: a LocalCluster
+    workers: int | None = None
+
+
+def _settings(o: DwellStudyOptions) -> list[Setting]:
+    """The (fixed dwell, adaptive floor) settings, refused when out of range or none."""
+    if not 2 <= o.seeds <= MAX_SEEDS:
         raise ScenarioError("<dwell-study>", "seeds", f"must be in 2..{MAX_SEEDS} (a repeat scan "
-                            f"needs two), got {seeds}")
-    for name, values in (("dwells", dwells_s), ("adaptive_min_s", adaptive_min_s)):
+                            f"needs two), got {o.seeds}")
+    for name, values in (("dwells", o.dwells_s), ("adaptive_min_s", o.adaptive_min_s)):
         bad = next((d for d in values if isinstance(d, bool) or not isinstance(d, (int, float))
                     or not 0 < d <= 3600), None)
         if bad is not None:
             raise ScenarioError("<dwell-study>", name, f"each dwell must be in (0, 3600] s, got "
                                 f"{bad!r}")
-    settings: list[Setting] = [(float(d), None) for d in dwells_s]
-    settings += ([(None, None)] if adaptive else []) + [(None, float(m)) for m in adaptive_min_s]
+    settings: list[Setting] = [(float(d), None) for d in o.dwells_s]
+    settings += ([(None, None)] if o.adaptive else []) + [(None, float(m))
+                                                          for m in o.adaptive_min_s]
     if not settings:
         raise ScenarioError("<dwell-study>", "dwells", "no setting to study: give dwells or "
                             "keep the adaptive rule")
+    return settings
+
+
+def run_dwell_study(scenario: Scenario, options: DwellStudyOptions = DwellStudyOptions(), *,
+                    out_dir: str | Path | None = None,
+                    progress: Callable[[int, int], None] | None = None) -> DwellStudyResult:
+    """The dwell study (module docstring); writes dwell_study.{json,md,png} if ``out_dir``.
+
+    The run directories are kept under ``out_dir/runs`` (else in a temporary directory that is
+    removed once the repeat-scan MAE has been read from them).
+    """
+    o = options
+    settings = _settings(o)
     tmp = None if out_dir is not None else tempfile.mkdtemp(prefix="raptar-dwell-")
     runs_root = Path(out_dir) / "runs" if out_dir is not None else Path(tmp)
     try:
@@ -233,15 +252,16 @@ def run_dwell_study(scenario: Scenario, *, dwells_s: Sequence[float] = DEFAULT_D
             variant = dwell_variant(scenario, dwell_s, min_s)
             label = setting_label(dwell_s, min_s)
             slug = label.replace(", ", "-").replace(" ", "-")
-            for i in range(seeds):
-                tasks.append(CampaignTask((c, label, i), variant.text, variant.source, seed + i,
-                                          day, str(runs_root / f"{slug}-seed{seed + i}")))
-        results = run_tasks(tasks, scheduler=scheduler, workers=workers, progress=progress)
+            for i in range(o.seeds):
+                tasks.append(CampaignTask((c, label, i), variant.text, variant.source, o.seed + i,
+                                          o.day, str(runs_root / f"{slug}-seed{o.seed + i}")))
+        results = run_tasks(tasks, scheduler=o.scheduler, workers=o.workers,
+                            progress=progress)
         rows = tuple(dwell_rows(settings, results))
     finally:
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
-    result = DwellStudyResult(scenario.name, seeds, seed, day, rows, tuple(results),
+    result = DwellStudyResult(scenario.name, o.seeds, o.seed, o.day, rows, tuple(results),
                               None if out_dir is None else Path(out_dir))
     if out_dir is not None:
         write_dwell_outputs(result, Path(out_dir))

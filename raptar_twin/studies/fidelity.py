@@ -1,4 +1,5 @@
-"""Twin fidelity: the repeatability protocol (Table V) and ``reproduce`` (Tables V-VII).
+"""Twin fidelity against the paper: the repeatability protocol (Table V), the targets, the
+held-out test.
 
 Repeatability protocol, for one scenario under one profile:
 
@@ -10,13 +11,6 @@ Repeatability protocol, for one scenario under one profile:
   over all pairs of scans from different days.
 
 Table VI/VII metrics of a configuration are the means over its intra-day scans.
-
-``reproduce`` runs the paper's four Table IV configurations with the ``semi_anechoic_lab`` profile
-(protocol above) and with the ``manual_probe_station`` profile (``n_manual`` scans), and writes
-Tables V, VI and VII side by side with the paper's numbers and the differences, plus
-the fidelity targets with a verdict -- and, where a target is missed, the physical reason --
-to ``reproduce.md`` / ``reproduce.json`` in the output directory. All run directories are kept
-under ``runs/`` (each a complete, reproducible ``raptar-twin run`` directory).
 
 What makes the comparison honest rather than a fit:
 
@@ -34,15 +28,13 @@ What makes the comparison honest rather than a fit:
   every reading by d (the chain level multiplies the tone ahead of the receiver noise, and the
   points sit 20-45 dB above it), so a configuration's MAE at another level is its measured
   errors shifted by d -- no campaign is rerun.
-* **Calibrated cells.** A calibrated profile (``calibrate``) is tied to one rig, and the four
-  configurations stand on two (the riser and the table): ``profiles`` gives at most one per
-  rig, and the configurations on a profile's rig run in its calibrated cell.
 * **Inputs and outputs.** Each reproduced figure is labelled: an *input* is set by a constant
   sized to a published number (it agrees by construction), an *output* is produced by the
   modelled physics.
 
 The paper's numbers are carried here (``PAPER``, ``PAPER_REPEATABILITY_DB``,
-``PAPER_DAY_TO_DAY_DB``), not read at run time.
+``PAPER_DAY_TO_DAY_DB``), not read at run time. The study that runs all of it is
+:mod:`raptar_twin.studies.reproduce`.
 """
 
 from __future__ import annotations
@@ -50,21 +42,17 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from raptar_twin.errors import ScenarioError
-from raptar_twin.scenario.impairments import (
-    CHAIN_LEVEL_ERROR_DB,
-    MANUAL_PROBE_STATION,
-    SEMI_ANECHOIC_LAB,
-    apply_profile,
-)
+from raptar_twin.run_layout import RunLayout
+from raptar_twin.scenario.impairments import CHAIN_LEVEL_ERROR_DB
 from raptar_twin.scenario.spec import Scenario
-from raptar_twin.studies.sweep import CampaignTask, run_tasks
+from raptar_twin.studies.dask_runner import CampaignTask
+from raptar_twin.studies.residual_statistics import rms
 
 # --- the paper's numbers (Tables V-VII) -----------------------------------------------------------
 
@@ -146,9 +134,9 @@ def protocol_plans(scenario_name: str, profile: str, out_dir: Path, n_intra: int
 
 
 def _records(run_dir: str):
-    from raptar_twin.campaign.journal import JOURNAL_NAME, read_journal
+    from raptar_twin.campaign.journal import read_journal
 
-    return read_journal(Path(run_dir) / JOURNAL_NAME).records
+    return read_journal(RunLayout(Path(run_dir)).journal).records
 
 
 def mean_repeat_mae(run_dirs: Sequence[str], pairs: Sequence[tuple[int, int]]) -> float | None:
@@ -237,40 +225,7 @@ def plan_tasks(plans: Sequence[TrialPlan],
     return tasks
 
 
-def _with_bracket_draw(extra: dict | None, draw: int) -> dict:
-    merged = {table: dict(values) for table, values in (extra or {}).items()}
-    merged.setdefault("placement", {})["bracket_seed"] = draw
-    return merged
-
-
-def _overlaid(extra: dict, overlay: dict) -> dict:
-    """``extra`` with a calibrated profile's fields on top, table by table."""
-    merged = {table: dict(values) for table, values in extra.items()}
-    for table, values in overlay.items():
-        merged.setdefault(table, {}).update(values)
-    return merged
-
-
-def match_profiles(profiles: Sequence[Any], rigs: dict[str, str]) -> dict[str, Any]:
-    """Configuration -> the calibrated profile of its rig (``rigs``: configuration -> rig
-    fingerprint). Every profile must belong to one of the rigs, and each rig has at most one:
-    a profile is tied to the rig it was fitted on, and reproduce mixes rigs."""
-    by_rig: dict[str, Any] = {}
-    for prof in profiles:
-        if prof.rig_fingerprint in by_rig:
-            raise ScenarioError(prof.path, "profile.rig_fingerprint",
-                                f"the same rig ({prof.rig_fingerprint}) as "
-                                f"{by_rig[prof.rig_fingerprint].path}; give one profile per rig")
-        if prof.rig_fingerprint not in rigs.values():
-            known = ", ".join(f"{n} {fp}" for n, fp in rigs.items())
-            raise ScenarioError(prof.path, "profile.rig_fingerprint",
-                                f"calibrated on a rig ({prof.rig_fingerprint}) that no "
-                                f"configuration uses ({known})")
-        by_rig[prof.rig_fingerprint] = prof
-    return {n: by_rig[fp] for n, fp in rigs.items() if fp in by_rig}
-
-
-# --- reproduce -------------------------------------------------------------------------------------
+# --- targets and the held-out test's results -----------------------------------------------------
 
 @dataclass(frozen=True)
 class Target:
@@ -323,37 +278,6 @@ class HeldOutTest:
     def beats_baseline(self) -> bool:
         return self.twin_rms_db < self.baseline_rms_db
 
-
-@dataclass(frozen=True)
-class ReproduceResult:
-    automated: dict[str, ConfigResult]
-    manual: dict[str, ConfigResult]
-    targets: tuple[Target, ...]
-    settings: dict[str, Any]
-    held_out: HeldOutTest | None = None
-
-    def to_json_dict(self) -> dict[str, Any]:
-        def cr(c: ConfigResult) -> dict[str, Any]:
-            d = asdict(c)
-            d["runs"] = [{k: v for k, v in r.items()} for r in c.runs]
-            d["per_draw"] = [{k: v for k, v in asdict(p).items() if k != "runs"}
-                             for p in c.per_draw]
-            return d
-
-        held = None
-        if self.held_out is not None:
-            held = asdict(self.held_out) | {"beats_baseline": self.held_out.beats_baseline}
-            held["splits"] = [asdict(sp) | {"twin_better": sp.twin_better}
-                              for sp in self.held_out.splits]
-        return {"settings": self.settings,
-                "automated": {k: cr(v) for k, v in self.automated.items()},
-                "manual": {k: cr(v) for k, v in self.manual.items()},
-                "targets": [asdict(t) for t in self.targets],
-                "held_out": held,
-                "roles": {k: {"role": r, "why": w} for k, (r, w) in FIGURE_ROLES.items()},
-                "paper": {k: asdict(v) for k, v in PAPER.items()},
-                "paper_table_v": {"repeatability_db": PAPER_REPEATABILITY_DB,
-                                  "day_to_day_db": PAPER_DAY_TO_DAY_DB}}
 
 
 def manual_reduction_percent(automated_mae: float | None, manual_mae: float | None) -> float | None:
@@ -432,6 +356,7 @@ def evaluate_targets(automated: dict[str, ConfigResult],
     return out
 
 
+
 # --- held-out configurations ----------------------------------------------------------------------
 
 def scan_errors(run_dir: str | Path) -> np.ndarray:
@@ -439,7 +364,7 @@ def scan_errors(run_dir: str | Path) -> np.ndarray:
     from raptar_twin.analysis.metrics import errors_by_index
     from raptar_twin.analysis.reference_csv import load_reference_csv
 
-    reference = load_reference_csv(Path(run_dir) / "reference.csv")
+    reference = load_reference_csv(RunLayout(Path(run_dir)).reference)
     errors = errors_by_index(_records(str(run_dir)), reference)
     return np.array([errors[i] for i in sorted(errors)], float)
 
@@ -493,9 +418,6 @@ def _splits(scans: dict[str, Sequence[np.ndarray]]) -> tuple[list[HeldOutSplit],
                                    tuple(abs(base - q) for q in paper)))
     twin = [e for sp in splits for e in sp.twin_error_db]
     base = [e for sp in splits for e in sp.baseline_error_db]
-    def rms(x: list[float]) -> float:
-        return float(np.sqrt(np.mean(np.square(x))))
-
     return splits, rms(twin), rms(base)
 
 
@@ -522,7 +444,8 @@ def held_out_test(scans: dict[str, Sequence[np.ndarray]],
                        tuple(draws_rms), tuple(draws_rho))
 
 
-def _held_out_from_runs(automated: dict[str, ConfigResult]) -> HeldOutTest | None:
+def held_out_from_runs(automated: dict[str, ConfigResult]) -> HeldOutTest | None:
+    """The held-out test on the intra-day scans of every draw, read from their run directories."""
     per_draw: dict[int, dict[str, list[np.ndarray]]] = {}
     pooled: dict[str, list[np.ndarray]] = {}
     for name, c in automated.items():
@@ -533,167 +456,6 @@ def _held_out_from_runs(automated: dict[str, ConfigResult]) -> HeldOutTest | Non
             pooled.setdefault(name, []).append(e)
             per_draw.setdefault(r.get("draw") or 0, {}).setdefault(name, []).append(e)
     return held_out_test(pooled, [per_draw[k] for k in sorted(per_draw)])
-
-
-def run_reproduce(out_dir: str | Path, *, scenario_dir: str | Path | None = None,
-                  scenarios: Sequence[str] = TABLE_IV, n_intra: int = 3, n_days: int = 3,
-                  n_manual: int = 2, n_draws: int = DEFAULT_DRAWS, seed: int = 0, day: int = 0,
-                  scheduler: str | None = None, workers: int | None = None,
-                  extra: dict | None = None, profiles: Sequence[str | Path] = (),
-                  progress: Callable[[int, int], None] | None = None) -> ReproduceResult:
-    """Run everything (one Dask batch), summarize, evaluate targets, write the report.
-
-    ``scenario_dir``: where the Table IV scenarios are read (default: the shipped ones);
-    ``n_draws``: as-built bracket draws of the automated protocol (the manual station has no
-    bracket: its scans are run once); ``profiles``: calibrated profile files (``calibrate``), at
-    most one per rig: the automated protocol of every configuration on a profile's rig runs in
-    that calibrated cell (a calibrated bracket is not redrawn: its draws differ only in their
-    noise seeds and days), the others on the nominal rig. Everything is checked before anything
-    is run or written."""
-    from raptar_twin.scenario.as_built import (
-        load_profile_file,
-        profile_overlay,
-        rig_fingerprint,
-    )
-    from raptar_twin.scenario.spec import load_scenario
-
-    for key, value, low in (("intra", n_intra, 1), ("days", n_days, 1), ("manual", n_manual, 1),
-                            ("draws", n_draws, 1)):
-        if value < low:
-            raise ScenarioError("<reproduce>", key, f"must be >= {low}, got {value}")
-    lab, hand = SEMI_ANECHOIC_LAB.name, MANUAL_PROBE_STATION.name
-    bases = {name: load_scenario(name if scenario_dir is None
-                                 else Path(scenario_dir) / f"{name}.toml") for name in scenarios}
-    calibrated = match_profiles([load_profile_file(p) for p in profiles],
-                                {n: rig_fingerprint(b) for n, b in bases.items()})
-    profiled: dict[tuple[str, str, int | None], Scenario] = {}
-    plans: list[TrialPlan] = []
-    for name, base in bases.items():
-        overlay = profile_overlay(calibrated[name], base) if name in calibrated else {}
-        for k in range(n_draws):
-            profiled[(lab, name, k)] = apply_profile(
-                base, SEMI_ANECHOIC_LAB, extra=_overlaid(_with_bracket_draw(extra, k), overlay))
-            plans += protocol_plans(name, lab, Path(out_dir), n_intra, n_days, seed, day, draw=k)
-        profiled[(hand, name, None)] = apply_profile(base, MANUAL_PROBE_STATION, extra=extra)
-        plans += protocol_plans(name, hand, Path(out_dir), n_manual, 1, seed, day)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    results = run_tasks(plan_tasks(plans, profiled), scheduler=scheduler, workers=workers,
-                        progress=progress)
-
-    def summary(name: str, prof: str, draw: int | None) -> ConfigResult:
-        idx = [i for i, p in enumerate(plans)
-               if p.profile == prof and p.scenario == name and p.draw == draw]
-        return summarize(name, prof, [plans[i] for i in idx], [results[i] for i in idx])
-
-    automated = {n: over_draws([summary(n, lab, k) for k in range(n_draws)]) for n in scenarios}
-    manual = {n: summary(n, hand, None) for n in scenarios}
-    targets = tuple(evaluate_targets(automated, manual))
-    settings = {"n_intra": n_intra, "n_days": n_days, "n_manual": n_manual, "n_draws": n_draws,
-                "seed": seed, "day": day, "scenarios": list(scenarios), "extra": extra or {},
-                "profiles": {n: calibrated[n].path for n in scenarios if n in calibrated}}
-    result = ReproduceResult(automated, manual, targets, settings, _held_out_from_runs(automated))
-    write_reproduce_report(result, out)
-    return result
-
-
-# --- report ----------------------------------------------------------------------------------------
-
-def _f(v: float | None, digits: int = 2) -> str:
-    if v is None or (isinstance(v, float) and not math.isfinite(v)):
-        return "-"
-    s = f"{v:.{digits}f}"
-    return "0." + "0" * digits if s.startswith("-") and float(s) == 0 else s
-
-
-def _d(twin: float | None, paper: float | None, digits: int = 2) -> str:
-    if twin is None or paper is None:
-        return "-"
-    return f"{twin - paper:+.{digits}f}"
-
-
-def _fs(mean: float | None, std: float | None, digits: int = 2) -> str:
-    """``mean +- spread`` (the spread over the as-built draws; left out when there is none)."""
-    return _f(mean, digits) if std is None or mean is None else \
-        f"{_f(mean, digits)} ± {_f(std, digits)}"
-
-
-def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    lines += ["| " + " | ".join(r) + " |" for r in rows]
-    return "\n".join(lines)
-
-
-def tables_markdown(result: ReproduceResult) -> str:
-    auto, man = result.automated, result.manual
-    names = [n for n in TABLE_IV if n in auto]
-    parts = []
-    rows = []
-    spread = {n: auto[n].metrics_std if auto[n].per_draw else {} for n in names}
-    for n in names:
-        a = auto[n]
-        rows.append([LABELS[n], _fs(a.repeatability_db, a.repeatability_std_db),
-                     f"{PAPER_REPEATABILITY_DB[0]:.2f}-"
-                     f"{PAPER_REPEATABILITY_DB[1]:.2f}",
-                     _f(distance_to_range(a.repeatability_db, *PAPER_REPEATABILITY_DB)
-                        if a.repeatability_db is not None else None),
-                     _fs(a.day_to_day_db, a.day_to_day_std_db),
-                     f"{PAPER_DAY_TO_DAY_DB[0]:.2f}-{PAPER_DAY_TO_DAY_DB[1]:.2f}",
-                     _f(distance_to_range(a.day_to_day_db, *PAPER_DAY_TO_DAY_DB)
-                        if a.day_to_day_db is not None else None),
-                     _f(a.lab_minutes, 0)])
-    parts.append("## Table V: repeatability (repeat-scan MAE, dB)\n\n" + _table(
-        ["config", "intra-day twin", "paper", "off range", "day-to-day twin", "paper", "off range",
-         "scan min"], rows))
-    rows = []
-    for n in names:
-        a, p = auto[n].metrics, PAPER[n]
-        rows.append([LABELS[n]] + [f"{_fs(a[k], spread[n].get(k), dg)} / {_f(pv, dg)} "
-                                   f"({_d(a[k], pv, dg)})" for k, pv, dg in (
-            ("mae_db", p.mae_db, 2), ("rmse_db", p.rmse_db, 2), ("pearson", p.pearson, 3),
-            ("snr_db", p.snr_db, 1), ("max_prx_dbm", p.max_prx_dbm, 1),
-            ("peak_theta_deg", p.peak_theta_deg, 0))])
-    parts.append("## Table VI: automated vs reference, twin / paper (difference)\n\n" + _table(
-        ["config", "MAE dB", "RMSE dB", "rho", "SNR dB", "max P_rx dBm", "peak theta deg"], rows))
-    rows = []
-    for n in names:
-        a, p = auto[n].metrics, PAPER[n]
-        rows.append([LABELS[n], f"{_fs(a['median_abs_db'], spread[n].get('median_abs_db'))} / "
-                     f"{_f(p.median_abs_db)} ({_d(a['median_abs_db'], p.median_abs_db)})",
-                     f"{_fs(a['max_abs_db'], spread[n].get('max_abs_db'), 1)} / "
-                     f"{_f(p.max_abs_db, 1)} ({_d(a['max_abs_db'], p.max_abs_db, 1)})"])
-    parts.append("## Table VII: |error| distribution, twin / paper (difference)\n\n" + _table(
-        ["config", "median |e| dB", "max |e| dB"], rows))
-    rows = []
-    for n in names:
-        if n not in man:
-            continue
-        am, mm = auto[n].metrics.get("mae_db"), man[n].metrics.get("mae_db")
-        red_t = manual_reduction_percent(am, mm)
-        red_p = manual_reduction_percent(PAPER[n].mae_db, PAPER[n].manual_mae_db)
-        rows.append([LABELS[n], f"{_f(mm)} / {_f(PAPER[n].manual_mae_db)} ({_d(mm, PAPER[n].manual_mae_db)})",
-                     f"{_f(red_t, 1)} / {_f(red_p, 1)} ({_d(red_t, red_p, 1)})",
-                     _f(man[n].metrics.get("pearson"), 3)])
-    parts.append("## Manual baseline (manual_probe_station), twin / paper (difference)\n\n" + _table(
-        ["config", "manual MAE dB", "automation's MAE reduction %", "manual rho"], rows))
-    return "\n\n".join(parts)
-
-
-def targets_markdown(targets: Sequence[Target]) -> str:
-    rows = [[t.name, LABELS.get(t.config, t.config), _fs(t.twin, t.twin_std, 3), t.paper,
-             "ok" if t.ok else "MISSED", f"{t.draws_ok} of {t.draws}"] for t in targets]
-    text = ("## Targets\n\nThe verdict is on the mean over the as-built draws; the last column "
-            "counts the draws that meet the target on their own.\n\n"
-            + _table(["target", "config", "twin", "paper", "verdict", "draws passing"], rows))
-    missed = {}
-    for t in targets:
-        if not t.ok:
-            missed.setdefault(t.reason, []).append(f"{t.name} ({LABELS.get(t.config, t.config)})")
-    if missed:
-        text += "\n\n### Where the physics does not allow a target\n"
-        for reason, which in missed.items():
-            text += f"\n- **{'; '.join(which)}**: {reason}\n"
-    return text
 
 
 # What sets each reproduced figure: "input" = a constant sized to a published number (it agrees
@@ -732,164 +494,3 @@ ROLE_LABELS = {"mae_db": "Table VI MAE", "rmse_db": "Table VI RMSE",
                "repeatability_db": "Table V intra-day", "day_to_day_db": "Table V day-to-day",
                "lab_minutes": "Table V scan minutes", "manual_mae_db": "manual MAE",
                "manual_reduction": "automation's MAE reduction"}
-
-
-def roles_markdown() -> str:
-    rows = [[ROLE_LABELS[k], role, why] for k, (role, why) in FIGURE_ROLES.items()]
-    return ("## Inputs and outputs\n\nAn *input* is set by a constant sized to a published "
-            "number, so its agreement says nothing about the physics; an *output* is produced "
-            "by the modelled physics.\n\n" + _table(["figure", "role", "set by"], rows))
-
-
-def _configuration_trend(held: HeldOutTest) -> str:
-    names = [n for n in TABLE_IV if n in held.twin_mae_fitted_db]
-    twin = [held.twin_mae_fitted_db[n] for n in names]
-    paper = [PAPER[n].mae_db for n in names]
-    worst_t, worst_p = names[int(np.argmax(twin))], names[int(np.argmax(paper))]
-    best_t, best_p = names[int(np.argmin(twin))], names[int(np.argmin(paper))]
-    return (f"At the level fitted to all four ({held.level_all_db:+.2f} dB) the twin's MAE spans "
-            f"{min(twin):.2f}-{max(twin):.2f} dB over the configurations (the paper's "
-            f"{min(paper):.2f}-{max(paper):.2f} dB); the twin's worst is {LABELS[worst_t]} and its "
-            f"best {LABELS[best_t]}, the paper's worst {LABELS[worst_p]} and best "
-            f"{LABELS[best_p]}.")
-
-
-MISSING_EFFECT = (
-    "What the twin lacks is a configuration-dependent error of the paper's size and order: the "
-    "published MAE falls with range (4 -> 8 -> 15 cm: 1.41, 1.23, 1.19 dB) and is largest with the "
-    "riser (1.58 dB), while every error mechanism the twin models either is the same for all "
-    "configurations (chain level, receiver stability, drift, MAX-HOLD statistics) or is small "
-    "next to the level (pose errors through a 75 deg-wide DUT beam, table multipath under "
-    "absorber, the horn-board standing wave at |Gamma| 0.3). The candidates are effects that "
-    "grow as the probe closes in and that the riser changes: the horn's multiple reflections "
-    "with the board and fixture stronger than the modelled single re-scattering, the bracket, "
-    "mixer and cable scattering that the twin's RF model does not contain at all, and the "
-    "riser's own edges and mounting hardware. None of them is modelled, so the twin cannot "
-    "predict which configuration measures worse.")
-
-
-def _snr_shortfall(automated: dict[str, ConfigResult]) -> str:
-    """The twin's SNR against the paper's: one noise floor for the lab gives some configurations
-    less SNR than published, and MAX HOLD reads those higher (a larger MAE there)."""
-    diffs = {n: automated[n].metrics.get("snr_db") - PAPER[n].snr_db for n in TABLE_IV
-             if n in automated and automated[n].metrics.get("snr_db") is not None}
-    if not diffs:
-        return ""
-    worst = min(diffs, key=diffs.get)
-    listed = ", ".join(f"{LABELS[n]} {d:+.1f}" for n, d in diffs.items())
-    return (f" The twin's SNR minus the paper's is {listed} dB: the twin has one noise floor "
-            f"(the median of the published ones), so where its SNR falls short "
-            f"({LABELS[worst]} most) its MAX-HOLD readings are biased higher and its MAE "
-            "grows, while the paper's floors differed by 9 dB between the configurations.")
-
-
-def held_out_markdown(held: HeldOutTest | None,
-                      automated: dict[str, ConfigResult] | None = None) -> str:
-    if held is None:
-        return ""
-    rows = []
-    for sp in held.splits:
-        rows.append([" + ".join(LABELS[n] for n in sp.fitted), f"{sp.level_db:+.2f}",
-                     "; ".join(f"{LABELS[n]}: {p:.2f} / {q:.2f}" for n, p, q in
-                               zip(sp.held_out, sp.predicted_mae_db, sp.paper_mae_db)),
-                     f"{sp.baseline_mae_db:.2f}",
-                     " / ".join(f"{e:.2f}" for e in sp.twin_error_db),
-                     " / ".join(f"{e:.2f}" for e in sp.baseline_error_db),
-                     "twin" if sp.twin_better else "baseline"])
-    text = ("## Held-out configurations\n\nThe chain level fitted (least squares) to the published "
-            "MAE of two configurations, the MAE of the other two predicted, for all six splits; "
-            "the baseline predicts the mean of the two fitted configurations' published MAE. "
-            "Errors of every draw's intra-day scans, re-levelled (see the module notes).\n\n"
-            + _table(["fitted on", "level dB", "held out: twin / paper MAE dB", "baseline dB",
-                      "twin miss dB", "baseline miss dB", "closer"], rows))
-    rho = "-" if held.spearman is None else f"{held.spearman:+.2f}"
-    rho_fit = "-" if held.spearman_fitted is None else f"{held.spearman_fitted:+.2f}"
-    text += (f"\n\nHeld-out RMS miss: twin {held.twin_rms_db:.3f} dB, constant baseline "
-             f"{held.baseline_rms_db:.3f} dB; the twin is closer in {held.splits_twin_better} of "
-             f"{len(held.splits)} splits. Rank (Spearman) correlation of the configurations' MAE "
-             f"with the paper's: {rho} at the profile's level ({CHAIN_LEVEL_ERROR_DB:+.2f} dB), "
-             f"{rho_fit} at the level fitted to all four.")
-    if held.per_draw_twin_rms_db:
-        rms = np.array(held.per_draw_twin_rms_db)
-        rhos = [r for r in held.per_draw_spearman if r is not None]
-        text += (f" Per draw: held-out RMS miss {rms.mean():.3f} ± {rms.std():.3f} dB "
-                 f"(below the baseline's in {int(np.sum(rms < held.baseline_rms_db))} of "
-                 f"{rms.size} draws)")
-        text += (f", rank correlation {np.mean(rhos):+.2f} ± {np.std(rhos):.2f}." if rhos else ".")
-    text += "\n\n" + _configuration_trend(held)
-    if held.beats_baseline:
-        text += ("\n\n**The twin beats the constant baseline on held-out configurations.**")
-    else:
-        text += ("\n\n**The twin does not beat the constant baseline on held-out "
-                 "configurations**: a constant predicts the paper's MAE of a configuration it "
-                 "was not fitted to better than the twin's physics does. " + MISSING_EFFECT
-                 + _snr_shortfall(automated or {}))
-    return text
-
-
-NOTES = """## Notes on the columns without a target
-
-- **SNR**: the paper's noise floors (max P_rx - SNR) differ by 9 dB between the configurations
-  (-65.8 / -65.0 / -70.7 / -74.0 dBm), i.e. they were taken under different instrument conditions;
-  one PXA has one floor, and the twin uses their median (see the profile), so its SNR follows the
-  received level instead.
-- **max P_rx**: one absolute level for the lab (the median of the published maxima); the
-  differences between configurations are the near-field horn's: its coupling rises with range,
-  which almost cancels 1/r^2 between 4 and 15 cm, flatter than the published 3.7 dB drop.
-- **peak theta**: the installed DUT beam (tilted 15 deg, ~75 deg wide) is flat within ~0.5 dB
-  between broadside and 15-20 deg in the reference, so the installed-pattern ripple decides
-  whether the measured maximum lands on the theta = 0 ring or on the tilt.
-- **Table VII**: the twin's errors are a common level offset plus pattern ripple; a real
-  campaign adds occasional outliers the twin has no mechanism for, so compare medians and maxima
-  with that in mind.
-"""
-
-
-def profiles_markdown() -> str:
-    out = []
-    for prof in (SEMI_ANECHOIC_LAB, MANUAL_PROBE_STATION):
-        rows = [[g, f, v, why] for g, f, v, why in prof.table_rows()]
-        out.append(f"### {prof.name}: {prof.description}\n\n" + _table(
-            ["group", "field", "value", "why"], rows))
-    return "## Profiles (identical for every configuration)\n\n" + "\n\n".join(out)
-
-
-def _run_label(run: dict[str, Any]) -> str:
-    return run["label"] if run.get("draw") is None else f"draw{run['draw']}/{run['label']}"
-
-
-def write_reproduce_report(result: ReproduceResult, out: Path) -> None:
-    from raptar_twin.files import write_json_atomic
-
-    s = result.settings
-    n_draws = s.get("n_draws", 1)
-    head = (f"# raptar-twin reproduce: twin vs the paper (Tables V-VII)\n\n"
-            f"Automated: `semi_anechoic_lab` on {n_draws} as-built bracket draws "
-            f"(`placement.bracket_seed` 0-{n_draws - 1}), each with {s['n_intra']} intra-day "
-            f"scans + {s['n_days'] - 1} further days per configuration; manual: "
-            f"`manual_probe_station` (no bracket), {s['n_manual']} scans. Seeds from "
-            f"{s['seed']}, day {s['day']}. A twin figure is the mean ± spread (standard "
-            f"deviation) over the draws, each draw's value the mean over its intra-day scans; "
-            f"the chain level error of the lab is {CHAIN_LEVEL_ERROR_DB:+.2f} dB (see the "
-            f"profile).\n")
-    if s.get("profiles"):
-        head += ("\nCalibrated cells (`--profile`): " + "; ".join(
-            f"{n} from `{path}`" for n, path in s["profiles"].items()) +
-            ". Their as-built values replace the nominal rig's, and a calibrated bracket is "
-            "not redrawn: its draws differ only in noise seeds and days. The other "
-            "configurations run on the nominal rig. A calibrated chain level replaces the "
-            "lab's, so the held-out test's level shifts are relative to each configuration's "
-            "own level.\n")
-    faults = [(c.profile, c.scenario, r) for store in (result.automated, result.manual)
-              for c in store.values() for r in c.runs if r.get("error")]
-    fault_text = ("## Faulted campaigns (left out of the means)\n\n" + "".join(
-        f"- {p} / {n} / {_run_label(r)} (seed {r['seed']}, day {r['day']}): {r['error']}\n"
-        for p, n, r in faults)) if faults else ""
-    text = "\n\n".join([x for x in (head, tables_markdown(result), targets_markdown(result.targets),
-                                      held_out_markdown(result.held_out, result.automated),
-                                      roles_markdown(),
-                                      fault_text, NOTES, profiles_markdown()) if x]) + "\n"
-    write_json_atomic(out / "reproduce.json", result.to_json_dict())
-    tmp = out / ".reproduce.md.tmp"
-    tmp.write_text(text)
-    tmp.replace(out / "reproduce.md")

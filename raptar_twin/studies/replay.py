@@ -31,7 +31,9 @@ from pathlib import Path
 
 import numpy as np
 
-from raptar_twin.files import write_bytes_atomic, write_json_atomic, write_text_atomic
+from raptar_twin.files import write_json_atomic, write_text_atomic
+from raptar_twin.run_layout import RunLayout
+from raptar_twin.studies.figure_files import save_figure
 from raptar_twin.scenario.as_built import (
     AsBuilt,
     ProfileFile,
@@ -46,7 +48,6 @@ from raptar_twin.studies.twin_predictor import (
 )
 
 FLAG_SIGMA = 3.0
-REPLAY_CSV, REPLAY_JSON, REPLAY_PLOT = "replay.csv", "replay.json", "plots/replay_residuals.png"
 _SECTION_START, _SECTION_END = "<!-- replay -->", "<!-- /replay -->"
 CSV_FIELDS = ("index", "phi_deg", "theta_deg", "radius_m", "measured_dbm", "predicted_dbm",
               "residual_db", "predicted_planned_dbm", "residual_planned_db", "sigma_db",
@@ -152,30 +153,26 @@ def replay_run(run_dir: str | Path, *, profile: str | Path | ProfileFile | None 
 
 
 def write_replay(result: ReplayResult) -> None:
-    d = result.run_dir
+    layout = RunLayout(result.run_dir)
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(CSV_FIELDS)
     for p in result.points:
         w.writerow([_csv(v) for v in p.row()])
-    write_text_atomic(d / REPLAY_CSV, buf.getvalue())
-    write_json_atomic(d / REPLAY_JSON, result.to_json_dict())
-    (d / REPLAY_PLOT).parent.mkdir(parents=True, exist_ok=True)
-    fig = residual_figure(result)
-    png = io.BytesIO()
-    fig.savefig(png, format="png", dpi=120)
-    write_bytes_atomic(d / REPLAY_PLOT, png.getvalue())
-    report = d / "report.md"
+    write_text_atomic(layout.replay_csv, buf.getvalue())
+    write_json_atomic(layout.replay_json, result.to_json_dict())
+    save_figure(residual_figure(result), layout.replay_plot, dpi=120)
+    report = layout.report
     if report.exists():
         write_text_atomic(report, with_section(report.read_text(encoding="utf-8"),
                                                replay_markdown(result)))
-    if (d / "run.nc").exists():
+    if layout.dataset.exists():
         from raptar_twin.analysis.dataset import add_point_variables
 
         def by(attr):
             return {p.index: float(getattr(p, attr)) for p in result.points}
 
-        add_point_variables(d / "run.nc", {
+        add_point_variables(layout.dataset, {
             "replay_predicted_dbm": (by("predicted_dbm"), "dBm",
                                      "twin's expected reading at the executed joints"),
             "replay_residual_db": (by("residual_db"), "dB", "measured - replay_predicted_dbm"),
@@ -216,7 +213,7 @@ def replay_markdown(result: ReplayResult) -> str:
         f"pose: at most {s['position_deviation_mm_max']:.3f} mm, "
         f"{s['angle_deviation_deg_max']:.3f} deg.", "",
         f"Points beyond {result.flag_sigma:g} sigma: {flagged}.", "",
-        f"![replay residuals]({REPLAY_PLOT})", ""])
+        f"![replay residuals]({RunLayout.REPLAY_PLOT})", ""])
 
 
 def residual_figure(result: ReplayResult):

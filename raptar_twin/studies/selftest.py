@@ -41,6 +41,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from raptar_twin.errors import ScenarioError
+from raptar_twin.run_layout import RunLayout
 from raptar_twin.scenario.spec import Scenario
 
 # Two directions closer than this (deg) count as the same grid node.
@@ -151,16 +152,17 @@ def check_peak(scenario: Scenario, peak_phi_deg: float | None,
 def check_run(run_dir: str | Path) -> SelfTestResult:
     """Check a finished self-test run directory (its scenario.toml, metrics.json and journal):
     the peak criterion and the bracket estimate."""
-    from raptar_twin.campaign.journal import JOURNAL_NAME, SCENARIO_NAME, read_journal
+    from raptar_twin.campaign.journal import read_journal
     from raptar_twin.campaign.rundir import load_metrics
     from raptar_twin.records import latest_by_index
     from raptar_twin.scenario.spec import load_scenario
 
     run_dir = Path(run_dir)
-    scenario = load_scenario(run_dir / SCENARIO_NAME)
+    layout = RunLayout(run_dir)
+    scenario = load_scenario(layout.scenario)
     metrics = load_metrics(run_dir)
     result = check_peak(scenario, metrics.get("peak_phi_deg"), metrics.get("peak_theta_deg"))
-    records = [r for r in latest_by_index(read_journal(run_dir / JOURNAL_NAME).records).values()
+    records = [r for r in latest_by_index(read_journal(layout.journal).records).values()
                if r.valid and r.power_dbm is not None]
     samples = [(r.phi_deg, r.theta_deg, float(r.power_dbm), r.lab_time_s, r.radius_m,
                 r.noise_floor_dbm) for r in records]

@@ -1,4 +1,4 @@
-"""Monte-Carlo uncertainty budget on Dask, and the campaign executor ``reproduce`` shares.
+"""Monte-Carlo uncertainty budget on Dask (the runner: :mod:`raptar_twin.studies.dask_runner`).
 
 ``sweep SCENARIO --samples N``: for a profile (default ``semi_anechoic_lab``) run N twin campaigns
 with *no* impairment (the ideal twin: what remains is physics the reference shares, plus the
@@ -13,17 +13,11 @@ redrawn per sample (``placement.bracket_error_per_day``), so the bracket's toler
 budget as a distribution and not as one lab's draw. A task depends only on its seeds, results are
 gathered and ordered by (config, sample), so the table is identical whatever the number of
 workers.
-
-Dask: a ``LocalCluster`` (processes, one thread each) is created inside :func:`run_tasks` only,
-never at import; ``scheduler`` connects to an existing cluster instead (its workers need this
-package installed).
 """
 
 from __future__ import annotations
 
 import math
-import shutil
-import tempfile
 import zlib
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass
@@ -32,122 +26,17 @@ from typing import Any
 
 import numpy as np
 
-from raptar_twin.errors import RaptarError, ScenarioError
+from raptar_twin.errors import ScenarioError
+from raptar_twin.files import write_json_atomic, write_text_atomic
 from raptar_twin.scenario.impairments import SEMI_ANECHOIC_LAB, Profile, apply_profile
 from raptar_twin.scenario.spec import Scenario
+from raptar_twin.studies.dask_runner import CampaignTask, run_tasks
+from raptar_twin.studies.figure_files import save_figure
+from raptar_twin.studies.number_format import fixed
 
 IDEAL = "none"
 ALL = "all"
 METRICS = ("mae_db", "rmse_db", "pearson")
-DEFAULT_WORKERS = 2
-RESULT_KEYS = ("points", "measured", "coverage", "mae_db", "rmse_db", "std_db", "pearson", "snr_db",
-               "max_prx_dbm", "peak_theta_deg", "peak_phi_deg", "median_abs_db", "max_abs_db",
-               "estimated_lab_s")
-
-
-# --- executor ------------------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class CampaignTask:
-    """One twin campaign, self-contained so any worker process can run it."""
-
-    key: tuple  # ordering key of the result
-    scenario_text: str
-    scenario_source: str
-    seed: int
-    day: int
-    run_dir: str | None = None  # None: a temporary directory, removed afterwards
-
-
-def run_campaign_task(task: CampaignTask) -> dict[str, Any]:
-    """Worker entry point: parse, run on the twin, return the summary (plus the run dir if kept)."""
-    from raptar_twin.campaign.run import run_campaign
-    from raptar_twin.scenario.spec import parse_scenario
-
-    scenario = parse_scenario(task.scenario_text, task.scenario_source)
-    tmp = None
-    run_dir = task.run_dir
-    if run_dir is None:
-        tmp = tempfile.mkdtemp(prefix="raptar-sweep-")
-        run_dir = str(Path(tmp) / "run")
-    error = None
-    summary: dict[str, Any] = {}
-    completeness = None
-    try:
-        # A temporary run is read for its summary and removed: its report would be thrown away.
-        result = run_campaign(scenario, out=run_dir, seed=task.seed, day=task.day, rrd=False,
-                              progress=False, plots=tmp is None)
-        summary, completeness = result.summary, result.completeness.summary()
-    except RaptarError as exc:
-        # A faulted campaign (e.g. a contact in this sample's as-built cell) is a result too:
-        # it is reported and left out of the statistics instead of killing the whole batch.
-        error = f"{type(exc).__name__}: {exc}"
-    finally:
-        if tmp is not None:
-            shutil.rmtree(tmp, ignore_errors=True)
-    out = {k: summary.get(k) for k in RESULT_KEYS}
-    out.update(key=list(task.key), seed=task.seed, day=task.day, completeness=completeness,
-               run_dir=task.run_dir, error=error)
-    return out
-
-
-def run_tasks(tasks: Sequence[CampaignTask], *, scheduler: str | None = None,
-              workers: int | None = None,
-              progress: Callable[[int, int], None] | None = None) -> list[dict[str, Any]]:
-    """Run the tasks on Dask distributed and return their results in the tasks' order.
-
-    ``scheduler``: address of a running scheduler (``tcp://host:8786``); otherwise a LocalCluster
-    of ``workers`` processes (default 2) lives for the duration of this call.
-    """
-    import dask
-    from dask.distributed import Client, LocalCluster, as_completed
-
-    if workers is not None and workers < 1:
-        raise ScenarioError("<dask>", "workers", f"must be >= 1, got {workers}")
-    cluster = None
-    if scheduler is None:
-        # The workers' statistical profiler samples every task's stack each 10 ms, holding the
-        # GIL the campaign needs; nobody reads its profiles here.
-        with dask.config.set({"distributed.worker.profile.enabled": False}):
-            cluster = LocalCluster(n_workers=workers or DEFAULT_WORKERS, threads_per_worker=1,
-                                   processes=True, dashboard_address=":0")
-        client = Client(cluster)
-    else:
-        try:
-            client = Client(scheduler, timeout="10s")
-        except (OSError, TimeoutError) as exc:
-            raise ScenarioError("<dask>", "scheduler",
-                                f"cannot connect to {scheduler!r}: {exc}") from None
-    try:
-        # Longest first (by scan points): the workers then finish together instead of one
-        # running the last long campaign alone. Results go back to the tasks' order.
-        order = sorted(range(len(tasks)), key=_point_counts(tasks).__getitem__, reverse=True)
-        futures = client.map(run_campaign_task, [tasks[i] for i in order], pure=False)
-        index = {f.key: i for f, i in zip(futures, order)}
-        results: list[dict[str, Any] | None] = [None] * len(futures)
-        done = 0
-        for future in as_completed(futures):
-            results[index[future.key]] = future.result()
-            done += 1
-            if progress is not None:
-                progress(done, len(futures))
-        return results  # type: ignore[return-value]
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
-
-
-def _point_counts(tasks: Sequence[CampaignTask]) -> list[int]:
-    """Scan points of each task's scenario (parsed once per distinct scenario)."""
-    from raptar_twin.scenario.spec import parse_scenario
-
-    counts: dict[tuple[str, str], int] = {}
-    for t in tasks:
-        key = (t.scenario_text, t.scenario_source)
-        if key not in counts:
-            counts[key] = parse_scenario(*key).grid.point_count
-    return [counts[(t.scenario_text, t.scenario_source)] for t in tasks]
 
 
 # --- the Monte-Carlo budget ------------------------------------------------------------------------
@@ -236,22 +125,15 @@ def budget_rows(results: Sequence[dict[str, Any]]) -> list[BudgetRow]:
     return rows
 
 
-def _f(v: float | None, digits: int = 3) -> str:
-    if v is None:
-        return "-"
-    text = f"{v:.{digits}f}"
-    return text[1:] if text.startswith("-") and float(text) == 0.0 else text  # no "-0.000"
-
-
 def budget_table_markdown(rows: Sequence[BudgetRow]) -> str:
     lines = ["| impairment | samples | MAE dB (mean +- sd) | RMSE dB | rho | dMAE dB | dRMSE dB | "
              "d(1-rho) |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         n = f"{r.samples}" + (f" ({r.failed} faulted)" if r.failed else "")
-        lines.append(f"| {r.impairment} | {n} | {_f(r.mae_db_mean)} +- {_f(r.mae_db_std)} | "
-                     f"{_f(r.rmse_db_mean)} +- {_f(r.rmse_db_std)} | "
-                     f"{_f(r.pearson_mean, 4)} +- {_f(r.pearson_std, 4)} | {_f(r.delta_mae_db)} | "
-                     f"{_f(r.delta_rmse_db)} | {_f(r.delta_pearson, 4)} |")
+        lines.append(f"| {r.impairment} | {n} | {fixed(r.mae_db_mean, 3)} +- {fixed(r.mae_db_std, 3)} | "
+                     f"{fixed(r.rmse_db_mean, 3)} +- {fixed(r.rmse_db_std, 3)} | "
+                     f"{fixed(r.pearson_mean, 4)} +- {fixed(r.pearson_std, 4)} | {fixed(r.delta_mae_db, 3)} | "
+                     f"{fixed(r.delta_rmse_db, 3)} | {fixed(r.delta_pearson, 4)} |")
     return "\n".join(lines)
 
 
@@ -283,9 +165,7 @@ def write_budget_plot(rows: Sequence[BudgetRow], path: Path, title: str) -> None
             ax.set_ylim(max(0.0, lo - 0.01), 1.0005)
     fig.suptitle(title)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 @dataclass(frozen=True)
@@ -304,16 +184,28 @@ class SweepResult:
                 "runs": [{k: v for k, v in r.items() if k != "run_dir"} for r in self.results]}
 
 
-def run_sweep(scenario: Scenario, *, samples: int, seed: int = 0,
-              profile: Profile = SEMI_ANECHOIC_LAB, groups: Iterable[str] | None = None,
-              scheduler: str | None = None, workers: int | None = None,
-              out_dir: str | Path | None = None, extra: dict | None = None,
+@dataclass(frozen=True)
+class SweepOptions:
+    """What a sweep runs: ``samples`` campaigns per configuration of ``profile`` (``groups``: the
+    impairment groups studied alone, default all), and on which Dask cluster."""
+
+    samples: int
+    seed: int = 0
+    profile: Profile = SEMI_ANECHOIC_LAB
+    groups: tuple[str, ...] | None = None
+    extra: dict | None = None  # scenario fields layered on the profile (a calibrated rig)
+    scheduler: str | None = None  # a running Dask scheduler; None: a LocalCluster
+    workers: int | None = None
+
+
+def run_sweep(scenario: Scenario, options: SweepOptions, *, out_dir: str | Path | None = None,
               progress: Callable[[int, int], None] | None = None) -> SweepResult:
     """The Monte-Carlo budget (module docstring); writes sweep.{json,md,png} if ``out_dir``."""
-    tasks = sweep_tasks(scenario, profile, samples, seed, groups, extra)
-    results = run_tasks(tasks, scheduler=scheduler, workers=workers, progress=progress)
+    o = options
+    tasks = sweep_tasks(scenario, o.profile, o.samples, o.seed, o.groups, o.extra)
+    results = run_tasks(tasks, scheduler=o.scheduler, workers=o.workers, progress=progress)
     rows = tuple(budget_rows(results))
-    result = SweepResult(scenario.name, profile.name, samples, seed, rows, tuple(results),
+    result = SweepResult(scenario.name, o.profile.name, o.samples, o.seed, rows, tuple(results),
                          None if out_dir is None else Path(out_dir))
     if out_dir is not None:
         write_sweep_outputs(result, Path(out_dir))
@@ -321,8 +213,6 @@ def run_sweep(scenario: Scenario, *, samples: int, seed: int = 0,
 
 
 def write_sweep_outputs(result: SweepResult, out: Path) -> None:
-    from raptar_twin.files import write_json_atomic
-
     out.mkdir(parents=True, exist_ok=True)
     write_json_atomic(out / "sweep.json", result.to_json_dict())
     title = f"{result.scenario}: {result.profile}, {result.samples} samples/config, seed {result.seed}"
@@ -335,6 +225,4 @@ def write_sweep_outputs(result: SweepResult, out: Path) -> None:
             "idealized free-space reference); d* = difference to the impairment-free twin.\n\n"
             f"{budget_table_markdown(result.rows)}\n\n![budget](sweep.png)\n"
             + (f"\n## Faulted campaigns (left out of the statistics)\n\n{fault_text}" if faults else ""))
-    tmp = out / ".sweep.md.tmp"
-    tmp.write_text(text)
-    tmp.replace(out / "sweep.md")
+    write_text_atomic(out / "sweep.md", text)

@@ -32,6 +32,7 @@ from raptar_twin.records import CO_POLARIZATION, PointRecord
 from raptar_twin.rf import build_rf_model
 from raptar_twin.rf.patterns import DutPattern
 from raptar_twin.rf.reading import ReadingModel, noise_mw_in_rbw
+from raptar_twin.run_layout import RunLayout
 from raptar_twin.scenario.as_built import AsBuilt
 from raptar_twin.scenario.grid import nominal_probe_poses
 from raptar_twin.scenario.objects import rf_plates
@@ -211,15 +212,15 @@ def load_measured_run(run_dir: str | Path) -> MeasuredRun:
     """Open a run for replay or calibration; refuse (ScenarioError, nothing written) a run that
     is incomplete (points never reached, a last attempt that was a fault) or whose measured
     points have no journaled joints (nothing to put through the kinematics)."""
-    from raptar_twin.campaign.journal import JOURNAL_NAME
     from raptar_twin.campaign.refine import journaled_points
     from raptar_twin.campaign.run import open_run
 
     run_dir = Path(run_dir)
-    if not (run_dir / JOURNAL_NAME).exists():
-        raise ScenarioError(str(run_dir), JOURNAL_NAME, "missing; not a raptar-twin run directory")
+    if not RunLayout(run_dir).journal.exists():
+        raise ScenarioError(str(run_dir), RunLayout.JOURNAL,
+                            "missing; not a raptar-twin run directory")
     run = open_run(run_dir)
-    journal = str(run_dir / JOURNAL_NAME)
+    journal = str(RunLayout(run_dir).journal)
     completeness = run.completeness
     if not completeness.accounted:
         raise ScenarioError(journal, "records", f"incomplete run ({completeness.summary()}); "

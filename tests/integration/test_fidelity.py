@@ -26,13 +26,13 @@ from raptar_twin.scenario.spec import load_scenario
 from raptar_twin.studies.fidelity import (
     FIGURE_ROLES,
     LABELS,
-    MISSING_EFFECT,
     PAPER,
     TABLE_IV,
     mae_at_level,
-    run_reproduce,
     scan_errors,
 )
+from raptar_twin.studies.reproduce import ReproduceOptions, run_reproduce
+from raptar_twin.studies.reproduce_report import MISSING_EFFECT
 from raptar_twin.studies.selftest import (
     bracket_mounting_error,
     bracket_yaw_mounting_error,
@@ -149,8 +149,9 @@ DRAWS = 2  # the shipped default is 10; two already make every figure a spread o
 @pytest.fixture(scope="module")
 def reproduced(thin_scenario_dir, tmp_path_factory):
     out = tmp_path_factory.mktemp("reproduce")
-    result = run_reproduce(out, scenario_dir=thin_scenario_dir, n_intra=2, n_days=2, n_manual=1,
-                           n_draws=DRAWS, seed=5, workers=2)
+    result = run_reproduce(out, ReproduceOptions(scenario_dir=thin_scenario_dir, n_intra=2,
+                                                 n_days=2, n_manual=1, n_draws=DRAWS, seed=5,
+                                                 workers=2))
     return result, out
 
 

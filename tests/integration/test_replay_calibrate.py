@@ -26,11 +26,13 @@ from raptar_twin.scenario.as_built import (
     profile_document,
     rig_fingerprint,
 )
+from raptar_twin.run_layout import RunLayout
 from raptar_twin.scenario.impairments import SEMI_ANECHOIC_LAB, apply_profile
 from raptar_twin.studies.calibrate import DEFAULT_GROUPS
-from raptar_twin.studies.replay import REPLAY_CSV, REPLAY_JSON, REPLAY_PLOT
 
 from ..cli_helpers import run_cli
+
+REPLAY_CSV, REPLAY_JSON, REPLAY_PLOT = RunLayout.REPLAY_CSV, RunLayout.REPLAY_JSON, RunLayout.REPLAY_PLOT
 
 CELL = """name = "calib_8cm"
 description = "8 cm, 30 deg phi steps, theta to 60 deg (37 points)"

@@ -13,6 +13,7 @@ from raptar_twin.scenario.spec import load_scenario
 from raptar_twin.studies.sweep import (
     ALL,
     IDEAL,
+    SweepOptions,
     run_sweep,
     sample_seeds,
     sweep_configs,
@@ -78,8 +79,8 @@ def test_sweep_tasks_redraw_the_bracket_per_sample():
 def test_two_worker_local_cluster_gives_the_same_table_as_one_worker(reduced_scenario,
                                                                       one_worker_cli, tmp_path):
     scenario = load_scenario(reduced_scenario)
-    two = run_sweep(scenario, samples=SAMPLES, seed=SEED, groups=GROUPS, workers=2,
-                    out_dir=tmp_path / "sweep2")
+    two = run_sweep(scenario, SweepOptions(samples=SAMPLES, seed=SEED, groups=tuple(GROUPS),
+                                           workers=2), out_dir=tmp_path / "sweep2")
     one = json.loads((one_worker_cli["out"] / "sweep.json").read_text())
     assert [r.__dict__ for r in two.rows] == one["rows"]  # exactly, not approximately
     assert one_worker_cli["summary"]["rows"] == one["rows"]
@@ -129,7 +130,7 @@ def test_a_run_without_plots_has_the_same_results_and_no_report(reduced_scenario
     metrics = [json.loads((r.run_dir / "metrics.json").read_text()) for r in (plotted, bare)]
     assert metrics[0]["mae_db"] == metrics[1]["mae_db"]
     # A sweep that keeps its run directories keeps their reports (run_campaign_task).
-    from raptar_twin.studies.sweep import CampaignTask, run_campaign_task
+    from raptar_twin.studies.dask_runner import CampaignTask, run_campaign_task
 
     kept = tmp_path / "kept"
     out = run_campaign_task(CampaignTask(("x",), scenario.text, scenario.source, 3, 0,

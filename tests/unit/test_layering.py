@@ -36,7 +36,7 @@ OWNERS = {
     "pyvisa": "backends/pxa/driver.py",
     "franky": "backends/franka.py",
     "rerun": "campaign/viz.py",
-    "dask": "studies/sweep.py",
+    "dask": "studies/dask_runner.py",
     "xarray": "analysis/dataset.py",
 }
 NO_MUJOCO = ("analysis", "records.py", "files.py", "campaign/journal.py", "scenario", "rf")
