@@ -57,6 +57,11 @@ class SafetyViolation(RobotFault):
     """The live safety shadow stopped a motion that came closer than the minimum clearance."""
 
 
+class InvalidSetting(RaptarError, ValueError):
+    """A library call was given a setting out of its range or not among its choices (the
+    message names it); a ValueError too, for callers that catch that."""
+
+
 def unknown_choice(what: str, value: object, choices: Iterable[str]) -> str:
     """Return a one-line message for a value that is not one of the valid choices."""
     valid = ", ".join(sorted(choices))

@@ -252,60 +252,17 @@ class CollisionChecker:
         rate_any = float(np.max(adv.lever @ abs_dq))  # fastest point of any geom, m per unit t
         if rate_any == 0.0:
             return self.is_free(q_a)
-        # Per reported pair (flat index a * ngeom + b): how fast the two may approach (m per
-        # unit t); a tiny floor keeps pairs that cannot approach (rate 0) out of the step
-        # without a division by zero.
-        lever_pair, thr, stride = adv.lever_pair_flat, adv.threshold_flat, adv.geom_stride
-        # The step any unreported pair (farther than ADVANCE_MARGIN_M) allows; no pair's rate
-        # exceeds rate_any, so a reported pair farther than that would never bind either.
-        far = (ADVANCE_MARGIN_M - adv.max_threshold) / rate_any
         span = float(np.max(abs_dq))
-        look = ADVANCE_LOOKAHEAD_RAD / span  # one discrete grid step, in t
-        budget = max(ADVANCE_MIN_BUDGET, int(ADVANCE_BUDGET_PER_RAD * span))
-
-        def radius(t: float) -> float | None:
-            """Certified |dt| around state t (both ways), None when a pair touches there."""
-            q_view[:] = q_a + t * dq
-            mujoco.mj_kinematics(m, d)
-            mujoco.mj_collision(m, d)
-            if not d.ncon:
-                return far
-            contact = d.contact  # its arrays hold the ncon contacts
-            pair = contact.geom @ stride
-            slack = contact.dist - thr[pair]
-            if _array_min(slack) <= ADVANCE_TOUCH_M:
-                return None
-            rate = lever_pair[pair] @ abs_dq + 1e-300
-            return min(far, float(_array_min(slack / rate)))
-
         if span > ADVANCE_PRECHECK_MIN_RAD:
             # An edge through an obstacle usually has a state inside it at a coarse probe, found
             # here by the plain check instead of by advancing ever more slowly towards it.
             for t in ADVANCE_PRECHECK_T:
                 if not self.is_free(q_a + t * dq):
                     return False
-        m, d, q_view = (adv.without_wrist(self) if wrist_free
-                        else (adv.model, adv.data, adv.q_view))
-        t, r = 0.0, radius(0.0)
-        checks = 1
-        while r is not None and t + r < 1.0:
-            if checks >= budget:
-                return None
-            if r < 0.1 * look:
-                # Crawling (a pair closing in): look one grid step ahead; a touching state there
-                # refuses the edge at once, a free one may certify the whole gap back to here.
-                t_ahead = min(1.0, t + look)
-                r_ahead = radius(t_ahead)
-                checks += 1
-                if r_ahead is None:
-                    return False
-                if t_ahead - r_ahead <= t + r:
-                    t, r = t_ahead, r_ahead
-                    continue
-            t += r
-            r = radius(t)
-            checks += 1
-        return r is not None
+        cell = adv.without_wrist(self) if wrist_free else (adv.model, adv.data, adv.q_view)
+        walk = _EdgeWalk(adv, cell, q_a, dq, rate_any)
+        return walk.certify(ADVANCE_LOOKAHEAD_RAD / span,  # one discrete grid step, in t
+                            max(ADVANCE_MIN_BUDGET, int(ADVANCE_BUDGET_PER_RAD * span)))
 
     def _build_advance(self) -> _Advance:
         self._advance = _Advance(self)
@@ -370,6 +327,63 @@ def _qpos_view(data: mujoco.MjData, adr: np.ndarray) -> np.ndarray:
     if np.array_equal(adr, np.arange(a, a + len(adr))):
         return data.qpos[a:a + len(adr)]
     return _Scatter(data.qpos, adr)
+
+
+class _EdgeWalk:
+    """Conservative advancement along one straight edge q_a + t * dq, t in [0, 1]: each checked
+    state certifies a step in t from its pairs' slack and how fast they may approach."""
+
+    def __init__(self, adv: _Advance, cell, q_a: np.ndarray, dq: np.ndarray,
+                 rate_any: float) -> None:
+        self.m, self.d, self.q_view = cell
+        self.q_a, self.dq, self.abs_dq = q_a, dq, np.abs(dq)
+        # Per reported pair (flat index a * ngeom + b): how fast the two may approach (m per
+        # unit t); a tiny floor keeps pairs that cannot approach (rate 0) out of the step
+        # without a division by zero.
+        self.lever_pair, self.thr, self.stride = (adv.lever_pair_flat, adv.threshold_flat,
+                                                  adv.geom_stride)
+        # The step any unreported pair (farther than ADVANCE_MARGIN_M) allows; no pair's rate
+        # exceeds rate_any, so a reported pair farther than that would never bind either.
+        self.far = (ADVANCE_MARGIN_M - adv.max_threshold) / rate_any
+
+    def radius(self, t: float) -> float | None:
+        """Certified |dt| around state t (both ways), None when a pair touches there."""
+        m, d = self.m, self.d
+        self.q_view[:] = self.q_a + t * self.dq
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_collision(m, d)
+        if not d.ncon:
+            return self.far
+        contact = d.contact  # its arrays hold the ncon contacts
+        pair = contact.geom @ self.stride
+        slack = contact.dist - self.thr[pair]
+        if _array_min(slack) <= ADVANCE_TOUCH_M:
+            return None
+        rate = self.lever_pair[pair] @ self.abs_dq + 1e-300
+        return min(self.far, float(_array_min(slack / rate)))
+
+    def certify(self, look: float, budget: int) -> bool | None:
+        """True: the whole edge certified; False: a touching state; None: out of ``budget``."""
+        t, r = 0.0, self.radius(0.0)
+        checks = 1
+        while r is not None and t + r < 1.0:
+            if checks >= budget:
+                return None
+            if r < 0.1 * look:
+                # Crawling (a pair closing in): look one grid step ahead; a touching state there
+                # refuses the edge at once, a free one may certify the whole gap back to here.
+                t_ahead = min(1.0, t + look)
+                r_ahead = self.radius(t_ahead)
+                checks += 1
+                if r_ahead is None:
+                    return False
+                if t_ahead - r_ahead <= t + r:
+                    t, r = t_ahead, r_ahead
+                    continue
+            t += r
+            r = self.radius(t)
+            checks += 1
+        return r is not None
 
 
 class _Scatter:

@@ -24,7 +24,7 @@ import numpy as np
 
 from raptar_twin.cell.collision import CollisionChecker, Contact
 from raptar_twin.cell.scene import Scene
-from raptar_twin.errors import SafetyViolation
+from raptar_twin.errors import InvalidSetting, SafetyViolation
 
 
 @dataclass(frozen=True)
@@ -44,7 +44,7 @@ class SafetyShadow:
                  extra_allowed: Iterable[tuple[str, str]] = (),
                  listener: Callable[[np.ndarray], None] | None = None) -> None:
         if not min_clearance_m >= 0.0:
-            raise ValueError(f"min_clearance_m must be >= 0, got {min_clearance_m!r}")
+            raise InvalidSetting(f"min_clearance_m must be >= 0, got {min_clearance_m!r}")
         self.scene = scene
         self.min_clearance_m = float(min_clearance_m)
         self.checker = CollisionChecker(scene, self.min_clearance_m, extra_allowed)

@@ -131,7 +131,19 @@ def build_mjcf(config: SceneConfig):
     root.option.timestep = 0.002
     root.option.integrator = "implicitfast"
     root.option.flag.filterparent = "disable"
+    panda = _arm_with_probe(mjcf, config)
+    root.worldbody.attach(panda)
+    _add_cell(root, config)
+    for a, b in ADJACENT_LINK_PAIRS:
+        root.contact.add("exclude", body1=panda.find("body", a), body2=panda.find("body", b))
+    # The number of contacts MuJoCo generated (every pair, no filter): the twin reads it per
+    # step from a whole motion rolled out in C (``CONTACT_SENSOR``).
+    root.sensor.add("contact", name=CONTACT_SENSOR, data="found")
+    return root
 
+
+def _arm_with_probe(mjcf, config: SceneConfig):
+    """The Panda with the bracket and mixer on its flange and the horn at ``T_offset``."""
     panda = mjcf.from_path(str(ASSETS / "panda" / "panda.xml"))
     flange = panda.find("body", "flange")
     tool_root = flange.add("site", name="tool_root")
@@ -151,8 +163,12 @@ def build_mjcf(config: SceneConfig):
     horn = _fixture("horn")
     horn.find("mesh", "flare").vertex = horn_vertices_m(probe).ravel().tolist()
     flange.add("site", name="probe_mount", **_pose_attrs(T_offset)).attach(horn)
-    root.worldbody.attach(panda)
+    return panda
 
+
+def _add_cell(root, config: SceneConfig) -> None:
+    """Everything around the arm: table, DUT (on its riser), objects, absorbers, the corner
+    reflector and the extra obstacles, in the order the model has always listed them."""
     root.worldbody.attach(_fixture("table"))
     dut_center = np.array(config.dut_fixture_center_m)
     dut = _fixture("dut")
@@ -179,12 +195,6 @@ def build_mjcf(config: SceneConfig):
                            pos=list(ob.pos_m), quat=list(ob.quat_wxyz), contype=1,
                            conaffinity=1, group=1,
                            rgba=[0.9, 0.1, 0.1, 0.6])
-    for a, b in ADJACENT_LINK_PAIRS:
-        root.contact.add("exclude", body1=panda.find("body", a), body2=panda.find("body", b))
-    # The number of contacts MuJoCo generated (every pair, no filter): the twin reads it per
-    # step from a whole motion rolled out in C (``CONTACT_SENSOR``).
-    root.sensor.add("contact", name=CONTACT_SENSOR, data="found")
-    return root
 
 
 def horn_vertices_m(probe: ProbeSpec) -> np.ndarray:

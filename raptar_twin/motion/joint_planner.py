@@ -66,7 +66,7 @@ from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
-from raptar_twin.errors import PlanningFailure, unknown_choice
+from raptar_twin.errors import InvalidSetting, PlanningFailure, unknown_choice
 from raptar_twin.scenario.spec import PLANNER_NAMES
 from raptar_twin.scenario.spec import resolve_planner_name as scenario_planner_name
 
@@ -95,10 +95,10 @@ _FULL_SHORTCUT_PROBABILITY = 0.3
 
 def resolve_planner_name(name: str) -> str:
     """The canonical planner name (case-insensitive match) of a planner this OMPL wheel binds,
-    or ValueError listing the choices."""
+    or InvalidSetting (a ValueError) listing the choices."""
     canonical = scenario_planner_name(name)
     if canonical not in PLANNERS:
-        raise ValueError(unknown_choice("planner", name, PLANNERS))
+        raise InvalidSetting(unknown_choice("planner", name, PLANNERS))
     return canonical
 
 
@@ -177,6 +177,22 @@ def _ompl_seed(seed: int) -> int:
     return 1 + int(seed) % 2_147_483_646
 
 
+@dataclass(frozen=True)
+class PlannerSettings:
+    """How a :class:`JointSpacePlanner` plans: the planner, its time budget and seed, and the
+    resolution of the discrete edge check (see the module doc).
+
+    ``timeout_s`` bounds the OMPL solve (0 is allowed: the planner then gets no time).
+    ``optimize=False`` stops anytime planners at their first exact solution."""
+
+    planner: str = DEFAULT_PLANNER
+    timeout_s: float = 2.0
+    seed: int | None = None
+    optimize: bool = False
+    max_joint_step_rad: float = math.radians(1.0)
+    max_probe_step_m: float = 0.002
+
+
 class JointSpacePlanner:
     """Plans collision-free joint paths for one robot profile and one validity callable."""
 
@@ -184,19 +200,14 @@ class JointSpacePlanner:
         self,
         profile: RobotProfile,
         is_valid: Callable[[np.ndarray], bool],
+        settings: PlannerSettings = PlannerSettings(),
         *,
         probe_position: Callable[[np.ndarray], np.ndarray] | None = None,
-        max_joint_step_rad: float = math.radians(1.0),
-        max_probe_step_m: float = 0.002,
-        planner: str = DEFAULT_PLANNER,
-        timeout_s: float = 2.0,
-        seed: int | None = None,
-        optimize: bool = False,
         edge_certifier: Callable[[np.ndarray, np.ndarray], bool | None] | None = None,
     ) -> None:
-        """``timeout_s`` bounds the OMPL solve (0 is allowed: the planner then gets no time).
-        ``optimize=False`` stops anytime planners at their first exact solution.
-        ``edge_certifier(q_a, q_b)``: see the module doc."""
+        """``edge_certifier(q_a, q_b)``: see the module doc."""
+        max_joint_step_rad = settings.max_joint_step_rad
+        max_probe_step_m, timeout_s = settings.max_probe_step_m, settings.timeout_s
         self.profile = profile
         self.q_min_rad = np.asarray(profile.q_min_rad, dtype=float)
         self.q_max_rad = np.asarray(profile.q_max_rad, dtype=float)
@@ -205,17 +216,17 @@ class JointSpacePlanner:
         if not np.all(self.q_min_rad < self.q_max_rad):
             raise ValueError("profile joint limits must satisfy q_min_rad < q_max_rad")
         if max_joint_step_rad <= 0 or max_probe_step_m <= 0:
-            raise ValueError("max_joint_step_rad and max_probe_step_m must be positive")
+            raise InvalidSetting("max_joint_step_rad and max_probe_step_m must be positive")
         if timeout_s < 0 or not math.isfinite(timeout_s):
-            raise ValueError(f"timeout_s must be finite and >= 0, got {timeout_s}")
+            raise InvalidSetting(f"timeout_s must be finite and >= 0, got {timeout_s}")
         self.is_valid = is_valid
         self.probe_position = probe_position
         self.max_joint_step_rad = float(max_joint_step_rad)
         self.max_probe_step_m = float(max_probe_step_m)
-        self.planner_name = resolve_planner_name(planner)
+        self.planner_name = resolve_planner_name(settings.planner)
         self.timeout_s = float(timeout_s)
-        self.seed = seed
-        self.optimize = optimize
+        self.seed = settings.seed
+        self.optimize = settings.optimize
         self.edge_certifier = edge_certifier
         # Within one plan call an edge is often asked about twice (pruning, then the final
         # re-validation): the check is deterministic, so the answer is kept for the call.

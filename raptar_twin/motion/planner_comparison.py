@@ -15,7 +15,7 @@ import numpy as np
 
 from raptar_twin.errors import PlanningFailure
 from raptar_twin.motion.point_motion import MotionPlanner
-from raptar_twin.motion.joint_planner import JointSpacePlanner
+from raptar_twin.motion.joint_planner import JointSpacePlanner, PlannerSettings
 from raptar_twin.scenario.grid import scan_points
 from raptar_twin.scenario.spec import Scenario
 
@@ -61,8 +61,9 @@ def bench_planners(scenarios: list[Scenario], planners: list[str], *, timeout_s:
         times, lengths, ok = [], [], 0
         for mp, q_a, q_b in problems:
             planner = JointSpacePlanner(mp.profile, mp.checker.is_free,
-                                        probe_position=mp.probe_position, planner=name,
-                                        timeout_s=timeout_s, seed=seed,
+                                        PlannerSettings(planner=name, timeout_s=timeout_s,
+                                                        seed=seed),
+                                        probe_position=mp.probe_position,
                                         edge_certifier=mp.checker.certify_edge)
             t0 = time.perf_counter()
             try:

@@ -18,6 +18,7 @@ from raptar_twin.geometry import probe_pose
 from raptar_twin.motion.ik import IKResult, IKSolver
 from raptar_twin.motion.joint_planner import (
     JointSpacePlanner,
+    PlannerSettings,
     PlanResult,
     plan_with_fallback,
 )
@@ -62,10 +63,9 @@ class MotionPlanner:
         self.planner = JointSpacePlanner(
             self.profile,
             self.checker.is_free,
+            PlannerSettings(planner=planner or scenario.planning.planner,
+                            timeout_s=scenario.planning.timeout_s, seed=seed),
             probe_position=self.probe_position,
-            planner=planner or scenario.planning.planner,
-            timeout_s=scenario.planning.timeout_s,
-            seed=seed,
             edge_certifier=self.checker.certify_edge,
         )
 

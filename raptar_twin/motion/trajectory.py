@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from ruckig import InputParameter, Result, Ruckig, Trajectory
 
-from raptar_twin.errors import PlanningFailure
+from raptar_twin.errors import InvalidSetting, PlanningFailure
 
 if TYPE_CHECKING:
     from raptar_twin.arm import RobotProfile
@@ -78,7 +78,7 @@ class TimedTrajectory:
 def scaled_limits(profile: RobotProfile, scaling: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(v, a, j) per joint, each the profile limit times ``scaling``."""
     if not (0.0 < scaling <= 1.0):
-        raise ValueError(f"scaling must be in (0, 1], got {scaling}")
+        raise InvalidSetting(f"scaling must be in (0, 1], got {scaling}")
     v = scaling * np.asarray(profile.dq_max_rad_s, dtype=float)
     a = scaling * np.asarray(profile.ddq_max_rad_s2, dtype=float)
     j = scaling * np.asarray(profile.dddq_max_rad_s3, dtype=float)
@@ -134,7 +134,7 @@ def time_parameterize(
     if w.ndim != 2 or w.shape[0] < 1:
         raise ValueError(f"waypoints_rad must have shape (N>=1, n_joints), got {w.shape}")
     if not (dt_s > 0.0 and math.isfinite(dt_s)):
-        raise ValueError(f"dt_s must be positive, got {dt_s}")
+        raise InvalidSetting(f"dt_s must be positive, got {dt_s}")
     v, a, j = scaled_limits(profile, scaling)
     if v.shape != (w.shape[1],):
         raise ValueError(f"profile has {v.shape[0]} joints, waypoints have {w.shape[1]}")

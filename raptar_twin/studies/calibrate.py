@@ -52,6 +52,7 @@ from raptar_twin.scenario.as_built import (
     profile_document,
     rig_fingerprint,
 )
+from raptar_twin.studies.residual_statistics import rms
 from raptar_twin.studies.twin_predictor import (
     MeasuredRun,
     TwinPredictor,
@@ -187,68 +188,83 @@ class _Problem:
         return np.concatenate(means), np.concatenate(sigmas)
 
 
-def _fit(problem: _Problem, comps, progress: Callable[[str], None] | None):
-    from scipy.optimize import least_squares
+class _Objective:
+    """The whitened residuals of ``comps`` and their exact Jacobian, each cached at its last
+    point (least_squares asks for the residuals and the Jacobian at the same iterate)."""
 
-    index = [c[0] for c in comps]
-    steps = np.array([_STEP[c[3]] for c in comps])
-    chain = [k for k, c in enumerate(comps) if c[2] == "chain_level"]
-    cache: dict[bytes, tuple[list[np.ndarray], np.ndarray, np.ndarray]] = {}
+    def __init__(self, problem: _Problem, comps, progress: Callable[[str], None] | None) -> None:
+        self.problem, self.progress = problem, progress
+        self.index = [c[0] for c in comps]
+        self.steps = np.array([_STEP[c[3]] for c in comps])
+        self.chain = [k for k, c in enumerate(comps) if c[2] == "chain_level"]
+        self.cache: dict[bytes, tuple[list[np.ndarray], np.ndarray, np.ndarray]] = {}
+        self.jacobians: dict[bytes, np.ndarray] = {}
 
-    def full(x):
-        v = problem.base.copy()
-        v[index] = x
+    def full(self, x):
+        v = self.problem.base.copy()
+        v[self.index] = x
         return v
 
-    def evaluate(x):
+    def evaluate(self, x):
         key = np.asarray(x, float).tobytes()
-        if key not in cache:
-            tones = problem.tones(full(x))
-            mean, sigma = problem.readings(tones)
-            cache.clear()
-            cache[key] = (tones, mean, sigma)
-        return cache[key]
+        if key not in self.cache:
+            tones = self.problem.tones(self.full(x))
+            mean, sigma = self.problem.readings(tones)
+            self.cache.clear()
+            self.cache[key] = (tones, mean, sigma)
+        return self.cache[key]
 
-    def fun(x):
-        _tones, mean, _sigma = evaluate(x)
-        return problem.whiten(problem.measured - mean)
+    def fun(self, x):
+        _tones, mean, _sigma = self.evaluate(x)
+        return self.problem.whiten(self.problem.measured - mean)
 
-    def exact_jac(x):
-        tones, mean, _sigma = evaluate(x)
+    def exact_jac(self, x):
+        problem, steps = self.problem, self.steps
+        tones, mean, _sigma = self.evaluate(x)
         J = np.empty((len(mean), len(x)))
         for k in range(len(x)):
-            if k in chain:  # the chain level only shifts the tone: no RF evaluation needed
+            if k in self.chain:  # the chain level only shifts the tone: no RF evaluation needed
                 m, _ = problem.readings(tones, steps[k])
             else:
                 xk = np.array(x, float)
                 xk[k] += steps[k]
-                m, _ = problem.readings(problem.tones(full(xk)))
+                m, _ = problem.readings(problem.tones(self.full(xk)))
             J[:, k] = -problem.whiten(m - mean) / steps[k]
-        if progress is not None:
-            rms = np.sqrt(np.mean((problem.measured - mean) ** 2))
-            progress(f"jacobian at rms {rms:.3f} dB ({problem.evaluations} model evaluations)")
+        if self.progress is not None:
+            level = rms(problem.measured - mean)
+            self.progress(f"jacobian at rms {level:.3f} dB ({problem.evaluations} model "
+                          "evaluations)")
         return J
 
-    # Levenberg-Marquardt with the exact Jacobian at every iterate: its first step is the
-    # Gauss-Newton step, which on this nearly linear problem lands next to the solution; a
-    # reused Jacobian stalls in the narrow valley of the bracket's and the DUT's z.
-    jacobians: dict[bytes, np.ndarray] = {}
-
-    def jac(x):
+    def jac(self, x):
+        # Levenberg-Marquardt with the exact Jacobian at every iterate: its first step is the
+        # Gauss-Newton step, which on this nearly linear problem lands next to the solution; a
+        # reused Jacobian stalls in the narrow valley of the bracket's and the DUT's z.
         key = np.asarray(x, float).tobytes()
-        if key not in jacobians:
-            jacobians.clear()
-            jacobians[key] = exact_jac(np.asarray(x, float))
-        return jacobians[key]
+        if key not in self.jacobians:
+            self.jacobians.clear()
+            self.jacobians[key] = self.exact_jac(np.asarray(x, float))
+        return self.jacobians[key]
 
+
+def _fit(problem: _Problem, comps, progress: Callable[[str], None] | None):
+    from scipy.optimize import least_squares
+
+    objective = _Objective(problem, comps, progress)
     x0 = np.array([problem.base[c[0]] for c in comps], dtype=float)
     fits: list[tuple[float, np.ndarray]] = []
-    for start in _radial_starts(problem, comps, x0, full):
-        sol = least_squares(fun, start, jac=jac, method="lm", x_scale=1.0, xtol=_XTOL,
-                            ftol=_FTOL, gtol=1e-10, max_nfev=_MAX_NFEV)
+    for start in _radial_starts(problem, comps, x0, objective.full):
+        sol = least_squares(objective.fun, start, jac=objective.jac, method="lm", x_scale=1.0,
+                            xtol=_XTOL, ftol=_FTOL, gtol=1e-10, max_nfev=_MAX_NFEV)
         if not any(np.max(np.abs(sol.x - x)) < _SAME_BRANCH for _, x in fits):
             fits.append((float(sol.fun @ sol.fun), sol.x))
     fits.sort(key=lambda f: f[0])
+    x, notes = _chosen_branch(fits, comps)
+    return x, objective.fun(x), objective.jac(x), notes, fits
+
+
+def _chosen_branch(fits: Sequence[tuple[float, np.ndarray]], comps) -> tuple[np.ndarray, list[str]]:
+    """The best fit, or among fits the data cannot tell apart, the one nearest the nominal."""
     notes = []
     tied = [f for f in fits if f[0] - fits[0][0] < _AMBIGUOUS_CHI2]
     if len(tied) > 1:
@@ -261,8 +277,7 @@ def _fit(problem: _Problem, comps, progress: Callable[[str], None] | None):
                      f"{tied[0][1][kz]:+.3f} mm (chi-square {tied[0][0]:.1f}), the branch "
                      f"nearest the nominal, over {others}; the standard errors span the "
                      f"branches")
-    x = tied[0][1]
-    return x, fun(x), jac(x), notes, fits
+    return tied[0][1], notes
 
 
 def _branch_spread(fits: Sequence[tuple[float, np.ndarray]], x: np.ndarray,
@@ -334,13 +349,8 @@ def _unidentifiable(J: np.ndarray) -> list[int]:
     return list(dict.fromkeys(bad))
 
 
-def calibrate_runs(run_dirs: Sequence[str | Path], *, groups: Sequence[str] = DEFAULT_GROUPS,
-                   out: str | Path | None = None, write: bool = True,
-                   progress: Callable[[str], None] | None = None) -> CalibrationResult:
-    """Fit the as-built parameters ``groups`` to the runs and write the calibrated profile to
-    ``out`` (default ``<first run>/calibrated_profile.toml``; ``write=False``: nothing is
-    written). Every run is checked before anything is fitted or written."""
-    groups = check_groups(groups)
+def _load_runs(run_dirs: Sequence[str | Path], groups: tuple[str, ...]) -> list[MeasuredRun]:
+    """The runs, refused unless they are of one rig and can carry the requested groups."""
     if not run_dirs:
         raise ScenarioError("<calibrate>", "runs", "no run directory given")
     runs = [load_measured_run(d) for d in run_dirs]
@@ -355,10 +365,12 @@ def calibrate_runs(run_dirs: Sequence[str | Path], *, groups: Sequence[str] = DE
         raise ScenarioError(str(RunLayout(runs[0].run_dir).scenario), "rf.dut_pattern_file",
                             "dut_pattern_scale scales the built-in DUT pattern's beamwidths; "
                             "a pattern file has none")
-    problem = _Problem(runs)
-    comps = _components(groups)
-    warnings: list[str] = []
-    before = problem.measured - problem.readings(problem.tones(problem.base))[0]
+    return runs
+
+
+def _fit_identifiable(problem: _Problem, comps, progress: Callable[[str], None] | None,
+                      warnings: list[str]):
+    """Fit, drop the worst unidentifiable component, fit again, until all are identifiable."""
     while True:
         if len(problem.measured) <= len(comps):
             raise ScenarioError("<calibrate>", "runs", f"{len(problem.measured)} measured points "
@@ -367,7 +379,7 @@ def calibrate_runs(run_dirs: Sequence[str | Path], *, groups: Sequence[str] = DE
         bad = _unidentifiable(J)
         if not bad:
             warnings += notes
-            break
+            return comps, x, r, J, fits
         drop = comps[bad[0]]
         warnings.append(f"{drop[1]} is not identifiable from these runs (near-singular J^T J): "
                         "kept nominal, not written to the profile")
@@ -375,19 +387,34 @@ def calibrate_runs(run_dirs: Sequence[str | Path], *, groups: Sequence[str] = DE
         if not comps:
             raise ScenarioError("<calibrate>", "params",
                                 "no requested parameter is identifiable from these runs")
+
+
+def _correlation_warnings(comps, corr: np.ndarray) -> list[str]:
+    return [f"{comps[i][1]} and {comps[j][1]} are correlated {corr[i, j]:+.3f}: identified "
+            "only jointly" for i in range(len(comps)) for j in range(i + 1, len(comps))
+            if abs(corr[i, j]) > WARN_CORRELATION]
+
+
+def calibrate_runs(run_dirs: Sequence[str | Path], *, groups: Sequence[str] = DEFAULT_GROUPS,
+                   out: str | Path | None = None, write: bool = True,
+                   progress: Callable[[str], None] | None = None) -> CalibrationResult:
+    """Fit the as-built parameters ``groups`` to the runs and write the calibrated profile to
+    ``out`` (default ``<first run>/calibrated_profile.toml``; ``write=False``: nothing is
+    written). Every run is checked before anything is fitted or written."""
+    groups = check_groups(groups)
+    runs = _load_runs(run_dirs, groups)
+    problem = _Problem(runs)
+    warnings: list[str] = []
+    before = problem.measured - problem.readings(problem.tones(problem.base))[0]
+    comps, x, r, J, fits = _fit_identifiable(problem, _components(groups), progress, warnings)
     dof = len(r) - len(comps)
     s2 = float(r @ r) / dof
     cov = s2 * np.linalg.inv(J.T @ J) + _branch_spread(fits, x, s2)
     sd = np.sqrt(np.diag(cov))
     corr = cov / np.outer(sd, sd)
-    for i in range(len(comps)):
-        for j in range(i + 1, len(comps)):
-            if abs(corr[i, j]) > WARN_CORRELATION:
-                warnings.append(f"{comps[i][1]} and {comps[j][1]} are correlated "
-                                f"{corr[i, j]:+.3f}: identified only jointly")
+    warnings += _correlation_warnings(comps, corr)
     full = problem.base.copy()
     full[[c[0] for c in comps]] = x
-    as_built = AsBuilt.from_vector(full)
     after = problem.measured - problem.readings(problem.tones(full))[0]
     fitted = {c[1]: (x[k], sd[k]) for k, c in enumerate(comps)}
     estimates = []
@@ -397,18 +424,14 @@ def calibrate_runs(run_dirs: Sequence[str | Path], *, groups: Sequence[str] = DE
     result = CalibrationResult(
         tuple(str(r.run_dir) for r in runs), groups, tuple(estimates),
         tuple(c[1] for c in comps), tuple(tuple(float(v) for v in row) for row in corr),
-        as_built, len(problem.measured), s2, _rms(before), _rms(after),
+        AsBuilt.from_vector(full), len(problem.measured), s2, rms(before), rms(after),
         float(np.mean(np.abs(before))), float(np.mean(np.abs(after))), tuple(warnings),
-        fingerprint)
+        rig_fingerprint(runs[0].scenario))
     if not write:
         return result
     path = Path(out) if out is not None else runs[0].run_dir / PROFILE_NAME
     write_profile(result, path)
     return CalibrationResult(**{**result.__dict__, "profile_path": str(path)})
-
-
-def _rms(x: np.ndarray) -> float:
-    return float(np.sqrt(np.mean(np.square(x))))
 
 
 def write_profile(result: CalibrationResult, path: str | Path) -> Path:

@@ -159,7 +159,8 @@ def dwell_table_markdown(rows: Sequence[DwellRow]) -> str:
         n = f"{r.runs}" + (f" ({r.failed} faulted)" if r.failed else "")
         lab = None if r.lab_s_mean is None else r.lab_s_mean / 60.0
         lines.append(f"| {r.setting} | {n} | {fixed(lab, 1)} | {fixed(r.dwell_used_s_mean, 2)} / "
-                     f"{fixed(r.dwell_used_s_max, 2)} | {fixed(r.mae_db_mean, 3)} +- {fixed(r.mae_db_std, 3)} | "
+                     f"{fixed(r.dwell_used_s_max, 2)} | "
+                     f"{fixed(r.mae_db_mean, 3)} +- {fixed(r.mae_db_std, 3)} | "
                      f"{fixed(r.repeat_mae_db_mean, 3)} +- {fixed(r.repeat_mae_db_std, 3)} |")
     return "\n".join(lines)
 

@@ -48,6 +48,7 @@ from typing import Any
 
 import numpy as np
 
+from raptar_twin.errors import InvalidSetting
 from raptar_twin.run_layout import RunLayout
 from raptar_twin.scenario.impairments import CHAIN_LEVEL_ERROR_DB
 from raptar_twin.scenario.spec import Scenario
@@ -120,7 +121,7 @@ def protocol_plans(scenario_name: str, profile: str, out_dir: Path, n_intra: int
     ``draw`` k > 0 is another lab: its noise seeds and days follow those of the draws before it
     (draw 0 and no draw use ``seed`` and ``day`` themselves), under ``draw<k>/``."""
     if n_intra < 1 or n_days < 1:
-        raise ValueError("n_intra and n_days must be >= 1")
+        raise InvalidSetting("n_intra and n_days must be >= 1")
     base = out_dir / "runs" / profile / scenario_name
     d = 0
     if draw is not None:

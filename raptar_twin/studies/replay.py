@@ -31,9 +31,9 @@ from pathlib import Path
 
 import numpy as np
 
+from raptar_twin.errors import InvalidSetting
 from raptar_twin.files import write_json_atomic, write_text_atomic
 from raptar_twin.run_layout import RunLayout
-from raptar_twin.studies.figure_files import save_figure
 from raptar_twin.scenario.as_built import (
     AsBuilt,
     ProfileFile,
@@ -41,6 +41,7 @@ from raptar_twin.scenario.as_built import (
     load_profile_file,
     scenario_as_built,
 )
+from raptar_twin.studies.figure_files import save_figure
 from raptar_twin.studies.twin_predictor import (
     TwinPredictor,
     load_measured_run,
@@ -116,7 +117,7 @@ def replay_run(run_dir: str | Path, *, profile: str | Path | ProfileFile | None 
     """Replay a run (see the module docstring). Refused, before anything is written, for an
     incomplete run, one without measured joints, or a profile fitted on another rig."""
     if not flag_sigma > 0:
-        raise ValueError(f"flag_sigma must be > 0, got {flag_sigma!r}")
+        raise InvalidSetting(f"flag_sigma must be > 0, got {flag_sigma!r}")
     run = load_measured_run(run_dir)
     if profile is not None:
         if not isinstance(profile, ProfileFile):

@@ -75,10 +75,11 @@ def tables_markdown(result: ReproduceResult) -> str:
     rows = []
     for n in names:
         a, p = auto[n].metrics, PAPER[n]
-        rows.append([LABELS[n], f"{with_spread(a['median_abs_db'], spread[n].get('median_abs_db'))} / "
-                     f"{fixed(p.median_abs_db)} ({signed_difference(a['median_abs_db'], p.median_abs_db)})",
-                     f"{with_spread(a['max_abs_db'], spread[n].get('max_abs_db'), 1)} / "
-                     f"{fixed(p.max_abs_db, 1)} ({signed_difference(a['max_abs_db'], p.max_abs_db, 1)})"])
+        median, largest = a["median_abs_db"], a["max_abs_db"]
+        rows.append([LABELS[n], f"{with_spread(median, spread[n].get('median_abs_db'))} / "
+                     f"{fixed(p.median_abs_db)} ({signed_difference(median, p.median_abs_db)})",
+                     f"{with_spread(largest, spread[n].get('max_abs_db'), 1)} / "
+                     f"{fixed(p.max_abs_db, 1)} ({signed_difference(largest, p.max_abs_db, 1)})"])
     parts.append("## Table VII: |error| distribution, twin / paper (difference)\n\n" + _table(
         ["config", "median |e| dB", "max |e| dB"], rows))
     rows = []
@@ -88,8 +89,11 @@ def tables_markdown(result: ReproduceResult) -> str:
         am, mm = auto[n].metrics.get("mae_db"), man[n].metrics.get("mae_db")
         red_t = manual_reduction_percent(am, mm)
         red_p = manual_reduction_percent(PAPER[n].mae_db, PAPER[n].manual_mae_db)
-        rows.append([LABELS[n], f"{fixed(mm)} / {fixed(PAPER[n].manual_mae_db)} ({signed_difference(mm, PAPER[n].manual_mae_db)})",
-                     f"{fixed(red_t, 1)} / {fixed(red_p, 1)} ({signed_difference(red_t, red_p, 1)})",
+        paper_mm = PAPER[n].manual_mae_db
+        rows.append([LABELS[n],
+                     f"{fixed(mm)} / {fixed(paper_mm)} ({signed_difference(mm, paper_mm)})",
+                     f"{fixed(red_t, 1)} / {fixed(red_p, 1)} "
+                     f"({signed_difference(red_t, red_p, 1)})",
                      fixed(man[n].metrics.get("pearson"), 3)])
     parts.append("## Manual baseline (manual_probe_station), twin / paper (difference)\n\n" + _table(
         ["config", "manual MAE dB", "automation's MAE reduction %", "manual rho"], rows))

@@ -445,12 +445,77 @@ def _invert(T):
     return invert(T)
 
 
+class _BracketFit:
+    """The readings against the cell's model: yaw and pitch of the bracket, a common level and
+    the MAX-HOLD bias coefficient (``x`` = yaw, pitch, level, bias)."""
+
+    def __init__(self, model: ScanModel, y, hold) -> None:
+        self.model, self.y, self.hold = model, y, hold
+
+    def jacobian(self, x):
+        import numpy as np
+
+        J = np.ones((self.y.size, 4))  # then the level and the hold bias
+        J[:, 3] = self.hold
+        for k in range(2):
+            up, dn = x.copy(), x.copy()
+            up[k] += GEOMETRY_STEP_DEG
+            dn[k] -= GEOMETRY_STEP_DEG
+            J[:, k] = (self.model.pattern_dbm(up[0], up[1])
+                       - self.model.pattern_dbm(dn[0], dn[1])) / (2 * GEOMETRY_STEP_DEG)
+        return J
+
+    def residual(self, x):
+        return self.y - self.model.pattern_dbm(x[0], x[1]) - x[2] - x[3] * self.hold
+
+    def solve(self, x, W):
+        """Gauss-Newton under weights ``W`` (the pattern is smooth in yaw and pitch): (x, cov),
+        or (None, None) when the scan does not determine them."""
+        import numpy as np
+
+        for _ in range(NEWTON_ITERATIONS):
+            J = self.jacobian(x)
+            normal = J.T @ W @ J
+            if np.linalg.cond(normal) > 1e12:
+                return None, None
+            dx = np.linalg.solve(normal, J.T @ W @ self.residual(x))
+            x = x + dx
+            if np.max(np.abs(dx[:2])) < 1e-6:
+                return x, np.linalg.inv(J.T @ W @ self.jacobian(x))
+        return None, None
+
+    def fit(self, x0, noise: NoiseModel, times):
+        """The fit under the readings' noise model; what the model does not describe widens
+        the uncertainty (an extra variance raised until chi^2 / dof is 1)."""
+        import numpy as np
+
+        extra = 0.0
+        for _ in range(2):
+            W = np.linalg.inv(noise.covariance(times, extra))
+            x, cov = self.solve(x0, W)
+            if x is None:
+                return None, None
+            r = self.residual(x)
+            dof = self.y.size - 4
+            if float(r @ W @ r) <= dof:
+                break
+            lo, hi = extra, 10.0
+            for _ in range(60):
+                mid = 0.5 * (lo + hi)
+                Wm = np.linalg.inv(noise.covariance(times, mid))
+                lo, hi = (mid, hi) if float(r @ Wm @ r) > dof else (lo, mid)
+            extra, x0 = hi, x
+        return x, cov
+
+
 def estimate_bracket(scenario: Scenario, samples,
                      executed_probe_poses=None) -> tuple[BracketEstimate | None, str]:
     """Fit the peak of a self-test scan (``(phi, theta, power_dbm, lab_time_s, radius_m)``
     samples) and invert the cell's model to the bracket's yaw and pitch (see
     :class:`ScanModel` for ``executed_probe_poses``)."""
     import numpy as np
+
+    from raptar_twin.geometry import offset_transform
 
     peak, _ = fit_peak(samples, NoiseModel.of(scenario))
     # A bracket far off gives no single peak (points the planner reached with the probe rolled
@@ -467,58 +532,14 @@ def estimate_bracket(scenario: Scenario, samples,
     hold = np.array([10.0 ** (-(x[2] - x[5]) / 20.0) if len(x) > 5 and x[5] is not None else 0.0
                      for x in rows])
     model = ScanModel(scenario, [(x[0], x[1], x[4]) for x in rows], executed_probe_poses)
-    noise = NoiseModel.of(scenario)
-
-    def jacobian(x):
-        J = np.ones((y.size, 4))  # then the level and the hold bias
-        J[:, 3] = hold
-        for k in range(2):
-            up, dn = x.copy(), x.copy()
-            up[k] += GEOMETRY_STEP_DEG
-            dn[k] -= GEOMETRY_STEP_DEG
-            J[:, k] = (model.pattern_dbm(up[0], up[1]) - model.pattern_dbm(dn[0], dn[1])) \
-                / (2 * GEOMETRY_STEP_DEG)
-        return J
-
-    def residual(x):
-        return y - model.pattern_dbm(x[0], x[1]) - x[2] - x[3] * hold
-
-    def solve(x, W):
-        for _ in range(NEWTON_ITERATIONS):  # Gauss-Newton: the pattern is smooth in (yaw, pitch)
-            J = jacobian(x)
-            normal = J.T @ W @ J
-            if np.linalg.cond(normal) > 1e12:
-                return None, None
-            dx = np.linalg.solve(normal, J.T @ W @ residual(x))
-            x = x + dx
-            if np.max(np.abs(dx[:2])) < 1e-6:
-                return x, np.linalg.inv(J.T @ W @ jacobian(x))
-        return None, None
-
-    # The cell's model (at the executed poses) with a common level, fitted to the readings
-    # under their noise model; what it does not describe widens the uncertainty (chi^2 / dof).
+    # The cell's model (at the executed poses) with a common level, fitted to the readings.
     x0 = np.array([0.0, 0.0, float(np.mean(y - model.pattern_dbm(0.0, 0.0))), 0.0])
-    extra = 0.0
-    for _ in range(2):
-        W = np.linalg.inv(noise.covariance(times, extra))
-        x, cov = solve(x0, W)
-        if x is None:
-            return None, "the scan does not determine the bracket's yaw and pitch"
-        r = residual(x)
-        dof = y.size - 4
-        if float(r @ W @ r) <= dof:
-            break
-        lo, hi = extra, 10.0
-        for _ in range(60):
-            mid = 0.5 * (lo + hi)
-            Wm = np.linalg.inv(noise.covariance(times, mid))
-            lo, hi = (mid, hi) if float(r @ Wm @ r) > dof else (lo, mid)
-        extra, x0 = hi, x
+    x, cov = _BracketFit(model, y, hold).fit(x0, NoiseModel.of(scenario), times)
+    if x is None:
+        return None, "the scan does not determine the bracket's yaw and pitch"
     yaw, pitch = float(x[0]), float(x[1])
     sy, sp = float(np.sqrt(cov[0, 0])), float(np.sqrt(cov[1, 1]))
     rig = scenario.rig
-    from raptar_twin.geometry import offset_transform
-
     T = offset_transform(*rig.bracket_euler_deg, rig.bracket_translation_m)
     shift = T[:3, :3].T @ ((_mounting_rotation(yaw, pitch) - np.eye(3)) @ T[:3, 3])
     return BracketEstimate(yaw, pitch, sy, sp, float(cov[0, 1] / (sy * sp)),

@@ -130,9 +130,11 @@ def budget_table_markdown(rows: Sequence[BudgetRow]) -> str:
              "d(1-rho) |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         n = f"{r.samples}" + (f" ({r.failed} faulted)" if r.failed else "")
-        lines.append(f"| {r.impairment} | {n} | {fixed(r.mae_db_mean, 3)} +- {fixed(r.mae_db_std, 3)} | "
+        lines.append(f"| {r.impairment} | {n} | "
+                     f"{fixed(r.mae_db_mean, 3)} +- {fixed(r.mae_db_std, 3)} | "
                      f"{fixed(r.rmse_db_mean, 3)} +- {fixed(r.rmse_db_std, 3)} | "
-                     f"{fixed(r.pearson_mean, 4)} +- {fixed(r.pearson_std, 4)} | {fixed(r.delta_mae_db, 3)} | "
+                     f"{fixed(r.pearson_mean, 4)} +- {fixed(r.pearson_std, 4)} | "
+                     f"{fixed(r.delta_mae_db, 3)} | "
                      f"{fixed(r.delta_rmse_db, 3)} | {fixed(r.delta_pearson, 4)} |")
     return "\n".join(lines)
 

@@ -16,6 +16,7 @@ from raptar_twin.errors import PlanningFailure
 from raptar_twin.motion.joint_planner import (
     PLANNERS,
     JointSpacePlanner,
+    PlannerSettings,
     PlanResult,
     path_length_rad,
     plan_with_fallback,
@@ -78,7 +79,7 @@ def dense_path_valid(waypoints: np.ndarray, is_valid) -> bool:
 def test_straight_line_used_when_free_without_calling_a_planner():
     # timeout 0: any planner call would fail, so success proves the straight edge was used.
     is_valid = box_world()
-    planner = JointSpacePlanner(PANDA, is_valid, timeout_s=0.0, seed=1)
+    planner = JointSpacePlanner(PANDA, is_valid, PlannerSettings(timeout_s=0.0, seed=1))
     result = planner.plan(START, GOAL)
     assert result.straight_line and not result.home_fallback
     assert result.planner == "RRTConnect"
@@ -133,7 +134,8 @@ def test_edge_states_respect_the_probe_step_adaptively():
 
 @pytest.mark.parametrize("seed", [0, 1, 2, 3, 4])
 def test_obstacle_forces_the_planner_and_every_path_passes_the_dense_check(seed):
-    planner = JointSpacePlanner(PANDA, box_world(BLOCK, margin_rad=PLANNER_MARGIN_RAD), seed=seed)
+    planner = JointSpacePlanner(PANDA, box_world(BLOCK, margin_rad=PLANNER_MARGIN_RAD),
+                                PlannerSettings(seed=seed))
     assert not planner.is_edge_valid(START, GOAL)
     result = planner.plan(START, GOAL)
     assert not result.straight_line and not result.home_fallback
@@ -150,7 +152,7 @@ def test_obstacle_forces_the_planner_and_every_path_passes_the_dense_check(seed)
 @pytest.mark.parametrize("name", sorted(PLANNERS))
 def test_every_planner_finds_a_valid_path(name):
     planner = JointSpacePlanner(PANDA, box_world(BLOCK, margin_rad=PLANNER_MARGIN_RAD),
-                                planner=name, seed=11, timeout_s=5.0)
+                                PlannerSettings(planner=name, seed=11, timeout_s=5.0))
     result = planner.plan(START, GOAL)
     assert result.planner == name and not result.straight_line
     assert dense_path_valid(result.waypoints_rad, box_world(BLOCK))
@@ -162,7 +164,8 @@ def test_the_three_headline_planners_are_offered():
 
 def test_planning_is_deterministic_for_a_seed():
     def run(seed):
-        return JointSpacePlanner(PANDA, box_world(BLOCK), seed=seed).plan(START, GOAL).waypoints_rad
+        planner = JointSpacePlanner(PANDA, box_world(BLOCK), PlannerSettings(seed=seed))
+        return planner.plan(START, GOAL).waypoints_rad
 
     first = run(5)
     run(6)  # an intervening plan must not change what seed 5 gives
@@ -182,7 +185,7 @@ def test_fallback_via_home_when_the_direct_plan_fails():
     home = with_q12(0.0, 1.0)
     start, goal = with_q12(-1.0, 0.6), with_q12(1.0, 0.6)
     planner = JointSpacePlanner(PANDA, box_world(*wall, margin_rad=PLANNER_MARGIN_RAD),
-                                timeout_s=0.0, seed=3)
+                                PlannerSettings(timeout_s=0.0, seed=3))
     with pytest.raises(PlanningFailure, match="no path within 0 s"):
         planner.plan(start, goal)
     result = plan_with_fallback(planner, start, goal, home)
@@ -193,13 +196,13 @@ def test_fallback_via_home_when_the_direct_plan_fails():
 
 
 def test_fallback_not_used_when_the_direct_plan_succeeds():
-    planner = JointSpacePlanner(PANDA, box_world(BLOCK), seed=0)
+    planner = JointSpacePlanner(PANDA, box_world(BLOCK), PlannerSettings(seed=0))
     result = plan_with_fallback(planner, START, GOAL, HOME)
     assert not result.home_fallback
 
 
 def test_unreachable_goal_names_the_goal():
-    planner = JointSpacePlanner(PANDA, box_world(BLOCK), seed=0)
+    planner = JointSpacePlanner(PANDA, box_world(BLOCK), PlannerSettings(seed=0))
     inside = with_q12(0.0, 0.0)
     with pytest.raises(PlanningFailure, match=r"^unreachable: goal configuration invalid"):
         plan_with_fallback(planner, START, inside, HOME)
@@ -211,7 +214,7 @@ def test_unreachable_when_direct_and_home_routes_both_fail():
     # The goal is walled in (a closed ring of boxes): valid, but no route reaches it.
     ring = (((0.5, 1.5), (-0.5, -0.3)), ((0.5, 1.5), (0.3, 0.5)),
             ((0.5, 0.7), (-0.5, 0.5)), ((1.3, 1.5), (-0.5, 0.5)))
-    planner = JointSpacePlanner(PANDA, box_world(*ring), timeout_s=0.05, seed=0)
+    planner = JointSpacePlanner(PANDA, box_world(*ring), PlannerSettings(timeout_s=0.05, seed=0))
     with pytest.raises(PlanningFailure, match=r"^unreachable: direct: .*; via home: "):
         plan_with_fallback(planner, START, with_q12(1.0, 0.0), HOME)
 
@@ -226,7 +229,7 @@ def test_configuration_outside_joint_limits_names_joint():
 
 def test_unknown_planner_name_lists_the_choices():
     with pytest.raises(ValueError) as info:
-        JointSpacePlanner(PANDA, box_world(), planner="RRTConect")
+        JointSpacePlanner(PANDA, box_world(), PlannerSettings(planner="RRTConect"))
     message = str(info.value)
     assert "'RRTConect'" in message
     for name in ("RRTConnect", "BITstar", "PRMstar"):
@@ -234,7 +237,8 @@ def test_unknown_planner_name_lists_the_choices():
 
 
 def test_planner_names_match_case_insensitively():
-    assert JointSpacePlanner(PANDA, box_world(), planner="bitstar").planner_name == "BITstar"
+    planner = JointSpacePlanner(PANDA, box_world(), PlannerSettings(planner="bitstar"))
+    assert planner.planner_name == "BITstar"
 
 
 def test_plan_result_is_immutable():
@@ -254,7 +258,7 @@ def test_a_failing_validity_callable_raises_instead_of_crashing_ompl():
             raise RuntimeError("checker broke")
         return not (abs(q[0]) < 0.3 and abs(q[1]) < 0.3)
 
-    planner = JointSpacePlanner(PANDA, is_valid, seed=0)
+    planner = JointSpacePlanner(PANDA, is_valid, PlannerSettings(seed=0))
     with pytest.raises(RuntimeError, match="checker broke") as info:
         planner.plan(START, GOAL)
     notes = "".join(getattr(info.value, "__notes__", []))
@@ -265,11 +269,12 @@ def test_cli_style_use_prints_nothing_and_no_nanobind_leak_report():
     """OMPL's console chatter is silenced and no OMPL object survives to interpreter exit."""
     script = textwrap.dedent(f"""
         import numpy as np
-        from raptar_twin.motion.joint_planner import JointSpacePlanner, plan_with_fallback
+        from raptar_twin.motion.joint_planner import (JointSpacePlanner, PlannerSettings,
+                                                     plan_with_fallback)
         from raptar_twin.arm import PANDA
         def is_valid(q):
             return not (-0.3 < q[0] < 0.3 and -0.8 < q[1] < 1.2)
-        planner = JointSpacePlanner(PANDA, is_valid, seed=0)
+        planner = JointSpacePlanner(PANDA, is_valid, PlannerSettings(seed=0))
         home = np.array({HOME.tolist()!r})
         start, goal = home.copy(), home.copy()
         start[:2], goal[:2] = (-1.0, 0.0), (1.0, 0.0)
