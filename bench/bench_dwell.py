@@ -24,6 +24,7 @@ from raptar_twin.rf.noise import dbm_to_mw, noise_floor_dbm, tone_plus_noise_isf
 from raptar_twin.scenario.spec import load_scenario
 from raptar_twin.studies.dwell import (
     ADAPTIVE,
+    DwellStudyOptions,
     dwell_table_markdown,
     run_dwell_study,
     setting_label,
@@ -74,8 +75,8 @@ def main() -> None:
     from pathlib import Path
 
     with tempfile.TemporaryDirectory(prefix="bench-dwell-") as tmp:
-        result = run_dwell_study(scenario, seeds=args.seeds, workers=args.workers, out_dir=tmp,
-                                 adaptive_min_s=ADAPTIVE_MIN_S)
+        result = run_dwell_study(scenario, DwellStudyOptions(
+            seeds=args.seeds, workers=args.workers, adaptive_min_s=ADAPTIVE_MIN_S), out_dir=tmp)
         write_dwell_outputs(result, RESULTS / "dwell_study")
         first_20 = Path(tmp) / "runs" / f"{setting_label(20.0).replace(' ', '-')}-seed0"
         physics = bias_table(scenario, first_20, (1.0, 2.0, 5.0, 10.0, 20.0))

@@ -23,7 +23,7 @@ from dataclasses import asdict
 from _common import SCENARIOS, write_result
 
 from raptar_twin.scenario.spec import load_scenario
-from raptar_twin.studies.sweep import run_sweep
+from raptar_twin.studies.sweep import SweepOptions, run_sweep
 
 TARGET_SPEEDUP = 1.7
 
@@ -40,7 +40,8 @@ def main() -> None:
     for _ in range(args.repeat):
         for workers in (1, 2):
             t0 = time.perf_counter()
-            result = run_sweep(scenario, samples=args.samples, seed=0, workers=workers)
+            result = run_sweep(scenario, SweepOptions(samples=args.samples, seed=0,
+                                                      workers=workers))
             walls[workers].append(time.perf_counter() - t0)
             table = [asdict(r) for r in result.rows]
             if rows.setdefault(workers, table) != table:

@@ -42,6 +42,7 @@ from raptar_twin.scenario.as_built import (
     scenario_as_built,
 )
 from raptar_twin.studies.figure_files import save_figure
+from raptar_twin.studies.residual_statistics import rms
 from raptar_twin.studies.twin_predictor import (
     TwinPredictor,
     load_measured_run,
@@ -99,7 +100,7 @@ class ReplayResult:
                 "points": len(self.points), "flag_sigma": self.flag_sigma,
                 "flagged": list(self.flagged),
                 "mean_residual_db": float(res.mean()), "mae_db": float(np.abs(res).mean()),
-                "rms_db": float(np.sqrt(np.mean(res ** 2))),
+                "rms_db": rms(res),
                 "mae_planned_db": float(np.abs(planned).mean()),
                 "sigma_db_median": float(np.median([p.sigma_db for p in self.points])),
                 "position_deviation_mm_max": float(dev.max()),
