@@ -31,7 +31,9 @@ from pathlib import Path
 
 import numpy as np
 
-from raptar_twin.files import write_bytes_atomic, write_json_atomic, write_text_atomic
+from raptar_twin.errors import InvalidSetting
+from raptar_twin.files import write_json_atomic, write_text_atomic
+from raptar_twin.run_layout import RunLayout
 from raptar_twin.scenario.as_built import (
     AsBuilt,
     ProfileFile,
@@ -39,6 +41,8 @@ from raptar_twin.scenario.as_built import (
     load_profile_file,
     scenario_as_built,
 )
+from raptar_twin.studies.figure_files import save_figure
+from raptar_twin.studies.residual_statistics import rms
 from raptar_twin.studies.twin_predictor import (
     TwinPredictor,
     load_measured_run,
@@ -46,7 +50,6 @@ from raptar_twin.studies.twin_predictor import (
 )
 
 FLAG_SIGMA = 3.0
-REPLAY_CSV, REPLAY_JSON, REPLAY_PLOT = "replay.csv", "replay.json", "plots/replay_residuals.png"
 _SECTION_START, _SECTION_END = "<!-- replay -->", "<!-- /replay -->"
 CSV_FIELDS = ("index", "phi_deg", "theta_deg", "radius_m", "measured_dbm", "predicted_dbm",
               "residual_db", "predicted_planned_dbm", "residual_planned_db", "sigma_db",
@@ -97,7 +100,7 @@ class ReplayResult:
                 "points": len(self.points), "flag_sigma": self.flag_sigma,
                 "flagged": list(self.flagged),
                 "mean_residual_db": float(res.mean()), "mae_db": float(np.abs(res).mean()),
-                "rms_db": float(np.sqrt(np.mean(res ** 2))),
+                "rms_db": rms(res),
                 "mae_planned_db": float(np.abs(planned).mean()),
                 "sigma_db_median": float(np.median([p.sigma_db for p in self.points])),
                 "position_deviation_mm_max": float(dev.max()),
@@ -115,7 +118,7 @@ def replay_run(run_dir: str | Path, *, profile: str | Path | ProfileFile | None 
     """Replay a run (see the module docstring). Refused, before anything is written, for an
     incomplete run, one without measured joints, or a profile fitted on another rig."""
     if not flag_sigma > 0:
-        raise ValueError(f"flag_sigma must be > 0, got {flag_sigma!r}")
+        raise InvalidSetting(f"flag_sigma must be > 0, got {flag_sigma!r}")
     run = load_measured_run(run_dir)
     if profile is not None:
         if not isinstance(profile, ProfileFile):
@@ -152,30 +155,26 @@ def replay_run(run_dir: str | Path, *, profile: str | Path | ProfileFile | None 
 
 
 def write_replay(result: ReplayResult) -> None:
-    d = result.run_dir
+    layout = RunLayout(result.run_dir)
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(CSV_FIELDS)
     for p in result.points:
         w.writerow([_csv(v) for v in p.row()])
-    write_text_atomic(d / REPLAY_CSV, buf.getvalue())
-    write_json_atomic(d / REPLAY_JSON, result.to_json_dict())
-    (d / REPLAY_PLOT).parent.mkdir(parents=True, exist_ok=True)
-    fig = residual_figure(result)
-    png = io.BytesIO()
-    fig.savefig(png, format="png", dpi=120)
-    write_bytes_atomic(d / REPLAY_PLOT, png.getvalue())
-    report = d / "report.md"
+    write_text_atomic(layout.replay_csv, buf.getvalue())
+    write_json_atomic(layout.replay_json, result.to_json_dict())
+    save_figure(residual_figure(result), layout.replay_plot, dpi=120)
+    report = layout.report
     if report.exists():
         write_text_atomic(report, with_section(report.read_text(encoding="utf-8"),
                                                replay_markdown(result)))
-    if (d / "run.nc").exists():
+    if layout.dataset.exists():
         from raptar_twin.analysis.dataset import add_point_variables
 
         def by(attr):
             return {p.index: float(getattr(p, attr)) for p in result.points}
 
-        add_point_variables(d / "run.nc", {
+        add_point_variables(layout.dataset, {
             "replay_predicted_dbm": (by("predicted_dbm"), "dBm",
                                      "twin's expected reading at the executed joints"),
             "replay_residual_db": (by("residual_db"), "dB", "measured - replay_predicted_dbm"),
@@ -216,7 +215,7 @@ def replay_markdown(result: ReplayResult) -> str:
         f"pose: at most {s['position_deviation_mm_max']:.3f} mm, "
         f"{s['angle_deviation_deg_max']:.3f} deg.", "",
         f"Points beyond {result.flag_sigma:g} sigma: {flagged}.", "",
-        f"![replay residuals]({REPLAY_PLOT})", ""])
+        f"![replay residuals]({RunLayout.REPLAY_PLOT})", ""])
 
 
 def residual_figure(result: ReplayResult):

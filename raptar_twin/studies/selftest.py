@@ -41,6 +41,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from raptar_twin.errors import ScenarioError
+from raptar_twin.run_layout import RunLayout
 from raptar_twin.scenario.spec import Scenario
 
 # Two directions closer than this (deg) count as the same grid node.
@@ -151,16 +152,17 @@ def check_peak(scenario: Scenario, peak_phi_deg: float | None,
 def check_run(run_dir: str | Path) -> SelfTestResult:
     """Check a finished self-test run directory (its scenario.toml, metrics.json and journal):
     the peak criterion and the bracket estimate."""
-    from raptar_twin.campaign.journal import JOURNAL_NAME, SCENARIO_NAME, read_journal
+    from raptar_twin.campaign.journal import read_journal
     from raptar_twin.campaign.rundir import load_metrics
     from raptar_twin.records import latest_by_index
     from raptar_twin.scenario.loader import load_scenario
 
     run_dir = Path(run_dir)
-    scenario = load_scenario(run_dir / SCENARIO_NAME)
+    layout = RunLayout(run_dir)
+    scenario = load_scenario(layout.scenario)
     metrics = load_metrics(run_dir)
     result = check_peak(scenario, metrics.get("peak_phi_deg"), metrics.get("peak_theta_deg"))
-    records = [r for r in latest_by_index(read_journal(run_dir / JOURNAL_NAME).records).values()
+    records = [r for r in latest_by_index(read_journal(layout.journal).records).values()
                if r.valid and r.power_dbm is not None]
     samples = [(r.phi_deg, r.theta_deg, float(r.power_dbm), r.lab_time_s, r.radius_m,
                 r.noise_floor_dbm) for r in records]
@@ -438,12 +440,77 @@ def _invert(T):
     return invert(T)
 
 
+class _BracketFit:
+    """The readings against the cell's model: yaw and pitch of the bracket, a common level and
+    the MAX-HOLD bias coefficient (``x`` = yaw, pitch, level, bias)."""
+
+    def __init__(self, model: ScanModel, y, hold) -> None:
+        self.model, self.y, self.hold = model, y, hold
+
+    def jacobian(self, x):
+        import numpy as np
+
+        J = np.ones((self.y.size, 4))  # then the level and the hold bias
+        J[:, 3] = self.hold
+        for k in range(2):
+            up, dn = x.copy(), x.copy()
+            up[k] += GEOMETRY_STEP_DEG
+            dn[k] -= GEOMETRY_STEP_DEG
+            J[:, k] = (self.model.pattern_dbm(up[0], up[1])
+                       - self.model.pattern_dbm(dn[0], dn[1])) / (2 * GEOMETRY_STEP_DEG)
+        return J
+
+    def residual(self, x):
+        return self.y - self.model.pattern_dbm(x[0], x[1]) - x[2] - x[3] * self.hold
+
+    def solve(self, x, W):
+        """Gauss-Newton under weights ``W`` (the pattern is smooth in yaw and pitch): (x, cov),
+        or (None, None) when the scan does not determine them."""
+        import numpy as np
+
+        for _ in range(NEWTON_ITERATIONS):
+            J = self.jacobian(x)
+            normal = J.T @ W @ J
+            if np.linalg.cond(normal) > 1e12:
+                return None, None
+            dx = np.linalg.solve(normal, J.T @ W @ self.residual(x))
+            x = x + dx
+            if np.max(np.abs(dx[:2])) < 1e-6:
+                return x, np.linalg.inv(J.T @ W @ self.jacobian(x))
+        return None, None
+
+    def fit(self, x0, noise: NoiseModel, times):
+        """The fit under the readings' noise model; what the model does not describe widens
+        the uncertainty (an extra variance raised until chi^2 / dof is 1)."""
+        import numpy as np
+
+        extra = 0.0
+        for _ in range(2):
+            W = np.linalg.inv(noise.covariance(times, extra))
+            x, cov = self.solve(x0, W)
+            if x is None:
+                return None, None
+            r = self.residual(x)
+            dof = self.y.size - 4
+            if float(r @ W @ r) <= dof:
+                break
+            lo, hi = extra, 10.0
+            for _ in range(60):
+                mid = 0.5 * (lo + hi)
+                Wm = np.linalg.inv(noise.covariance(times, mid))
+                lo, hi = (mid, hi) if float(r @ Wm @ r) > dof else (lo, mid)
+            extra, x0 = hi, x
+        return x, cov
+
+
 def estimate_bracket(scenario: Scenario, samples,
                      executed_probe_poses=None) -> tuple[BracketEstimate | None, str]:
     """Fit the peak of a self-test scan (``(phi, theta, power_dbm, lab_time_s, radius_m)``
     samples) and invert the cell's model to the bracket's yaw and pitch (see
     :class:`ScanModel` for ``executed_probe_poses``)."""
     import numpy as np
+
+    from raptar_twin.geometry import offset_transform
 
     peak, _ = fit_peak(samples, NoiseModel.of(scenario))
     # A bracket far off gives no single peak (points the planner reached with the probe rolled
@@ -460,58 +527,14 @@ def estimate_bracket(scenario: Scenario, samples,
     hold = np.array([10.0 ** (-(x[2] - x[5]) / 20.0) if len(x) > 5 and x[5] is not None else 0.0
                      for x in rows])
     model = ScanModel(scenario, [(x[0], x[1], x[4]) for x in rows], executed_probe_poses)
-    noise = NoiseModel.of(scenario)
-
-    def jacobian(x):
-        J = np.ones((y.size, 4))  # then the level and the hold bias
-        J[:, 3] = hold
-        for k in range(2):
-            up, dn = x.copy(), x.copy()
-            up[k] += GEOMETRY_STEP_DEG
-            dn[k] -= GEOMETRY_STEP_DEG
-            J[:, k] = (model.pattern_dbm(up[0], up[1]) - model.pattern_dbm(dn[0], dn[1])) \
-                / (2 * GEOMETRY_STEP_DEG)
-        return J
-
-    def residual(x):
-        return y - model.pattern_dbm(x[0], x[1]) - x[2] - x[3] * hold
-
-    def solve(x, W):
-        for _ in range(NEWTON_ITERATIONS):  # Gauss-Newton: the pattern is smooth in (yaw, pitch)
-            J = jacobian(x)
-            normal = J.T @ W @ J
-            if np.linalg.cond(normal) > 1e12:
-                return None, None
-            dx = np.linalg.solve(normal, J.T @ W @ residual(x))
-            x = x + dx
-            if np.max(np.abs(dx[:2])) < 1e-6:
-                return x, np.linalg.inv(J.T @ W @ jacobian(x))
-        return None, None
-
-    # The cell's model (at the executed poses) with a common level, fitted to the readings
-    # under their noise model; what it does not describe widens the uncertainty (chi^2 / dof).
+    # The cell's model (at the executed poses) with a common level, fitted to the readings.
     x0 = np.array([0.0, 0.0, float(np.mean(y - model.pattern_dbm(0.0, 0.0))), 0.0])
-    extra = 0.0
-    for _ in range(2):
-        W = np.linalg.inv(noise.covariance(times, extra))
-        x, cov = solve(x0, W)
-        if x is None:
-            return None, "the scan does not determine the bracket's yaw and pitch"
-        r = residual(x)
-        dof = y.size - 4
-        if float(r @ W @ r) <= dof:
-            break
-        lo, hi = extra, 10.0
-        for _ in range(60):
-            mid = 0.5 * (lo + hi)
-            Wm = np.linalg.inv(noise.covariance(times, mid))
-            lo, hi = (mid, hi) if float(r @ Wm @ r) > dof else (lo, mid)
-        extra, x0 = hi, x
+    x, cov = _BracketFit(model, y, hold).fit(x0, NoiseModel.of(scenario), times)
+    if x is None:
+        return None, "the scan does not determine the bracket's yaw and pitch"
     yaw, pitch = float(x[0]), float(x[1])
     sy, sp = float(np.sqrt(cov[0, 0])), float(np.sqrt(cov[1, 1]))
     rig = scenario.rig
-    from raptar_twin.geometry import offset_transform
-
     T = offset_transform(*rig.bracket_euler_deg, rig.bracket_translation_m)
     shift = T[:3, :3].T @ ((_mounting_rotation(yaw, pitch) - np.eye(3)) @ T[:3, 3])
     return BracketEstimate(yaw, pitch, sy, sp, float(cov[0, 1] / (sy * sp)),
