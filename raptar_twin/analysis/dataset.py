@@ -19,6 +19,7 @@ import itertools
 import json
 import threading
 from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -67,86 +68,137 @@ def build_dataset(records: Iterable[PointRecord], planned_probe_m: Mapping[Any, 
     or, for the co-polar reading, by the index; ``attrs`` run metadata (nested values become
     JSON).
     """
-    latest = latest_by_key(records)
-    radii = _axis(p[3] for p in expected)
-    thetas = _axis(p[2] for p in expected)
-    phis = _axis(p[1] % 360.0 for p in expected)
-    pols = tuple(polarizations)
-    shape = (len(radii), len(thetas), len(phis), len(pols))
+    axes = _Axes(radii=_axis(p[3] for p in expected), thetas=_axis(p[2] for p in expected),
+                 phis=_axis(p[1] % 360.0 for p in expected), polarizations=tuple(polarizations))
+    cells = _fill_cells(axes, latest_by_key(records), planned_probe_m, reference_dbm, expected)
+    data_vars = _data_vars(cells)
+    if len(axes.polarizations) > 1:
+        data_vars.update(_polarization_sums(data_vars["power_dbm"][1], axes.polarizations))
+    return xr.Dataset(data_vars, _coords(axes), attrs=_flat_attrs(attrs))
 
-    def full(fill: float = np.nan, extra: tuple[int, ...] = ()) -> np.ndarray:
-        return np.full(shape + extra, fill)
 
-    power, ref, floor, lab_t = full(), full(), full(), full()
-    status = np.full(shape, NOT_SAMPLED, dtype=np.int8)
-    index = np.full(shape, -1, dtype=np.int32)
-    q = full(extra=(Q_LEN,))
-    probe_true, probe_planned = full(extra=(POS_LEN,)), full(extra=(POS_LEN,))
-    for (i, phi, theta, radius), (k, pol) in itertools.product(expected, enumerate(pols)):
-        cell = (int(np.searchsorted(radii, radius)), int(np.searchsorted(thetas, theta)),
-                int(np.searchsorted(phis, phi % 360.0)), k)
-        index[cell] = i
+@dataclass(frozen=True)
+class _Axes:
+    """The dataset's sorted coordinate values (phi wrapped into [0, 360))."""
+
+    radii: np.ndarray
+    thetas: np.ndarray
+    phis: np.ndarray
+    polarizations: tuple[str, ...]
+
+    @property
+    def shape(self) -> tuple[int, int, int, int]:
+        return (len(self.radii), len(self.thetas), len(self.phis), len(self.polarizations))
+
+    def cell(self, phi_deg: float, theta_deg: float, radius_m: float,
+             polarization_index: int) -> tuple[int, int, int, int]:
+        return (int(np.searchsorted(self.radii, radius_m)),
+                int(np.searchsorted(self.thetas, theta_deg)),
+                int(np.searchsorted(self.phis, phi_deg % 360.0)), polarization_index)
+
+
+@dataclass(frozen=True)
+class _Cells:
+    """Every per-cell array of the dataset, NaN (or the not-sampled code) where nothing is."""
+
+    power: np.ndarray
+    ref: np.ndarray
+    floor: np.ndarray
+    lab_t: np.ndarray
+    status: np.ndarray
+    index: np.ndarray
+    q: np.ndarray
+    probe_true: np.ndarray
+    probe_planned: np.ndarray
+
+
+def _fill_cells(axes: _Axes, latest: Mapping[tuple[int, str], PointRecord],
+                planned_probe_m: Mapping[Any, Sequence[float]],
+                reference_dbm: Mapping[Any, float] | None,
+                expected: Sequence[tuple[int, float, float, float]]) -> _Cells:
+    shape = axes.shape
+
+    def full(extra: tuple[int, ...] = ()) -> np.ndarray:
+        return np.full(shape + extra, np.nan)
+
+    c = _Cells(power=full(), ref=full(), floor=full(), lab_t=full(),
+               status=np.full(shape, NOT_SAMPLED, dtype=np.int8),
+               index=np.full(shape, -1, dtype=np.int32), q=full((Q_LEN,)),
+               probe_true=full((POS_LEN,)), probe_planned=full((POS_LEN,)))
+    for (i, phi, theta, radius), (k, pol) in itertools.product(expected,
+                                                                enumerate(axes.polarizations)):
+        cell = axes.cell(phi, theta, radius, k)
+        c.index[cell] = i
         planned = _lookup(planned_probe_m, i, pol)
         if planned is not None:
-            probe_planned[cell] = planned
+            c.probe_planned[cell] = planned
         value = None if reference_dbm is None else _lookup(reference_dbm, i, pol)
         if value is not None:
-            ref[cell] = value
+            c.ref[cell] = value
         r = latest.get((i, pol))
-        if r is None:
-            continue
-        status[cell] = STATUSES.index(r.status)
-        lab_t[cell] = r.lab_time_s
-        if r.power_dbm is not None:
-            power[cell] = r.power_dbm
-        if r.noise_floor_dbm is not None:
-            floor[cell] = r.noise_floor_dbm
-        if r.q_rad is not None:
-            q[cell] = r.q_rad
-        if r.probe_position_true_m is not None:
-            probe_true[cell] = r.probe_position_true_m
-    valid = status == STATUSES.index("measured")
-    error = np.where(valid, power - ref, np.nan)
+        if r is not None:
+            _fill_record(c, cell, r)
+    return c
+
+
+def _fill_record(c: _Cells, cell: tuple[int, int, int, int], r: PointRecord) -> None:
+    c.status[cell] = STATUSES.index(r.status)
+    c.lab_t[cell] = r.lab_time_s
+    for target, value in ((c.power, r.power_dbm), (c.floor, r.noise_floor_dbm), (c.q, r.q_rad),
+                          (c.probe_true, r.probe_position_true_m)):
+        if value is not None:
+            target[cell] = value
+
+
+def _data_vars(c: _Cells) -> dict[str, tuple]:
+    valid = c.status == STATUSES.index("measured")
+    error = np.where(valid, c.power - c.ref, np.nan)
     dims, joint, xyz = DIMS, (*DIMS, "joint"), (*DIMS, "xyz")
-    data_vars = {
-        "power_dbm": (dims, np.where(valid, power, np.nan),
+    return {
+        "power_dbm": (dims, np.where(valid, c.power, np.nan),
                       _units("dBm", "received power (MAX HOLD peak), valid points only")),
-        "power_raw_dbm": (dims, power, _units("dBm", "acquired power, also where invalid")),
-        "reference_dbm": (dims, ref, _units("dBm", "reference received power")),
+        "power_raw_dbm": (dims, c.power, _units("dBm", "acquired power, also where invalid")),
+        "reference_dbm": (dims, c.ref, _units("dBm", "reference received power")),
         "error_db": (dims, error, _units("dB", "power_dbm - reference_dbm")),
-        "status": (dims, status, {
+        "status": (dims, c.status, {
             "long_name": "what happened at the point (its last journal record)",
             "flag_values": np.array([NOT_SAMPLED, *range(len(STATUSES))], dtype=np.int8),
             "flag_meanings": " ".join(("not_sampled", *STATUSES))}),
         "valid": (dims, valid.astype(np.int8), {"long_name": "1 where status is measured"}),
-        "scan_index": (dims, index, {"long_name": "journal index (scan order); -1 not sampled"}),
-        "noise_floor_dbm": (dims, floor, _units("dBm", "analyzer noise-floor estimate")),
-        "lab_time_s": (dims, lab_t, _units("s", "lab timeline at acquisition")),
-        "q_rad": (joint, q, _units("rad", "executed joint configuration")),
-        "probe_position_true_m": (xyz, probe_true,
+        "scan_index": (dims, c.index, {"long_name": "journal index (scan order); -1 not sampled"}),
+        "noise_floor_dbm": (dims, c.floor, _units("dBm", "analyzer noise-floor estimate")),
+        "lab_time_s": (dims, c.lab_t, _units("s", "lab timeline at acquisition")),
+        "q_rad": (joint, c.q, _units("rad", "executed joint configuration")),
+        "probe_position_true_m": (xyz, c.probe_true,
                                   _units("m", "true probe aperture position (base frame)")),
-        "probe_position_planned_m": (xyz, probe_planned,
+        "probe_position_planned_m": (xyz, c.probe_planned,
                                      _units("m", "nominal probe aperture target (base frame)")),
     }
-    coords = {"radius_m": ("radius_m", radii, _units("m", "sampling-sphere radius")),
-              "theta_deg": ("theta_deg", thetas, _units("deg", "polar angle from boresight")),
-              "phi_deg": ("phi_deg", phis, _units("deg", "azimuth")),
-              "polarization": ("polarization", np.array(pols),
-                               {"long_name": "probe E-field along e_theta (co-polar) or e_phi "
-                                "(cross-polar: the probe rolled 90 deg about boresight)"}),
-              "joint": ("joint", np.arange(1, Q_LEN + 1)),
-              "xyz": ("xyz", np.array(["x", "y", "z"]))}
-    if len(pols) > 1:
-        co_mw = 10.0 ** (data_vars["power_dbm"][1][..., 0] / 10.0)
-        cross = data_vars["power_dbm"][1][..., pols.index("phi")]
-        plane = DIMS[:3]
-        data_vars["total_power_dbm"] = (plane, 10.0 * np.log10(co_mw + 10.0 ** (cross / 10.0)),
-                                        _units("dBm", "co- plus cross-polar power (summed in "
-                                               "mW), where both are valid"))
-        data_vars["cross_polar_ratio_db"] = (plane, cross - data_vars["power_dbm"][1][..., 0],
-                                             _units("dB", "cross-polar (phi) minus co-polar "
-                                                    "(theta) power"))
-    return xr.Dataset(data_vars, coords, attrs=_flat_attrs(attrs))
+
+
+def _coords(axes: _Axes) -> dict[str, tuple]:
+    return {"radius_m": ("radius_m", axes.radii, _units("m", "sampling-sphere radius")),
+            "theta_deg": ("theta_deg", axes.thetas, _units("deg", "polar angle from boresight")),
+            "phi_deg": ("phi_deg", axes.phis, _units("deg", "azimuth")),
+            "polarization": ("polarization", np.array(axes.polarizations),
+                             {"long_name": "probe E-field along e_theta (co-polar) or e_phi "
+                              "(cross-polar: the probe rolled 90 deg about boresight)"}),
+            "joint": ("joint", np.arange(1, Q_LEN + 1)),
+            "xyz": ("xyz", np.array(["x", "y", "z"]))}
+
+
+def _polarization_sums(power_dbm: np.ndarray, polarizations: Sequence[str]) -> dict[str, tuple]:
+    """Total (co- plus cross-polar, summed in mW) power and the cross-polar ratio."""
+    co = power_dbm[..., 0]
+    cross = power_dbm[..., list(polarizations).index("phi")]
+    plane = DIMS[:3]
+    return {
+        "total_power_dbm": (plane, 10.0 * np.log10(10.0 ** (co / 10.0) + 10.0 ** (cross / 10.0)),
+                            _units("dBm", "co- plus cross-polar power (summed in mW), where "
+                                   "both are valid")),
+        "cross_polar_ratio_db": (plane, cross - co,
+                                 _units("dB", "cross-polar (phi) minus co-polar (theta) power")),
+    }
 
 
 def _units(units: str, long_name: str) -> dict[str, str]:

@@ -11,36 +11,18 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import matplotlib
 import numpy as np
-from matplotlib.figure import Figure
 
-from raptar_twin.analysis.figure_canvas import FIGURE_DPI, save_png
+from raptar_twin.analysis.figure_canvas import save_png
+from raptar_twin.analysis.figure_spec import FigureSpec
 from raptar_twin.files import write_text_atomic
 from raptar_twin.records import PointRecord
 from raptar_twin.run_layout import RunLayout
-
-
-@dataclass(frozen=True)
-class FigureSpec:
-    """One plot: its figure function with every argument it reads (the digest is taken of the
-    function's name and those arguments, so nothing it reads can be left out of it)."""
-
-    draw: functools.partial
-    dpi: int = FIGURE_DPI
-
-    @property
-    def inputs(self) -> tuple:
-        return (self.draw.func.__name__, self.draw.args, sorted(self.draw.keywords.items()))
-
-
-def figure_spec(figure: Callable[..., Figure], *args: Any, dpi: int = FIGURE_DPI) -> FigureSpec:
-    return FigureSpec(functools.partial(figure, *args), dpi)
 
 
 def _canonical(value: Any) -> Any:

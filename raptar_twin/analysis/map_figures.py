@@ -93,19 +93,6 @@ def polar_cuts_figure(records: Sequence[PointRecord], ref: Mapping[int, float], 
     return fig
 
 
-def grid_array(records: Sequence[PointRecord], value_by_index: Mapping[int, float]
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    phis = sorted({r.key[0] for r in records})
-    thetas = sorted({r.key[1] for r in records})
-    z = np.full((len(thetas), len(phis)), np.nan)
-    ti = {t: i for i, t in enumerate(thetas)}
-    pi = {p: i for i, p in enumerate(phis)}
-    for r in records:
-        if r.index in value_by_index:
-            z[ti[r.key[1]], pi[r.key[0]]] = value_by_index[r.index]
-    return np.array(phis), np.array(thetas), z
-
-
 def maps_figure(records: Sequence[PointRecord], ref: Mapping[int, float],
                 errors: Mapping[int, float], radius_m: float) -> Figure:
     """theta-phi maps (x: phi, y: theta) of measured P_rx, reference and error."""

@@ -20,7 +20,8 @@ from raptar_twin.analysis.convergence import (
     CONVERGENCE_PLOT,
     convergence_figure,
 )
-from raptar_twin.analysis.figure_cache import figure_spec, write_figures
+from raptar_twin.analysis.figure_cache import write_figures
+from raptar_twin.analysis.figure_spec import figure_spec
 from raptar_twin.analysis.polarization import polarization_section
 from raptar_twin.analysis.report_figures import figure_specs
 from raptar_twin.analysis.report_inputs import ReportInputs

@@ -18,7 +18,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from matplotlib.figure import Figure
 
 from raptar_twin.analysis.beam_series import co_and_phi_groups, radius_groups
-from raptar_twin.analysis.figure_cache import FigureSpec, figure_spec
+from raptar_twin.analysis.figure_spec import FigureSpec, figure_spec
 from raptar_twin.analysis.map_figures import (
     grid_status_figure,
     maps_figure,

@@ -37,7 +37,7 @@ from raptar_twin.scenario.acquisition_spec import ADAPTIVE_DWELL_FIELDS, Acquisi
 from raptar_twin.scenario.spec import Scenario, parse_scenario
 from raptar_twin.studies.dask_runner import CampaignTask, run_tasks
 from raptar_twin.studies.figure_files import save_figure
-from raptar_twin.studies.number_format import fixed
+from raptar_twin.studies.number_format import count_with_faults, fixed, mean_plus_minus_sd
 
 DEFAULT_DWELLS_S = (1.0, 2.0, 5.0, 10.0, 20.0)
 DEFAULT_SEEDS = 3
@@ -152,12 +152,11 @@ def dwell_table_markdown(rows: Sequence[DwellRow]) -> str:
     lines = ["| setting | runs | lab time min | dwell used s (mean / max) | MAE dB (mean +- sd) | "
              "repeat-scan MAE dB (mean +- sd) |", "|---|---:|---:|---:|---:|---:|"]
     for r in rows:
-        n = f"{r.runs}" + (f" ({r.failed} faulted)" if r.failed else "")
         lab = None if r.lab_s_mean is None else r.lab_s_mean / 60.0
-        lines.append(f"| {r.setting} | {n} | {fixed(lab, 1)} | {fixed(r.dwell_used_s_mean, 2)} / "
-                     f"{fixed(r.dwell_used_s_max, 2)} | "
-                     f"{fixed(r.mae_db_mean, 3)} +- {fixed(r.mae_db_std, 3)} | "
-                     f"{fixed(r.repeat_mae_db_mean, 3)} +- {fixed(r.repeat_mae_db_std, 3)} |")
+        lines.append(f"| {r.setting} | {count_with_faults(r.runs, r.failed)} | {fixed(lab, 1)} | "
+                     f"{fixed(r.dwell_used_s_mean, 2)} / {fixed(r.dwell_used_s_max, 2)} | "
+                     f"{mean_plus_minus_sd(r.mae_db_mean, r.mae_db_std, 3)} | "
+                     f"{mean_plus_minus_sd(r.repeat_mae_db_mean, r.repeat_mae_db_std, 3)} |")
     return "\n".join(lines)
 
 

@@ -32,3 +32,13 @@ def with_spread(mean: float | None, spread: float | None, digits: int = 2) -> st
         return fixed(mean, digits)
     return f"{fixed(mean, digits)} ± {fixed(spread, digits)}"
 
+
+
+def mean_plus_minus_sd(mean: float | None, sd: float | None, digits: int) -> str:
+    """``mean +- sd`` in ASCII, as the sweep and dwell tables print a Monte-Carlo statistic."""
+    return f"{fixed(mean, digits)} +- {fixed(sd, digits)}"
+
+
+def count_with_faults(count: int, failed: int) -> str:
+    """A run count, and how many of them faulted when any did: ``12 (2 faulted)``."""
+    return f"{count}" + (f" ({failed} faulted)" if failed else "")

@@ -32,7 +32,7 @@ from raptar_twin.scenario.impairments import SEMI_ANECHOIC_LAB, Profile, apply_p
 from raptar_twin.scenario.spec import Scenario
 from raptar_twin.studies.dask_runner import CampaignTask, run_tasks
 from raptar_twin.studies.figure_files import save_figure
-from raptar_twin.studies.number_format import fixed
+from raptar_twin.studies.number_format import count_with_faults, fixed, mean_plus_minus_sd
 
 IDEAL = "none"
 ALL = "all"
@@ -129,11 +129,10 @@ def budget_table_markdown(rows: Sequence[BudgetRow]) -> str:
     lines = ["| impairment | samples | MAE dB (mean +- sd) | RMSE dB | rho | dMAE dB | dRMSE dB | "
              "d(1-rho) |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
-        n = f"{r.samples}" + (f" ({r.failed} faulted)" if r.failed else "")
-        lines.append(f"| {r.impairment} | {n} | "
-                     f"{fixed(r.mae_db_mean, 3)} +- {fixed(r.mae_db_std, 3)} | "
-                     f"{fixed(r.rmse_db_mean, 3)} +- {fixed(r.rmse_db_std, 3)} | "
-                     f"{fixed(r.pearson_mean, 4)} +- {fixed(r.pearson_std, 4)} | "
+        lines.append(f"| {r.impairment} | {count_with_faults(r.samples, r.failed)} | "
+                     f"{mean_plus_minus_sd(r.mae_db_mean, r.mae_db_std, 3)} | "
+                     f"{mean_plus_minus_sd(r.rmse_db_mean, r.rmse_db_std, 3)} | "
+                     f"{mean_plus_minus_sd(r.pearson_mean, r.pearson_std, 4)} | "
                      f"{fixed(r.delta_mae_db, 3)} | "
                      f"{fixed(r.delta_rmse_db, 3)} | {fixed(r.delta_pearson, 4)} |")
     return "\n".join(lines)

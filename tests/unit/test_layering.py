@@ -7,6 +7,7 @@ is still a dependency.
 from __future__ import annotations
 
 import ast
+import re
 from collections import defaultdict
 from pathlib import Path
 
@@ -82,14 +83,35 @@ def test_every_module_has_a_layer():
         _layer(module)
 
 
-def test_imports_point_down_only():
+def upward_imports(modules: dict[str, set[str]]) -> list[str]:
+    """Every import in ``modules`` (module -> the raptar_twin modules it imports) of a layer
+    above the importer's, as one line each."""
     violations = []
-    for path, module in MODULES.items():
-        for target in _internal_imports(path):
+    for module, targets in sorted(modules.items()):
+        for target in sorted(targets):
             if _layer(target) > _layer(module):
                 violations.append(f"{module} ({LAYERS[_layer(module)][0]}) imports {target} "
                                   f"({LAYERS[_layer(target)][0]})")
+    return violations
+
+
+def test_imports_point_down_only():
+    violations = upward_imports({module: _internal_imports(path)
+                                 for path, module in MODULES.items()})
     assert not violations, "\n".join(violations)
+
+
+def test_an_upward_import_is_caught(tmp_path):
+    """The check itself: a module of rf importing the campaign, written as source and read
+    through the same AST walk, is reported; its downward imports are not."""
+    source = tmp_path / "upward.py"
+    source.write_text("from raptar_twin.errors import ScenarioError\n"
+                      "def f():\n"
+                      "    from raptar_twin.campaign.run import run_campaign\n")
+    targets = {m for m in _imports(source) if m in KNOWN}
+    assert targets == {"raptar_twin.errors", "raptar_twin.campaign.run"}
+    found = upward_imports({"raptar_twin.rf.upward": targets})
+    assert found == ["raptar_twin.rf.upward (rf) imports raptar_twin.campaign.run (campaign)"]
 
 
 def test_no_import_cycles():
@@ -152,12 +174,38 @@ def test_results_scenarios_and_rf_never_import_mujoco(where):
         assert not any(m.split(".")[0] == "mujoco" for m in _imports(path)), path
 
 
-def test_architecture_doc_lists_the_same_layers():
-    text = ARCHITECTURE.read_text()
-    for name, members in LAYERS:
-        assert f"| {name} |" in text, name
-        for member in members:
-            assert f"`{member}" in text, member
+def architecture_layers(text: str) -> list[tuple[str, list[str]]]:
+    """The layer table of docs/architecture.md: (layer, backticked members) per row, in order.
+
+    A member written ``name/`` is a package, ``name`` a top-level module."""
+    lines = text.splitlines()
+    header = lines.index("| layer | members | owns |")
+    rows = []
+    for line in lines[header + 2:]:
+        if not line.startswith("| "):
+            break
+        layer, members = (cell.strip() for cell in line.strip("|").split("|")[:2])
+        rows.append((layer, re.findall(r"`([^`]+)`", members)))
+    return rows
+
+
+def test_architecture_doc_lists_exactly_the_layers_of_the_test():
+    rows = architecture_layers(ARCHITECTURE.read_text())
+    assert [layer for layer, _ in rows] == [name for name, _ in LAYERS]
+    for (layer, written), (_, members) in zip(rows, dict(LAYERS).items()):
+        assert sorted(m.rstrip("/") for m in written) == sorted(members), layer
+        for member in written:
+            if member.endswith("/"):
+                assert (PKG / member).is_dir(), f"{layer}: {member} is not a package"
+            else:
+                assert (PKG / f"{member}.py").is_file(), f"{layer}: {member} is not a module"
+
+
+def test_every_top_level_module_and_package_is_in_a_layer():
+    tops = {p.stem for p in PKG.glob("*.py")} | {p.name for p in PKG.iterdir()
+                                                 if (p / "__init__.py").is_file()}
+    listed = {m for _, members in LAYERS for m in members}
+    assert tops == listed, (tops - listed, listed - tops)
 
 
 def test_every_subpackage_says_what_it_owns():
