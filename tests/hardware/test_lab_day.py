@@ -1,4 +1,4 @@
-"""The lab-day checks, in the order the README's checklist runs them: the instrument's identity,
+"""The lab-day checks, in the order the checklist in docs/lab-day.md runs them: the instrument's identity,
 preflight of both sides, then a 4-point scan with the real arm and the real analyzer.
 
 Skipped unless ``RAPTAR_HARDWARE=1`` (see conftest.py). The scan moves the arm: clear the cell.
