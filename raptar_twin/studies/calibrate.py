@@ -37,7 +37,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -280,6 +280,19 @@ def _chosen_branch(fits: Sequence[tuple[float, np.ndarray]], comps) -> tuple[np.
     return tied[0][1], notes
 
 
+def posterior_covariance(residuals: np.ndarray, jacobian: np.ndarray,
+                         fits: Sequence[tuple[float, np.ndarray]],
+                         x: np.ndarray) -> tuple[np.ndarray, float]:
+    """The fitted parameters' covariance about the chosen fit ``x`` and the residual variance
+    s^2 it is scaled by: the chosen mode's curvature, s^2 (J^T J)^-1, plus the spread of the
+    other fitted branches (:func:`_branch_spread`). ``fits`` are (chi-square, parameters) of
+    every distinct local minimum found, the chosen one among them."""
+    dof = len(residuals) - len(x)
+    s2 = float(residuals @ residuals) / dof
+    curvature = s2 * np.linalg.inv(jacobian.T @ jacobian)
+    return curvature + _branch_spread(fits, x, s2), s2
+
+
 def _branch_spread(fits: Sequence[tuple[float, np.ndarray]], x: np.ndarray,
                    s2: float) -> np.ndarray:
     """Covariance of the fitted branches about the chosen one ``x``, each weighted by its
@@ -407,9 +420,7 @@ def calibrate_runs(run_dirs: Sequence[str | Path], *, groups: Sequence[str] = DE
     warnings: list[str] = []
     before = problem.measured - problem.readings(problem.tones(problem.base))[0]
     comps, x, r, J, fits = _fit_identifiable(problem, _components(groups), progress, warnings)
-    dof = len(r) - len(comps)
-    s2 = float(r @ r) / dof
-    cov = s2 * np.linalg.inv(J.T @ J) + _branch_spread(fits, x, s2)
+    cov, s2 = posterior_covariance(r, J, fits, x)
     sd = np.sqrt(np.diag(cov))
     corr = cov / np.outer(sd, sd)
     warnings += _correlation_warnings(comps, corr)
@@ -445,7 +456,7 @@ def write_profile(result: CalibrationResult, path: str | Path) -> Path:
     notes = list(result.warnings)
     doc = profile_document(result.as_built, groups, result.rig_fingerprint,
                            uncertainty=uncertainty, calibrated_from=result.runs,
-                           created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                           created_utc=datetime.now(UTC).isoformat(timespec="seconds"),
                            notes=notes)
     return write_bytes_atomic(path, tomli_w.dumps(doc).encode("utf-8"))
 
