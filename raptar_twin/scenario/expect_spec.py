@@ -3,12 +3,11 @@ the tolerances against an accepted baseline run (``[expect.baseline]``)."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 from raptar_twin.toml_table import Table
-
 
 #: Metrics of a run summary that ``[expect]`` may bound two-sided: ``metric = [low, high]``.
 BAND_METRICS = ("mae_db", "rmse_db", "pearson", "max_prx_dbm", "peak_theta_deg", "peak_phi_deg",
@@ -24,6 +23,25 @@ class BaselineTolerances:
     mae_drift_db_max: float = 0.1
     pearson_drift_max: float = 0.002
     coverage_drop_max: float = 0.0
+
+    def judge(self, base: Mapping[str, Any], now: Mapping[str, Any],
+              power_diffs_db: Sequence[float]) -> list[tuple[str, Any, str, bool]]:
+        """(metric, value, limit, holds) of the drift of the metrics ``now`` from ``base`` (run
+        summaries: ``mae_db``, ``pearson``, ``coverage``) and of the largest per-point power
+        difference; each limit holds at its value."""
+        largest = max(power_diffs_db, default=0.0)
+        rows = [("baseline.power_diff_db_max", largest, f"<= {self.power_diff_db_max:g}",
+                 largest <= self.power_diff_db_max)]
+        for metric, limit in (("mae_db", self.mae_drift_db_max),
+                              ("pearson", self.pearson_drift_max)):
+            a, b = base.get(metric), now.get(metric)
+            drift = None if a is None or b is None else abs(b - a)
+            rows.append((f"baseline.{metric}_drift", drift, f"<= {limit:g}",
+                         drift is not None and drift <= limit))
+        drop = (base.get("coverage") or 0.0) - (now.get("coverage") or 0.0)
+        rows.append(("baseline.coverage_drop", drop, f"<= {self.coverage_drop_max:g}",
+                     drop <= self.coverage_drop_max))
+        return rows
 
 
 @dataclass(frozen=True)
@@ -57,6 +75,14 @@ class ExpectSpec:
             rows.append((metric, value, f"[{low:g}, {high:g}]",
                          value is not None and low <= value <= high))
         return rows
+
+    def judge_repeat(self, repeat_mae_db: float | None) -> tuple[str, Any, str, bool]:
+        """(metric, value, limit, holds) of the repeat-scan MAE (None: the repeat run failed);
+        the limit holds at its value."""
+        limit = self.repeat_mae_db_max
+        assert limit is not None, "judge_repeat needs repeat_mae_db_max"
+        return ("repeat_mae_db", repeat_mae_db, f"<= {limit:g}",
+                repeat_mae_db is not None and repeat_mae_db <= limit)
 
     def violations(self, summary: Mapping[str, Any]) -> list[str]:
         """One line per band the run summary breaks (empty: every declared band holds)."""

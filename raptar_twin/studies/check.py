@@ -121,8 +121,7 @@ def _judge(scenario: Scenario, run: dict[str, Any], repeat: dict[str, Any] | Non
         value = None
         if repeat is not None and repeat["error"] is None:
             value = repeat_scan_mae(_records(run["run_dir"]), _records(repeat["run_dir"])).mae_db
-        rows.append(CheckRow(name, "repeat_mae_db", value, f"<= {expect.repeat_mae_db_max:g}",
-                             value is not None and value <= expect.repeat_mae_db_max))
+        rows.append(CheckRow(name, *expect.judge_repeat(value)))
     return rows
 
 
@@ -159,16 +158,7 @@ def _baseline_rows(scenario: Scenario, base_dir: Path, run_dir: Path) -> list[Ch
     base, now = open_run(base_dir), open_run(run_dir)
     name = scenario.name
     diff = _power_differences(base.records, now.records)
-    rows = [CheckRow(name, "baseline.power_diff_db_max", max(diff, default=0.0),
-                     f"<= {tol.power_diff_db_max:g}", max(diff, default=0.0) <= tol.power_diff_db_max)]
-    for metric, limit in (("mae_db", tol.mae_drift_db_max), ("pearson", tol.pearson_drift_max)):
-        a, b = base.metrics.get(metric), now.metrics.get(metric)
-        drift = None if a is None or b is None else abs(b - a)
-        rows.append(CheckRow(name, f"baseline.{metric}_drift", drift, f"<= {limit:g}",
-                             drift is not None and drift <= limit))
-    drop = (base.metrics.get("coverage") or 0.0) - (now.metrics.get("coverage") or 0.0)
-    rows.append(CheckRow(name, "baseline.coverage_drop", drop, f"<= {tol.coverage_drop_max:g}",
-                         drop <= tol.coverage_drop_max))
+    rows = [CheckRow(name, *judged) for judged in tol.judge(base.metrics, now.metrics, diff)]
     valid_base = {r.scan_key for r in base.records if r.valid}
     valid_now = {r.scan_key for r in now.records if r.valid}
     lost, gained = len(valid_base - valid_now), len(valid_now - valid_base)
