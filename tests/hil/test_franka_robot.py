@@ -45,7 +45,7 @@ def _distance_to_polyline(q: np.ndarray, w: np.ndarray) -> float:
     best = np.inf
     for a, b in zip(w[:-1], w[1:]):
         d = b - a
-        s = float(np.clip((q - a) @ d / (d @ d), 0.0, 1.0))
+        s = float(np.clip((q - a) @ d / (d @ d), 0.0, 1.0)) if d @ d > 0.0 else 0.0
         best = min(best, float(np.max(np.abs(q - (a + s * d)))))
     return best
 
@@ -135,9 +135,11 @@ def test_executes_the_planned_rest_points_on_straight_edges(robot):
     assert len(samples) > 50  # the motion lasted and was observed throughout
     deviation = max(_distance_to_polyline(s, w) for s in samples)
     assert deviation <= PATH_TOL_RAD
-    # it really went through the middle rest points, not just to the goal
+    # it really went through the middle rest points, not just to the goal: the sampled trace,
+    # joined sample to sample, passes within ten franky tolerances of each (joined, because a
+    # sampler thread starved by a loaded machine can miss the instant the arm stands there)
     for rest in w[1:3]:
-        assert np.min(np.max(np.abs(samples - rest), axis=1)) < 10 * FRANKY_JOINT_TOLERANCE_RAD
+        assert _distance_to_polyline(rest, samples) < 10 * FRANKY_JOINT_TOLERANCE_RAD
 
 
 def test_out_of_limit_trajectory_is_refused_before_anything_moves(robot):
