@@ -106,3 +106,8 @@ class MalformedAnswer(InstrumentError, ValueError):
 class InvalidArgument(RaptarError, ValueError):
     """A library call's argument is out of its range (a refusal a user can meet through a CLI
     flag); also a ValueError, so callers that catch ValueError keep working."""
+
+
+class FieldModelError(RaptarError, ValueError):
+    """A spherical-wave field model cannot give what was asked: a point inside its minimum sphere,
+    or coefficients that do not describe the source asked of them."""
