@@ -66,6 +66,27 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     "geometry": ("raptar_twin/geometry.py", ["tests/unit/test_geometry.py"]),
     "trajectory": ("raptar_twin/motion/trajectory.py", ["tests/unit/test_trajectory.py"]),
     "journal": ("raptar_twin/campaign/journal.py", ["tests/unit/test_journal.py"]),
+    # the scenario's table validator and the section modules split out of the loader
+    "toml_table": (
+        "raptar_twin/toml_table.py",
+        ["tests/unit/test_scenario.py", "tests/unit/test_limit_ranges.py", "tests/unit/test_rig_spec.py"],
+    ),
+    "grid_spec": (
+        "raptar_twin/scenario/grid_spec.py",
+        ["tests/unit/test_scenario.py", "tests/unit/test_limit_ranges.py", "tests/unit/test_grid.py"],
+    ),
+    "expect_spec": ("raptar_twin/scenario/expect_spec.py", ["tests/unit/test_expect_boundaries.py"]),
+    "faults_spec": (
+        "raptar_twin/scenario/faults_spec.py",
+        ["tests/unit/test_faults.py", "tests/unit/test_limit_ranges.py"],
+    ),
+    "files": (
+        "raptar_twin/files.py",
+        ["tests/unit/test_study_file_modes.py", "tests/unit/test_journal.py"],
+    ),
+    "status_model": ("raptar_twin/backends/pxa/status_model.py", ["tests/protocol/test_pxa_emulator.py"]),
+    # field physics
+    "spherical_waves": ("raptar_twin/rf/spherical_waves.py", ["tests/unit/test_spherical_waves.py"]),
 }
 
 # Linked into each workspace. tests/conftest.py resolves REPO_ROOT from its own (copied) location,

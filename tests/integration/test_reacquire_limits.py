@@ -1,11 +1,12 @@
 """``[recovery] reacquire_invalid`` is how often a reading the validity check rejects is taken
 again: exactly N times, each after ``reacquire_wait_s``, and then the last reading stands.
 
-The DUT stops transmitting at point 1 for long enough that its first three readings see only the
+The DUT stops transmitting at point 2, the last, for long enough that its first three readings see only the
 noise floor (``min_snr_db`` rejects them; the wait between readings is 10 s of lab time, the DUT
 is off for 25 s). With N = 3 the fourth reading is measured; with N = 2, one fewer, the third
 reading is journaled invalid; with N = 4, one more, the point is still measured on its fourth
-reading (no extra reading is taken once one is valid).
+reading (no extra reading is taken once one is valid). The silent point is the last one, so that
+what is left of the DUT's silence after an exhausted point cannot reach a neighbour.
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ scaling = 0.5
 dwell_s = 0.05
 min_snr_db = 6.0
 [faults]
-dut_off_at = [1]
+dut_off_at = [2]
 dut_off_s = 25.0
 [recovery]
 reacquire_invalid = {reacquire}
@@ -61,9 +62,10 @@ def reacquired(request, tmp_path_factory):
 def test_a_rejected_reading_is_taken_again_exactly_as_often_as_allowed(reacquired):
     reacquire, result, records = reacquired
     assert result.returncode == EXIT_OK, result.stderr
-    at_point = [r for r in records if r["index"] == 1]
+    at_point = [r for r in records if r["index"] == 2]
     retries = min(reacquire, OFF_READINGS)
-    assert [r["status"] for r in at_point] == ["fault"] * retries + ["measured"], at_point
+    final = "invalid" if reacquire < OFF_READINGS else "measured"
+    assert [r["status"] for r in at_point] == ["fault"] * retries + [final], at_point
     for r in at_point[:-1]:
         assert r["reason"].endswith(f"acquiring again in {WAIT_S:g} s"), r["reason"]
     last = at_point[-1]
@@ -77,6 +79,6 @@ def test_a_rejected_reading_is_taken_again_exactly_as_often_as_allowed(reacquire
 
 def test_the_neighbours_are_measured_once_and_valid(reacquired):
     _, _, records = reacquired
-    for index in (0, 2):
+    for index in (0, 1):
         at = [r for r in records if r["index"] == index]
         assert [r["status"] for r in at] == ["measured"] and at[0]["valid"], at
