@@ -121,9 +121,28 @@ def _newton_quantile(x: np.ndarray, nc: np.ndarray, target: np.ndarray,
     return x, done
 
 
+#: Trace averaging scales of the X-series ``:AVER:TYPE``: log-power (video), power (RMS), voltage.
+AVERAGE_TYPES = ("LOG", "RMS", "SCAL")
+
+
+def average_sweeps_mw(sweeps_mw: np.ndarray, weights: np.ndarray, average_type: str) -> np.ndarray:
+    """Weighted average over axis 0 of per-sweep powers on the ``average_type`` scale: the mean
+    of dBm (LOG), of mW (RMS) or of sqrt(mW), squared (SCAL)."""
+    x = np.maximum(np.asarray(sweeps_mw, dtype=float), 1e-300)
+    w = np.asarray(weights, dtype=float).reshape((-1,) + (1,) * (x.ndim - 1))
+    if average_type == "LOG":
+        return dbm_to_mw(np.sum(w * mw_to_dbm(x), axis=0) / np.sum(w))
+    if average_type == "RMS":
+        return np.sum(w * x, axis=0) / np.sum(w)
+    if average_type == "SCAL":
+        return (np.sum(w * np.sqrt(x), axis=0) / np.sum(w)) ** 2
+    raise ValueError(f"average_type must be one of {', '.join(AVERAGE_TYPES)}, got {average_type!r}")
+
+
 def held_trace_mw(signal_mw: np.ndarray, noise_mw: float, sweeps: int, trace_type: str,
-                  rng: np.random.Generator | None) -> np.ndarray:
-    """Trace after ``sweeps`` sweeps with trace type WRIT/MAXH/MINH/AVER; rng None = mean values."""
+                  rng: np.random.Generator | None, average_type: str = "LOG") -> np.ndarray:
+    """Trace after ``sweeps`` sweeps with trace type WRIT/MAXH/MINH/AVER (averaged on the
+    ``average_type`` scale); rng None = mean values."""
     s = np.asarray(signal_mw, dtype=float)
     if trace_type not in TRACE_TYPES:
         raise ValueError(f"trace_type must be one of {', '.join(TRACE_TYPES)}, got {trace_type!r}")
@@ -131,11 +150,11 @@ def held_trace_mw(signal_mw: np.ndarray, noise_mw: float, sweeps: int, trace_typ
         raise ValueError(f"sweeps must be >= 1, got {sweeps}")
     if rng is None:
         return s + noise_mw
-    if trace_type == "AVER":  # log-power average, as the X-series "Log-Pwr Avg" default
+    if trace_type == "AVER":  # per-sweep envelopes averaged on the chosen scale
         k = min(sweeps, AVERAGE_SIM_SWEEPS_MAX)
         z = (rng.standard_normal((k,) + s.shape) + 1j * rng.standard_normal((k,) + s.shape)) / math.sqrt(2)
         x = np.abs(np.sqrt(s) + math.sqrt(noise_mw) * z) ** 2
-        return dbm_to_mw(np.mean(mw_to_dbm(np.maximum(x, 1e-300)), axis=0))
+        return average_sweeps_mw(x, np.ones(k), average_type)
     u = rng.random(s.shape)
     u = np.where(u > 0.0, u, np.finfo(float).tiny)
     if trace_type == "WRIT":

@@ -390,5 +390,9 @@ def test_binary_blocks_carry_the_ascii_values_in_either_byte_order():
         np.testing.assert_allclose(struct.unpack(f"{fmt}1001f", block[6:]), text, atol=1e-4)
     e.handle(":FORM ASCii")
     assert ask(e, ":FORM?") == "ASC,8"
-    e.handle(":FORM REAL,64")
+    e.handle(":FORM REAL,64;:FORM:BORD SWAP")
+    block = e.handle(":TRAC? TRACE1")
+    assert block[:6] == b"#48008"  # 1001 doubles
+    np.testing.assert_allclose(struct.unpack("<1001d", block[6:]), text, rtol=1e-9)  # ASCII has 10 digits
+    e.handle(":FORM INTeger,32")
     assert ask(e, ":SYST:ERR?") == '-224,"Illegal parameter value"'

@@ -10,6 +10,7 @@ handler runs (-113, or the command's own refusal). The instrument settings are o
 from __future__ import annotations
 
 import functools
+import math
 import re
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -26,6 +27,7 @@ from raptar_twin.analyzer_limits import (
     VBW_RANGE_HZ,
 )
 from raptar_twin.backends.pxa.markers import MARKERS, Markers
+from raptar_twin.backends.pxa.measurement_app import SpectrumAnalyzerApp
 from raptar_twin.backends.pxa.scpi_syntax import (
     ScpiError,
     bool_arg,
@@ -40,6 +42,15 @@ from raptar_twin.backends.pxa.scpi_syntax import (
     undefined_header,
 )
 from raptar_twin.backends.pxa.status_model import StatusModel
+
+ATTENUATION_RANGE_DB = (0, 70)  # mechanical attenuator
+ATTENUATION_STEP_DB = 2  # the PXA's mechanical attenuator step
+
+
+def attenuation_arg(arg: str) -> float:
+    """Attenuation (dB), quantized to the attenuator's 2 dB step (halves round up)."""
+    return ATTENUATION_STEP_DB * math.floor(parse_number_arg(arg) / ATTENUATION_STEP_DB + 0.5)
+
 
 #: The forms of docs/scpi.md: both, query only, command with a parameter, command without one.
 FORMS = ("set/query", "query", "set", "event")
@@ -95,8 +106,15 @@ SETTINGS: dict[str, SettingParam] = {
     "[:SENSe]:FEED": SettingParam("input_port", enum_arg(("RF", "EMIXer")), str),
     "[:SENSe]:MIXer:BAND": SettingParam("mixer_band", enum_arg(tuple(MIXER_BANDS_HZ)), str),
     ":INITiate:CONTinuous": SettingParam("continuous", bool_arg, format_bool),
+    # The external mixer, where the tone is, is fed before the attenuator and the preamplifier:
+    # they are stored and read back but do not change the trace.
+    "[:SENSe]:POWer[:RF]:ATTenuation": SettingParam("attenuation_db", attenuation_arg, format_nr1,
+                                                    *ATTENUATION_RANGE_DB),
+    "[:SENSe]:POWer[:RF]:GAIN[:STATe]": SettingParam("preamp_on", bool_arg, format_bool),
+    "[:SENSe]:POWer[:RF]:GAIN:BAND": SettingParam("preamp_band", enum_arg(("LOW", "FULL")), str),
+    "[:SENSe]:AVERage:TYPE": SettingParam("average_type", enum_arg(("LOG", "RMS", "SCALar")), str),
 }
-INT_ATTRS = {"sweep_points", "hold_count"}
+INT_ATTRS = {"sweep_points", "hold_count", "attenuation_db"}
 TRANSFER_ATTRS = {"data_format", "byte_order"}  # how traces are sent, not how they are measured
 
 
@@ -105,6 +123,7 @@ class Instrument(Protocol):
 
     status: StatusModel
     markers: Markers
+    app: SpectrumAnalyzerApp
 
     def identify(self, arg: str, query: bool) -> str: ...
     def preset(self, arg: str = "", query: bool = False) -> None: ...
@@ -148,16 +167,42 @@ def build_commands(pxa: Instrument) -> list[ScpiCommand]:
         ScpiCommand(":CALCulate:MARKer<n>:TRACe", markers.trace, "set/query", markers_n, True),
         ScpiCommand(":CALCulate:MARKer:AOFF", markers.all_off, "event"),
     ]
+    commands += _application_commands(pxa.app)
     commands += [ScpiCommand(header, functools.partial(pxa.set_or_query, spec))
                  for header, spec in SETTINGS.items()]
     return commands
 
 
-class CommandTable:
-    """The compiled headers, matched in table order."""
+def _application_commands(app: SpectrumAnalyzerApp) -> list[ScpiCommand]:
+    """The Spectrum Analyzer mode's catalogs, Swept SA results, tuning and coupling switches."""
+    trace_1 = (1, 1)  # only trace 1 is modeled: n = 2..6 (other traces) is out of range
+    return [
+        ScpiCommand("*OPT", app.options, "query"),
+        ScpiCommand(":INSTrument:CATalog", app.instrument_catalog, "query"),
+        ScpiCommand(":INSTrument[:SELect]", app.instrument_select),
+        ScpiCommand(":CONFigure:CATalog", app.configure_catalog, "query"),
+        ScpiCommand(":CONFigure", app.configure_query, "query"),
+        ScpiCommand(":CONFigure:SANalyzer", app.configure_swept_sa, "event"),
+        ScpiCommand(":READ:SANalyzer<n>", app.read, "query", trace_1, True),
+        ScpiCommand(":FETCh:SANalyzer<n>", app.fetch, "query", trace_1, True),
+        ScpiCommand(":MEASure:SANalyzer<n>", app.read, "query", trace_1, True),
+        ScpiCommand("[:SENSe]:FREQuency:STARt", app.start),
+        ScpiCommand("[:SENSe]:FREQuency:STOP", app.stop),
+        ScpiCommand("[:SENSe]:FREQuency:TUNE:IMMediate", app.auto_tune, "event"),
+        ScpiCommand("[:SENSe]:SWEep:TYPE", app.sweep_type),
+        ScpiCommand("[:SENSe]:SWEep:TYPE:AUTO", app.sweep_type_auto),
+        ScpiCommand("[:SENSe]:SWEep:TIME:AUTO", app.sweep_time_auto),
+    ]
 
-    def __init__(self, commands: list[ScpiCommand]) -> None:
+
+class CommandTable:
+    """The compiled headers, matched in table order; ``unmatched`` names the error of a header
+    that is in none of them."""
+
+    def __init__(self, commands: list[ScpiCommand],
+                 unmatched: Callable[[str], ScpiError] | None = None) -> None:
         self._table = [(compile_header(c.header), c) for c in commands]
+        self._unmatched = unmatched or (lambda head: undefined_header())
 
     @property
     def commands(self) -> tuple[ScpiCommand, ...]:
@@ -178,7 +223,7 @@ class CommandTable:
             if match:
                 break
         else:
-            raise undefined_header()
+            raise self._unmatched(head)
         n = next((int(g) for g in match.groups() if g), 1)
         if not command.suffixes[0] <= n <= command.suffixes[1]:
             raise ScpiError(-114, "Header suffix out of range")

@@ -10,12 +10,14 @@ command table, under one lock. The parts it is made of, each in its own module:
   without a leading colon continues the previous header's path (SCPI-1999 Vol. 1, program
   headers). Unknown headers queue -113 "Undefined header", a suffix out of range -114; bad
   values -104/-109/-224; out-of-range numbers are clipped and queue -222 (the center frequency
-  is limited to the mixer band with ``:FEED EMIX``, to 50 GHz on the RF input).
+  is limited to the mixer band with ``:FEED EMIX``, to 44 GHz on the RF input, option 544).
 * ``status_model``: the error queue and the IEEE 488.2 status registers (``*ESR?``, ``*STB?``,
   ``*OPC``).
 * ``sweep``: sweeps on the twin clock, the trace types, and the trace level from the RF model
   with its noise (the measurement physics).
-* ``markers``: markers 1..12 on trace 1; ``trace_encoding``: ASCii and REAL,32 transfer.
+* ``markers``: markers 1..12 on trace 1; ``trace_encoding``: ASCii, REAL,32 and REAL,64 transfer.
+* ``measurement_app``: the Spectrum Analyzer mode's catalogs, the Swept SA results
+  (``:READ``/``:FETCh:SAN1?``), start/stop, Auto Tune; ``instrument_state``: settings, options.
 * ``injected_faults``: ``stop_answering()`` (reads, never replies), ``inject_trace_fault()``
   (malformed traces) and ``silence_dut()`` (the DUT stops transmitting).
 """
@@ -26,7 +28,6 @@ import threading
 
 import numpy as np
 
-from raptar_twin.analyzer_limits import MIXER_BANDS_HZ
 from raptar_twin.backends.protocols import Clock, ProbePoseSource
 from raptar_twin.backends.pxa.command_table import (
     INT_ATTRS,
@@ -37,8 +38,9 @@ from raptar_twin.backends.pxa.command_table import (
     build_commands,
 )
 from raptar_twin.backends.pxa.injected_faults import InjectedFaults
-from raptar_twin.backends.pxa.instrument_state import InstrumentState
+from raptar_twin.backends.pxa.instrument_state import InstrumentState, tunable_range_hz
 from raptar_twin.backends.pxa.markers import Markers
+from raptar_twin.backends.pxa.measurement_app import SpectrumAnalyzerApp
 from raptar_twin.backends.pxa.scpi_syntax import ScpiError, format_nr3, trace_name_arg
 from raptar_twin.backends.pxa.status_model import StatusModel
 from raptar_twin.backends.pxa.sweep import Sweeper
@@ -47,7 +49,6 @@ from raptar_twin.rf.link_budget import RfModel
 IDN = "Keysight Technologies,N9030B,VIRTUAL0001,raptar-twin virtual PXA"
 #: Largest reply to one message (bytes): a 100001-point ASCII trace is ~1.6 MB.
 MAX_REPLY_BYTES = 16 << 20
-RF_INPUT_MAX_HZ = 50e9  # N9030B option 550; beyond it only the external mixer input tunes
 
 
 class StaticPoseSource:
@@ -76,7 +77,8 @@ class VirtualPXA:
         self.sweeper = Sweeper(model, pose_source, clock, rng, noise, self.faults)
         self.status = StatusModel(self.sweeper)
         self.markers = Markers(self.sweeper, self.status)
-        self._table = CommandTable(build_commands(self))
+        self.app = SpectrumAnalyzerApp(self.sweeper, self.status)
+        self._table = CommandTable(build_commands(self), self.app.unmatched_header)
         self.preset()
 
     # --- what the rest of the twin reads and sets -----------------------------------------------
@@ -213,10 +215,9 @@ class VirtualPXA:
 
     def _clipped(self, spec: SettingParam, v: float) -> float | int:
         """The value within the setting's range (else clipped, with -222 queued)."""
-        s = self.sweeper.state
         low, high = spec.low, spec.high
         if spec.attr == "center_hz":  # the selected input limits the tunable range
-            low, high = MIXER_BANDS_HZ[s.mixer_band] if s.input_port == "EMIX" else (low, RF_INPUT_MAX_HZ)
+            low, high = tunable_range_hz(self.sweeper.state)
         if not low <= v <= high:
             self.status.push_error(-222, "Data out of range")
             v = min(max(v, low), high)

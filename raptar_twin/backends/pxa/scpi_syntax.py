@@ -123,15 +123,15 @@ def format_bool(value: object) -> str:
 
 
 def data_format_arg(arg: str) -> str:
-    """ASCii (the ",8" the instrument answers may be sent back) or REAL,32; REAL,64 and INTeger,32
-    exist on the X-series but are not modeled."""
+    """ASCii (the ",8" the instrument answers may be sent back), REAL,32 or REAL,64; INTeger,32
+    exists on the X-series but is not modeled."""
     key = arg.strip().upper().replace(" ", "")
     if not key:
         raise missing_parameter()
     if key in ("ASC", "ASCII", "ASC,8", "ASCII,8"):
         return "ASC"
-    if key == "REAL,32":
-        return "REAL,32"
+    if key in ("REAL,32", "REAL,64"):
+        return key
     raise illegal_value()
 
 

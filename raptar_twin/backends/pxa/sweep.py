@@ -33,8 +33,9 @@ from raptar_twin.backends.pxa.injected_faults import InjectedFaults
 from raptar_twin.backends.pxa.instrument_state import InstrumentState
 from raptar_twin.backends.pxa.scpi import auto_sweep_time_s, trace_frequencies_hz
 from raptar_twin.rf.link_budget import RfModel
-from raptar_twin.rf.noise import OuDrift, dbm_to_mw, held_trace_mw, noise_floor_dbm
+from raptar_twin.rf.noise import OuDrift, average_sweeps_mw, dbm_to_mw, held_trace_mw, noise_floor_dbm
 
+FFT_AUTO_RBW_MAX_HZ = 210.0  # auto sweep type: FFT for a Gaussian RBW at or below this
 SCREEN_DEPTH_DB = 100.0  # 10 divisions x 10 dB/div: "bottom of the screen" below the reference level
 _LN2 = math.log(2.0)
 
@@ -48,11 +49,10 @@ def fold_sweeps(held_mw: np.ndarray, fresh_mw: np.ndarray, state: InstrumentStat
         return np.maximum(held_mw, fresh_mw)
     if state.trace_type == "MINH":
         return np.minimum(held_mw, fresh_mw)
-    # AVER: weight old and new log-power averages by their sweep counts (capped at the count)
-    w_old = min(held_sweeps, state.hold_count)
-    w_new = min(new_sweeps, state.hold_count)
-    avg_db = (w_old * np.log10(held_mw) + w_new * np.log10(fresh_mw)) / (w_old + w_new)
-    return 10.0**avg_db
+    # AVER: weight old and new averages by their sweep counts (capped at the count), on the
+    # scale of :AVER:TYPE (log-power, power or voltage)
+    weights = np.array([min(held_sweeps, state.hold_count), min(new_sweeps, state.hold_count)])
+    return average_sweeps_mw(np.stack([held_mw, fresh_mw]), weights, state.average_type)
 
 
 class Sweeper:
@@ -142,6 +142,24 @@ class Sweeper:
                 self.clock.sleep(remaining)
             self.materialize()
 
+    def measure(self) -> None:
+        """``:READ``: restart the sequence and wait (advancing the clock) until one measurement
+        is done, 1 sweep for a WRITe trace or the average/hold number; a continuous sweep goes on."""
+        self.materialize()
+        self.start_sequence()
+        sweeps = 1 if self.state.trace_type == "WRIT" else self.state.hold_count
+        self.clock.sleep(sweeps * self.sweep_time_s)
+        self.materialize()
+
+    def sweep_type(self) -> str:
+        """Swept (SWE) or FFT: the manual choice, or with auto the X-series rule for a Gaussian
+        RBW filter, FFT at and below 210 Hz. The sweep time and the trace physics are those of the
+        swept analysis in both (the FFT's own timing is not modeled)."""
+        s = self.state
+        if not s.sweep_type_auto:
+            return s.sweep_type
+        return "FFT" if s.rbw_hz <= FFT_AUTO_RBW_MAX_HZ else "SWE"
+
     # --- the physics ---------------------------------------------------------------------------
     def signal_trace_mw(self, freqs_hz: np.ndarray) -> np.ndarray:
         s, cfg = self.state, self.model.config
@@ -172,7 +190,8 @@ class Sweeper:
         s = self.state
         signal = self.signal_trace_mw(self.frequencies_hz())
         noise_mw = float(dbm_to_mw(noise_floor_dbm(self.model.config.danl_dbm_per_hz, s.rbw_hz)))
-        fresh = held_trace_mw(signal, noise_mw, new, s.trace_type, self.rng if self.noise else None)
+        fresh = held_trace_mw(signal, noise_mw, new, s.trace_type, self.rng if self.noise else None,
+                              s.average_type)
         self.trace_mw = fold_sweeps(self.trace_mw, fresh, s, self._hold_done, new)
         self._hold_done += new
         self._seq_done = int(completed)

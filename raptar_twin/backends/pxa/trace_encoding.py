@@ -1,6 +1,6 @@
 """How the virtual PXA sends a trace: ``:FORMat`` ASCii (comma-separated, 10 significant digits)
-or REAL,32 in an IEEE 488.2 definite-length block ``#<n><len><data>``, in the ``:FORMat:BORDer``
-byte order (NORMal big-endian, SWAPped little-endian)."""
+or REAL,32 / REAL,64 in an IEEE 488.2 definite-length block ``#<n><len><data>``, in the
+``:FORMat:BORDer`` byte order (NORMal big-endian, SWAPped little-endian)."""
 
 from __future__ import annotations
 
@@ -12,9 +12,13 @@ def ascii_trace(values: list[float]) -> str:
     return ",".join(["%.9E"] * len(values)) % tuple(values)
 
 
-def real32_data(values: list[float], byte_order: str) -> bytes:
+def real_data(values: list[float], byte_order: str, bits: int = 32) -> bytes:
     order = ">" if byte_order == "NORM" else "<"
-    return struct.pack(f"{order}{len(values)}f", *values)
+    return struct.pack(f"{order}{len(values)}{'f' if bits == 32 else 'd'}", *values)
+
+
+def real32_data(values: list[float], byte_order: str) -> bytes:
+    return real_data(values, byte_order, 32)
 
 
 def definite_length_block(data: bytes) -> bytes:
@@ -25,4 +29,4 @@ def definite_length_block(data: bytes) -> bytes:
 def encode_trace(values: list[float], data_format: str, byte_order: str) -> bytes | str:
     if data_format == "ASC":
         return ascii_trace(values)
-    return definite_length_block(real32_data(values, byte_order))
+    return definite_length_block(real_data(values, byte_order, 64 if data_format == "REAL,64" else 32))
