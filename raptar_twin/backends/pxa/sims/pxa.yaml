@@ -8,7 +8,11 @@
 #     marker 1 answers that tone's frequency and level whatever was searched or placed;
 #   * :FORM:DATA? answers "ASC" (the real instrument says "ASC,8"; the driver accepts both);
 #   * every rejected or unknown message queues -113 "Undefined header" (no -222/-224 split);
-#   * *CLS does not clear the simulated error queue.
+#   * *CLS does not clear the simulated error queue;
+#   * QCoDeS's KeysightN9030B driver builds against it (its spellings are listed too), but matching
+#     is literal, so a setting sent in two spellings (":SENS:FREQ:CENT", ":SENSe:FREQuency:CENTer")
+#     has two independent simulated values, start/stop do not follow center/span, and the Swept SA
+#     results (:READ/:FETC:SAN1?, a REAL,64 block of arbitrary bytes) cannot be expressed.
 # Resources:
 #   TCPIP0::pxa.sim::5025::SOCKET            well-behaved PXA
 #   TCPIP0::pxa-malformed.sim::5025::SOCKET  same settings, answers a corrupt trace
@@ -50,6 +54,18 @@ devices:
         r: "+6.05000000000000E+010"
       - q: ":CALC:MARK1:Y?"
         r: "-2.77800000000000E+001"
+      # the Spectrum Analyzer mode as QCoDeS's KeysightN9030B driver asks for it
+      - q: "*OPT?"
+        r: '"544,EXM,P44"'
+      - q: ":INSTrument:CATalog?"
+        r: '"SA 1"'
+      - q: ":CONFigure:CATalog?"
+        r: '"SAN"'
+      - q: "FORM REAL,64"
+      - q: "FORM:BORD SWAP"
+      - q: ":SENSe:SWEep:TIME?"
+        r: "+1.00000000000000E-003"
+      - q: ":SENS:FREQuency:TUNE:IMMediate"
     properties: &pxa_properties
       center_hz:
         default: 13255000000.0
@@ -121,6 +137,87 @@ devices:
         getter: {q: ":INIT:CONT?", r: "{:d}"}
         setter: {q: ":INIT:CONT {:d}"}
         specs: {type: int, valid: [0, 1]}
+      # QCoDeS KeysightN9030B spellings, at the X-series preset values
+      mode:
+        default: SA
+        getter: {q: ":INSTrument:SELect?", r: "{:s}"}
+        setter: {q: ":INSTrument:SELect {:s}"}
+        specs: {type: str, valid: [SA]}
+      measurement:
+        default: SAN
+        getter: {q: ":CONFigure?", r: "{:s}"}
+        setter: {q: ":CONFigure:{:s}"}
+        specs: {type: str, valid: [SAN]}
+      continuous_sweep_long:
+        default: 1
+        getter: {q: ":INITiate:CONTinuous?", r: "{:d}"}
+        setter: {q: ":INITiate:CONTinuous {:d}"}
+        specs: {type: int, valid: [0, 1]}
+      center_hz_long:
+        default: 13255000000.0
+        getter: {q: ":SENSe:FREQuency:CENTer?", r: "{:.14E}"}
+        setter: {q: ":SENSe:FREQuency:CENTer {:g}"}
+        specs: {type: float, min: 10, max: 1.1e12}
+      span_hz_long:
+        default: 26490000000.0
+        getter: {q: ":SENSe:FREQuency:SPAN?", r: "{:.14E}"}
+        setter: {q: ":SENSe:FREQuency:SPAN {:g}"}
+        specs: {type: float, min: 10, max: 1.1e12}
+      start_hz:
+        default: 10000000.0
+        getter: {q: ":SENSe:FREQuency:STARt?", r: "{:.14E}"}
+        setter: {q: ":SENSe:FREQuency:STARt {:g}"}
+        specs: {type: float, min: 10, max: 1.1e12}
+      stop_hz:
+        default: 26500000000.0
+        getter: {q: ":SENSe:FREQuency:STOP?", r: "{:.14E}"}
+        setter: {q: ":SENSe:FREQuency:STOP {:g}"}
+        specs: {type: float, min: 10, max: 1.1e12}
+      sweep_points_long:
+        default: 1001
+        getter: {q: ":SENSe:SWEep:POINts?", r: "{:d}"}
+        setter: {q: ":SENSe:SWEep:POINts {:d}"}
+        specs: {type: int, min: 1, max: 100001}
+      detector_trace:
+        default: NORM
+        getter: {q: ":SENS:DET:TRAC?", r: "{:s}"}
+        setter: {q: ":SENS:DET:TRAC {:s}"}
+        specs: {type: str, valid: [AVER, EAV, NEG, NORM, POS, QPE, RAV, SAMP]}
+      attenuation_db:
+        default: 10
+        getter: {q: ":SENS:POW:ATT?", r: "{:d}"}
+        setter: {q: ":SENS:POW:ATT {:d}"}
+        specs: {type: int, valid: [0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30, 32, 34, 36, 38, 40, 42, 44, 46, 48, 50, 52, 54, 56, 58, 60, 62, 64, 66, 68, 70]}
+      preamp_band:
+        default: LOW
+        getter: {q: ":SENS:POW:GAIN:BAND?", r: "{:s}"}
+        setter: {q: ":SENS:POW:GAIN:BAND {:s}"}
+        specs: {type: str, valid: [LOW, FULL]}
+      preamp_on:
+        default: 0
+        getter: {q: ":SENS:POW:GAIN:STAT?", r: "{:d}"}
+        setter: {q: ":SENS:POW:GAIN:STAT {:d}"}
+        specs: {type: int, valid: [0, 1]}
+      average_type:
+        default: LOG
+        getter: {q: ":SENS:AVER:TYPE?", r: "{:s}"}
+        setter: {q: ":SENS:AVER:TYPE {:s}"}
+        specs: {type: str, valid: [LOG, RMS, SCAL]}
+      sweep_type:
+        default: SWE
+        getter: {q: ":SENSe:SWEep:TYPE?", r: "{:s}"}
+        setter: {q: ":SENSe:SWEep:TYPE {:s}"}
+        specs: {type: str, valid: [FFT, SWE]}
+      sweep_type_auto:
+        default: 1
+        getter: {q: ":SENSe:SWEep:TYPE:AUTO?", r: "{:d}"}
+        setter: {q: ":SENSe:SWEep:TYPE:AUTO {:d}"}
+        specs: {type: int, valid: [0, 1]}
+      sweep_time_auto:
+        default: 1
+        getter: {q: ":SENSe:SWEep:TIME:AUTO?", r: "{:d}"}
+        setter: {q: ":SENSe:SWEep:TIME:AUTO {:d}"}
+        specs: {type: int, valid: [1]}
 
   pxa_malformed:
     eom:
