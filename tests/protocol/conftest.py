@@ -3,15 +3,21 @@
 from __future__ import annotations
 
 import math
+import os
+import select
+import signal
+import subprocess
+import sys
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from raptar_twin.backends.clock import SimClock
 from raptar_twin.backends.pxa.driver import SIM_RESOURCE, PxaAnalyzer
-from raptar_twin.backends.pxa.emulator import StaticPoseSource, VirtualPXA
+from raptar_twin.backends.pxa.emulator import StaticPoseSource, VirtualPXA, standalone_emulator
 from raptar_twin.backends.pxa.server import serve_analyzer
 from raptar_twin.rf import RfConfig, build_rf_model
 
@@ -20,6 +26,7 @@ NO_ERROR = (":SYST:ERR?", '+0,"No error"')
 DUT_POS_M = np.array([0.44, 0.17, 0.1225])  # DUT antenna reference point, released lab scripts
 SIM_TIMEOUT_S = 1.0
 TCP_TIMEOUT_S = 2.0
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @contextmanager
@@ -101,3 +108,32 @@ def bench_noisy() -> Iterator[Bench]:
     b = Bench(noise=True)
     yield b
     b.close()
+
+
+@contextmanager
+def serve_analyzer_process(seed: int = 0) -> Iterator[str]:
+    """``raptar-twin serve-analyzer --port 0`` in its own process, as a lab would start it; yields
+    the resource string it prints and stops it with Ctrl-C (it must exit 0)."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen([sys.executable, "-m", "raptar_twin", "serve-analyzer", "--port", "0",
+                             "--seed", str(seed)], stdout=subprocess.PIPE, text=True, env=env, cwd=ROOT)
+    try:
+        ready, _, _ = select.select([proc.stdout], [], [], 60.0)
+        assert ready, "serve-analyzer printed no resource line within 60 s"
+        resource = proc.stdout.readline().strip()
+        assert resource.startswith("TCPIP0::127.0.0.1::") and resource.endswith("::SOCKET"), resource
+        yield resource
+    finally:
+        proc.send_signal(signal.SIGINT)
+        try:
+            assert proc.wait(timeout=20) == 0
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+
+
+def standalone_tone_dbm(seed: int = 0) -> float:
+    """The twin's noise-free reading at serve-analyzer's poses (probe 5 cm above the DUT)."""
+    T_probe, T_dut = standalone_emulator(seed).pose_source.true_poses()
+    return float(build_rf_model(RfConfig()).received_power_dbm(T_probe, T_dut, None))

@@ -396,3 +396,26 @@ def test_binary_blocks_carry_the_ascii_values_in_either_byte_order():
     np.testing.assert_allclose(struct.unpack("<1001d", block[6:]), text, rtol=1e-9)  # ASCII has 10 digits
     e.handle(":FORM INTeger,32")
     assert ask(e, ":SYST:ERR?") == '-224,"Illegal parameter value"'
+
+
+@pytest.mark.parametrize("average_type, expected_db", [
+    ("LOG", 10 * math.log10(math.exp(-np.euler_gamma))),  # E[10 log X] of an exponential: -2.51 dB
+    ("RMS", 0.0),  # the mean power
+    ("SCALar", 10 * math.log10(math.pi / 4)),  # (E sqrt X)^2 = pi/4: -1.05 dB
+])
+def test_averaged_noise_sits_where_the_average_type_puts_it(average_type, expected_db):
+    """The noise bins of 100 averaged sweeps on each scale against the closed forms for an
+    exponentially distributed power, relative to the floor (DANL + 10 log RBW). Each scale's
+    statistic across bins is the unbiased one: mean dB, mean power, mean voltage."""
+    e = emulator(noise=True)
+    e.handle(f":TRAC1:TYPE AVER;:SENS:AVER:COUN 100;:SENS:AVER:TYPE {average_type}")
+    e.handle(":INIT:IMM")
+    assert ask(e, "*OPC?") == "1"
+    noise_dbm = trace(e)[NOISE_BINS]
+    mean_over_bins_dbm = {
+        "LOG": np.mean(noise_dbm),
+        "RMS": 10 * np.log10(np.mean(10 ** (noise_dbm / 10))),
+        "SCALar": 20 * np.log10(np.mean(10 ** (noise_dbm / 20))),
+    }[average_type]
+    assert abs(mean_over_bins_dbm - FLOOR_DBM - expected_db) < 0.2, (average_type, mean_over_bins_dbm)
+    assert ask(e, ":SYST:ERR?") == '+0,"No error"'

@@ -9,13 +9,7 @@ the median of an exponential (-1.59 dB) for a single sweep, the frequency axis t
 from __future__ import annotations
 
 import math
-import os
-import select
-import signal
-import subprocess
-import sys
 from collections.abc import Iterator
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -27,10 +21,10 @@ from qcodes.instrument_drivers.Keysight import KeysightN9030B  # noqa: E402
 from qcodes.validators import Numbers  # noqa: E402
 
 from raptar_twin.analyzer_limits import MIXER_BANDS_HZ  # noqa: E402
-from raptar_twin.backends.pxa.emulator import standalone_emulator  # noqa: E402
-from raptar_twin.rf import RfConfig, build_rf_model  # noqa: E402
+from raptar_twin.rf import RfConfig  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[2]
+from .conftest import serve_analyzer_process, standalone_tone_dbm  # noqa: E402
+
 SEED = 0
 CENTER_HZ, SPAN_HZ, POINTS, RBW_HZ, VBW_HZ = 60.5e9, 20e6, 1001, 1e6, 300e3
 MEDIAN_OF_EXPONENTIAL_DB = 10 * math.log10(math.log(2.0))  # a single sweep's noise: -1.59 dB
@@ -38,23 +32,8 @@ MEDIAN_OF_EXPONENTIAL_DB = 10 * math.log10(math.log(2.0))  # a single sweep's no
 
 @pytest.fixture(scope="module")
 def served() -> Iterator[str]:
-    """``raptar-twin serve-analyzer`` in its own process; yields the resource string it prints."""
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen([sys.executable, "-m", "raptar_twin", "serve-analyzer", "--port", "0",
-                             "--seed", str(SEED)], stdout=subprocess.PIPE, text=True, env=env, cwd=ROOT)
-    try:
-        ready, _, _ = select.select([proc.stdout], [], [], 60.0)
-        assert ready, "serve-analyzer printed no resource line within 60 s"
-        resource = proc.stdout.readline().strip()
-        assert resource.startswith("TCPIP0::127.0.0.1::") and resource.endswith("::SOCKET"), resource
+    with serve_analyzer_process(SEED) as resource:
         yield resource
-    finally:
-        proc.send_signal(signal.SIGINT)  # Ctrl-C: the server closes and exits 0
-        try:
-            assert proc.wait(timeout=20) == 0
-        finally:
-            if proc.poll() is None:
-                proc.kill()
 
 
 @pytest.fixture
@@ -67,9 +46,7 @@ def pxa(served) -> Iterator[KeysightN9030B]:
 
 
 def expected_tone_dbm() -> float:
-    """The twin's noise-free reading at the server's poses (probe 5 cm above the DUT)."""
-    T_probe, T_dut = standalone_emulator(SEED).pose_source.true_poses()
-    return float(build_rf_model(RfConfig()).received_power_dbm(T_probe, T_dut, None))
+    return standalone_tone_dbm(SEED)
 
 
 def tune_to_the_mixer(pxa: KeysightN9030B) -> None:
