@@ -419,3 +419,18 @@ def test_averaged_noise_sits_where_the_average_type_puts_it(average_type, expect
     }[average_type]
     assert abs(mean_over_bins_dbm - FLOOR_DBM - expected_db) < 0.2, (average_type, mean_over_bins_dbm)
     assert ask(e, ":SYST:ERR?") == '+0,"No error"'
+
+
+def test_unmodelled_modes_and_measurements_answer_as_not_installed_and_the_message_goes_on():
+    """One message: another mode, another measurement (set and queried), another trace, then a
+    query that is answered; each refusal queues what the instrument would, in order."""
+    e = emulator(noise=False)
+    reply = e.handle(":INST:SEL PNOISE;:CONF:ACP;:READ:LPL1?;:READ:SAN2?;:INST:SEL?;*IDN?").decode()
+    assert reply.split(";")[0] == "SA" and reply.split(";")[1].startswith("Keysight Technologies,N9030B,")
+    assert ask(e, ":SYST:ERR:ALL?") == ('-224,"Illegal parameter value;mode PNOISE is not installed",'
+                                        '-113,"Undefined header;measurement ACP is not in :CONFigure:CATalog?",'
+                                        '-113,"Undefined header;measurement LPL is not in :CONFigure:CATalog?",'
+                                        '-114,"Header suffix out of range"')
+    pairs = np.array([float(v) for v in ask(e, ":READ:SAN1?").split(",")]).reshape(-1, 2)
+    np.testing.assert_allclose(pairs[:, 0], np.linspace(60.49e9, 60.51e9, 1001), rtol=1e-9)
+    np.testing.assert_allclose(pairs[:, 1], trace(e), atol=1e-6)  # the same trace 1
