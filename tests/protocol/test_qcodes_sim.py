@@ -5,9 +5,13 @@ at preset and after the same settings."""
 
 from __future__ import annotations
 
+import shutil
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
+
+import raptar_twin.backends.pxa
 
 pytest.importorskip("qcodes", reason="QCoDeS is in the test extra; not installed here")
 
@@ -17,8 +21,8 @@ from raptar_twin.backends.pxa.driver import SIM_RESOURCE  # noqa: E402
 from raptar_twin.backends.pxa.emulator import standalone_emulator  # noqa: E402
 from raptar_twin.backends.pxa.server import serve_analyzer  # noqa: E402
 
-SIM_FILE = "raptar_twin.backends.pxa:sims/pxa.yaml"
-SIM_ADDRESS = SIM_RESOURCE.removesuffix("@sim")  # QCoDeS adds the backend from pyvisa_sim_file
+SIM_FILE = Path(raptar_twin.backends.pxa.__file__).parent / "sims" / "pxa.yaml"
+SIM_ADDRESS = SIM_RESOURCE.removesuffix("@sim")
 # What the driver asks in its constructor and its parameters' getters (QCoDeS's spellings).
 QUERIES = ["*OPT?", ":INSTrument:CATalog?", ":CONFigure:CATalog?", ":INSTrument:SELect?", ":CONFigure?",
            ":INITiate:CONTinuous?", ":SENS:POW:ATT?", ":SENS:POW:GAIN:BAND?", ":SENS:POW:GAIN:STAT?",
@@ -42,12 +46,16 @@ def _same(a: str, b: str) -> bool:
 
 
 @pytest.fixture
-def both() -> Iterator[tuple[KeysightN9030B, KeysightN9030B]]:
+def both(tmp_path) -> Iterator[tuple[KeysightN9030B, KeysightN9030B]]:
+    # pyvisa keeps one simulated instrument per description path for the whole process, so a copy
+    # of the shipped description gives this test a simulator at preset (other tests set theirs).
+    description = tmp_path / "pxa.yaml"
+    shutil.copyfile(SIM_FILE, description)
     server = serve_analyzer(standalone_emulator(0))
     try:
         emulated = KeysightN9030B("emulated_pxa", server.resource_string, timeout=5)
         try:
-            simulated = KeysightN9030B("simulated_pxa", SIM_ADDRESS, pyvisa_sim_file=SIM_FILE, timeout=5)
+            simulated = KeysightN9030B("simulated_pxa", SIM_ADDRESS, visalib=f"{description}@sim", timeout=5)
             try:
                 yield emulated, simulated
             finally:
@@ -80,3 +88,12 @@ def test_settings_read_back_the_same_from_both(both):
         assert emulated.sa.parameters[name]() == simulated.sa.parameters[name]() == value, name
     a, b = _answers(emulated), _answers(simulated)
     assert [q for q in QUERIES if not _same(a[q], b[q])] == [], (a, b)
+
+
+def test_the_documented_pyvisa_sim_file_spelling_builds_the_driver():
+    """docs/own-code.md's spelling: the description named as a package resource."""
+    pxa = KeysightN9030B("documented_sim_pxa", SIM_ADDRESS, pyvisa_sim_file="raptar_twin.backends.pxa:sims/pxa.yaml")
+    try:
+        assert pxa.available_modes() == ("SA",) and pxa.options() == ("544", "EXM", "P44")
+    finally:
+        pxa.close()
