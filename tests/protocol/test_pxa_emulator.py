@@ -390,5 +390,47 @@ def test_binary_blocks_carry_the_ascii_values_in_either_byte_order():
         np.testing.assert_allclose(struct.unpack(f"{fmt}1001f", block[6:]), text, atol=1e-4)
     e.handle(":FORM ASCii")
     assert ask(e, ":FORM?") == "ASC,8"
-    e.handle(":FORM REAL,64")
+    e.handle(":FORM REAL,64;:FORM:BORD SWAP")
+    block = e.handle(":TRAC? TRACE1")
+    assert block[:6] == b"#48008"  # 1001 doubles
+    np.testing.assert_allclose(struct.unpack("<1001d", block[6:]), text, rtol=1e-9)  # ASCII has 10 digits
+    e.handle(":FORM INTeger,32")
     assert ask(e, ":SYST:ERR?") == '-224,"Illegal parameter value"'
+
+
+@pytest.mark.parametrize("average_type, expected_db", [
+    ("LOG", 10 * math.log10(math.exp(-np.euler_gamma))),  # E[10 log X] of an exponential: -2.51 dB
+    ("RMS", 0.0),  # the mean power
+    ("SCALar", 10 * math.log10(math.pi / 4)),  # (E sqrt X)^2 = pi/4: -1.05 dB
+])
+def test_averaged_noise_sits_where_the_average_type_puts_it(average_type, expected_db):
+    """The noise bins of 100 averaged sweeps on each scale against the closed forms for an
+    exponentially distributed power, relative to the floor (DANL + 10 log RBW). Each scale's
+    statistic across bins is the unbiased one: mean dB, mean power, mean voltage."""
+    e = emulator(noise=True)
+    e.handle(f":TRAC1:TYPE AVER;:SENS:AVER:COUN 100;:SENS:AVER:TYPE {average_type}")
+    e.handle(":INIT:IMM")
+    assert ask(e, "*OPC?") == "1"
+    noise_dbm = trace(e)[NOISE_BINS]
+    mean_over_bins_dbm = {
+        "LOG": np.mean(noise_dbm),
+        "RMS": 10 * np.log10(np.mean(10 ** (noise_dbm / 10))),
+        "SCALar": 20 * np.log10(np.mean(10 ** (noise_dbm / 20))),
+    }[average_type]
+    assert abs(mean_over_bins_dbm - FLOOR_DBM - expected_db) < 0.2, (average_type, mean_over_bins_dbm)
+    assert ask(e, ":SYST:ERR?") == '+0,"No error"'
+
+
+def test_unmodelled_modes_and_measurements_answer_as_not_installed_and_the_message_goes_on():
+    """One message: another mode, another measurement (set and queried), another trace, then a
+    query that is answered; each refusal queues what the instrument would, in order."""
+    e = emulator(noise=False)
+    reply = e.handle(":INST:SEL PNOISE;:CONF:ACP;:READ:LPL1?;:READ:SAN2?;:INST:SEL?;*IDN?").decode()
+    assert reply.split(";")[0] == "SA" and reply.split(";")[1].startswith("Keysight Technologies,N9030B,")
+    assert ask(e, ":SYST:ERR:ALL?") == ('-224,"Illegal parameter value;mode PNOISE is not installed",'
+                                        '-113,"Undefined header;measurement ACP is not in :CONFigure:CATalog?",'
+                                        '-113,"Undefined header;measurement LPL is not in :CONFigure:CATalog?",'
+                                        '-114,"Header suffix out of range"')
+    pairs = np.array([float(v) for v in ask(e, ":READ:SAN1?").split(",")]).reshape(-1, 2)
+    np.testing.assert_allclose(pairs[:, 0], np.linspace(60.49e9, 60.51e9, 1001), rtol=1e-9)
+    np.testing.assert_allclose(pairs[:, 1], trace(e), atol=1e-6)  # the same trace 1
