@@ -151,8 +151,10 @@ def test_obstacle_forces_the_planner_and_every_path_passes_the_dense_check(seed)
 
 @pytest.mark.parametrize("name", sorted(PLANNERS))
 def test_every_planner_finds_a_valid_path(name):
+    # OMPL's budget is wall-clock: generous, so a loaded machine cannot fail a planner that
+    # solves in well under a second when it has the cores (each stops at its first solution).
     planner = JointSpacePlanner(PANDA, box_world(BLOCK, margin_rad=PLANNER_MARGIN_RAD),
-                                PlannerSettings(planner=name, seed=11, timeout_s=5.0))
+                                PlannerSettings(planner=name, seed=11, timeout_s=30.0))
     result = planner.plan(START, GOAL)
     assert result.planner == name and not result.straight_line
     assert dense_path_valid(result.waypoints_rad, box_world(BLOCK))
