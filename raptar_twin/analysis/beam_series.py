@@ -100,4 +100,4 @@ def beam_comparisons(records: Iterable[PointRecord], reference: Reference | None
         shells[radius] = ShellSamples(measured.e_plane, reference_series.e_plane,
                                       measured.h_plane if other else (),
                                       reference_series.h_plane if other else ())
-    return compare_beams(shells, PHI_READING if phi_groups else CO_READING)
+    return compare_beams(shells, PHI_READING)

@@ -283,12 +283,13 @@ class ShellSamples:
 @dataclass(frozen=True)
 class BeamComparison:
     """One sphere's beam, measured against the reference (None: no reference there).
-    ``h_plane_reading``: the probe polarization the H-plane was cut from."""
+    ``h_plane_reading``: the probe polarization the H-plane was cut from (None: no co-polar
+    reading there, so no H-plane peak or width)."""
 
     radius_m: float
     measured: BeamSummary
     reference: BeamSummary | None
-    h_plane_reading: str = "theta"
+    h_plane_reading: str | None = None
 
     @property
     def peak_error_deg(self) -> float | None:
@@ -323,20 +324,38 @@ class BeamComparison:
                 "h_plane_reading": self.h_plane_reading}
 
 
-def compare_beams(samples: Mapping[float, ShellSamples], h_plane_reading: str = "theta"
+def compare_beams(samples: Mapping[float, ShellSamples], h_plane_reading: str
                   ) -> tuple[BeamComparison, ...]:
-    """The beam comparison of each sphere (radii ascending; no reference samples: None)."""
+    """The beam comparison of each sphere (radii ascending; no reference samples: None).
+
+    The H-plane is read only from a shell's own H-plane readings (``h_plane_reading``, e.g. a
+    dual-polarization scan's e_phi ones): the readings that give the E-plane are, at phi = 90
+    deg, the cross-polar component of a DUT polarized along phi = 0, some 30 dB down, and a
+    width read from them would be a number measured on the wrong thing."""
     out = []
     for radius in sorted(samples):
         shell = samples[radius]
-        m = beam_summary(*_columns(shell.measured),
-                         h_plane=_columns(shell.measured_h) if shell.measured_h else None)
-        # With other H-plane readings, the reference's H-plane is theirs too (none: undefined).
-        r = beam_summary(*_columns(shell.reference),
-                         h_plane=_columns(shell.reference_h) if shell.measured_h else None) \
-            if len(shell.reference) else None
-        out.append(BeamComparison(float(radius), m, r, h_plane_reading))
+        m = _without_h(beam_summary(*_columns(shell.measured)))
+        r = (_without_h(beam_summary(*_columns(shell.reference))) if len(shell.reference)
+             else None)
+        if shell.measured_h:
+            m = _with_h(m, shell.measured_h)
+            # The reference's H-plane is that of its own readings there (none: undefined).
+            r = None if r is None else (_with_h(r, shell.reference_h) if shell.reference_h
+                                        else r)
+        out.append(BeamComparison(float(radius), m, r,
+                                  h_plane_reading if shell.measured_h else None))
     return tuple(out)
+
+
+def _without_h(summary: BeamSummary) -> BeamSummary:
+    return dataclasses.replace(summary, h_peak_deg=None, h_beamwidth_deg=None)
+
+
+def _with_h(summary: BeamSummary, h_samples: Samples) -> BeamSummary:
+    h = principal_cut(*_columns(h_samples), H_PLANE_PHI_DEG)
+    return dataclasses.replace(summary, h_peak_deg=peak_angle_deg(h.angle_deg, h.power_db),
+                               h_beamwidth_deg=beamwidth_deg(h.angle_deg, h.power_db))
 
 
 def _columns(triples: Samples) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -3,8 +3,8 @@
 Works on the run's dataset (:mod:`raptar_twin.analysis.dataset`). The power CSV is the reference
 format ``report --reference`` reads (``phi_deg,theta_deg,radius_m,power_dbm``, valid points
 only). The CST far-field ASCII holds one radius as a *relative* pattern: received power
-normalized to its peak (0 dB at the peak), in CST's ``Abs(...)[dBi]`` column, on the full
-theta-phi grid, so :func:`raptar_twin.rf.pattern_io.read_cst_farfield` reads it back.
+normalized to its peak (0 dB at the peak), in an ``Abs(Rel. power)[dB]`` column (relative
+power, not a gain: no dBi), on the full theta-phi grid, so :func:`raptar_twin.rf.pattern_io.read_cst_farfield` reads it back.
 """
 
 from __future__ import annotations
@@ -63,7 +63,7 @@ def export_dataset(dataset: Any, fmt: str, out: str | Path, *, radius_m: float |
     if fmt == "cst":
         pattern = cst_pattern(dataset, radius_m, source)
         out.parent.mkdir(parents=True, exist_ok=True)
-        write_cst_farfield(out, pattern, quantity="Rel. power")
+        write_cst_farfield(out, pattern, quantity="Rel. power", unit="dB")
         return out
     rows = dataset[["power_dbm"]].sel(polarization="theta").to_dataframe().dropna()
     coords = [(float(phi), float(theta), float(r)) for r, theta, phi in rows.index]

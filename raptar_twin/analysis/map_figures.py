@@ -1,17 +1,21 @@
-"""The report's figures over the scan grid: the executed grid by status, polar cuts of P_rx
-over phi, the theta-phi maps of measured, reference and error, and the map of what the
-scenario objects' RF roles add. One builder per figure; each returns a ``Figure``."""
+"""The report's figures over the scan grid: the executed grid by status, the theta-phi maps
+(measured and reference on one colour scale, the error; a dual-polarization scan's co-polar,
+cross-polar and cross-polar-ratio maps), and the map of what the scenario objects' RF roles
+add. One builder per figure; each returns a ``Figure``."""
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from matplotlib.cm import ScalarMappable
+from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 
+from raptar_twin.analysis.beam_series import measured_by_index
 from raptar_twin.analysis.figure_canvas import (
-    MEASURED_COLOUR,
-    REFERENCE_COLOUR,
     STATUS_COLOURS,
     grid_array,
     new_figure,
@@ -19,10 +23,6 @@ from raptar_twin.analysis.figure_canvas import (
     sampled_limits,
 )
 from raptar_twin.records import PointRecord
-
-#: The polar-cut figure shows at most this many theta rings unless told which.
-MAX_CUTS = 4
-
 
 def grid_status_figure(records: Sequence[PointRecord], radius_m: float) -> Figure:
     """Paper Fig. 7 analogue: phi as angle, theta as radius, one marker colour per status."""
@@ -41,97 +41,115 @@ def grid_status_figure(records: Sequence[PointRecord], radius_m: float) -> Figur
     return fig
 
 
-def _choose_cuts(thetas: Sequence[float], requested: Sequence[float] | None) -> list[float]:
-    unique = sorted(set(thetas))
-    if requested is not None:
-        return [t for t in unique if any(abs(t - q) < 1e-6 for q in requested)]
-    if len(unique) <= MAX_CUTS:
-        return unique
-    picks = np.linspace(0, len(unique) - 1, MAX_CUTS).round().astype(int)
-    return [unique[i] for i in sorted(set(picks.tolist()))]
+@dataclass(frozen=True)
+class MapScale:
+    """Map panels that share one colour scale and its one colorbar: (title, value by scan
+    index) each, drawn side by side."""
+
+    cmap: str
+    norm: Normalize
+    label: str
+    panels: tuple[tuple[str, Mapping[int, float]], ...]
 
 
-def polar_cuts_figure(records: Sequence[PointRecord], ref: Mapping[int, float], radius_m: float,
-                      cut_thetas_deg: Sequence[float] | None = None) -> Figure:
-    """Paper Fig. 8 analogue: P_rx (dBm, radial) over phi for a few theta rings."""
-    valid = [r for r in records if r.valid]
-    cuts = _choose_cuts([r.key[1] for r in valid], cut_thetas_deg)
-    n = max(len(cuts), 1)
-    fig = new_figure(4.2 * n, 4.6)
-    if not cuts:
-        no_data(fig.add_subplot(), "no valid measurements")
-        return fig
-    values = [float(r.power_dbm) for r in valid] + [ref[r.index] for r in valid
-                                                     if r.index in ref]
-    lo, hi = min(values), max(values)
-    pad = max(0.1 * (hi - lo), 1.0)
-    for k, theta in enumerate(cuts, start=1):
-        ax = fig.add_subplot(1, n, k, projection="polar")
-        ring = sorted((r for r in valid if r.key[1] == theta), key=lambda r: r.key[0])
-        phi = np.radians([r.key[0] for r in ring])
-        meas = np.array([float(r.power_dbm) for r in ring])  # type: ignore[arg-type]
-        closed = len(ring) > 2
-        ax.plot(np.append(phi, phi[0]) if closed else phi,
-                np.append(meas, meas[0]) if closed else meas,
-                "o-", color=MEASURED_COLOUR, ms=3, lw=1.2, label="measured")
-        with_ref = [r for r in ring if r.index in ref]
-        if with_ref:
-            rphi = np.radians([r.key[0] for r in with_ref])
-            rval = np.array([ref[r.index] for r in with_ref])
-            closed_ref = len(with_ref) > 2
-            ax.plot(np.append(rphi, rphi[0]) if closed_ref else rphi,
-                    np.append(rval, rval[0]) if closed_ref else rval,
-                    "--", color=REFERENCE_COLOUR, lw=1.2, label="reference")
-        ax.set_ylim(lo - pad, hi + pad)
-        ax.set_title(f"theta = {theta:g} deg", fontsize=10)
-        ax.tick_params(labelsize=7)
-        if k == 1:
-            handles, labels = ax.get_legend_handles_labels()
-    fig.suptitle(f"P_rx (dBm) vs phi, r = {radius_m * 100:g} cm")
-    fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.93))
-    fig.legend(handles, labels, loc="upper right", fontsize=8)
-    return fig
+def power_scale(label: str, panels: Sequence[tuple[str, Mapping[int, float]]]) -> MapScale:
+    """One viridis scale over every panel's values: a measured map and its reference (or a
+    co- and a cross-polar map) are read against the same colours."""
+    values = [v for _, panel in panels for v in panel.values()]
+    lo, hi = (min(values), max(values)) if values else (0.0, 1.0)
+    return MapScale("viridis", Normalize(lo, hi if hi > lo else lo + 1e-3), label, tuple(panels))
+
+
+def error_scale(label: str, title: str, values: Mapping[int, float]) -> MapScale:
+    """A diverging scale symmetric about 0 dB."""
+    finite = [abs(v) for v in values.values() if np.isfinite(v)]
+    lim = max(max(finite, default=0.0), 1e-3)
+    return MapScale("RdBu_r", Normalize(-lim, lim), label, ((title, values),))
+
+
+def draw_map_row(fig: Figure, records: Sequence[PointRecord], scales: Sequence[MapScale]) -> None:
+    """theta-phi maps (x: phi, y: theta) in one row, each scale's colorbar after its panels."""
+    panels = sum(len(s.panels) for s in scales)
+    # Fixed positions, not a layout engine: it would measure every label again at each save
+    # (as long as the drawing takes). Between panels room for the theta labels, after each
+    # colorbar for its label.
+    left, right, gap, bar_pad, bar_w, bar_label = 0.045, 0.055, 0.045, 0.008, 0.011, 0.085
+    width = (1.0 - left - right - (panels - len(scales)) * gap
+             - len(scales) * (bar_pad + bar_w + bar_label) + bar_label) / panels
+    x = left
+    for scale in scales:
+        mesh = None
+        for k, (title, values) in enumerate(scale.panels):
+            x += gap if k else 0.0
+            ax = fig.add_axes((x, 0.12, width, 0.70))
+            x += width
+            ax.set_title(title, fontsize=9)
+            if not values or not records:
+                no_data(ax, "no data")
+                continue
+            mesh = _map_panel(ax, records, values, scale)
+        cax = fig.add_axes((x + bar_pad, 0.12, bar_w, 0.70))
+        x += bar_pad + bar_w + bar_label
+        fig.colorbar(mesh if mesh is not None else ScalarMappable(scale.norm, scale.cmap),
+                     cax=cax, label=scale.label)
+
+
+def _map_panel(ax: Any, records: Sequence[PointRecord], values: Mapping[int, float],
+               scale: MapScale) -> Any:
+    phis, thetas, z = grid_array(records, values)
+    if len(phis) > 1 and len(thetas) > 1:
+        mesh = ax.pcolormesh(phis, thetas, np.ma.masked_invalid(z), shading="nearest",
+                             cmap=scale.cmap, norm=scale.norm)
+    else:  # a single ring or meridian cannot form a mesh
+        pts = [r for r in records if r.index in values]
+        mesh = ax.scatter([r.key[0] for r in pts], [r.key[1] for r in pts],
+                          c=[values[r.index] for r in pts], cmap=scale.cmap, norm=scale.norm,
+                          s=40)
+    sampled_limits(ax, phis, thetas)
+    ax.set_xlabel("phi (deg)")
+    ax.set_ylabel("theta (deg)")
+    return mesh
 
 
 def maps_figure(records: Sequence[PointRecord], ref: Mapping[int, float],
                 errors: Mapping[int, float], radius_m: float) -> Figure:
-    """theta-phi maps (x: phi, y: theta) of measured P_rx, reference and error."""
-    measured = {r.index: float(r.power_dbm) for r in records if r.valid}  # type: ignore[arg-type]
+    """theta-phi maps of measured P_rx and its reference on one colour scale, and the error."""
+    measured = measured_by_index(records)
     fig = new_figure(15.0, 4.4)
-    # Fixed margins, not a layout engine: it would measure every label again at each save (as
-    # long as the drawing takes); these leave the tick labels and colorbars room.
-    fig.subplots_adjust(left=0.045, right=0.975, bottom=0.12, top=0.85, wspace=0.28)
-    panels = [("measured P_rx (dBm)", measured, "viridis"),
-              ("reference P_rx (dBm)", ref, "viridis"),
-              ("error = measured - reference (dB)", errors, "RdBu_r")]
-    power_values = list(measured.values()) + [ref[i] for i in ref]
-    for k, (title, values, cmap) in enumerate(panels, start=1):
-        ax = fig.add_subplot(1, 3, k)
-        if not values or not records:
-            no_data(ax, "no data" if k == 1 else "no reference")
-            ax.set_title(title, fontsize=10)
-            continue
-        phis, thetas, z = grid_array(records, values)
-        if cmap == "RdBu_r":
-            lim = max(float(np.nanmax(np.abs(z))), 1e-3)
-            vmin, vmax = -lim, lim
-        else:
-            vmin, vmax = min(power_values), max(power_values)
-        if len(phis) > 1 and len(thetas) > 1:
-            mesh = ax.pcolormesh(phis, thetas, np.ma.masked_invalid(z), shading="nearest",
-                                 cmap=cmap, vmin=vmin, vmax=vmax)
-        else:  # a single ring or meridian cannot form a mesh
-            pts = [r for r in records if r.index in values]
-            mesh = ax.scatter([r.key[0] for r in pts], [r.key[1] for r in pts],
-                              c=[values[r.index] for r in pts], cmap=cmap, vmin=vmin,
-                              vmax=vmax, s=40)
-        fig.colorbar(mesh, ax=ax)
-        sampled_limits(ax, phis, thetas)
-        ax.set_xlabel("phi (deg)")
-        ax.set_ylabel("theta (deg)")
-        ax.set_title(title, fontsize=10)
+    draw_map_row(fig, records, [
+        power_scale("P_rx (dBm)", [("measured P_rx (dBm)", measured),
+                                   ("reference P_rx (dBm)", dict(ref))]),
+        error_scale("error (dB)", "error = measured - reference (dB)", errors)])
     fig.suptitle(f"theta-phi maps, r = {radius_m * 100:g} cm")
     return fig
+
+
+def polarization_maps_figure(records: Sequence[PointRecord], phi_records: Sequence[PointRecord],
+                             radius_m: float) -> Figure:
+    """A dual-polarization scan's theta-phi maps: the co-polar (e_theta) and the cross-polar
+    (e_phi, the probe rolled 90 deg) readings on one colour scale, and the cross-polar ratio
+    (co minus cross, dB) where both are valid."""
+    co = measured_by_index(records)
+    by_key = {r.key: r for r in phi_records if r.valid}
+    cross = {r.index: float(by_key[r.key].power_dbm) for r in records  # type: ignore[arg-type]
+             if r.key in by_key}
+    ratio = {i: co[i] - cross[i] for i in co.keys() & cross.keys()}
+    fig = new_figure(15.0, 4.4)
+    draw_map_row(fig, records, [
+        power_scale("P_rx (dBm)", [("co-polar: e_theta reading (dBm)", co),
+                                   ("cross-polar: e_phi reading, probe rolled 90 deg (dBm)",
+                                    cross)]),
+        MapScale("cividis", _span(ratio), "co - cross (dB)",
+                 (("cross-polar ratio: e_theta - e_phi (dB)", ratio),))])
+    fig.suptitle(f"co- and cross-polar maps, r = {radius_m * 100:g} cm (e_theta is co-polar "
+                 "along phi = 0 / 180, e_phi along phi = 90 / 270 for a DUT polarized along "
+                 "phi = 0)", fontsize=10)
+    return fig
+
+
+def _span(values: Mapping[int, float]) -> Normalize:
+    lo, hi = min(values.values(), default=0.0), max(values.values(), default=1.0)
+    return Normalize(lo, hi if hi > lo else lo + 1e-3)
 
 
 def object_effect_figure(records: Sequence[PointRecord], effect_db: Mapping[int, float],

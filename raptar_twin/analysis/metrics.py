@@ -15,6 +15,11 @@ Conventions (documented once, used everywhere):
   :func:`per_point_snr_db` gives the per-point variant (power_dbm - noise floor).
 - Peak direction: (phi, theta) of the maximum valid measured power; ties go to the lowest
   index so the result does not depend on record order.
+- Dynamic-range mask: with ``dynamic_range_db`` the error statistics are given a second time
+  over the points whose reference lies within that many dB of its sphere's reference peak
+  (``above_mask``): a point in a null of the pattern reads the noise floor, whatever the
+  reference says, and its error measures the analyzer's floor, not the pattern. The
+  all-points statistics stay the headline (they are what the paper's Table VI compares).
 - Coverage: distinct valid measured expected indices / number of expected indices.
 
 Reference: a mapping keyed either by point index (int) or by (phi_deg, theta_deg, radius_m)
@@ -110,6 +115,10 @@ class ErrorStats:
     def empty(cls) -> ErrorStats:
         return cls(0, None, None, None, None, None, None, None, None, None)
 
+    def to_json_dict(self) -> dict[str, Any]:
+        return {"compared": self.n} | {name: _opt(getattr(self, name))
+                                       for name in self.__dataclass_fields__ if name != "n"}
+
 
 def pearson_rho(x: Iterable[float], y: Iterable[float]) -> float | None:
     """Pearson correlation; None with < 2 points or a (numerically) constant series."""
@@ -164,6 +173,21 @@ def errors_by_index(records: Iterable[PointRecord],
     ref = resolve_reference(records, reference)
     return {r.index: float(r.power_dbm) - ref[r.index]  # type: ignore[arg-type]
             for r in _valid_sorted(records) if r.index in ref}
+
+
+def above_mask(records: Iterable[PointRecord], ref: Mapping[int, float],
+               dynamic_range_db: float) -> frozenset[int]:
+    """Indices of the valid records whose reference lies within ``dynamic_range_db`` of the
+    largest reference of their sphere (radius): the points the mask keeps."""
+    shells: dict[float, list[PointRecord]] = {}
+    for r in _valid_sorted(records):
+        if r.index in ref:
+            shells.setdefault(r.radius_m, []).append(r)
+    keep: set[int] = set()
+    for shell in shells.values():
+        peak = max(ref[r.index] for r in shell)
+        keep |= {r.index for r in shell if ref[r.index] >= peak - dynamic_range_db}
+    return frozenset(keep)
 
 
 def _paired(records: list[PointRecord], ref: dict[int, float]) -> tuple[list[float], list[float]]:
@@ -306,6 +330,9 @@ class ScanMetrics:
     reference_peak_theta_deg: float | None
     rings: tuple[RingMetrics, ...]
     timing: TimingMetrics
+    # The errors over the points above the dynamic-range mask (None: no mask asked for).
+    dynamic_range_db: float | None = None
+    masked_errors: ErrorStats | None = None
 
     # Flat accessors for the headline numbers.
     @property
@@ -359,6 +386,8 @@ class ScanMetrics:
             "estimated_lab_s": _opt(t.estimated_lab_s),
             "timing": t.to_json_dict(),
             "rings": [ring.to_json_dict() for ring in self.rings],
+            "above_mask": None if self.masked_errors is None else
+            {"dynamic_range_db": self.dynamic_range_db} | self.masked_errors.to_json_dict(),
         }
 
 
@@ -408,10 +437,12 @@ def per_point_snr_db(records: Iterable[PointRecord],
 
 def compute_scan_metrics(records: Iterable[PointRecord], reference: Reference | None = None,
                          *, expected: int | Iterable[int] | None = None,
-                         noise_floor_dbm: float | None = None) -> ScanMetrics:
+                         noise_floor_dbm: float | None = None,
+                         dynamic_range_db: float | None = None) -> ScanMetrics:
     """Every Table V-VII metric of one scan (see the module doc for definitions).
 
     ``expected``: count or index set of the grid; defaults to the indices present in records.
+    ``dynamic_range_db``: the mask the errors are given over a second time (None: no mask).
     """
     records = list(records)
     latest = latest_by_index(records)
@@ -432,6 +463,10 @@ def compute_scan_metrics(records: Iterable[PointRecord], reference: Reference | 
         floors = [r.noise_floor_dbm for r in valid if r.noise_floor_dbm is not None]
         noise_floor_dbm = float(np.median(floors)) if floors else None
     snr = (peak[0] - noise_floor_dbm) if (peak and noise_floor_dbm is not None) else None
+    masked = None
+    if dynamic_range_db is not None:
+        keep = above_mask(valid, ref, dynamic_range_db)
+        masked = error_stats(*_paired([r for r in valid if r.index in keep], ref))
 
     return ScanMetrics(
         points=len(expected_set),
@@ -448,6 +483,8 @@ def compute_scan_metrics(records: Iterable[PointRecord], reference: Reference | 
         reference_peak_theta_deg=ref_peak[2] if ref_peak else None,
         rings=ring_breakdown(records, reference),
         timing=timing_metrics(records),
+        dynamic_range_db=dynamic_range_db,
+        masked_errors=masked,
     )
 
 

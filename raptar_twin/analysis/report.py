@@ -58,7 +58,7 @@ def write_report(run_dir: str | Path, report: ReportInputs) -> Path:
     layout = RunLayout(Path(run_dir))
     layout.plots.mkdir(parents=True, exist_ok=True)
     specs = figure_specs(report.records, report.reference, report.metrics,
-                         report.cut_thetas_deg, report.object_effect, report.phi_reference)
+                         report.object_effect, report.phi_reference)
     if report.convergence is not None:
         specs[Path(CONVERGENCE_PLOT).stem] = figure_spec(convergence_figure, report.convergence,
                                                          dpi=CONVERGENCE_DPI)

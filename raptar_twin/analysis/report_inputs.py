@@ -52,9 +52,7 @@ class ReportInputs:
     """Everything a report is drawn and written from.
 
     ``records``: the journal's records in journal order; ``completeness`` defaults to the check
-    against indices 0..metrics.points-1 (index is the scan-order position); ``cut_thetas_deg``
-    picks the polar-cut rings (default: up to ``MAX_CUTS`` spread over the rings present);
-    ``base_points``: with ``[grid.refine]``, the base grid's size (higher indices were added);
+    against indices 0..metrics.points-1 (index is the scan-order position); ``base_points``: with ``[grid.refine]``, the base grid's size (higher indices were added);
     ``polarization``: a dual-polarization run's co-/cross-polar summary; ``reference_source``:
     the reference's file, type and description; ``convergence``: a multi-radius run's radius
     convergence; ``settings``: the analyzer's settings and the scenario's description;
@@ -69,7 +67,6 @@ class ReportInputs:
     meta: Mapping[str, Any] = field(default_factory=dict)
     completeness: Completeness | None = None
     repeat: RepeatComparison | None = None
-    cut_thetas_deg: Sequence[float] | None = None
     object_effect: ObjectEffect | None = None
     base_points: int | None = None
     polarization: PolarizationSummary | None = None

@@ -10,10 +10,9 @@ from typing import Any
 
 import numpy as np
 
-from raptar_twin.analysis.beam_series import CO_READING
 from raptar_twin.analysis.convergence import CONVERGENCE_PLOT, RadiusConvergence
 from raptar_twin.analysis.cuts import BeamComparison
-from raptar_twin.analysis.metrics import RepeatComparison, ScanMetrics
+from raptar_twin.analysis.metrics import ErrorStats, RepeatComparison, ScanMetrics
 from raptar_twin.analysis.number_format import fmt_db, fmt_deg, fmt_hz, fmt_num, fmt_rho
 from raptar_twin.analysis.report_inputs import MeasurementSettings, ObjectEffect
 from raptar_twin.records import Completeness, PointRecord
@@ -129,6 +128,11 @@ def beam_section(beams: Sequence[BeamComparison]) -> list[str]:
     if not beams:
         return []
 
+    def peak(summary: Any) -> str:
+        if summary is None or summary.peak_theta_deg is None:
+            return "n/a"
+        return f"({fmt_deg(summary.peak_phi_deg)}, {fmt_deg(summary.peak_theta_deg)})"
+
     def direction(summary: Any) -> str:
         if summary is None or summary.refined_peak_theta_deg is None:
             return "n/a"
@@ -138,27 +142,41 @@ def beam_section(beams: Sequence[BeamComparison]) -> list[str]:
     def width(summary: Any, plane: str) -> str:
         return "n/a" if summary is None else fmt_deg(getattr(summary, f"{plane}_beamwidth_deg"))
 
-    lines = ["", "## Beam: peak direction and -3 dB widths", "",
-             "Peak: (phi, theta) in deg, the largest sample refined between the grid lines "
-             "(parabola in dB through its neighbours along theta and along phi); its error is "
-             "the angle between the measured and the reference direction. -3 dB width: of "
-             "the E-plane cut (phi = 0 / 180 deg) and the H-plane cut (phi = 90 / 270 deg, "
-             "interpolated along phi where the grid has no sample), 3 dB below the cut's "
-             "maximum, interpolated linearly in dB between samples (`cuts*.png`); n/a where "
-             "the beam does not fall 3 dB inside the sampled cap. Errors are measured - "
-             "reference.", ""]
-    if beams[0].h_plane_reading == CO_READING:
-        lines += ["The H-plane is cut from the e_theta readings: for a DUT polarized along "
-                  "phi = 0 that is the cross-polar component there (a dual-polarization scan "
-                  "cuts it from its e_phi readings, the co-polar ones).", ""]
-    return lines + _table(
-        ["r (cm)", "peak measured", "peak reference", "peak error (deg)",
-         "E-plane width measured (deg)", "E-plane width reference (deg)", "E-plane error (deg)",
-         "H-plane width measured (deg)", "H-plane width reference (deg)", "H-plane error (deg)"],
-        [[f"{b.radius_m * 100:g}", direction(b.measured), direction(b.reference),
-          fmt_deg(b.peak_error_deg), width(b.measured, "e"), width(b.reference, "e"),
-          fmt_deg(b.e_beamwidth_error_deg), width(b.measured, "h"), width(b.reference, "h"),
-          fmt_deg(b.h_beamwidth_error_deg)] for b in beams])
+    h_plane = any(b.h_plane_reading is not None for b in beams)
+    lines = ["", "## Beam: peak, beam direction and -3 dB widths", "",
+             "Peak: (phi, theta) in deg of the strongest sample, as in Table VI. Beam "
+             "direction: the peak refined between the grid lines (parabola in dB through its "
+             "neighbours along theta and along phi); its error is the angle between the "
+             "measured and the reference direction. -3 dB width: of the E-plane cut (phi = 0 / "
+             "180 deg)" + (" and the H-plane cut (phi = 90 / 270 deg, interpolated along phi "
+                           "where the grid has no sample)" if h_plane else "")
+             + ", 3 dB below the cut's maximum, interpolated linearly in dB between samples "
+             "(`cuts*.png`); n/a where the beam does not fall 3 dB inside the sampled cap. "
+             "Errors are measured - reference.", ""]
+    if h_plane:
+        lines += ["The H-plane is cut from the e_phi readings, the co-polar ones there for a "
+                  "DUT polarized along phi = 0.", ""]
+    else:
+        lines += ["No H-plane width: a single-polarization scan reads e_theta, which at phi = "
+                  "90 / 270 deg is the cross-polar component of a DUT polarized along phi = 0 "
+                  "(a dual-polarization scan gives it from its e_phi readings).", ""]
+    header = ["r (cm)", "peak measured", "peak reference", "beam direction measured",
+              "beam direction reference", "direction error (deg)",
+              "E-plane width measured (deg)", "E-plane width reference (deg)",
+              "E-plane error (deg)"]
+    if h_plane:
+        header += ["H-plane width measured (deg)", "H-plane width reference (deg)",
+                   "H-plane error (deg)"]
+    rows = []
+    for b in beams:
+        row = [f"{b.radius_m * 100:g}", peak(b.measured), peak(b.reference),
+               direction(b.measured), direction(b.reference), fmt_deg(b.peak_error_deg),
+               width(b.measured, "e"), width(b.reference, "e"), fmt_deg(b.e_beamwidth_error_deg)]
+        if h_plane:
+            row += [width(b.measured, "h"), width(b.reference, "h"),
+                    fmt_deg(b.h_beamwidth_error_deg)]
+        rows.append(row)
+    return lines + _table(header, rows)
 
 
 def completeness_section(completeness: Completeness, metrics: ScanMetrics,
@@ -192,21 +210,43 @@ def timing_section(metrics: ScanMetrics, repeat: RepeatComparison | None) -> lis
           str(repeat.points_compared) if repeat else "n/a"]])
 
 
+def _mask_label(name: str, metrics: ScanMetrics) -> str:
+    return f"{name}, within {metrics.dynamic_range_db:g} dB of the peak"
+
+
+def _mask_note(metrics: ScanMetrics) -> list[str]:
+    if metrics.masked_errors is None:
+        return []
+    return ["", f"Second row: the same statistics over the {metrics.masked_errors.n} points "
+            f"whose reference lies within {metrics.dynamic_range_db:g} dB of its sphere's "
+            "reference peak (`[analysis] dynamic_range_db`), leaving out the nulls where the "
+            "analyzer reads its noise floor (`error_histogram.png`, `cuts*.png`); the first "
+            "row is over every point, as the paper's Table VI."]
+
+
 def reference_section(name: str, metrics: ScanMetrics,
                       reference_source: Mapping[str, Any] | None) -> list[str]:
     """Table VI: the automated scan against the reference (``name``: escaped already)."""
-    m, e = metrics, metrics.errors
+    m = metrics
+
+    def row(label: str, e: ErrorStats) -> list[str]:
+        return [label, fmt_db(e.mae_db), fmt_db(e.rmse_db), fmt_db(e.std_db), fmt_rho(e.pearson),
+                fmt_db(m.snr_db), fmt_db(m.max_prx_dbm), fmt_num(m.peak_theta_deg),
+                fmt_num(m.peak_phi_deg), fmt_num(m.reference_peak_theta_deg), str(e.n)]
+
+    rows = [row(name, m.errors)]
+    if m.masked_errors is not None:
+        rows.append(row(_mask_label(name, m), m.masked_errors))
     lines = ["", "## Table VI: automated scan vs reference", ""]
     lines += _reference_lines(reference_source)
     lines += _table(
         ["scenario", "MAE (dB)", "RMSE (dB)", "std (dB)", "rho", "SNR (dB)",
          "max P_rx (dBm)", "peak theta (deg)", "peak phi (deg)", "ref. peak theta (deg)",
-         "points compared"],
-        [[name, fmt_db(e.mae_db), fmt_db(e.rmse_db), fmt_db(e.std_db), fmt_rho(e.pearson),
-          fmt_db(m.snr_db), fmt_db(m.max_prx_dbm), fmt_num(m.peak_theta_deg),
-          fmt_num(m.peak_phi_deg), fmt_num(m.reference_peak_theta_deg), str(e.n)]])
+         "points compared"], rows)
+    lines += _mask_note(m)
     if m.noise_floor_dbm is not None:
-        lines += ["", f"SNR = max P_rx - noise floor ({fmt_db(m.noise_floor_dbm)} dBm)."]
+        lines += ["", f"SNR = max P_rx - noise floor ({fmt_db(m.noise_floor_dbm)} dBm). Peak: "
+                  "the strongest sample."]
     if m.reference_missing:
         lines += ["", f"{m.reference_missing} valid points have no reference value and are "
                   "left out of the error statistics."]
@@ -214,12 +254,17 @@ def reference_section(name: str, metrics: ScanMetrics,
 
 
 def error_distribution_section(name: str, metrics: ScanMetrics) -> list[str]:
-    """Table VII: the |error| distribution (``name``: escaped already)."""
-    e = metrics.errors
+    """Table VII: the |error| distribution (``name``: escaped already), over every point and
+    over the points above the dynamic-range mask."""
+    def row(label: str, e: ErrorStats) -> list[str]:
+        return [label, fmt_db(e.min_abs_db), fmt_db(e.median_abs_db), fmt_db(e.std_abs_db),
+                fmt_db(e.max_abs_db)]
+
+    rows = [row(name, metrics.errors)]
+    if metrics.masked_errors is not None:
+        rows.append(row(_mask_label(name, metrics), metrics.masked_errors))
     return ["", "## Table VII: |error| distribution (dB)", ""] + _table(
-        ["scenario", "min", "median", "std", "max"],
-        [[name, fmt_db(e.min_abs_db), fmt_db(e.median_abs_db), fmt_db(e.std_abs_db),
-          fmt_db(e.max_abs_db)]])
+        ["scenario", "min", "median", "std", "max"], rows)
 
 
 def rings_section(metrics: ScanMetrics) -> list[str]:

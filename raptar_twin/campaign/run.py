@@ -117,9 +117,10 @@ class RunResult:
         from raptar_twin.analysis.report_figures import report_figures
 
         reference = rundir.reference_powers(self.scenario)
-        metrics = compute_scan_metrics(self.records, reference,
-                                       expected=len(journaled_points(self.scenario.grid,
-                                                                     self.records)))
+        metrics = compute_scan_metrics(
+            self.records, reference,
+            expected=len(journaled_points(self.scenario.grid, self.records)),
+            dynamic_range_db=self.scenario.analysis.dynamic_range_db)
         # A dual-polarization run's H-plane cut shows its e_phi readings against theirs.
         phi_reference = (rundir.reference_powers(self.scenario, polarization=PHI_READING)
                          if PHI_READING in self.scenario.grid.polarizations else None)

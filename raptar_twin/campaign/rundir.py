@@ -181,7 +181,8 @@ def finish_run(run_dir: Path, scenario: Scenario, *, reference: dict | None = No
     export_scan_csv(records, layout.scan_csv)
     completeness = check_completeness(records, expected_indices(scenario.grid, records),
                                       scenario.grid.polarizations)
-    metrics = compute_scan_metrics(records, reference, expected=len(points))
+    metrics = compute_scan_metrics(records, reference, expected=len(points),
+                                   dynamic_range_db=scenario.analysis.dynamic_range_db)
     source = _reference_source(external, executed, reference_source)
     convergence = radius_convergence(records, scenario.analysis.convergence_threshold_db
                                      if convergence_threshold_db is None

@@ -102,10 +102,12 @@ def read_pattern_csv(path: str | Path) -> TablePattern:
 _CST_HEADER = re.compile(r"^\s*Theta\s*\[deg\.\]\s*Phi\s*\[deg\.\]\s*(Abs\([^)]*\))\s*\[\s*([^\]]*?)\s*\]", re.I)
 
 
-def write_cst_farfield(path: str | Path, pattern: TablePattern, quantity: str = "Gain") -> None:
-    """Write the three-column subset (theta, phi, Abs(quantity) in dBi) of CST's ASCII export."""
+def write_cst_farfield(path: str | Path, pattern: TablePattern, quantity: str = "Gain",
+                       unit: str = "dBi") -> None:
+    """Write the three-column subset (theta, phi, Abs(quantity) in ``unit``: dBi, or dB for a
+    relative pattern normalized to its peak) of CST's ASCII export."""
     t, p, g = pattern.samples()
-    head = f"{'Theta [deg.]':<16}{'Phi   [deg.]':<16}{f'Abs({quantity})[dBi   ]':<24}"
+    head = f"{'Theta [deg.]':<16}{'Phi   [deg.]':<16}{f'Abs({quantity})[{unit:<6}]':<24}"
     lines = [head, "-" * len(head)]
     lines += [f"{a:16.3f}{b:16.3f}{c:24.6e}" for a, b, c in zip(t, p, g)]
     write_text_atomic(path, "\n".join(lines) + "\n")
@@ -120,9 +122,10 @@ def read_cst_farfield(path: str | Path) -> TablePattern:
     if m is None:
         raise ScenarioError(str(path), "line 1", "not a CST farfield ASCII header "
                             "(expected 'Theta [deg.]  Phi [deg.]  Abs(...)[dBi]')")
-    if m.group(2).strip().lower() != "dbi":
+    # dB: a relative pattern (0 dB at its peak), read as gain relative to 0 dBi.
+    if m.group(2).strip().lower() not in ("dbi", "db"):
         raise ScenarioError(str(path), "line 1", f"column 3 {m.group(1)} is in [{m.group(2)}], need [dBi] "
-                            "(export the farfield with the dB scaling)")
+                            "or [dB] (export the farfield with the dB scaling)")
     cols: list[list[float]] = [[], [], []]
     rows: list[int] = []
     for line_no, line in enumerate(lines[1:], start=2):

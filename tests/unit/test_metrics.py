@@ -14,6 +14,7 @@ from scipy import stats
 
 from raptar_twin.analysis.metrics import (
     ScanMetrics,
+    above_mask,
     compute_scan_metrics,
     coverage,
     error_stats,
@@ -501,6 +502,7 @@ def test_scan_metrics_json_dict_key_by_key():
     d = m.to_json_dict()
     timing = d.pop("timing")
     rings = d.pop("rings")
+    assert d.pop("above_mask") is None  # no dynamic range asked for
     # errors e = m - ref over indices 0..2: +1, +2, -3
     # rho(m, ref): dm = (-13, 7, 6), dr = (-14, 5, 9) -> 271 / sqrt(254 * 302)
     assert d == pytest.approx({
@@ -545,3 +547,25 @@ def test_rho_of_tiny_but_varying_series_does_not_underflow():
     with np.errstate(divide="raise", invalid="raise"):
         assert pearson_rho(x, x) == pytest.approx(1.0, abs=1e-12)
         assert pearson_rho(x, [-v for v in x]) == pytest.approx(-1.0, abs=1e-12)
+
+
+def test_the_dynamic_range_mask_keeps_the_points_near_their_spheres_reference_peak():
+    # peak_scan's reference peak is -18 dBm (index 2); 10 dB keeps -22 (index 1) and -18, not
+    # -41 (index 0): errors +2 and -3 (index 3 has no reference at all).
+    m = compute_scan_metrics(peak_scan(), PEAK_REFERENCE, expected=5, dynamic_range_db=10.0)
+    assert m.errors.n == 3 and m.mae_db == pytest.approx(2.0)  # the headline: every point
+    assert m.masked_errors.n == 2
+    assert m.masked_errors.mae_db == pytest.approx(2.5)
+    assert m.masked_errors.rmse_db == pytest.approx(math.sqrt(6.5))
+    assert m.masked_errors.max_abs_db == pytest.approx(3.0)
+    assert m.to_json_dict()["above_mask"] == pytest.approx({
+        "dynamic_range_db": 10.0, "compared": 2, "mae_db": 2.5, "rmse_db": math.sqrt(6.5),
+        "bias_db": -0.5, "std_db": 2.5, "pearson": -1.0, "min_abs_db": 2.0,
+        "median_abs_db": 2.5, "std_abs_db": 0.5, "max_abs_db": 3.0})
+    # Each sphere against its own peak: the far shell 20 dB weaker keeps its points.
+    near = [rec(0, -30.0), rec(1, -45.0, phi=90.0)]
+    far = [rec(2, -50.0, radius=0.5), rec(3, -65.0, phi=90.0, radius=0.5)]
+    ref = {0: -30.0, 1: -44.0, 2: -50.0, 3: -66.0}
+    assert above_mask(near + far, ref, 15.0) == {0, 1, 2}
+    assert above_mask(near + far, ref, 16.0) == {0, 1, 2, 3}
+    assert above_mask(near + far, {}, 15.0) == frozenset()

@@ -124,12 +124,11 @@ def test_report_without_reference_still_complete_with_na(tmp_path):
     assert "complete: all 120 points measured once and valid" in text
 
 
-def test_report_carries_repeat_scan_mae_and_chosen_cuts(tmp_path):
+def test_report_carries_repeat_scan_mae_and_the_polar_cuts(tmp_path):
     a, b = scan(seed=4), scan(seed=5)
     repeat = repeat_scan_mae(a, b)
     metrics = compute_scan_metrics(a, reference_for(a))
-    write_report(tmp_path, ReportInputs(a, reference_for(a), metrics, "repeat", {}, repeat=repeat,
-                                        cut_thetas_deg=[15.0]))
+    write_report(tmp_path, ReportInputs(a, reference_for(a), metrics, "repeat", {}, repeat=repeat))
     text = (tmp_path / "report.md").read_text()
     assert f"| {fmt_db(repeat.mae_db)} | {repeat.points_compared} |" in text
     assert_png(tmp_path / "plots" / "polar_cuts.png")

@@ -131,8 +131,12 @@ def test_cuts_span_minus_to_plus_theta_max_normalized_to_the_peak():
         np.testing.assert_allclose(measured.get_ydata(),
                                    -0.01 * np.asarray(measured.get_xdata()) ** 2, atol=1e-9)
         np.testing.assert_allclose(reference.get_ydata(), measured.get_ydata(), atol=1e-9)
-        assert f"-3 dB width {fmt_num(GRID_BEAMWIDTH_DEG)} deg" in ax.get_title()
-        assert "peak 0.0 deg" in ax.get_title()
+    # A single-polarization scan: the E-plane has its width and beam axis; the H-plane shows
+    # the e_theta readings there, the cross-polar component, and no width.
+    assert f"-3 dB width {fmt_num(GRID_BEAMWIDTH_DEG)} deg" in e_ax.get_title()
+    assert "axis 0.0 deg" in e_ax.get_title()
+    assert "cross-polar" in h_ax.get_title() and "no -3 dB width" in h_ax.get_title()
+    assert not [t for t in h_ax.texts if getattr(t, "arrow_patch", None) is not None]
     # The -3 dB width is drawn as a double arrow between the crossings, 3 dB below the peak.
     arrows = [t for t in e_ax.texts if getattr(t, "arrow_patch", None) is not None]
     assert len(arrows) == 2
@@ -151,7 +155,9 @@ def test_beam_comparison_against_hand_computed_widths_and_a_squinted_measurement
     [beam] = beam_comparisons(squinted, ref)
     assert beam.radius_m == RADIUS_M
     assert beam.reference.e_beamwidth_deg == pytest.approx(GRID_BEAMWIDTH_DEG)
-    assert beam.reference.h_beamwidth_deg == pytest.approx(GRID_BEAMWIDTH_DEG)
+    # A single-polarization scan has no co-polar reading in the H-plane: no width there.
+    assert beam.h_plane_reading is None
+    assert beam.reference.h_beamwidth_deg is None and beam.measured.h_beamwidth_deg is None
     assert (beam.measured.peak_phi_deg, beam.measured.peak_theta_deg) == (0.0, 15.0)
     assert (beam.reference.peak_phi_deg, beam.reference.peak_theta_deg) == (0.0, 0.0)
     assert beam.peak_error_deg == pytest.approx(15.0)
@@ -205,7 +211,7 @@ def test_report_figures_include_the_views_per_radius_and_the_beam_table_a_row_ea
     completeness = check_completeness(records, range(240))
     text = render_report_md(ReportInputs(records, ref, metrics, "two radii",
                                          completeness=completeness), [])
-    assert "## Beam: peak direction and -3 dB widths" in text
+    assert "## Beam: peak, beam direction and -3 dB widths" in text
     assert "| 8 | (" in text and "| 15 | (" in text  # one beam row per radius
 
 
@@ -219,10 +225,10 @@ def test_report_md_beam_table_and_measurement_settings(tmp_path):
     assert {"cuts.png", "pattern3d.png"} <= {p.name for p in (tmp_path / "plots").iterdir()}
     text = (tmp_path / "report.md").read_text()
     width = fmt_num(GRID_BEAMWIDTH_DEG)
-    row = (f"| 8 | (0.0, 0.0) | (0.0, 0.0) | 0.0 | {width} | {width} | 0.0 | {width} | "
+    row = (f"| 8 | (0.0, 0.0) | (0.0, 0.0) | (0.0, 0.0) | (0.0, 0.0) | 0.0 | {width} | "
            f"{width} | 0.0 |")
-    assert row in text
-    assert "cross-polar" in text  # a single-polarization H-plane says what it is
+    assert row + "\n" in text  # and no H-plane columns after it
+    assert "No H-plane width" in text and "H-plane width measured" not in text
     settings_part = text[text.index("## Measurement settings"):text.index("## Completeness")]
     assert "8 cm shell \\| lab B" in settings_part
     for row in ("| centre frequency | 60.5 GHz |", "| span | 20 MHz |", "| RBW | 1 MHz |",
