@@ -122,17 +122,19 @@ def test_a_run_carries_the_antenna_views_in_figures_metrics_and_report(seed0_run
     maps = [ax for ax in figures["maps"].axes if ax.get_ylabel() == "theta (deg)"]
     assert [ax.get_ylim() for ax in maps] == [(0.0, 60.0)] * 3  # the sampled rings
     assert [ax.get_xlim() for ax in maps] == [(0.0, 340.0)] * 3
-    # metrics.json's beam block agrees with the headline peak and has both planes' widths.
+    # metrics.json's beam block agrees with the headline peak and has the E-plane width.
     [beam] = run.metrics["beam"]
     assert beam["radius_m"] == pytest.approx(0.08)
     assert beam["measured"]["peak_theta_deg"] == run.metrics["peak_theta_deg"]
     assert beam["measured"]["peak_phi_deg"] == run.metrics["peak_phi_deg"]
-    for plane in ("e", "h"):
-        measured = beam["measured"][f"{plane}_beamwidth_deg"]
-        reference = beam["reference"][f"{plane}_beamwidth_deg"]
-        assert 20.0 < measured < 120.0 and 20.0 < reference < 120.0
-        assert beam[f"{plane}_beamwidth_error_deg"] == pytest.approx(measured - reference)
-    assert beam["h_plane_reading"] == "theta"
+    measured = beam["measured"]["e_beamwidth_deg"]
+    reference = beam["reference"]["e_beamwidth_deg"]
+    assert 20.0 < measured < 120.0 and 20.0 < reference < 120.0
+    assert beam["e_beamwidth_error_deg"] == pytest.approx(measured - reference)
+    # One polarization: no co-polar reading in the H-plane, so no width there.
+    assert beam["h_plane_reading"] is None
+    assert beam["measured"]["h_beamwidth_deg"] is None
+    assert beam["reference"]["h_beamwidth_deg"] is None and beam["h_beamwidth_error_deg"] is None
     text = (run.run_dir / "report.md").read_text()
     settings = text[text.index("## Measurement settings"):text.index("## Completeness")]
     assert run.scenario.description in settings
