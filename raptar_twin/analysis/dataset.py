@@ -7,9 +7,10 @@ cell; cells the grid does not sample (shells with other steps) stay NaN, and ``s
 what happened where a point was sampled. The ``polarization`` axis holds the run's probe
 polarizations: "theta" (co-polar), and "phi" (cross-polar, the probe rolled 90 deg) for a
 dual-polarization run, which also gets ``total_power_dbm`` (both readings summed in mW) and
-``cross_polar_ratio_db`` (phi minus theta) over (radius, theta, phi). Units are in each variable's ``units`` attribute; the run's scenario,
-seed, backends and versions are dataset attributes (nested values as JSON text, since NetCDF
-attributes are flat).
+``cross_polar_ratio_db`` (phi minus theta) over (radius, theta, phi). Units are in each
+variable's ``units`` attribute (CF Conventions, :data:`CF_CONVENTIONS`); the run's scenario,
+seed, backends, versions and the analyzer's settings are dataset attributes (nested values as
+JSON text, since NetCDF attributes are flat).
 """
 
 from __future__ import annotations
@@ -38,6 +39,10 @@ from raptar_twin.records import (
 )
 
 DATASET_NAME = "run.nc"
+#: The CF Conventions the file follows: units and long_name on every variable, flag_values and
+#: flag_meanings on the status codes. The CF standard-name table (earth science) has no name
+#: for a received power, a probe angle or a joint, so none is given rather than a wrong one.
+CF_CONVENTIONS = "CF-1.10"
 NETCDF_ENGINE = "h5netcdf"
 #: ``status`` codes, with their names in the variable's ``flag_meanings`` (CF convention);
 #: -1: the grid has no point there.
@@ -74,7 +79,8 @@ def build_dataset(records: Iterable[PointRecord], planned_probe_m: Mapping[Any, 
     data_vars = _data_vars(cells)
     if len(axes.polarizations) > 1:
         data_vars.update(_polarization_sums(data_vars["power_dbm"][1], axes.polarizations))
-    return xr.Dataset(data_vars, _coords(axes), attrs=_flat_attrs(attrs))
+    return xr.Dataset(data_vars, _coords(axes),
+                      attrs=_flat_attrs({"Conventions": CF_CONVENTIONS, **attrs}))
 
 
 @dataclass(frozen=True)
@@ -164,7 +170,9 @@ def _data_vars(c: _Cells) -> dict[str, tuple]:
             "long_name": "what happened at the point (its last journal record)",
             "flag_values": np.array([NOT_SAMPLED, *range(len(STATUSES))], dtype=np.int8),
             "flag_meanings": " ".join(("not_sampled", *STATUSES))}),
-        "valid": (dims, valid.astype(np.int8), {"long_name": "1 where status is measured"}),
+        "valid": (dims, valid.astype(np.int8), {
+            "long_name": "1 where status is measured",
+            "flag_values": np.array([0, 1], dtype=np.int8), "flag_meanings": "not_valid valid"}),
         "scan_index": (dims, c.index, {"long_name": "journal index (scan order); -1 not sampled"}),
         "noise_floor_dbm": (dims, c.floor, _units("dBm", "analyzer noise-floor estimate")),
         "lab_time_s": (dims, c.lab_t, _units("s", "lab timeline at acquisition")),

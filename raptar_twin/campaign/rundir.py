@@ -292,8 +292,7 @@ def write_run_dataset(run_dir: Path, scenario: Scenario, records, points,
              **{k: meta.get(k) for k in ("seed", "day", "backends", "versions", "project",
                                          "invocation", "started_utc", "ended_utc", "exit",
                                          "sessions", "journal_schema_version")},
-             "frequency_hz": scenario.rf.freq_hz, "dwell_s": scenario.acquisition.dwell_s,
-             "span_hz": scenario.acquisition.span_hz, "rbw_hz": scenario.acquisition.rbw_hz}
+             **_acquisition_attrs(scenario)}
     if len(polarizations) > 1:
         attrs |= {"co_polarization": CO_POLARIZATION,
                   "declared_cross_polar_discrimination_db": -scenario.rf.cross_pol_floor_db}
@@ -302,6 +301,16 @@ def write_run_dataset(run_dir: Path, scenario: Scenario, records, points,
                             [(p.index, p.phi_deg, p.theta_deg, p.radius_m) for p in points],
                             polarizations)
     return write_dataset(dataset, RunLayout(run_dir).dataset)
+
+
+def _acquisition_attrs(scenario: Scenario) -> dict:
+    """How the analyzer measured: what a reader needs to judge a reading's noise and bias."""
+    a = scenario.acquisition
+    return {"frequency_hz": scenario.rf.freq_hz, "center_freq_hz": a.center_freq_hz,
+            "span_hz": a.span_hz, "rbw_hz": a.rbw_hz, "vbw_hz": a.vbw_hz,
+            "sweep_points": a.sweep_points, "dwell": a.dwell, "dwell_s": a.dwell_s,
+            **({"dwell_min_s": a.dwell_min_s, "dwell_max_s": a.dwell_max_s}
+               if a.dwell == "adaptive" else {})}
 
 
 def _reference_attrs(source: dict | None) -> dict:

@@ -140,7 +140,11 @@ def test_a_run_carries_the_antenna_views_in_figures_metrics_and_report(seed0_run
     assert run.scenario.description in settings
     assert "| centre frequency | 60.5 GHz |" in settings
     assert "| dwell | 20 s per point |" in settings
-    assert f"| 8 | ({beam['measured']['refined_peak_phi_deg']:.1f}, " in text
+    # Peak: the strongest sample, as Table VI; then the beam direction refined from it.
+    m = beam["measured"]
+    assert (f"| 8 | ({m['peak_phi_deg']:.1f}, {m['peak_theta_deg']:.1f}) | "
+            in text)
+    assert f"| ({m['refined_peak_phi_deg']:.1f}, {m['refined_peak_theta_deg']:.1f}) |" in text
     assert {"plots/cuts.png", "plots/pattern3d.png"} <= {
         p.relative_to(run.run_dir).as_posix() for p in run.run_dir.rglob("*.png")}
 

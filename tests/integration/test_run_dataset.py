@@ -59,6 +59,12 @@ def test_the_dataset_holds_every_record_field_and_the_metrics_agree(run_dir):
     assert float(np.nanmean(np.abs(ds.error_db.values))) == pytest.approx(run.metrics["mae_db"])
     assert ds.attrs["seed"] == run.meta["seed"]
     assert json.loads(ds.attrs["versions"]) == run.meta["versions"]
+    # The analyzer's settings, as the scenario gave them (its own [acquisition] or defaults).
+    a = run.scenario.acquisition
+    assert (ds.attrs["vbw_hz"], ds.attrs["sweep_points"]) == (a.vbw_hz, a.sweep_points) == (
+        1e6, 1001)
+    assert (ds.attrs["rbw_hz"], ds.attrs["span_hz"], ds.attrs["dwell"]) == (1e6, 20e6, "fixed")
+    assert ds.attrs["Conventions"] == "CF-1.10"
 
 
 def test_report_rebuilds_run_nc(run_dir):

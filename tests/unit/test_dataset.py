@@ -75,6 +75,12 @@ def test_units_and_run_metadata_are_attributes(dataset, tmp_path):
     path = write_dataset(dataset, tmp_path / "run.nc")
     back = open_dataset(path)
     assert back.attrs["seed"] == 3 and back.attrs["versions"] == '{"numpy": "2"}'
+    assert back.attrs["Conventions"] == "CF-1.10"
+    # CF flags: every code a variable can hold is named.
+    for name in ("status", "valid"):
+        flags = back[name].attrs
+        assert set(np.unique(back[name].values)) <= set(flags["flag_values"].tolist())
+        assert len(flags["flag_meanings"].split()) == len(flags["flag_values"])
     assert back.equals(dataset)
 
 

@@ -60,6 +60,8 @@ BAD_CASES = {
                           "grid.shells[0].dphi_deg", "divide 360"),
     "unknown_power_from": (GOOD + '[acquisition]\npower_from = "peak"\n', "acquisition.power_from",
                            "unknown value 'peak'; valid choices: marker, trace"),
+    "zero_dynamic_range": (GOOD + "[analysis]\ndynamic_range_db = 0\n",
+                           "analysis.dynamic_range_db", "> 0"),
 }
 
 
@@ -75,6 +77,13 @@ def test_bad_scenario_exits_2_with_one_line_naming_the_field(case, tmp_path):
     assert lines[0].startswith(f"error: {path}: {field}: ")
     assert problem in lines[0]
     assert "Traceback" not in result.stderr and result.stdout == ""
+
+
+def test_the_dynamic_range_mask_defaults_to_20_db_and_is_the_scenarios_to_choose():
+    assert parse_scenario(GOOD).analysis.dynamic_range_db == 20.0
+    chosen = parse_scenario(GOOD + "[analysis]\ndynamic_range_db = 35.5\n")
+    assert chosen.analysis.dynamic_range_db == 35.5
+    assert chosen.analysis.convergence_threshold_db == 0.5
 
 
 def test_power_from_defaults_to_the_trace_and_reaches_the_analyzer_settings():
