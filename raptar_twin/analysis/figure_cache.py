@@ -42,8 +42,8 @@ def _canonical(value: Any) -> Any:
 
 @functools.lru_cache(maxsize=1)
 def _drawing_code_digest() -> str:
-    """The drawing code (the figure modules and the modules whose figures or cut helpers they
-    use) and matplotlib's version: a change to either redraws every plot."""
+    """The drawing code (the figure modules and the modules whose figures, cut helpers or power
+    sums they use) and matplotlib's version: a change to either redraws every plot."""
     from raptar_twin.analysis import (
         beam_series,
         convergence,
@@ -52,12 +52,13 @@ def _drawing_code_digest() -> str:
         map_figures,
         number_format,
         pattern_figures,
+        polarization,
         report_figures,
     )
 
     h = hashlib.sha256(matplotlib.__version__.encode())
     for module in (figure_canvas, map_figures, pattern_figures, beam_series, number_format,
-                   report_figures, cuts, convergence):
+                   report_figures, cuts, convergence, polarization):
         h.update(Path(module.__file__).read_bytes())
     return h.hexdigest()
 
