@@ -1,7 +1,8 @@
 """One error tree for raptar_twin.
 
 Every error the tool raises on purpose derives from :class:`RaptarError`; the CLI maps
-:class:`ScenarioError` to exit code 2 and :class:`RobotFault` / :class:`InstrumentError` to 3.
+:class:`ScenarioError` to exit code 2, :class:`RobotFault` / :class:`InstrumentError` to 3 and
+:class:`StorageError` (a full or failing disk) to 5.
 Messages are one line and, where a choice was wrong, list the valid choices.
 """
 
@@ -47,6 +48,16 @@ class RobotFault(RaptarError):
     def __init__(self, message: str, *, recoverable: bool = False) -> None:
         super().__init__(message)
         self.recoverable = recoverable
+
+
+class StorageError(RaptarError):
+    """The file system failed a write (full, quota, read-only, an I/O error): the environment
+    failed, not the input. Names the file; a run stopped by it is resumed once space is freed."""
+
+    def __init__(self, path: str, problem: str) -> None:
+        self.path = str(path)
+        self.problem = problem
+        super().__init__(f"{self.path}: {problem}")
 
 
 class ScanStopped(RaptarError):

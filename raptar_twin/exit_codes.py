@@ -13,5 +13,6 @@ EXIT_OTHER = 1  # an error that is neither bad input nor a fault (no point measu
 EXIT_BAD_INPUT = 2
 EXIT_FAULT = 3
 EXIT_BANDS = 4  # `check`: a regression band or baseline not met
+EXIT_ENVIRONMENT = 5  # the machine failed (disk full, an I/O error), not the input: free space, resume
 EXIT_SIGINT = 128 + signal.SIGINT  # 130, as a shell reports a Ctrl-C
 EXIT_SIGTERM = 128 + signal.SIGTERM  # 143

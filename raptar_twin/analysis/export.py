@@ -16,7 +16,7 @@ import numpy as np
 
 from raptar_twin.analysis.reference_csv import write_reference_csv
 from raptar_twin.errors import ScenarioError
-from raptar_twin.files import write_bytes_atomic
+from raptar_twin.files import check_output_path, write_bytes_atomic
 from raptar_twin.rf.pattern_io import write_cst_farfield
 from raptar_twin.rf.patterns import TablePattern
 
@@ -53,7 +53,7 @@ def export_dataset(dataset: Any, fmt: str, out: str | Path, *, radius_m: float |
     if fmt not in EXPORT_FORMATS:
         raise ScenarioError(source, "format", f"unknown format {fmt!r}; valid choices: "
                             + ", ".join(EXPORT_FORMATS))
-    out = Path(out)
+    out = check_output_path(out)  # an existing directory, device or link is refused first
     if fmt == "netcdf":
         from raptar_twin.analysis.dataset import netcdf_bytes
 

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from raptar_twin.errors import ScenarioError
 from raptar_twin.files import write_text_atomic
+from raptar_twin.input_files import read_input_bytes
 from raptar_twin.records import point_key
 
 #: Received powers a reference may hold (dBm): below any analyzer's floor to above any mmWave
@@ -55,9 +56,14 @@ def load_reference_csv(path: str | os.PathLike[str]) -> dict[tuple[float, float,
     return out
 
 
+#: The largest power CSV read: 100,000 points of ~60 bytes a row, with room.
+MAX_REFERENCE_CSV_BYTES = 64 << 20
+
+
 def _read_text(path: Path) -> str:
     try:
-        return path.read_text(encoding="utf-8-sig")
+        return read_input_bytes(path, MAX_REFERENCE_CSV_BYTES, field="-",
+                                what="reference CSV file").decode("utf-8-sig")
     except FileNotFoundError:
         raise ScenarioError(str(path), "-", "file not found") from None
     except IsADirectoryError:

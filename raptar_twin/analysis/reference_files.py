@@ -21,6 +21,7 @@ import numpy as np
 
 from raptar_twin.analysis.reference_csv import PLAUSIBLE_POWER_DBM, load_reference_csv
 from raptar_twin.errors import ScenarioError, unknown_choice
+from raptar_twin.input_files import check_input_file, read_input_bytes
 from raptar_twin.records import point_key
 from raptar_twin.rf.pattern_io import detect_pattern_format, load_pattern
 from raptar_twin.rf.patterns import TablePattern
@@ -66,8 +67,7 @@ def detect_reference_type(path: str | os.PathLike[str]) -> str:
     """The reference type of a file, from its name and first bytes (ScenarioError if none)."""
     path = Path(path)
     _check_file(path)
-    with open(path, "rb") as fh:
-        head = fh.read(4096)
+    head = read_input_bytes(path, 4096, field="-", what="reference file", head=True)
     if path.suffix.lower() == ".nc" or head.startswith(_NETCDF_MAGIC):
         return "run-nc"
     first = head.decode("utf-8-sig", errors="replace").splitlines()[:1]
@@ -110,10 +110,8 @@ def load_reference_file(path: str | os.PathLike[str], kind: str = "auto",
 
 
 def _check_file(path: Path) -> None:
-    if path.is_dir():
-        raise ScenarioError(str(path), "-", "is a directory, not a reference file")
-    if not path.is_file():
-        raise ScenarioError(str(path), "-", "file not found")
+    """A regular file (a directory, a FIFO or a device is refused before it is opened)."""
+    check_input_file(path, field="-", what="reference file")
 
 
 def _run_dataset_powers(path: Path) -> dict[tuple[float, float, float], float]:

@@ -23,13 +23,22 @@ import fcntl
 import io
 import json
 import os
+import stat
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from raptar_twin.errors import ScenarioError
-from raptar_twin.files import fsync_dir, write_json_atomic, write_text_atomic
+from raptar_twin.files import (
+    STORAGE_ERRNOS,
+    file_kind,
+    fsync_dir,
+    storage_error,
+    write_all,
+    write_json_atomic,
+    write_text_atomic,
+)
 from raptar_twin.records import (
     CHECKSUM_FIELD,
     CO_POLARIZATION,
@@ -45,7 +54,9 @@ from raptar_twin.records import (
     point_label,
     verify_checksum,
 )
+from raptar_twin.input_files import read_input_bytes
 from raptar_twin.run_layout import RunLayout
+from raptar_twin.scenario.loader import MAX_SCENARIO_BYTES
 from raptar_twin.scenario.spec import scenario_text_hash
 
 if TYPE_CHECKING:
@@ -63,6 +74,11 @@ SCAN_CSV_NAME = RunLayout.SCAN_CSV
 JOURNAL_SCHEMA_VERSION = 2
 #: Layouts this version reads (report, compare); only the current one is resumed (appended to).
 READABLE_JOURNAL_SCHEMA_VERSIONS: frozenset[int] = frozenset({1, 2})
+#: The largest journal read: a 100,000-measurement grid journals about 1 kB per record, with
+#: room for its fault records; a larger file is no journal of this tool.
+MAX_JOURNAL_BYTES = 1 << 29
+#: meta.json holds one entry per session: a few kB each.
+MAX_META_BYTES = 64 << 20
 
 # --------------------------------------------------------------------------------------------
 # Reading journals
@@ -91,7 +107,10 @@ def read_journal(path: str | os.PathLike[str], points: Sequence[ScanPoint] | Non
     """
     path = Path(path)
     checks = _RecordChecks.of(path, points, grid)
-    data = path.read_bytes() if path.exists() else b""
+    try:
+        data = read_input_bytes(path, MAX_JOURNAL_BYTES, what="journal")
+    except FileNotFoundError:
+        data = b""
     records: list[PointRecord] = []
     settled_at: dict[tuple[int, str], int] = {}  # (index, polarization) -> its terminal line
     pos = 0
@@ -219,7 +238,8 @@ def _copy_grid(run_dir: Path) -> GridSpec | None:
     if not (copy.exists() and RunLayout(run_dir).meta.exists()):
         return None
     check_scenario_copy(run_dir, load_meta(run_dir).get("scenario_hash"))
-    return parse_scenario(copy.read_bytes().decode("utf-8"), str(copy)).grid
+    return parse_scenario(read_input_bytes(copy, MAX_SCENARIO_BYTES, what="scenario copy")
+                          .decode("utf-8"), str(copy)).grid
 
 
 def _layout_version(run_dir: Path) -> int:
@@ -280,7 +300,7 @@ class Journal:
     the same run; the kernel releases it if the process dies (e.g. SIGKILL).
     """
 
-    def __init__(self, run_dir: Path, fh: io.BufferedWriter, records: Sequence[PointRecord]):
+    def __init__(self, run_dir: Path, fh: io.FileIO, records: Sequence[PointRecord]):
         self.run_dir = run_dir
         self.path = RunLayout(run_dir).journal
         self._fh = fh
@@ -290,8 +310,21 @@ class Journal:
     # -- construction --------------------------------------------------------------------
 
     @staticmethod
-    def _open_locked(run_dir: Path) -> io.BufferedWriter:
-        fh = open(RunLayout(run_dir).journal, "ab")
+    def _open_locked(run_dir: Path) -> io.FileIO:
+        """journal.jsonl for appending, locked, unbuffered (a failed write leaves nothing
+        queued to be written later) and never through a link (a write would land elsewhere)."""
+        path = RunLayout(run_dir).journal
+        if os.path.lexists(path) and not stat.S_ISREG(mode := os.lstat(path).st_mode):
+            raise ScenarioError(str(path), "-", f"is {file_kind(mode)}, not the run's journal "
+                                "file (a run directory's files are its own)")
+        fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC
+                     | os.O_NONBLOCK, 0o666)
+        fh = io.FileIO(fd, "ab", closefd=True)
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            kind = file_kind(os.fstat(fd).st_mode)
+            fh.close()
+            raise ScenarioError(str(path), "-", f"is {kind}, not the run's journal file")
+        os.set_blocking(fd, True)
         try:
             fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
@@ -370,9 +403,15 @@ class Journal:
             raise ValueError(f"{self.path}: point {point_label(record.scan_key)} is already "
                              "settled; only a fault record is followed by another record for "
                              "its point")
-        self._fh.write((record.to_json() + "\n").encode("utf-8"))
-        self._fh.flush()
-        os.fsync(self._fh.fileno())
+        try:
+            # One line, all of it: a write cut short (a full disk) leaves a torn last line,
+            # which resume drops.
+            write_all(self._fh.fileno(), (record.to_json() + "\n").encode("utf-8"))
+            os.fsync(self._fh.fileno())
+        except OSError as exc:
+            if exc.errno in STORAGE_ERRNOS:
+                raise storage_error(self.path, exc) from None
+            raise
         self._records.append(record)
         if record.status in TERMINAL_STATUSES:
             self._settled.add(record.scan_key)
@@ -438,7 +477,8 @@ def check_scenario_copy(run_dir: str | os.PathLike[str], scenario_hash: str | No
     if not scenario_copy.exists():
         return
     try:
-        copy_hash = scenario_text_hash(scenario_copy.read_bytes().decode("utf-8"))
+        copy_hash = scenario_text_hash(read_input_bytes(
+            scenario_copy, MAX_SCENARIO_BYTES, what="scenario copy").decode("utf-8"))
     except UnicodeDecodeError:
         copy_hash = None
     if copy_hash != scenario_hash:
@@ -451,13 +491,17 @@ def check_not_in_use(run_dir: str | os.PathLike[str]) -> None:
     path = RunLayout(run_dir).journal
     if not path.exists():
         return
-    with open(path, "rb") as fh:
+    # Non-blocking: a FIFO in the journal's place must not hang the check (the read refuses it).
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+    try:
         try:
-            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
             raise ScenarioError(str(run_dir), RunLayout.JOURNAL,
                                 "in use by another running raptar-twin process") from None
-        fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
+        fcntl.flock(fd, fcntl.LOCK_UN)
+    finally:
+        os.close(fd)
 
 
 def load_meta(run_dir: str | os.PathLike[str]) -> dict[str, Any]:
@@ -466,7 +510,8 @@ def load_meta(run_dir: str | os.PathLike[str]) -> dict[str, Any]:
     if not path.exists():
         raise ScenarioError(str(path), "-", "missing; not a raptar-twin run directory")
     try:
-        meta = json.loads(path.read_text(encoding="utf-8"))
+        meta = json.loads(read_input_bytes(path, MAX_META_BYTES, what="meta.json")
+                          .decode("utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ScenarioError(str(path), "-", f"invalid JSON: {exc}") from None
     if not isinstance(meta, dict):

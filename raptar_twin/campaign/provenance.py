@@ -31,9 +31,16 @@ from typing import Any
 
 from raptar_twin.campaign.journal import load_meta
 from raptar_twin.campaign.stop_request import Terminated, stop_exit_code
-from raptar_twin.errors import InstrumentError, RobotFault, ScanStopped, ScenarioError
+from raptar_twin.errors import (
+    InstrumentError,
+    RobotFault,
+    ScanStopped,
+    ScenarioError,
+    StorageError,
+)
 from raptar_twin.exit_codes import (
     EXIT_BAD_INPUT,
+    EXIT_ENVIRONMENT,
     EXIT_FAULT,
     EXIT_OK,
     EXIT_OTHER,
@@ -47,10 +54,10 @@ log = logging.getLogger(__name__)
 
 DISTRIBUTION = "raptar-twin"
 #: Exit statuses a session records; "running" until the process records its end.
-EXIT_STATUSES = ("running", "finished", "stopped", "fault", "bad_input", "error")
+EXIT_STATUSES = ("running", "finished", "stopped", "fault", "bad_input", "environment", "error")
 #: The CLI's exit code for each outcome (docs/architecture.md, CLI contract).
 EXIT_CODES = {"finished": EXIT_OK, "bad_input": EXIT_BAD_INPUT, "fault": EXIT_FAULT,
-              "error": EXIT_OTHER}
+              "environment": EXIT_ENVIRONMENT, "error": EXIT_OTHER}
 #: A checkout's dirty flag looks only at what the installed package is built from.
 _PACKAGE_PATHS = ("raptar_twin", "assets", "scenarios", "pyproject.toml")
 GIT_TIMEOUT_S = 5.0
@@ -246,6 +253,7 @@ def exit_of(exc: BaseException | None, stop: object = None,
         return {"status": "stopped", "exit_code": code,  # None: an API caller's own stop
                 "message": str(exc) or type(exc).__name__}
     status = ("fault" if isinstance(exc, (RobotFault, InstrumentError))
+              else "environment" if isinstance(exc, StorageError)
               else "bad_input" if isinstance(exc, (ScenarioError, OSError)) else "error")
     return {"status": status, "exit_code": EXIT_CODES[status],
             "message": f"{type(exc).__name__}: {exc}"}

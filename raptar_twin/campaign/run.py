@@ -40,6 +40,7 @@ from raptar_twin.errors import (
     ScanStopped,
     ScenarioError,
 )
+from raptar_twin.files import refuse_links_inside, remove_stale_temps
 from raptar_twin.records import (
     CO_POLARIZATION,
     Completeness,
@@ -191,10 +192,12 @@ def report_run(run_dir: str | Path, reference: str | Path | None = None, *,
         raise ScenarioError("<report>", "convergence_threshold_db", "must be a finite number "
                             f"> 0 dB, got {convergence_threshold_db!r}")
     run = open_run(run_dir)
+    refuse_links_inside(run.run_dir)  # its writes would land where a link points
     chosen, notes = ReportReference(at=reference_at), ()
     if reference is not None:
         chosen, notes = _external_reference(run, reference, reference_type,
                                             min_reference_coverage)
+    remove_stale_temps(run.run_dir)  # after every refusal: a killed writer's temp files
     metrics = rundir.finish_run(run.run_dir, run.scenario, reference=chosen.powers_dbm,
                                 external=chosen.external, reference_source=chosen.source,
                                 convergence_threshold_db=convergence_threshold_db,
@@ -383,6 +386,7 @@ def _scan(job: _ScanJob):
 def _points_to_visit(job: _ScanJob) -> tuple:
     """The points in visiting order, after every refusal (a finished run, another scenario, a
     run in progress) and before any file is touched."""
+    refuse_links_inside(job.run_dir)  # its writes would land where a link points
     if job.options.resume:
         previous = check_resumable(job.run_dir, job.scenario.hash)
         return tuple(stored_order(job.scenario, previous, str(RunLayout(job.run_dir).meta)))

@@ -30,13 +30,18 @@ from raptar_twin.campaign.journal import (
 )
 from raptar_twin.campaign.refine import expected_indices, journaled_points
 from raptar_twin.errors import ScenarioError
-from raptar_twin.files import write_bytes_atomic, write_json_atomic
+from raptar_twin.files import (
+    remove_stale_temps,
+    write_bytes_atomic,
+    write_json_atomic,
+)
 from raptar_twin.records import CO_POLARIZATION, check_completeness, point_key
 from raptar_twin.rf import build_rf_model
 from raptar_twin.rf.link_budget import RfModel
 from raptar_twin.rf.reference import free_space_reference
 from raptar_twin.run_layout import RunLayout
 from raptar_twin.scenario.grid import nominal_probe_poses, scan_points
+from raptar_twin.scenario.meshes import read_mesh_bytes
 from raptar_twin.scenario.objects import rf_plates
 from raptar_twin.scenario.spec import Scenario
 
@@ -123,14 +128,14 @@ def open_journal(scenario: Scenario, run_dir: Path, meta: dict, resume: bool) ->
     """A new run's journal (scenario copy and meta written first), or a resumed one."""
     if resume:
         state = Journal.resume(run_dir, scenario.hash)
+        remove_stale_temps(run_dir)  # a killed writer's: their process is gone
         note = (f"dropped a torn last line ({state.dropped_bytes} bytes)"
                 if state.dropped_bytes else None)
         return OpenedJournal(state.journal, state.done_keys, True, note)
     copies = _mesh_copies(scenario, run_dir)  # refused before the run directory is touched
     journal = Journal.create(run_dir, scenario.text, scenario.hash, meta)
     for source, target in copies:
-        target.parent.mkdir(parents=True, exist_ok=True)
-        write_bytes_atomic(target, source.read_bytes())
+        write_bytes_atomic(target, read_mesh_bytes(source))
     return OpenedJournal(journal, frozenset(), False, None)
 
 

@@ -22,6 +22,7 @@ from pathlib import Path
 from raptar_twin.backends.campaign_backends import FRANKA_SCHEME, TWIN
 from raptar_twin.campaign.run import RUNS_ROOT
 from raptar_twin.errors import ScenarioError
+from raptar_twin.input_files import read_input_bytes
 
 STATION_ENV = "RAPTAR_STATION"
 STATION_KEYS = ("robot", "analyzer", "runs_root")
@@ -58,8 +59,7 @@ def load_station_file(path: str | os.PathLike[str]) -> dict[str, str]:
     """The settings a station file holds (ScenarioError naming the file and key otherwise)."""
     path = str(path)
     try:
-        with open(path, "rb") as fh:
-            data = fh.read(MAX_STATION_BYTES + 1)
+        data = read_input_bytes(path, MAX_STATION_BYTES, what="station file")
     except FileNotFoundError:
         raise ScenarioError(path, "<file>", "no such station file") from None
     except OSError as exc:

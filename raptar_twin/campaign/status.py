@@ -11,6 +11,7 @@ holds was killed (or crashed) before it could record its end: ``"killed"``.
 from __future__ import annotations
 
 import fcntl
+import os
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
@@ -63,12 +64,16 @@ class RunStatus:
 def _locked_by_another_process(journal: Path) -> bool:
     if not journal.exists():
         return False
-    with open(journal, "rb") as fh:
+    # Non-blocking: a FIFO in the journal's place must not hang (the journal read refuses it).
+    fd = os.open(journal, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+    try:
         try:
-            fcntl.flock(fh.fileno(), fcntl.LOCK_SH | fcntl.LOCK_NB)
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
         except OSError:
             return True
-        fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
+        fcntl.flock(fd, fcntl.LOCK_UN)
+    finally:
+        os.close(fd)
     return False
 
 

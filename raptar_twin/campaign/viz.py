@@ -45,6 +45,7 @@ import numpy as np
 import rerun as rr
 
 from raptar_twin.backends.protocols import ScanObserverBase
+from raptar_twin.campaign.recording_file import RecordingRelay
 from raptar_twin.errors import RaptarError
 from raptar_twin.records import CO_POLARIZATION, PointRecord
 
@@ -76,6 +77,8 @@ STATE_FLUSH_EVERY = 256
 DEFAULT_VIEWER_PORT = 9876
 DEFAULT_WEB_VIEWER_PORT = 9090
 VIEWER_START_TIMEOUT_S = 10.0
+#: The longest the final flush may take (rerun encodes; the relay drains it as it comes).
+FLUSH_TIMEOUT_S = 60.0
 SIM_TIME = "sim_time"
 POINT_TIMELINE = "point"
 
@@ -252,9 +255,10 @@ class RerunRecorder(ScanObserverBase):
         if serve_viewer:
             grpc_port = _free_port(viewer_port)
             sinks.append(rr.GrpcServerSink(bind_ip="0.0.0.0", port=grpc_port))
-        if self.rrd_path is not None:
-            self.rrd_path.parent.mkdir(parents=True, exist_ok=True)
-            sinks.append(rr.FileSink(str(self.rrd_path)))
+        # run.rrd is written by the relay, not by rerun's native thread (recording_file).
+        self._relay = None if self.rrd_path is None else RecordingRelay(self.rrd_path)
+        if self._relay is not None:
+            sinks.append(rr.FileSink(self._relay.sink_path))
         self._rec.set_sinks(*sinks)
         if serve_viewer:
             self.served_urls = self._serve_web_viewer(grpc_port)
@@ -527,15 +531,25 @@ class RerunRecorder(ScanObserverBase):
     def _check_open(self) -> None:
         if self._closed:
             raise RaptarError("the rerun recording is already closed")
+        if self._relay is not None:
+            self._relay.check()  # a full disk stops the run at its next point
 
     def close(self) -> None:
-        """Send buffered states, flush and close the stream (idempotent)."""
+        """Send buffered states, flush and close the stream (idempotent); StorageError when
+        run.rrd could not be written."""
         if self._closed:
             return
-        self._flush_states()
         self._closed = True
-        self._rec.flush()
-        self._rec.disconnect()
+        try:
+            self._flush_states()
+            self._rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+        except RuntimeError as exc:  # rerun's flush timed out: it says so in its own words
+            raise RaptarError(f"{self.rrd_path or 'the rerun viewer'}: the recording did not "
+                              f"finish: {exc}") from None
+        finally:
+            self._rec.disconnect()
+            if self._relay is not None:
+                self._relay.close()
 
     def __enter__(self) -> RerunRecorder:
         return self

@@ -1,7 +1,8 @@
 """``raptar-twin`` command line: parses arguments, calls the library, prints, maps exit codes.
 
 Exit codes: 0 ok, 2 bad input, 3 robot/instrument fault, 4 a regression band violated (``check``),
-130 / 143 stopped by SIGINT / SIGTERM, 1 anything else. Bad input is one line
+5 the environment failed (a full or failing disk), 130 / 143 stopped by SIGINT / SIGTERM, 1
+anything else. Bad input is one line
 on stderr, ``error: <file>: <field.path>: <problem>``, never a traceback. Results go to stdout
 (``--json``: one JSON object as the last line); progress and notes go to stderr. Every command
 takes ``-v`` / ``--log-level LEVEL`` and ``--log-file FILE``: the library's log (the campaign's
@@ -26,9 +27,17 @@ from raptar_twin.cli.log_setup import library_logging
 from raptar_twin.cli.parser import build_parser
 from raptar_twin.cli.stop_signals import interrupted, raise_terminated
 from raptar_twin.cli.tool_commands import cmd_serve_analyzer
-from raptar_twin.errors import InstrumentError, RaptarError, RobotFault, ScenarioError
+from raptar_twin.files import STORAGE_ERRNOS
+from raptar_twin.errors import (
+    InstrumentError,
+    RaptarError,
+    RobotFault,
+    ScenarioError,
+    StorageError,
+)
 from raptar_twin.exit_codes import (
     EXIT_BAD_INPUT,
+    EXIT_ENVIRONMENT,
     EXIT_FAULT,
     EXIT_OTHER,
     EXIT_SIGINT,
@@ -57,13 +66,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (RobotFault, InstrumentError) as exc:
         print(f"error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return EXIT_FAULT
+    except StorageError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_ENVIRONMENT
     except RaptarError as exc:
         print(f"error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return EXIT_OTHER
-    except OSError as exc:  # e.g. a read-only or full run directory: input the tool cannot use
+    except OSError as exc:  # e.g. a run directory the user may not write: input the tool cannot use
         where = exc.filename or "<file system>"
         print(f"error: {where}: -: {exc.strerror or exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        # A full or failing disk is the machine's failure, not the input's.
+        return EXIT_ENVIRONMENT if exc.errno in STORAGE_ERRNOS else EXIT_BAD_INPUT
     except KeyboardInterrupt:
         return interrupted(args, "SIGINT", EXIT_SIGINT)
     except Terminated:

@@ -11,8 +11,15 @@ from pathlib import Path
 from raptar_twin.cli.inputs import checked_planner, station_of
 from raptar_twin.cli.output import announce, emit_json, fmt_duration, fmt_value, progress_callback
 from raptar_twin.cli.stop_signals import StopBetweenPoints, interrupted
-from raptar_twin.errors import InstrumentError, RobotFault, ScanStopped, ScenarioError
+from raptar_twin.errors import (
+    InstrumentError,
+    RobotFault,
+    ScanStopped,
+    ScenarioError,
+    StorageError,
+)
 from raptar_twin.exit_codes import EXIT_FAULT, EXIT_OK, EXIT_OTHER
+from raptar_twin.files import refuse_links_inside
 from raptar_twin.run_layout import RunLayout
 
 
@@ -76,6 +83,9 @@ def cmd_run(args: argparse.Namespace) -> int:
                                   invocation=command_line_invocation(args.command_line))
     except (RobotFault, InstrumentError) as exc:
         raise type(exc)(f"{exc} ({args.resume_hint})") from exc
+    except StorageError as exc:
+        raise StorageError(exc.path, f"{exc.problem}; the journal is intact: free space, then "
+                           f"resume with {args.resume_hint}") from exc
     except ScanStopped as exc:
         return interrupted(args, f"{stop.signal_name} ({exc})", stop.exit_code)
     for note in result.notes:
@@ -157,6 +167,8 @@ def cmd_export(args: argparse.Namespace) -> int:
     from raptar_twin.campaign.run import open_run
 
     run = open_run(args.run_dir)
+    if not args.out:  # into the run directory: never through a link out of it
+        refuse_links_inside(run.run_dir)
     out = Path(args.out) if args.out else \
         run.run_dir / "export" / f"{run.scenario.name}{EXPORT_FORMATS.get(args.format, '')}"
     written = export_dataset(run.dataset, args.format, out, radius_m=args.radius_m,

@@ -27,6 +27,7 @@ Errors name the file and line (ScenarioError), as for any other input file.
 from __future__ import annotations
 
 import csv
+import io
 import re
 from pathlib import Path
 
@@ -34,6 +35,7 @@ import numpy as np
 
 from raptar_twin.errors import PatternError, ScenarioError, unknown_choice
 from raptar_twin.files import write_text_atomic
+from raptar_twin.input_files import check_input_file, read_input_bytes
 from raptar_twin.rf.patterns import TablePattern
 
 PATTERN_FORMATS = ("csv", "cst", "hfss", "ffd")
@@ -42,6 +44,27 @@ _FREQ_UNITS_HZ = {"hz": 1.0, "khz": 1e3, "mhz": 1e6, "ghz": 1e9, "thz": 1e12}
 #: Free-space wave impedance (ohm), for the .ffd fields' gain.
 ETA0_OHM = 376.730313668
 FFD_SUFFIX = ".ffd"
+#: The largest pattern file read (a 0.1 deg CST export of the whole sphere is ~500 MB; the
+#: 1 deg one this tool's patterns need, 6 MB); a FIFO or a device is refused before reading.
+MAX_PATTERN_BYTES = 256 << 20
+#: What format detection reads of a file.
+_HEAD_BYTES = 4096
+
+
+def _text(path, encoding: str, errors: str = "strict") -> str:
+    """The whole pattern file as text (a regular file, bounded; not that encoding: refused)."""
+    data = read_input_bytes(path, MAX_PATTERN_BYTES, field="pattern", what="pattern file")
+    try:
+        return data.decode(encoding, errors)
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(str(path), "pattern", f"not {encoding.upper()} text: {exc.reason} "
+                            f"at byte {exc.start}") from None
+
+
+def _head_text(path) -> str:
+    """The first lines of a pattern file, for detecting its format."""
+    data = read_input_bytes(path, _HEAD_BYTES, field="pattern", what="pattern file", head=True)
+    return data.decode("utf-8-sig", errors="replace")
 
 
 def _table(path, theta, phi, gain, name: str) -> TablePattern:
@@ -79,7 +102,7 @@ def write_pattern_csv(path: str | Path, pattern: TablePattern) -> None:
 
 
 def read_pattern_csv(path: str | Path) -> TablePattern:
-    with open(path, encoding="utf-8", newline="") as fh:
+    with io.StringIO(_text(path, "utf-8"), newline="") as fh:
         reader = csv.reader(fh)
         header = next(reader, None)
         if header is None or tuple(h.strip() for h in header) != CSV_HEADER:
@@ -112,8 +135,7 @@ def write_cst_farfield(path: str | Path, pattern: TablePattern, quantity: str = 
 
 
 def read_cst_farfield(path: str | Path) -> TablePattern:
-    with open(path, encoding="utf-8", errors="replace") as fh:
-        lines = fh.read().splitlines()
+    lines = _text(path, "utf-8", errors="replace").splitlines()
     if not lines:
         raise ScenarioError(str(path), "line 1", "empty file")
     m = _CST_HEADER.match(lines[0])
@@ -152,7 +174,7 @@ def write_hfss_csv(path: str | Path, pattern: TablePattern, freq_hz: float | Non
 
 
 def read_hfss_csv(path: str | Path, freq_hz: float | None = None) -> TablePattern:
-    with open(path, encoding="utf-8-sig", newline="") as fh:
+    with io.StringIO(_text(path, "utf-8-sig"), newline="") as fh:
         rows = [r for r in csv.reader(fh) if r and "".join(r).strip()]
     if not rows:
         raise ScenarioError(str(path), "line 1", "empty file")
@@ -247,8 +269,7 @@ def read_hfss_ffd(path: str | Path, freq_hz: float | None = None,
                   incident_power_w: float = 1.0) -> TablePattern:
     """Realized gain (dBi) from HFSS far-field data; with several frequencies ``freq_hz``
     selects the nearest one."""
-    with open(path, encoding="utf-8", errors="replace") as fh:
-        lines = fh.read().splitlines()
+    lines = _text(path, "utf-8", errors="replace").splitlines()
     theta = _ffd_axis(path, lines, 1, "theta")
     phi = _ffd_axis(path, lines, 2, "phi")
     head = lines[2].split() if len(lines) > 2 else []
@@ -291,14 +312,14 @@ def read_hfss_ffd(path: str | Path, freq_hz: float | None = None,
 
 # --- dispatch -------------------------------------------------------------------------------------
 def _looks_like_ffd(path: str | Path) -> bool:
-    with open(path, encoding="utf-8-sig", errors="replace") as fh:
+    with io.StringIO(_head_text(path)) as fh:
         head = [fh.readline().split() for _ in range(3)]
     return (len(head[0]) == 3 and len(head[1]) == 3 and len(head[2]) == 2
             and head[2][0].lower() == "frequencies")
 
 
 def detect_pattern_format(path: str | Path) -> str:
-    with open(path, encoding="utf-8-sig", errors="replace") as fh:
+    with io.StringIO(_head_text(path)) as fh:
         first = fh.readline()
     if _CST_HEADER.match(first):
         return "cst"
@@ -315,8 +336,7 @@ def detect_pattern_format(path: str | Path) -> str:
 
 def load_pattern(path: str | Path, fmt: str = "auto", freq_hz: float | None = None) -> TablePattern:
     """Read a pattern file; ``fmt`` is one of "auto", "csv", "cst", "hfss", "ffd"."""
-    if not Path(path).is_file():
-        raise ScenarioError(str(path), "pattern", "file not found")
+    check_input_file(path, field="pattern", what="pattern file")  # a FIFO never opens
     if fmt == "auto":
         fmt = detect_pattern_format(path)
     if fmt == "csv":

@@ -66,13 +66,21 @@ def _theta_values(t: Table) -> tuple[float, ...]:
     theta_max = t.number("theta_max_deg", le=90.0, ge=0.0)
     theta_min = t.number("theta_min_deg", 0.0, ge=0.0, le=theta_max)
     step = t.number("dtheta_deg", gt=0.0)
-    count = int(math.floor((theta_max - theta_min) / step + 1e-9)) + 1
+    # Counted before anything is built: a tiny step would build billions of rings first.
+    rings = (theta_max - theta_min) / step + 1e-9
+    if not rings < MAX_POINTS:
+        raise t.error("dtheta_deg", f"{step!r} deg gives {rings:.3g} theta rings; at most "
+                      f"{MAX_POINTS} points per scenario")
+    count = int(math.floor(rings)) + 1
     return tuple(round(theta_min + i * step, 9) for i in range(count))
 
 
 def _shell(t: Table) -> Shell:
     radius = t.number("radius_m", gt=0.0, le=2.0)
     dphi = t.number("dphi_deg", gt=0.0, le=360.0)
+    if not 360.0 / dphi <= MAX_POINTS:  # counted before the ring is ever built
+        raise t.error("dphi_deg", f"{dphi!r} deg gives {360.0 / dphi:.3g} points per ring; at "
+                      f"most {MAX_POINTS} points per scenario")
     if abs(360.0 / dphi - round(360.0 / dphi)) > 1e-9:
         raise t.error("dphi_deg", f"must divide 360 evenly, got {dphi!r}")
     shell = Shell(radius, dphi, _theta_values(t))

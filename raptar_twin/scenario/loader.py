@@ -7,6 +7,7 @@ from importlib import resources
 from pathlib import Path
 
 from raptar_twin.errors import ScenarioError
+from raptar_twin.input_files import read_input_bytes
 from raptar_twin.scenario.spec import Scenario, parse_scenario
 
 
@@ -38,8 +39,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     """Read and validate a scenario file, or a shipped scenario by name."""
     p = resolve_scenario_path(name_or_path)
     try:
-        with open(p, "rb") as fh:
-            data = fh.read(MAX_SCENARIO_BYTES + 1)
+        data = read_input_bytes(p, MAX_SCENARIO_BYTES, what="scenario file")
     except FileNotFoundError:
         raise ScenarioError(str(p), "<file>", "no such file") from None
     except OSError as exc:

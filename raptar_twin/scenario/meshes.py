@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from raptar_twin.errors import MeshFileError
+from raptar_twin.input_files import read_input_bytes
 
 MESH_SUFFIXES = (".stl", ".obj")
 #: A mesh whose vertices lie within this of one plane has no volume (MuJoCo's convex hull and
@@ -53,17 +54,22 @@ class TriangleMesh:
         return float(2.0 * self.principal_axes()[2][2])
 
 
-def read_mesh(path: Path, scale: float = 1.0) -> TriangleMesh:
-    """Read ``path`` (by its suffix) and scale its coordinates by ``scale`` (e.g. 0.001 for a
-    file in millimetres). MeshFileError (a ValueError) / OSError say what is wrong with the file."""
+def read_mesh_bytes(path: Path) -> bytes:
+    """The bytes of a mesh file: a regular file (a FIFO or a device is refused before it is
+    read, ScenarioError naming it) of at most :data:`MAX_MESH_BYTES`."""
+    return read_input_bytes(path, MAX_MESH_BYTES, what="mesh file")
+
+
+def read_mesh(path: Path, scale: float = 1.0, data: bytes | None = None) -> TriangleMesh:
+    """Read ``path`` (by its suffix; ``data``: its bytes, already read with
+    :func:`read_mesh_bytes`) and scale its coordinates by ``scale`` (e.g. 0.001 for a file in
+    millimetres). MeshFileError (a ValueError) / ScenarioError / OSError say what is wrong with
+    the file."""
     suffix = path.suffix.lower()
     if suffix not in MESH_SUFFIXES:
         raise MeshFileError(f"{path.name}: unknown mesh format {suffix or '(no suffix)'!r}; valid: "
                             + ", ".join(MESH_SUFFIXES))
-    with open(path, "rb") as fh:
-        data = fh.read(MAX_MESH_BYTES + 1)
-    if len(data) > MAX_MESH_BYTES:
-        raise MeshFileError(f"{path.name}: larger than {MAX_MESH_BYTES} bytes")
+    data = read_mesh_bytes(path) if data is None else data
     vertices, faces = _read_obj(data) if suffix == ".obj" else _read_stl(data)
     if len(faces) == 0:
         raise MeshFileError(f"{path.name}: no triangles")

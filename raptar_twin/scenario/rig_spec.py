@@ -175,14 +175,16 @@ def read_rig(t: Table) -> RigSpec:
 def _mesh_ref(t: Table, what: str) -> MeshRef:
     """``mesh`` (a path relative to the scenario file) and ``mesh_scale``, read and checked now:
     a missing, unreadable or flat mesh is an input error before anything is built."""
-    from raptar_twin.scenario.meshes import MIN_THICKNESS_M, read_mesh
+    from raptar_twin.scenario.meshes import MIN_THICKNESS_M, read_mesh, read_mesh_bytes
 
     name = t.string("mesh")
     scale = t.number("mesh_scale", 1.0, gt=0.0, le=10.0)
     path = Path(name) if Path(name).is_absolute() else Path(t.file).parent / name
     try:
-        data = path.read_bytes()
-        mesh = read_mesh(path, scale)
+        data = read_mesh_bytes(path)
+        mesh = read_mesh(path, scale, data)
+    except ScenarioError as exc:  # not a regular file, or too large
+        raise t.error("mesh", f"{what}: {str(path)!r} {exc.problem}") from None
     except FileNotFoundError:
         raise t.error("mesh", f"{what}: no such mesh file {str(path)!r}") from None
     except IsADirectoryError:
