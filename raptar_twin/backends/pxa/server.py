@@ -6,16 +6,21 @@ from __future__ import annotations
 import socket
 import socketserver
 import threading
+import time
 
 from raptar_twin.backends.pxa.emulator import VirtualPXA
 
 #: Longest message line accepted (bytes); the driver's longest command is well under 1 kB. A longer
 #: line is discarded up to its newline and queues -223 "Too much data" (memory stays bounded).
 MAX_LINE_BYTES = 1 << 20
-#: A client that sends nothing for this long is disconnected (a crashed script's socket).
+#: A client that completes no line for this long is disconnected (a crashed script's socket, a
+#: client trickling bytes): the clock runs from its last whole line, not its last byte.
 IDLE_TIMEOUT_S = 600.0
-#: Concurrent clients served; more are refused at accept (one thread each otherwise).
+#: Concurrent clients served (one thread each). A client arriving when all are taken gets the
+#: slot of the one that has gone longest without a whole line, once that is over
+#: STALLED_AFTER_S; else it is refused at accept. Slow clients cannot lock everyone out.
 MAX_CONNECTIONS = 32
+STALLED_AFTER_S = 1.0
 _RECV_BYTES = 65536
 
 
@@ -26,7 +31,6 @@ class _Handler(socketserver.BaseRequestHandler):
         # Small, latency-bound messages: a client's Nagle waiting for our delayed ACK after
         # unanswered writes stalls ~40 ms per acquisition, so ACK at once (Linux re-arms per recv).
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        sock.settimeout(server.idle_timeout_s)
         quickack = getattr(socket, "TCP_QUICKACK", None)
         buf = bytearray()
         discarding = False  # inside a line that exceeded MAX_LINE_BYTES
@@ -34,6 +38,11 @@ class _Handler(socketserver.BaseRequestHandler):
             while True:
                 if quickack is not None:
                     sock.setsockopt(socket.IPPROTO_TCP, quickack, 1)
+                # The deadline runs from the last whole line: bytes alone do not extend it.
+                left_s = server.line_deadline(sock) - time.monotonic()
+                if left_s <= 0.0:
+                    return
+                sock.settimeout(left_s)
                 chunk = sock.recv(_RECV_BYTES)
                 if not chunk:
                     return
@@ -45,6 +54,7 @@ class _Handler(socketserver.BaseRequestHandler):
                     if not discarding:
                         buf += chunk[start:newline]
                         self._answer(server, sock, bytes(buf))
+                    server.made_progress(sock)
                     buf.clear()
                     discarding = False
                     start = newline + 1
@@ -76,11 +86,13 @@ class _Server(socketserver.ThreadingTCPServer):
     request_queue_size = 128  # listen backlog: a burst of clients is accepted (or refused) fast
 
     def __init__(self, address, emulator: VirtualPXA, *, max_connections: int = MAX_CONNECTIONS,
-                 idle_timeout_s: float = IDLE_TIMEOUT_S) -> None:
+                 idle_timeout_s: float = IDLE_TIMEOUT_S,
+                 stalled_after_s: float = STALLED_AFTER_S) -> None:
         self.emulator = emulator
         self.max_connections = max_connections
         self.idle_timeout_s = idle_timeout_s
-        self._clients: set[socket.socket] = set()
+        self.stalled_after_s = stalled_after_s
+        self._clients: dict[socket.socket, float] = {}  # -> monotonic time of its last line
         self._clients_lock = threading.Lock()
         self.closing = threading.Event()
         self._stall_s = 0.0
@@ -96,16 +108,39 @@ class _Server(socketserver.ThreadingTCPServer):
         return stall_s
 
     def verify_request(self, request, client_address) -> bool:
-        """Admit a client only below the connection cap (a refused one is closed at once)."""
+        """Admit a client below the connection cap, or in the place of the client that has
+        gone longest without a whole line once that is over STALLED_AFTER_S (that one is
+        disconnected); else refuse it (closed at once)."""
+        now = time.monotonic()
         with self._clients_lock:
             if len(self._clients) >= self.max_connections:
-                return False
-            self._clients.add(request)
+                stalled, since = min(self._clients.items(), key=lambda item: item[1])
+                if now - since < self.stalled_after_s:
+                    return False
+                del self._clients[stalled]
+                try:
+                    stalled.shutdown(socket.SHUT_RDWR)  # its handler sees EOF and ends
+                except OSError:
+                    pass
+            self._clients[request] = now
             return True
+
+    def made_progress(self, request) -> None:
+        """A whole line from ``request``: its idle deadline starts again."""
+        with self._clients_lock:
+            if request in self._clients:
+                self._clients[request] = time.monotonic()
+
+    def line_deadline(self, request) -> float:
+        """When ``request`` is disconnected unless it completes a line (monotonic time; now
+        for a client already displaced)."""
+        with self._clients_lock:
+            since = self._clients.get(request)
+        return time.monotonic() if since is None else since + self.idle_timeout_s
 
     def shutdown_request(self, request) -> None:
         with self._clients_lock:
-            self._clients.discard(request)
+            self._clients.pop(request, None)
         super().shutdown_request(request)
 
     @property
@@ -125,9 +160,10 @@ class _Server(socketserver.ThreadingTCPServer):
 class AnalyzerServer:
     """A running virtual PXA on a raw SCPI socket; use as a context manager or call close()."""
 
-    def __init__(self, emulator: VirtualPXA, host: str = "127.0.0.1", port: int = 0) -> None:
+    def __init__(self, emulator: VirtualPXA, host: str = "127.0.0.1", port: int = 0, *,
+                 idle_timeout_s: float = IDLE_TIMEOUT_S) -> None:
         self.emulator = emulator
-        self._server = _Server((host, port), emulator)
+        self._server = _Server((host, port), emulator, idle_timeout_s=idle_timeout_s)
         self.max_connections = self._server.max_connections
         self.host = host
         self.port = int(self._server.server_address[1])
@@ -162,6 +198,8 @@ class AnalyzerServer:
         self.close()
 
 
-def serve_analyzer(emulator: VirtualPXA, host: str = "127.0.0.1", port: int = 0) -> AnalyzerServer:
-    """Serve ``emulator`` in a background thread (port 0 = an ephemeral port)."""
-    return AnalyzerServer(emulator, host, port)
+def serve_analyzer(emulator: VirtualPXA, host: str = "127.0.0.1", port: int = 0, *,
+                   idle_timeout_s: float = IDLE_TIMEOUT_S) -> AnalyzerServer:
+    """Serve ``emulator`` in a background thread (port 0 = an ephemeral port); a client that
+    completes no line for ``idle_timeout_s`` is disconnected."""
+    return AnalyzerServer(emulator, host, port, idle_timeout_s=idle_timeout_s)
