@@ -39,6 +39,7 @@ from raptar_twin.errors import (
     RobotFault,
     ScanStopped,
     ScenarioError,
+    StorageError,
 )
 from raptar_twin.files import refuse_links_inside, remove_stale_temps
 from raptar_twin.records import (
@@ -298,7 +299,7 @@ def run_campaign(scenario: Scenario, bench: Bench | None = None,
         session.end(provenance.exit_of(None, measured=any(r.valid for r in records)))
         metrics = rundir.finish_run(run_dir, scenario, write_plots=options.plots)
     except BaseException as exc:
-        _end_quietly(session, provenance.exit_of(exc, stop))
+        _end_quietly(session, provenance.exit_of(exc, stop), exc)
         raise
     finally:
         if owned:
@@ -307,13 +308,17 @@ def run_campaign(scenario: Scenario, bench: Bench | None = None,
                      notes)
 
 
-def _end_quietly(session: provenance.RunSession, exit_record: dict) -> None:
-    """Record a failed session's end without hiding the failure behind a second one."""
+def _end_quietly(session: provenance.RunSession, exit_record: dict,
+                 failure: BaseException | None = None) -> None:
+    """Record a failed session's end without hiding the failure behind a second one (the same
+    full disk failing meta.json as well is no news: the failure's own line says it)."""
     try:
         session.end(exit_record)
     except (OSError, RaptarError) as exc:
-        log.warning("%s: could not record the session's end (%s): %s", session.run_dir,
-                    exit_record.get("status"), exc)
+        same_disk = isinstance(exc, StorageError) and isinstance(failure, StorageError)
+        log.log(logging.INFO if same_disk else logging.WARNING,
+                "%s: could not record the session's end (%s): %s", session.run_dir,
+                exit_record.get("status"), exc)
 
 
 def _resume_point(run_dir: Path, options: RunOptions):
