@@ -13,8 +13,8 @@ the file, at once: nothing retries, nothing waits for space.
 
 Temp files are named ``.NAME.PID.HEX.tmp``; a process killed between create and rename leaves
 one, and :func:`remove_stale_temps` removes those whose process is gone (resume and report call
-it). :func:`refuse_links_inside` keeps a run directory's writes inside it: a symbolic link in
-it (``plots`` pointing elsewhere) is refused, not followed.
+it). :func:`refuse_foreign_entries` keeps a run directory's writes inside it: a symbolic link in
+it (``plots`` pointing elsewhere), a FIFO or a device is refused, not followed or read.
 """
 
 from __future__ import annotations
@@ -153,13 +153,24 @@ def remove_stale_temps(root: str | os.PathLike[str]) -> list[Path]:
     return removed
 
 
-def refuse_links_inside(root: str | os.PathLike[str]) -> None:
-    """Refuse a directory tree with a symbolic link below ``root`` (``root`` itself may be one):
-    a write into it would land wherever the link points."""
+def refuse_foreign_entries(root: str | os.PathLike[str], *, top_only: bool = False) -> None:
+    """Refuse a directory tree with anything below ``root`` but directories and regular files
+    (``root`` itself may be a link): a write through a symbolic link lands wherever it points,
+    and reading a FIFO or a device in a run directory's place blocks or never ends.
+    ``top_only``: ``root``'s own entries only (a new run's directory, which may hold anything
+    of the user's below)."""
     for directory, subdirs, names in os.walk(root, followlinks=False):
-        for name in (*subdirs, *names):
+        if top_only:
+            subdirs_here, subdirs[:] = list(subdirs), []
+        else:
+            subdirs_here = subdirs
+        for name in (*subdirs_here, *names):
             path = Path(directory) / name
-            if os.path.islink(path):
+            mode = os.lstat(path).st_mode
+            if stat.S_ISLNK(mode):
                 raise ScenarioError(str(path), "<run directory>", "is a symbolic link (to "
                                     f"{os.readlink(path)!r}); a run directory's files are its "
                                     "own: put the file or directory itself there")
+            if not (stat.S_ISREG(mode) or stat.S_ISDIR(mode)):
+                raise ScenarioError(str(path), "<run directory>", f"is {file_kind(mode)}; a run "
+                                    "directory holds only files and directories")

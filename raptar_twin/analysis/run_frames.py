@@ -15,11 +15,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from raptar_twin.errors import ScenarioError
 from raptar_twin.files import write_json_atomic
+from raptar_twin.input_files import read_input_bytes
 from raptar_twin.records import PointRecord
 from raptar_twin.run_layout import RunLayout
 
 FRAMES_VERSION = 1
+#: One probe pose per journaled joint configuration: ~1 kB each, 100,000 points at most.
+MAX_FRAMES_BYTES = 256 << 20
 
 
 def joints_key(q_rad: Iterable[float]) -> tuple[float, ...]:
@@ -61,11 +65,12 @@ def read_run_frames(layout: RunLayout) -> RunFrames | None:
     """The run's recorded frames; None when there is no record or it cannot be read (a run
     made before they were recorded, or a damaged file): the caller rebuilds them."""
     try:
-        data = json.loads(layout.frames.read_text(encoding="utf-8"))
+        data = json.loads(read_input_bytes(layout.frames, MAX_FRAMES_BYTES,
+                                           what="frames record").decode("utf-8"))
         if data.get("version") != FRAMES_VERSION:
             return None
         return RunFrames.from_json_dict(data)
-    except (OSError, ValueError, TypeError, KeyError, AttributeError):
+    except (OSError, ValueError, TypeError, KeyError, AttributeError, ScenarioError):
         return None
 
 

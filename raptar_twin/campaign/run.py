@@ -41,7 +41,7 @@ from raptar_twin.errors import (
     ScenarioError,
     StorageError,
 )
-from raptar_twin.files import refuse_links_inside, remove_stale_temps
+from raptar_twin.files import refuse_foreign_entries, remove_stale_temps
 from raptar_twin.records import (
     CO_POLARIZATION,
     Completeness,
@@ -192,8 +192,10 @@ def report_run(run_dir: str | Path, reference: str | Path | None = None, *,
             and math.isfinite(convergence_threshold_db) and convergence_threshold_db > 0):
         raise ScenarioError("<report>", "convergence_threshold_db", "must be a finite number "
                             f"> 0 dB, got {convergence_threshold_db!r}")
+    load_meta(run_dir)  # a run directory, before its tree is checked
+    # A link in it: its writes would land where it points; a FIFO would block a read.
+    refuse_foreign_entries(Path(run_dir))
     run = open_run(run_dir)
-    refuse_links_inside(run.run_dir)  # its writes would land where a link points
     chosen, notes = ReportReference(at=reference_at), ()
     if reference is not None:
         chosen, notes = _external_reference(run, reference, reference_type,
@@ -391,7 +393,8 @@ def _scan(job: _ScanJob):
 def _points_to_visit(job: _ScanJob) -> tuple:
     """The points in visiting order, after every refusal (a finished run, another scenario, a
     run in progress) and before any file is touched."""
-    refuse_links_inside(job.run_dir)  # its writes would land where a link points
+    # A link in the run directory: its writes would land where it points.
+    refuse_foreign_entries(job.run_dir, top_only=not job.options.resume)
     if job.options.resume:
         previous = check_resumable(job.run_dir, job.scenario.hash)
         return tuple(stored_order(job.scenario, previous, str(RunLayout(job.run_dir).meta)))

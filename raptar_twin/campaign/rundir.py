@@ -35,6 +35,7 @@ from raptar_twin.files import (
     write_bytes_atomic,
     write_json_atomic,
 )
+from raptar_twin.input_files import read_input_bytes
 from raptar_twin.records import CO_POLARIZATION, check_completeness, point_key
 from raptar_twin.rf import build_rf_model
 from raptar_twin.rf.link_budget import RfModel
@@ -47,6 +48,8 @@ from raptar_twin.scenario.spec import Scenario
 
 #: Kept for the campaign modules (run, status) that still name metrics.json by this constant.
 METRICS_NAME = RunLayout.METRICS
+#: metrics.json is a few kB (per radius a beam table); a larger one is no metrics file of ours.
+MAX_METRICS_BYTES = 64 << 20
 
 
 def build_run_frames(scenario: Scenario, records) -> RunFrames:
@@ -330,7 +333,8 @@ def load_metrics(run_dir: Path) -> dict:
     """metrics.json of a run directory (ScenarioError if missing or malformed)."""
     path = RunLayout(Path(run_dir)).metrics
     try:
-        metrics = json.loads(path.read_text(encoding="utf-8"))
+        metrics = json.loads(read_input_bytes(path, MAX_METRICS_BYTES, what="metrics file")
+                             .decode("utf-8"))
     except FileNotFoundError:
         raise ScenarioError(str(path), "-", "missing; run the report of this run first") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:

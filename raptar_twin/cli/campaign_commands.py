@@ -19,7 +19,7 @@ from raptar_twin.errors import (
     StorageError,
 )
 from raptar_twin.exit_codes import EXIT_FAULT, EXIT_OK, EXIT_OTHER
-from raptar_twin.files import refuse_links_inside
+from raptar_twin.files import refuse_foreign_entries
 from raptar_twin.run_layout import RunLayout
 
 
@@ -168,7 +168,7 @@ def cmd_export(args: argparse.Namespace) -> int:
 
     run = open_run(args.run_dir)
     if not args.out:  # into the run directory: never through a link out of it
-        refuse_links_inside(run.run_dir)
+        refuse_foreign_entries(run.run_dir)
     out = Path(args.out) if args.out else \
         run.run_dir / "export" / f"{run.scenario.name}{EXPORT_FORMATS.get(args.format, '')}"
     written = export_dataset(run.dataset, args.format, out, radius_m=args.radius_m,

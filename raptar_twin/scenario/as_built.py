@@ -38,6 +38,7 @@ from pathlib import Path
 from typing import Any
 
 from raptar_twin.errors import ScenarioError
+from raptar_twin.input_files import read_input_bytes
 from raptar_twin.scenario.spec import Scenario
 
 # Parameter groups in vector order: (component names, unit).
@@ -55,6 +56,8 @@ PROFILE_KEYS = {"chain_level": "chain_level_db", "bracket_translation": "bracket
                 "bracket_rotation": "bracket_rotation_deg", "dut_offset": "dut_offset_mm",
                 "dut_pattern_scale": "dut_pattern_scale"}
 PROFILE_KIND = "calibrated"
+#: A calibrated profile is a few hundred bytes; a FIFO or a device is refused before reading.
+MAX_PROFILE_BYTES = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -146,7 +149,8 @@ def load_profile_file(path: str | Path) -> ProfileFile:
     path = Path(path)
     src = str(path)
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        data = tomllib.loads(read_input_bytes(path, MAX_PROFILE_BYTES, field="-",
+                                              what="profile file").decode("utf-8"))
     except FileNotFoundError:
         raise ScenarioError(src, "-", "profile file not found") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:

@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from raptar_twin.errors import InvalidSetting
-from raptar_twin.files import write_json_atomic, write_text_atomic
+from raptar_twin.files import refuse_foreign_entries, write_json_atomic, write_text_atomic
 from raptar_twin.run_layout import RunLayout
 from raptar_twin.scenario.as_built import (
     AsBuilt,
@@ -156,6 +156,7 @@ def replay_run(run_dir: str | Path, *, profile: str | Path | ProfileFile | None 
 
 def write_replay(result: ReplayResult) -> None:
     layout = RunLayout(result.run_dir)
+    refuse_foreign_entries(layout.run_dir)  # a link in it: the writes would land elsewhere
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(CSV_FIELDS)

@@ -84,11 +84,14 @@ def test_a_pattern_file_that_is_a_fifo_or_a_device_is_refused_before_it_is_read(
 
 
 @pytest.mark.parametrize("kind", SPECIALS)
-def test_a_scenario_or_station_file_that_is_a_fifo_or_a_device_is_refused(tmp_path, kind):
+def test_a_scenario_station_or_profile_file_that_is_a_fifo_or_a_device_is_refused(tmp_path,
+                                                                                   kind):
     special = _special(tmp_path / "input.toml", kind)
     before = tree(tmp_path)
     refused(_cli("validate", special), str(special), NEEDLE[kind])
     refused(_cli("station", "--station", special), str(special), NEEDLE[kind])
+    refused(_cli("run", "table4_8cm_20deg", "--profile", special, "--out", tmp_path / "run"),
+            str(special), NEEDLE[kind])
     assert tree(tmp_path) == before
 
 

@@ -97,6 +97,25 @@ def test_resume_refuses_a_link_inside_the_run_directory(case, entry):
     assert _both(run, outside) == before
 
 
+@pytest.mark.parametrize("entry", ["metrics.json", "frames.json", "plots/figures.json"])
+def test_report_refuses_a_fifo_in_the_run_directory_before_reading_it(case, entry):
+    run, outside = case
+    (run / entry).unlink()
+    os.mkfifo(run / entry)
+    before = _both(run, outside)
+    refused(_cli("report", run), str(run / entry), "is a FIFO")
+    assert _both(run, outside) == before
+
+
+def test_replay_refuses_a_link_inside_the_run_directory(case):
+    run, outside = case
+    os.replace(run / "plots", outside / "plots")
+    (run / "plots").symlink_to(outside / "plots")
+    before = _both(run, outside)
+    refused(_cli("replay", run), str(run / "plots"), "symbolic link")
+    assert _both(run, outside) == before
+
+
 def test_export_into_a_run_directory_whose_export_folder_is_a_link_is_refused(case):
     run, outside = case
     (run / "export").symlink_to(outside)
