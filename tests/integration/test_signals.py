@@ -4,10 +4,12 @@ exactly once, as the uninterrupted run would have measured them."""
 
 from __future__ import annotations
 
+import shutil
 import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -15,7 +17,7 @@ from raptar_twin.campaign.journal import JOURNAL_NAME, read_journal
 
 from ..cli_helpers import run_cli
 
-pytestmark = pytest.mark.slow  # three campaigns
+pytestmark = pytest.mark.slow  # four campaigns
 
 SCENARIO = "table4_8cm_20deg"
 STOP_AFTER_POINTS = 10
@@ -59,3 +61,34 @@ def test_a_signal_stops_the_run_naming_the_resume_command(tmp_path, uninterrupte
     assert sorted(r.index for r in records) == list(range(72))
     assert [r.deterministic_dict() for r in sorted(records, key=lambda r: r.index)] == \
         sorted(uninterrupted, key=lambda r: r["index"])
+
+
+def test_a_signal_stops_a_recording_run_and_the_resumed_recording_is_whole(tmp_path,
+                                                                            uninterrupted):
+    """With run.rrd written (the recorder's relay thread running) SIGTERM still stops the run
+    at once, and the resumed run's recording is a whole, verified file."""
+    run_dir = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "raptar_twin", "run", SCENARIO, "--out",
+                             str(run_dir)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    journal = run_dir / JOURNAL_NAME
+    deadline = time.monotonic() + 120.0
+    while time.monotonic() < deadline and proc.poll() is None:
+        if journal.exists() and journal.read_bytes().count(b"\n") >= STOP_AFTER_POINTS:
+            proc.send_signal(signal.SIGTERM)
+            sent_at = time.monotonic()
+            break
+        time.sleep(0.005)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 143, stderr
+    assert time.monotonic() - sent_at < 10.0  # the point in progress, then the stop
+    assert "Traceback" not in stderr
+    resumed = run_cli("run", SCENARIO, "--resume", run_dir)
+    assert resumed.returncode == 0, resumed.stderr
+    records = read_journal(journal).records
+    assert [r.deterministic_dict() for r in sorted(records, key=lambda r: r.index)] == \
+        sorted(uninterrupted, key=lambda r: r["index"])
+    exe = shutil.which("rerun") or str(Path(sys.executable).parent / "rerun")
+    verified = subprocess.run([exe, "rrd", "verify", str(run_dir / "run.rrd")],
+                              capture_output=True, text=True, timeout=120)
+    assert verified.returncode == 0, verified.stderr
