@@ -39,6 +39,7 @@ from raptar_twin.files import (
     write_json_atomic,
     write_text_atomic,
 )
+from raptar_twin.input_files import read_input_bytes
 from raptar_twin.records import (
     CHECKSUM_FIELD,
     CO_POLARIZATION,
@@ -54,7 +55,6 @@ from raptar_twin.records import (
     point_label,
     verify_checksum,
 )
-from raptar_twin.input_files import read_input_bytes
 from raptar_twin.run_layout import RunLayout
 from raptar_twin.scenario.loader import MAX_SCENARIO_BYTES
 from raptar_twin.scenario.spec import scenario_text_hash

@@ -27,7 +27,6 @@ from raptar_twin.cli.log_setup import library_logging
 from raptar_twin.cli.parser import build_parser
 from raptar_twin.cli.stop_signals import interrupted, raise_terminated
 from raptar_twin.cli.tool_commands import cmd_serve_analyzer
-from raptar_twin.files import STORAGE_ERRNOS
 from raptar_twin.errors import (
     InstrumentError,
     RaptarError,
@@ -43,6 +42,7 @@ from raptar_twin.exit_codes import (
     EXIT_SIGINT,
     EXIT_SIGTERM,
 )
+from raptar_twin.files import STORAGE_ERRNOS
 
 __all__ = ["build_parser", "cmd_serve_analyzer", "main"]
 log = logging.getLogger(__name__)
