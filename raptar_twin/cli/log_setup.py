@@ -6,12 +6,15 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import errno
 import logging
+import os
 import sys
 from pathlib import Path
 
 from raptar_twin.cli.inputs import CLI
 from raptar_twin.errors import ScenarioError
+from raptar_twin.files import STORAGE_ERRNOS, storage_error
 
 LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR", "CRITICAL")
 LOG_FORMAT = "%(asctime)s.%(msecs)03dZ %(levelname)s %(name)s: %(message)s"
@@ -41,10 +44,47 @@ def _log_file_handler(value: str) -> logging.Handler:
         raise ScenarioError(CLI, "--log-file", f"{value}: directory {path.parent} does not "
                             "exist")
     try:
-        return logging.FileHandler(path, mode="a", encoding="utf-8")
+        # Non-blocking open: a FIFO nobody reads is refused (ENXIO) instead of waiting forever.
+        fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_NONBLOCK | os.O_CLOEXEC,
+                     0o666)
     except OSError as exc:
-        raise ScenarioError(CLI, "--log-file", f"cannot write {value}: "
-                            f"{exc.strerror or exc}") from None
+        reason = "a FIFO nobody reads" if exc.errno == errno.ENXIO else exc.strerror or exc
+        raise ScenarioError(CLI, "--log-file", f"cannot write {value}: {reason}") from None
+    os.set_blocking(fd, True)
+    return _LogFileHandler(path, open(fd, "a", encoding="utf-8", closefd=True))
+
+
+class _LogFileHandler(logging.StreamHandler):
+    """--log-file. A write the file system fails (a full disk) stops the command as any failed
+    write does (StorageError, exit 5), once; later records are dropped, not retried, and
+    logging's own traceback on stderr never appears."""
+
+    def __init__(self, path: Path, stream) -> None:
+        super().__init__(stream)
+        self.path = path
+        self._failed = False
+
+    def emit(self, record: logging.LogRecord) -> None:
+        if not self._failed:
+            super().emit(record)
+
+    def handleError(self, record: logging.LogRecord) -> None:
+        exc = sys.exc_info()[1]
+        if isinstance(exc, OSError) and exc.errno in STORAGE_ERRNOS:
+            self._failed = True
+            raise storage_error(self.path, exc) from None
+        super().handleError(record)
+
+    def close(self) -> None:
+        try:
+            if not self._failed:
+                self.flush()
+        finally:
+            try:
+                self.stream.close()
+            except OSError:
+                pass
+            super().close()
 
 
 @contextlib.contextmanager

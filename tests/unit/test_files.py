@@ -170,3 +170,28 @@ def test_a_journal_append_on_a_full_disk_is_a_storage_error_and_resume_drops_the
     assert len(resumed.records) == written and resumed.dropped_bytes == \
         (len(contents.torn_tail.encode()) if contents.torn_tail else 0)
     resumed.journal.close()
+
+
+def test_a_log_file_on_a_full_disk_stops_the_command_in_one_line_not_a_traceback(tiny_disk):
+    from ..cli_helpers import run_cli
+
+    fd = os.open(tiny_disk / "filler", os.O_WRONLY | os.O_CREAT)
+    with pytest.raises(OSError):
+        while True:
+            os.write(fd, b"\0" * 4096)
+    os.close(fd)
+    log_file = tiny_disk / "raptar.log"
+    result = run_cli("validate", "table4_8cm_20deg", "--log-file", log_file, "-v", timeout_s=60)
+    assert result.returncode == 5, result.stderr
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
+    assert str(log_file) in lines[0] and "No space left on device" in lines[0]
+
+
+def test_a_log_file_that_is_a_fifo_nobody_reads_is_refused_at_once(tmp_path):
+    from ..cli_helpers import run_cli
+
+    fifo = tmp_path / "log"
+    os.mkfifo(fifo)
+    result = run_cli("validate", "table4_8cm_20deg", "--log-file", fifo, timeout_s=60)
+    assert result.returncode == 2 and "a FIFO nobody reads" in result.stderr, result.stderr
