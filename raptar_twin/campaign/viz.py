@@ -260,9 +260,15 @@ class RerunRecorder(ScanObserverBase):
         if self._relay is not None:
             sinks.append(rr.FileSink(self._relay.sink_path))
         self._rec.set_sinks(*sinks)
-        if serve_viewer:
-            self.served_urls = self._serve_web_viewer(grpc_port)
-        self._log_static_scene()
+        try:
+            if serve_viewer:
+                self.served_urls = self._serve_web_viewer(grpc_port)
+            self._log_static_scene()
+        except BaseException:  # no recorder: its stream and relay thread go with it
+            self._rec.disconnect()
+            if self._relay is not None:
+                self._relay.close()
+            raise
 
     # --- viewer --------------------------------------------------------------------------
     def _spawn_viewer(self, port: int) -> str:
