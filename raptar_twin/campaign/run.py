@@ -39,7 +39,9 @@ from raptar_twin.errors import (
     RobotFault,
     ScanStopped,
     ScenarioError,
+    StorageError,
 )
+from raptar_twin.files import refuse_foreign_entries, remove_stale_temps
 from raptar_twin.records import (
     CO_POLARIZATION,
     Completeness,
@@ -191,11 +193,15 @@ def report_run(run_dir: str | Path, reference: str | Path | None = None, *,
             and math.isfinite(convergence_threshold_db) and convergence_threshold_db > 0):
         raise ScenarioError("<report>", "convergence_threshold_db", "must be a finite number "
                             f"> 0 dB, got {convergence_threshold_db!r}")
+    load_meta(run_dir)  # a run directory, before its tree is checked
+    # A link in it: its writes would land where it points; a FIFO would block a read.
+    refuse_foreign_entries(Path(run_dir))
     run = open_run(run_dir)
     chosen, notes = ReportReference(at=reference_at), ()
     if reference is not None:
         chosen, notes = _external_reference(run, reference, reference_type,
                                             min_reference_coverage)
+    remove_stale_temps(run.run_dir)  # after every refusal: a killed writer's temp files
     metrics = rundir.finish_run(run.run_dir, run.scenario, reference=chosen.powers_dbm,
                                 external=chosen.external, reference_source=chosen.source,
                                 convergence_threshold_db=convergence_threshold_db,
@@ -296,7 +302,7 @@ def run_campaign(scenario: Scenario, bench: Bench | None = None,
         session.end(provenance.exit_of(None, measured=any(r.valid for r in records)))
         metrics = rundir.finish_run(run_dir, scenario, write_plots=options.plots)
     except BaseException as exc:
-        _end_quietly(session, provenance.exit_of(exc, stop))
+        _end_quietly(session, provenance.exit_of(exc, stop), exc)
         raise
     finally:
         if owned:
@@ -305,13 +311,17 @@ def run_campaign(scenario: Scenario, bench: Bench | None = None,
                      notes)
 
 
-def _end_quietly(session: provenance.RunSession, exit_record: dict) -> None:
-    """Record a failed session's end without hiding the failure behind a second one."""
+def _end_quietly(session: provenance.RunSession, exit_record: dict,
+                 failure: BaseException | None = None) -> None:
+    """Record a failed session's end without hiding the failure behind a second one (the same
+    full disk failing meta.json as well is no news: the failure's own line says it)."""
     try:
         session.end(exit_record)
     except (OSError, RaptarError) as exc:
-        log.warning("%s: could not record the session's end (%s): %s", session.run_dir,
-                    exit_record.get("status"), exc)
+        same_disk = isinstance(exc, StorageError) and isinstance(failure, StorageError)
+        log.log(logging.INFO if same_disk else logging.WARNING,
+                "%s: could not record the session's end (%s): %s", session.run_dir,
+                exit_record.get("status"), exc)
 
 
 def _resume_point(run_dir: Path, options: RunOptions):
@@ -384,6 +394,8 @@ def _scan(job: _ScanJob):
 def _points_to_visit(job: _ScanJob) -> tuple:
     """The points in visiting order, after every refusal (a finished run, another scenario, a
     run in progress) and before any file is touched."""
+    # A link in the run directory: its writes would land where it points.
+    refuse_foreign_entries(job.run_dir, top_only=not job.options.resume)
     if job.options.resume:
         previous = check_resumable(job.run_dir, job.scenario.hash)
         return tuple(stored_order(job.scenario, previous, str(RunLayout(job.run_dir).meta)))
