@@ -109,7 +109,10 @@ def rig_fingerprint(scenario: Scenario) -> str:
     """What makes two runs the same rig: the parsed rig (robot mount, bracket, sphere centre,
     riser, DUT fixture and body, objects, probe), hashed canonically, so the same rig written
     differently (a default spelled out) has the same fingerprint."""
-    blob = json.dumps(asdict(scenario.rig), sort_keys=True, separators=(",", ":"), default=str)
+    rig = asdict(scenario.rig)
+    if rig["dut"]["emission"]["kind"] == "cw":  # a CW DUT's rig hashes as before emissions existed
+        del rig["dut"]["emission"]
+    blob = json.dumps(rig, sort_keys=True, separators=(",", ":"), default=str)
     return hashlib.sha256(blob.encode("utf-8")).hexdigest()[:16]
 
 

@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from raptar_twin.errors import ScenarioError
+from raptar_twin.rf.emission import Emission
+from raptar_twin.scenario.emission_spec import read_emission
 from raptar_twin.scenario.grid_spec import GridSpec
 from raptar_twin.scenario.probe_spec import ProbeSpec
 from raptar_twin.toml_table import REQUIRED, Table
@@ -96,13 +98,14 @@ class RigObject:
 class DutSpec:
     """The DUT's body (``[rig.dut]``): a box of ``size_m`` (full extents) or a mesh, centred on the
     rig's ``dut_fixture_center_m``; ``mount`` says what holds it (``object``: the rig object
-    named ``mount_object``)."""
+    named ``mount_object``); ``emission`` is what it transmits (``[rig.dut.emission]``)."""
 
     shape: str = "box"
     size_m: tuple[float, float, float] = DUT_SIZE_M
     mesh: MeshRef | None = None
     mount: str = "table"
     mount_object: str = ""
+    emission: Emission = Emission()
 
 
 @dataclass(frozen=True)
@@ -267,9 +270,10 @@ def _dut(t: Table, objects: tuple[RigObject, ...]):
         raise t.error("antenna_m" if t.has("antenna_m") else "center_m",
                       f"the DUT's antenna reference is {distance:.2f} m from the robot's "
                       f"shoulder; the probe reaches at most {PANDA_REACH_M + TOOL_REACH_M:.2f} m")
+    emission = read_emission(t.table("emission"))
     t.finish()
-    return DutSpec(shape, size, mesh, mount, mount_object), mount == "riser", riser_height_m, \
-        centre, antenna
+    return DutSpec(shape, size, mesh, mount, mount_object, emission), mount == "riser", \
+        riser_height_m, centre, antenna
 
 
 def dut_body_points_m(rig: RigSpec) -> list[tuple[float, float, float]]:

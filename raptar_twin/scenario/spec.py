@@ -20,6 +20,7 @@ from raptar_twin.errors import ScenarioError
 from raptar_twin.rf.config import RfConfig
 from raptar_twin.scenario.acquisition_spec import AcquisitionSpec, read_acquisition
 from raptar_twin.scenario.analysis_spec import AnalysisSpec, read_analysis
+from raptar_twin.scenario.emission_spec import apply_emission_power, check_emission
 from raptar_twin.scenario.expect_spec import ExpectSpec, read_expect
 from raptar_twin.scenario.faults_spec import FaultSpec, RecoverySpec, read_faults, read_recovery
 from raptar_twin.scenario.grid_spec import GridSpec, read_grid
@@ -119,6 +120,9 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
     rf = read_rf(root.table("rf"), probe)
     probe = probe or ProbeSpec()
     check_band(source, probe, acquisition, rf)
+    emission = rig.dut.emission
+    check_emission(source, emission, probe, acquisition, rf)
+    rf = apply_emission_power(source, emission, rf_table, rf)
     scenario = Scenario(
         name=name,
         description=root.string("description", ""),
