@@ -33,3 +33,21 @@ MIXER_BANDS_HZ: dict[str, tuple[float, float]] = {
     "Y": (170e9, 260e9),
     "J": (220e9, 325e9),
 }
+
+
+# Auto-coupled sweep time of the swept SA: ST = K span / (RBW min(RBW, VBW)) (Gaussian RBW
+# filters settle with K ~ 2-3), at least 1 us per trace point.
+SWEEP_TIME_K = 2.0
+MIN_SWEEP_TIME_PER_POINT_S = 1e-6
+
+
+def auto_sweep_time_s(span_hz: float, rbw_hz: float, vbw_hz: float, points: int) -> float:
+    """Auto-coupled sweep time (s) of one sweep."""
+    return max(SWEEP_TIME_K * span_hz / (rbw_hz * min(rbw_hz, vbw_hz)),
+               MIN_SWEEP_TIME_PER_POINT_S * points)
+
+
+def lo_sweep_rate_hz_per_s(span_hz: float, points: int, sweep_time_s: float) -> float:
+    """How fast the LO tunes: ``points`` buckets of span / (points - 1) in the sweep time."""
+    bucket_hz = span_hz / (points - 1) if points > 1 else span_hz
+    return points * bucket_hz / sweep_time_s

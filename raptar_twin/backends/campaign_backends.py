@@ -200,7 +200,7 @@ def _add_analyzer(bench: Bench, scenario: Scenario, analyzer: str, seed: int):
         rf_model = build_rf_model(scenario.rf, base_dir=scenario.base_dir,
                                   plates=rf_plates(scenario.rig, scenario.rf))
         emulator = VirtualPXA(rf_model, bench.pose_source, bench.clock,
-                              np.random.default_rng([seed, 2]))
+                              np.random.default_rng([seed, 2]), emission=scenario.rig.dut.emission)
         server = serve_analyzer(emulator)
         bench.closers.append(server.close)
         resource = server.resource_string

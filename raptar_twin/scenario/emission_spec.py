@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from raptar_twin.analyzer_limits import MIXER_BANDS_HZ
+from raptar_twin.analyzer_limits import MIXER_BANDS_HZ, auto_sweep_time_s, lo_sweep_rate_hz_per_s
 from raptar_twin.errors import ScenarioError
 from raptar_twin.rf.config import RfConfig
 from raptar_twin.rf.emission import EMISSION_KINDS, EMISSION_PRESETS, Emission
@@ -23,7 +23,7 @@ FMCW_FIELDS = ("start_hz", "stop_hz", "chirp_duration_s", "chirp_repetition_s",
 MIN_CHIRP_RBW_PERIODS = 10.0
 MIN_CHIRP_RBW_WIDTHS = 10.0
 #: Each chirp must outrun the analyzer's LO (cross each sweep once): its rate at least this
-#: many times the fastest auto-coupled LO sweep, RBW * min(RBW, VBW) / 2 (``SWEEP_TIME_K``).
+#: many times the LO's sweep rate at the acquisition's (auto-coupled) sweep time.
 MIN_CHIRP_TO_LO_RATE = 2.0
 
 
@@ -114,9 +114,12 @@ def check_emission(source: str, emission: Emission, probe: ProbeSpec,
                             f"a {emission.bandwidth_hz:g} Hz chirp is narrower than the model "
                             f"supports at acquisition.rbw_hz {rbw:g}: at least "
                             f"{MIN_CHIRP_RBW_WIDTHS:g} RBW")
-    lo_rate = rbw * min(rbw, acquisition.vbw_hz) / 2.0
+    a = acquisition
+    lo_rate = lo_sweep_rate_hz_per_s(a.span_hz, a.sweep_points, auto_sweep_time_s(
+        a.span_hz, rbw, a.vbw_hz, a.sweep_points))
     if emission.chirp_rate_hz_per_s < MIN_CHIRP_TO_LO_RATE * lo_rate:
         raise ScenarioError(source, f"{where}.chirp_duration_s",
                             f"the chirp ramps at {emission.chirp_rate_hz_per_s:g} Hz/s, slower "
                             f"than the model supports: at least {MIN_CHIRP_TO_LO_RATE:g} x the "
-                            f"analyzer's LO sweep rate ({lo_rate:g} Hz/s at this RBW and VBW)")
+                            f"analyzer's LO sweep rate ({lo_rate:g} Hz/s with the [acquisition] span, RBW, VBW "
+                            "and points)")

@@ -75,8 +75,8 @@ def test_a_written_out_fmcw_needs_every_timing_field():
     ("chirps_per_frame = 200\n", "rig.dut.emission.frame_period_s", "a duty cycle above 1"),
     ("chirp_duration_s = 5e-6\n", "rig.dut.emission.chirp_duration_s",
      "faster than the model supports"),
-    ("chirp_duration_s = 0.02\nchirp_repetition_s = 0.02\nchirps_per_frame = 1\n"
-     "frame_period_s = 0.05\n", "rig.dut.emission.chirp_duration_s",
+    ("chirp_duration_s = 0.5\nchirp_repetition_s = 0.5\nchirps_per_frame = 1\n"
+     "frame_period_s = 1.0\n", "rig.dut.emission.chirp_duration_s",
      "slower than the model supports"),
     ("stop_hz = 58e9\n", "rig.dut.emission.stop_hz", "must exceed start_hz"),
     ("start_hz = 61e9\n", "rf.freq_hz", "outside the chirp"),

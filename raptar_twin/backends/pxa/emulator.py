@@ -14,7 +14,8 @@ command table, under one lock. The parts it is made of, each in its own module:
 * ``status_model``: the error queue and the IEEE 488.2 status registers (``*ESR?``, ``*STB?``,
   ``*OPC``).
 * ``sweep``: sweeps on the twin clock, the trace types, and the trace level from the RF model
-  with its noise (the measurement physics).
+  with its noise (the measurement physics); an FMCW DUT (``emission``) through
+  ``swept_response`` (chirps meeting the swept LO) and ``fmcw_hold`` (its held trace).
 * ``markers``: markers 1..12 on trace 1; ``trace_encoding``: ASCii and REAL,32 transfer.
 * ``injected_faults``: ``stop_answering()`` (reads, never replies), ``inject_trace_fault()``
   (malformed traces) and ``silence_dut()`` (the DUT stops transmitting).
@@ -42,6 +43,7 @@ from raptar_twin.backends.pxa.markers import Markers
 from raptar_twin.backends.pxa.scpi_syntax import ScpiError, format_nr3, trace_name_arg
 from raptar_twin.backends.pxa.status_model import StatusModel
 from raptar_twin.backends.pxa.sweep import Sweeper
+from raptar_twin.rf.emission import Emission
 from raptar_twin.rf.link_budget import RfModel
 
 IDN = "Keysight Technologies,N9030B,VIRTUAL0001,raptar-twin virtual PXA"
@@ -70,10 +72,11 @@ class VirtualPXA:
     """Instrument state machine; ``handle(message)`` answers one SCPI message (thread-safe)."""
 
     def __init__(self, model: RfModel, pose_source: ProbePoseSource, clock: Clock,
-                 rng: np.random.Generator, noise: bool = True) -> None:
+                 rng: np.random.Generator, noise: bool = True,
+                 emission: Emission | None = None) -> None:
         self._lock = threading.RLock()
         self.faults = InjectedFaults()
-        self.sweeper = Sweeper(model, pose_source, clock, rng, noise, self.faults)
+        self.sweeper = Sweeper(model, pose_source, clock, rng, noise, self.faults, emission)
         self.status = StatusModel(self.sweeper)
         self.markers = Markers(self.sweeper, self.status)
         self._table = CommandTable(build_commands(self))

@@ -31,6 +31,11 @@ from raptar_twin.analyzer_limits import (  # noqa: E402
     TRACE_TYPES,
     VBW_RANGE_HZ,
 )
+from raptar_twin.analyzer_limits import (  # noqa: F401  (re-exported: the sweep-time model)
+    MIN_SWEEP_TIME_PER_POINT_S,
+    SWEEP_TIME_K,
+    auto_sweep_time_s,
+)
 from raptar_twin.errors import AnalyzerSettingError, MalformedAnswer
 
 # A SCPI instrument answers 9.91E37 for "not a number".
@@ -40,16 +45,9 @@ PLAUSIBLE_TRACE_DBM = (-250.0, 60.0)
 POWER_EXTRACTIONS = ("peak", "center")
 
 
-# Auto-coupled sweep time of the swept SA: ST = K span / (RBW min(RBW, VBW)) (Gaussian RBW
-# filters settle with K ~ 2-3), at least 1 us per trace point. The virtual PXA sweeps with it and
-# the dry-run plan estimates lab time with it.
-SWEEP_TIME_K = 2.0  # swept analysis: ST = K span / RBW^2 (Gaussian RBW filters settle with K ~ 2-3)
-MIN_SWEEP_TIME_PER_POINT_S = 1e-6
-
-
-def auto_sweep_time_s(span_hz: float, rbw_hz: float, vbw_hz: float, points: int) -> float:
-    """Auto-coupled sweep time (s) of one sweep."""
-    return max(SWEEP_TIME_K * span_hz / (rbw_hz * min(rbw_hz, vbw_hz)), MIN_SWEEP_TIME_PER_POINT_S * points)
+# The auto-coupled sweep time lives with the instrument limits (the scenario checks an FMCW
+# chirp against the LO's sweep rate with it); the virtual PXA sweeps with it and the dry-run plan
+# estimates lab time with it.
 
 
 

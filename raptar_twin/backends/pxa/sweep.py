@@ -18,7 +18,13 @@ Trace level: a CW tone at ``RfConfig.freq_hz`` whose power is ``RfModel`` at the
 and the MAX-HOLD statistics come from ``rf.noise``. Random draws use ``rng`` (callers may
 replace it per scan point for resume-exact runs); the drift is fixed at construction. The tone
 is only visible through the external mixer (``:FEED EMIX``) in a band that contains it.
-Detector and VBW only affect the sweep time. New measurement physics goes here.
+For a CW tone, detector and VBW only affect the sweep time.
+
+An FMCW emission (``rf.emission``) is seen as the analyzer sees a radar: its chirps meet the
+sweeping LO (``swept_response``: RBW and video filters, the detector per bucket) and the held
+trace is built from those crossings (``fmcw_hold``); the DUT's frame timeline starts at a phase
+drawn once at construction (after the drift), the only extra draw, so a CW tone's trace and
+draws are exactly those without emissions.
 """
 
 from __future__ import annotations
@@ -29,9 +35,12 @@ import numpy as np
 
 from raptar_twin.analyzer_limits import MIXER_BANDS_HZ
 from raptar_twin.backends.protocols import Clock, ProbePoseSource
+from raptar_twin.backends.pxa.fmcw_hold import fmcw_trace_mw
 from raptar_twin.backends.pxa.injected_faults import InjectedFaults
 from raptar_twin.backends.pxa.instrument_state import InstrumentState
 from raptar_twin.backends.pxa.scpi import auto_sweep_time_s, trace_frequencies_hz
+from raptar_twin.backends.pxa.swept_response import LoSweep, SweepEvents, sweep_events
+from raptar_twin.rf.emission import Emission
 from raptar_twin.rf.link_budget import RfModel
 from raptar_twin.rf.noise import OuDrift, dbm_to_mw, held_trace_mw, noise_floor_dbm
 
@@ -59,11 +68,16 @@ class Sweeper:
     """The sweep sequence, the held trace and the physics that fills it."""
 
     def __init__(self, model: RfModel, pose_source: ProbePoseSource, clock: Clock,
-                 rng: np.random.Generator, noise: bool, faults: InjectedFaults) -> None:
+                 rng: np.random.Generator, noise: bool, faults: InjectedFaults,
+                 emission: Emission | None = None) -> None:
         self.model, self.pose_source, self.clock, self.rng = model, pose_source, clock, rng
         self.noise = bool(noise) and model.config.noise_enabled
         self.faults = faults
         self._drift = OuDrift(model.config.dut_drift_sigma_db, model.config.dut_drift_tau_s, rng)
+        self.emission = emission or Emission()
+        #: When the DUT's first frame starts (its frames are not synchronized with the sweeps).
+        self.dut_phase_s = (float(rng.uniform(0.0, self.emission.frame_period_s))
+                            if self.emission.fmcw else 0.0)
         self.preset()
 
     def preset(self) -> None:
@@ -145,11 +159,21 @@ class Sweeper:
     # --- the physics ---------------------------------------------------------------------------
     def signal_trace_mw(self, freqs_hz: np.ndarray) -> np.ndarray:
         s, cfg = self.state, self.model.config
-        if s.input_port != "EMIX":
-            return np.zeros_like(freqs_hz)  # the RF input does not reach 60 GHz
         low, high = MIXER_BANDS_HZ[s.mixer_band]
-        if not low <= cfg.freq_hz <= high or self.faults.dut_silent(self._seq_start_s):
+        p_mw = self.received_mw(low <= cfg.freq_hz <= high)
+        if p_mw is None:
             return np.zeros_like(freqs_hz)
+        shape = np.exp(-4.0 * _LN2 * ((freqs_hz - cfg.freq_hz) / s.rbw_hz) ** 2)  # -3 dB at +-RBW/2
+        return p_mw * shape
+
+    def received_mw(self, in_band: bool) -> float | None:
+        """The CW-equivalent level at the analyzer (link budget, jitter, drift), or None when
+        nothing reaches it (the RF input, out of the mixer's band, a silent DUT)."""
+        cfg = self.model.config
+        if self.state.input_port != "EMIX":
+            return None  # the RF input does not reach 60 GHz
+        if not in_band or self.faults.dut_silent(self._seq_start_s):
+            return None
         if self._jitter_db is None:
             sigma = cfg.analyzer_jitter_sigma_db
             self._jitter_db = float(self.rng.normal(0.0, sigma)) if self.noise and sigma > 0 else 0.0
@@ -157,8 +181,19 @@ class Sweeper:
         p_dbm = self.model.received_power_dbm(T_probe, T_dut, None) + self._jitter_db
         if self.noise:
             p_dbm += self._drift.offset_db(self._seq_start_s)
-        shape = np.exp(-4.0 * _LN2 * ((freqs_hz - cfg.freq_hz) / s.rbw_hz) ** 2)  # -3 dB at +-RBW/2
-        return float(dbm_to_mw(p_dbm)) * shape
+        return float(dbm_to_mw(p_dbm))
+
+    def fmcw_trace(self, sweeps: int, noise_mw: float) -> np.ndarray:
+        """The trace of sweeps ``_seq_done .. _seq_done + sweeps`` of the sequence (FMCW)."""
+        s, e = self.state, self.emission
+        band = MIXER_BANDS_HZ[s.mixer_band]
+        p_mw = self.received_mw(e.start_hz <= band[1] and e.stop_hz >= band[0])
+        st = self.sweep_time_s
+        lo = LoSweep.of(s.center_hz, s.span_hz, s.sweep_points, st, s.rbw_hz, s.vbw_hz, s.detector)
+        events = SweepEvents.none() if p_mw is None else sweep_events(
+            e, self.dut_phase_s, lo, self._seq_start_s + self._seq_done * st, sweeps, band)
+        return fmcw_trace_mw(events, sweeps, s.sweep_points, p_mw or 0.0, noise_mw,
+                             s.trace_type, self.rng if self.noise else None)
 
     def materialize(self) -> None:
         """Fold the sweeps completed since the last call into the trace."""
@@ -170,9 +205,13 @@ class Sweeper:
         if new <= 0:
             return
         s = self.state
-        signal = self.signal_trace_mw(self.frequencies_hz())
         noise_mw = float(dbm_to_mw(noise_floor_dbm(self.model.config.danl_dbm_per_hz, s.rbw_hz)))
-        fresh = held_trace_mw(signal, noise_mw, new, s.trace_type, self.rng if self.noise else None)
+        if self.emission.fmcw:
+            fresh = self.fmcw_trace(new, noise_mw)
+        else:
+            signal = self.signal_trace_mw(self.frequencies_hz())
+            fresh = held_trace_mw(signal, noise_mw, new, s.trace_type,
+                                  self.rng if self.noise else None)
         self.trace_mw = fold_sweeps(self.trace_mw, fresh, s, self._hold_done, new)
         self._hold_done += new
         self._seq_done = int(completed)
