@@ -66,7 +66,19 @@ def converged_dwell(scenario: Scenario) -> ConvergedDwell:
     acq = scenario.acquisition
     return ConvergedDwell(min_s=acq.dwell_min_s, max_s=acq.dwell_max_s,
                           tolerance_db=acq.dwell_tolerance_db,
-                          stable_reads=acq.dwell_stable_reads, poll_s=acq.dwell_poll_s)
+                          stable_reads=acq.dwell_stable_reads, poll_s=acq.dwell_poll_s,
+                          band_hz=occupied_band_hz(scenario))
+
+
+def occupied_band_hz(scenario: Scenario) -> tuple[float, float] | None:
+    """An FMCW DUT's chirp band within the analyzer's span (None for a CW tone): where the
+    MAX-HOLD trace must have filled before an adaptive dwell may stop."""
+    e, acq = scenario.rig.dut.emission, scenario.acquisition
+    if not e.fmcw:
+        return None
+    low = max(e.start_hz, acq.center_freq_hz - acq.span_hz / 2.0)
+    high = min(e.stop_hz, acq.center_freq_hz + acq.span_hz / 2.0)
+    return (low, high) if low < high else None
 
 
 @dataclass(frozen=True)

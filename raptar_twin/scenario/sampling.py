@@ -24,7 +24,7 @@ board (``rf.dut_board_*``, the fixture's top face), the farthest corner of its g
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 from raptar_twin.scenario.rig_spec import DutSpec, dut_body_points_m
 from raptar_twin.scenario.spec import Scenario
@@ -48,7 +48,7 @@ def dut_body_min_sphere_radius_m(scenario: Scenario) -> float:
 
 def default_min_sphere(scenario: Scenario) -> tuple[float, str]:
     """(r0, where it comes from) when ``[sampling]`` does not give it."""
-    if scenario.rig.dut != DutSpec():
+    if replace(scenario.rig.dut, emission=DutSpec().emission) != DutSpec():  # a body, not a signal
         return dut_body_min_sphere_radius_m(scenario), "DUT body"
     return dut_board_min_sphere_radius_m(scenario), "DUT board"
 

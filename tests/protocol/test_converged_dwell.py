@@ -90,3 +90,58 @@ def test_the_rule_is_validated_and_needs_k_flat_reads():
     assert rule.converged([0.3, 0.0, 0.01, 0.04])
     assert not rule.converged([0.0, 0.0, 0.06, 0.0])
     assert not rule.converged(np.array([0.0, 0.05, 0.0]))  # the tolerance itself is growth
+
+
+def _fmcw_bench(seed: int):
+    """The real driver against a virtual PXA whose DUT is the BGT60TR13C preset, probe at 5 cm."""
+    from raptar_twin.backends.clock import SimClock
+    from raptar_twin.backends.pxa.driver import PxaAnalyzer
+    from raptar_twin.backends.pxa.emulator import StaticPoseSource, VirtualPXA
+    from raptar_twin.backends.pxa.server import serve_analyzer
+    from raptar_twin.rf import RfConfig, build_rf_model
+    from raptar_twin.rf.emission import BGT60TR13C
+
+    clock = SimClock()
+    emulator = VirtualPXA(build_rf_model(RfConfig()), StaticPoseSource(*probe_on_boresight(0.05)),
+                          clock, np.random.default_rng(seed), emission=BGT60TR13C)
+    server = serve_analyzer(emulator)
+    return clock, server, PxaAnalyzer(server.resource_string, timeout_s=10.0)
+
+
+def test_an_fmcw_band_must_fill_before_the_adaptive_dwell_stops():
+    """The preset's chirps fill a 20 MHz, 4001-point trace (4 ms sweeps) over several seconds:
+    the peak bin converges in the first second, the band does not. With the band, the dwell runs
+    on until the band's mean held power has stopped growing, and then nearly every bucket holds
+    the chirp."""
+    settings = AnalyzerSettings(sweep_points=4001)  # 60.5 GHz, 20 MHz, RBW 1 MHz: chirp-filled
+    band = (settings.center_hz - settings.span_hz / 2, settings.center_hz + settings.span_hz / 2)
+    peak_only = ConvergedDwell(min_s=1.0, max_s=20.0)
+    with_band = ConvergedDwell(min_s=1.0, max_s=20.0, band_hz=band)
+    # what every bucket holds once filled: the crossing's peak (closed form, pinned against a
+    # time-domain simulation in test_swept_fmcw) on the link budget's level
+    from raptar_twin.backends.pxa.scpi import auto_sweep_time_s
+    from raptar_twin.backends.pxa.swept_response import crossing_pulse
+    from raptar_twin.rf import RfConfig, build_rf_model
+    from raptar_twin.rf.emission import BGT60TR13C
+
+    sweep_s = auto_sweep_time_s(settings.span_hz, settings.rbw_hz, settings.vbw_hz, 4001)
+    lo_rate = settings.span_hz * 4001 / 4000 / sweep_s
+    pulse = crossing_pulse(BGT60TR13C.chirp_rate_hz_per_s - lo_rate, settings.rbw_hz,
+                           settings.vbw_hz)
+    level_dbm = build_rf_model(RfConfig()).received_power_dbm(*probe_on_boresight(0.05), None)
+    converged_dbm = level_dbm + 10 * np.log10(pulse.peak)
+    used, filled = {}, {}
+    for name, rule in (("peak", peak_only), ("band", with_band)):
+        clock, server, pxa = _fmcw_bench(3)
+        try:
+            pxa.configure(settings)
+            a = pxa.acquire_converged(rule, clock)
+        finally:
+            pxa.close()
+            server.close()
+        trace = np.asarray(a.trace_dbm)
+        used[name] = a.dwell_s
+        filled[name] = float(np.mean(trace >= converged_dbm - 0.5))
+    assert used["peak"] < 3.0  # today's rule: done within seconds of dwell_min_s
+    assert used["band"] > 2 * used["peak"]
+    assert filled["band"] > 0.9 and filled["peak"] < 0.6, filled

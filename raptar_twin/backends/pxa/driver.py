@@ -413,7 +413,9 @@ class PxaAnalyzer:
             raise InstrumentError(f"analyzer {self.resource!r} rejected the trigger: {'; '.join(errors)}")
         started_s = clock.now_s()
         increments: list[float] = []
+        band_increments: list[float] = []  # an FMCW band's mean held power (dwell.band_hz)
         previous_dbm: float | None = None
+        previous_band_db: float | None = None
         while True:
             elapsed_s = clock.now_s() - started_s
             # Fixed read times from the trigger, so the stop time does not drift with I/O time.
@@ -423,9 +425,14 @@ class PxaAnalyzer:
             if previous_dbm is not None:
                 increments.append(power_dbm - previous_dbm)
             previous_dbm = power_dbm
+            band_db = dwell.band_level_db(trace, s.center_hz, s.span_hz)
+            if band_db is not None and previous_band_db is not None:
+                band_increments.append(band_db - previous_band_db)
+            previous_band_db = band_db
             elapsed_s = clock.now_s() - started_s
+            band_done = band_db is None or dwell.converged(band_increments)
             if elapsed_s >= dwell.max_s - 1e-9 or (elapsed_s >= dwell.min_s - 1e-9
-                                                   and dwell.converged(increments)):
+                                                   and dwell.converged(increments) and band_done):
                 break
         self._write(":ABOR")
         return Acquisition(power_dbm, freq_hz, tuple(np.asarray(trace, dtype=float).tolist()), self._sweep_time, count,

@@ -262,6 +262,10 @@ class Acquisition:
         return trace_frequencies_hz(self.center_hz, self.span_hz, len(self.trace_dbm))
 
 
+#: The fraction of an FMCW band's buckets an adaptive dwell may leave unconverged.
+BAND_LOW_QUANTILE = 0.05
+
+
 @dataclass(frozen=True)
 class ConvergedDwell:
     """A dwell that ends when MAX HOLD has converged, instead of after a fixed time.
@@ -270,6 +274,14 @@ class ConvergedDwell:
     read at or after ``min_s`` whose last ``stable_reads`` increments of the extracted power were
     each below ``tolerance_db``, or at ``max_s``. A tone well above the noise reaches its level in
     the first sweep; what keeps growing is the noise maximum, whose growth is what is bounded.
+
+    ``band_hz`` (an FMCW DUT's occupied band within the span): the held trace fills bucket by
+    bucket as chirps meet the sweeping LO, so one converged bin says nothing about the rest;
+    then the band's low held level (``band_level_db``: the level all but
+    ``BAND_LOW_QUANTILE`` of the band's buckets reach) must have stopped growing as well. While
+    more than that fraction of buckets is unfilled the low level sits among them and rises each
+    time chirps land in them; a mean over the band would be dominated by the filled majority
+    and stop while a tenth of the band still held only pulse tails.
     """
 
     min_s: float = 1.0
@@ -277,6 +289,7 @@ class ConvergedDwell:
     tolerance_db: float = 0.05
     stable_reads: int = 3
     poll_s: float = 0.25
+    band_hz: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         for name in ("min_s", "max_s", "tolerance_db", "poll_s"):
@@ -288,11 +301,27 @@ class ConvergedDwell:
         if isinstance(self.stable_reads, bool) or not isinstance(self.stable_reads, int) \
                 or self.stable_reads < 1:
             raise AnalyzerSettingError(f"stable_reads: must be an integer >= 1, got {self.stable_reads!r}")
+        if self.band_hz is not None and not (len(self.band_hz) == 2 and all(
+                math.isfinite(f) for f in self.band_hz) and self.band_hz[0] < self.band_hz[1]):
+            raise AnalyzerSettingError(f"band_hz: must be (low, high) with low < high, got {self.band_hz!r}")
 
     def converged(self, increments_db: Sequence[float]) -> bool:
         """The last ``stable_reads`` increments are each below the tolerance."""
         tail = list(increments_db)[-self.stable_reads:]
         return len(tail) == self.stable_reads and all(d < self.tolerance_db for d in tail)
+
+    def band_level_db(self, trace_dbm: Sequence[float], center_hz: float,
+                      span_hz: float) -> float | None:
+        """The ``BAND_LOW_QUANTILE`` quantile (dB) of the trace points in ``band_hz``; None
+        without a band (or when no point lies in it)."""
+        if self.band_hz is None:
+            return None
+        t = np.asarray(trace_dbm, dtype=float)
+        f = trace_frequencies_hz(center_hz, span_hz, t.size)
+        inside = (f >= self.band_hz[0]) & (f <= self.band_hz[1])
+        if not inside.any():
+            return None
+        return float(np.quantile(t[inside], BAND_LOW_QUANTILE))
 
 
 def trace_frequencies_hz(center_hz: float, span_hz: float, points: int) -> np.ndarray:
