@@ -30,13 +30,13 @@ DANL_FLOOR_DBM_PER_HZ = -130.0  # RfConfig default
 
 
 def emulator(emission: Emission, seed: int, *, span_hz: float, rbw_hz: float, vbw_hz: float,
-             points: int, trace_type: str = "WRIT") -> VirtualPXA:
+             points: int, trace_type: str = "WRIT", detector: str = "POS") -> VirtualPXA:
     model = build_rf_model(RfConfig())
     e = VirtualPXA(model, StaticPoseSource(*probe_on_boresight(0.05)), SimClock(),
                    np.random.default_rng(seed), noise=False, emission=emission)
     for command in (":INIT:CONT 0", ":SENS:FEED EMIX", ":SENS:MIX:BAND V",
                     f":SENS:FREQ:CENT {CENTER_HZ}", f":SENS:FREQ:SPAN {span_hz}",
-                    f":SENS:BAND:RES {rbw_hz}", f":SENS:BAND:VID {vbw_hz}", ":SENS:DET:TRAC1 POS",
+                    f":SENS:BAND:RES {rbw_hz}", f":SENS:BAND:VID {vbw_hz}", f":SENS:DET:TRAC1 {detector}",
                     f":TRAC1:TYPE {trace_type}", f":SENS:SWE:POIN {points}"):
         assert e.handle(command) is None
     assert e.handle(":SYST:ERR?") == b'+0,"No error"'
@@ -61,8 +61,8 @@ def read_sweeps(e: VirtualPXA, count: int) -> tuple[np.ndarray, float, float]:
 
 def brute_force_sweep(emission: Emission, phase_s: float, t0_s: float, sweep_s: float, *,
                       span_hz: float, points: int, rbw_hz: float, vbw_hz: float,
-                      level_mw: float) -> np.ndarray:
-    """Positive-peak bucket powers (mW) of one sweep, simulated in the time domain."""
+                      level_mw: float, detector: str = "POS") -> np.ndarray:
+    """Bucket powers (mW) of one sweep as ``detector`` reads them, simulated in the time domain."""
     bucket_hz = span_hz / (points - 1)
     lo_start = CENTER_HZ - span_hz / 2 - bucket_hz / 2
     beta = points * bucket_hz / sweep_s
@@ -73,7 +73,7 @@ def brute_force_sweep(emission: Emission, phase_s: float, t0_s: float, sweep_s: 
     f1 = mu * 2.0 / rbw_hz + 10 * rbw_hz
     f2 = f1 + max(10 * rbw_hz, 10 * math.sqrt(mu))
     tau = sweep_s / points
-    per_bucket = int(math.ceil(2.5 * f2 * tau))
+    per_bucket = 2 * int(math.ceil(1.25 * f2 * tau))  # even: a sample at each window's centre
     fs = per_bucket / tau
     pad = int(math.ceil(4.0 / rbw_hz * fs)) + int(math.ceil(8.0 / vbw_hz * fs))
     n = points * per_bucket
@@ -103,10 +103,17 @@ def brute_force_sweep(emission: Emission, phase_s: float, t0_s: float, sweep_s: 
     y = np.fft.ifft(np.fft.fft(x) * np.exp(-2.0 * LN2 * (f / rbw_hz) ** 2))
     power = np.abs(y) ** 2
     video = np.fft.ifft(np.fft.fft(power) * np.exp(-0.5 * LN2 * (f / vbw_hz) ** 2)).real
-    # a bucket's window is closed: its peak includes the sample at its end
-    inside = video[pad:pad + n].reshape(points, per_bucket).max(axis=1)
-    ends = video[pad + per_bucket * np.arange(1, points + 1)]
-    return level_mw * np.maximum(inside, ends)
+    # a bucket's window is closed: it includes the sample at its end
+    windows = np.concatenate([video[pad:pad + n].reshape(points, per_bucket),
+                              video[pad + per_bucket * np.arange(1, points + 1)][:, None]], axis=1)
+    if detector == "POS":
+        return level_mw * windows.max(axis=1)
+    if detector == "NEG":
+        return level_mw * windows.min(axis=1)
+    if detector == "AVER":  # trapezoid mean over the window
+        return level_mw * (windows[:, 1:] + windows[:, :-1]).mean(axis=1) / 2
+    assert detector == "SAMP" and per_bucket % 2 == 0
+    return level_mw * windows[:, per_bucket // 2]
 
 
 def inner(values: np.ndarray) -> np.ndarray:
@@ -172,5 +179,26 @@ def test_max_hold_over_sweeps_is_the_maximum_of_the_simulated_sweeps():
     floor = noise_mw(rbw)
     above = brute > floor
     assert above.sum() >= 8
+    diff_db = 10 * np.log10(trace_mw[above]) - 10 * np.log10(brute[above] + floor)
+    assert np.all(np.abs(diff_db) < 0.2), np.abs(diff_db).max()
+
+
+@pytest.mark.parametrize("detector", ["SAMP", "NEG", "AVER"])
+def test_the_other_detectors_read_the_simulated_pulses_as_defined(detector):
+    """Sample: the window's centre; negative peak: its lowest point; average: its mean power."""
+    # the negative peak needs pulses longer than a bucket to rise above the floor
+    case = "slow 0.3 RBW^2" if detector == "NEG" else "10 RBW^2, narrow VBW"
+    rbw, vbw, span, points, rel_rate, dur, rep, per_frame, frame = CASES[case]
+    emission = chirp(rel_rate * rbw**2, dur, rep, per_frame, frame)
+    e = emulator(emission, 4, span_hz=span, rbw_hz=rbw, vbw_hz=vbw, points=points,
+                 detector=detector)
+    trace_mw, t0, sweep_s = read_sweeps(e, 1)
+    brute = brute_force_sweep(emission, e.sweeper.dut_phase_s, t0, sweep_s, span_hz=span,
+                              points=points, rbw_hz=rbw, vbw_hz=vbw, level_mw=cw_level_mw(e),
+                              detector=detector)
+    trace_mw, brute = inner(trace_mw), inner(brute)
+    floor = noise_mw(rbw)
+    above = brute > floor
+    assert above.sum() >= 4
     diff_db = 10 * np.log10(trace_mw[above]) - 10 * np.log10(brute[above] + floor)
     assert np.all(np.abs(diff_db) < 0.2), np.abs(diff_db).max()
