@@ -74,7 +74,7 @@ def occupied_band_hz(scenario: Scenario) -> tuple[float, float] | None:
     """An FMCW DUT's chirp band within the analyzer's span (None for a CW tone): where the
     MAX-HOLD trace must have filled before an adaptive dwell may stop."""
     e, acq = scenario.rig.dut.emission, scenario.acquisition
-    if not e.fmcw:
+    if not e.fmcw or acq.dwell_converged_on == "peak":
         return None
     low = max(e.start_hz, acq.center_freq_hz - acq.span_hz / 2.0)
     high = min(e.stop_hz, acq.center_freq_hz + acq.span_hz / 2.0)

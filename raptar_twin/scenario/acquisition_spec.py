@@ -27,7 +27,11 @@ MIXED_RANGE_HZ = (min(lo for lo, _ in MIXER_BANDS_HZ.values()),
 DWELL_MODES = ("fixed", "adaptive")
 #: The fields only an adaptive dwell reads (refused with a fixed one: they would be ignored).
 ADAPTIVE_DWELL_FIELDS = ("dwell_min_s", "dwell_max_s", "dwell_tolerance_db", "dwell_stable_reads",
-                         "dwell_poll_s")
+                         "dwell_poll_s", "dwell_converged_on")
+#: What must stop growing before an adaptive dwell ends: the reading ("peak", the tone's rule),
+#: or with an FMCW DUT also the held trace over the chirp's band ("band", the default; a CW
+#: tone has no band, so it is the peak rule there).
+DWELL_CONVERGENCE = ("band", "peak")
 
 
 @dataclass(frozen=True)
@@ -39,6 +43,7 @@ class AcquisitionSpec:
     dwell_tolerance_db: float = 0.05  # largest growth of P_rx per trace read that counts as flat
     dwell_stable_reads: int = 3  # consecutive flat trace reads that end the dwell
     dwell_poll_s: float = 0.25  # trace read interval (a 1001-point trace transfer takes ~10 ms)
+    dwell_converged_on: str = "band"
     center_freq_hz: float = 60.5e9
     span_hz: float = 20e6
     rbw_hz: float = 1e6
@@ -78,6 +83,8 @@ def read_acquisition(t: Table) -> AcquisitionSpec:
         dwell_stable_reads=t.number("dwell_stable_reads", d.dwell_stable_reads, integer=True,
                                     ge=1, le=1000),
         dwell_poll_s=t.number("dwell_poll_s", d.dwell_poll_s, ge=0.01, le=60.0),
+        dwell_converged_on=t.string("dwell_converged_on", d.dwell_converged_on,
+                                    choices=DWELL_CONVERGENCE),
         center_freq_hz=t.number("center_freq_hz", d.center_freq_hz, ge=MIXED_RANGE_HZ[0],
                                  le=MIXED_RANGE_HZ[1]),
         span_hz=t.number("span_hz", d.span_hz, ge=SPAN_RANGE_HZ[0], le=SPAN_RANGE_HZ[1]),

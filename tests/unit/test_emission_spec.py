@@ -106,3 +106,19 @@ def test_the_cli_refuses_a_bad_emission_in_one_line_and_writes_nothing(tmp_path)
     assert lines[0].startswith(f"error: {path}: rig.dut.emission.frame_period_s:")
     assert not out.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["radar.toml"]
+
+
+def test_the_adaptive_dwell_waits_for_the_chirps_band_unless_told_the_tones_rule():
+    from raptar_twin.campaign.controller import converged_dwell
+
+    adaptive = '[acquisition]\ndwell = "adaptive"\nspan_hz = 100e6\n'
+    assert converged_dwell(parse(adaptive)).band_hz is None  # a tone: the reading's rule
+    fmcw = converged_dwell(parse(PRESET + adaptive))
+    assert fmcw.band_hz == (60.45e9, 60.55e9)  # the chirp fills the whole span
+    edge = converged_dwell(parse(PRESET + adaptive.replace("100e6", "4e9")
+                                 + "center_freq_hz = 62e9\n"))
+    assert edge.band_hz == (60e9, 62.5e9)  # the span beyond the chirp's stop holds no chirp
+    peak = converged_dwell(parse(PRESET + adaptive + 'dwell_converged_on = "peak"\n'))
+    assert peak.band_hz is None
+    refused(PRESET + '[acquisition]\ndwell_converged_on = "peak"\n',
+            "acquisition.dwell_converged_on", 'only read with dwell = "adaptive"')
