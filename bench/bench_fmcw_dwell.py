@@ -18,7 +18,7 @@ import tomllib
 from pathlib import Path
 
 import numpy as np
-from _common import RESULTS, write_result
+from _common import RESULTS, SCENARIOS, write_result
 
 from raptar_twin.campaign.journal import JOURNAL_NAME, read_journal
 from raptar_twin.scenario.loader import load_scenario
@@ -60,7 +60,7 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=2)
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
-    scenario = load_scenario(SCENARIO)
+    scenario = load_scenario(SCENARIOS / f"{SCENARIO}.toml")
     data = tomllib.loads(scenario.text)
     data["acquisition"] = {**data["acquisition"], "dwell": "adaptive", "dwell_converged_on": "peak"}
     tone_rule = parse_scenario(dump_toml(data), scenario.source)
