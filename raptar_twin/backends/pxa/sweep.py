@@ -44,6 +44,8 @@ from raptar_twin.rf.emission import Emission
 from raptar_twin.rf.link_budget import RfModel
 from raptar_twin.rf.noise import OuDrift, dbm_to_mw, held_trace_mw, noise_floor_dbm
 
+#: An FMCW hold is built this many (sweep, bucket) pairs at a time.
+FMCW_BLOCK_BUCKETS = 2_000_000
 SCREEN_DEPTH_DB = 100.0  # 10 divisions x 10 dB/div: "bottom of the screen" below the reference level
 _LN2 = math.log(2.0)
 
@@ -183,15 +185,15 @@ class Sweeper:
             p_dbm += self._drift.offset_db(self._seq_start_s)
         return float(dbm_to_mw(p_dbm))
 
-    def fmcw_trace(self, sweeps: int, noise_mw: float) -> np.ndarray:
-        """The trace of sweeps ``_seq_done .. _seq_done + sweeps`` of the sequence (FMCW)."""
+    def fmcw_trace(self, first: int, sweeps: int, noise_mw: float) -> np.ndarray:
+        """The trace of sweeps ``first .. first + sweeps`` of the sequence (FMCW)."""
         s, e = self.state, self.emission
         band = MIXER_BANDS_HZ[s.mixer_band]
         p_mw = self.received_mw(e.start_hz <= band[1] and e.stop_hz >= band[0])
         st = self.sweep_time_s
         lo = LoSweep.of(s.center_hz, s.span_hz, s.sweep_points, st, s.rbw_hz, s.vbw_hz, s.detector)
         events = SweepEvents.none() if p_mw is None else sweep_events(
-            e, self.dut_phase_s, lo, self._seq_start_s + self._seq_done * st, sweeps, band)
+            e, self.dut_phase_s, lo, self._seq_start_s + first * st, sweeps, band)
         return fmcw_trace_mw(events, sweeps, s.sweep_points, p_mw or 0.0, noise_mw,
                              s.trace_type, self.rng if self.noise else None)
 
@@ -207,13 +209,20 @@ class Sweeper:
         s = self.state
         noise_mw = float(dbm_to_mw(noise_floor_dbm(self.model.config.danl_dbm_per_hz, s.rbw_hz)))
         if self.emission.fmcw:
-            fresh = self.fmcw_trace(new, noise_mw)
+            # in blocks, so a long dwell's crossings never sit in memory at once (the hold
+            # of the blocks is the hold of all their sweeps)
+            block = max(1, FMCW_BLOCK_BUCKETS // s.sweep_points)
+            for first in range(self._seq_done, self._seq_done + new, block):
+                n = min(block, self._seq_done + new - first)
+                fresh = self.fmcw_trace(first, n, noise_mw)
+                self.trace_mw = fold_sweeps(self.trace_mw, fresh, s, self._hold_done, n)
+                self._hold_done += n
         else:
             signal = self.signal_trace_mw(self.frequencies_hz())
             fresh = held_trace_mw(signal, noise_mw, new, s.trace_type,
                                   self.rng if self.noise else None)
-        self.trace_mw = fold_sweeps(self.trace_mw, fresh, s, self._hold_done, new)
-        self._hold_done += new
+            self.trace_mw = fold_sweeps(self.trace_mw, fresh, s, self._hold_done, new)
+            self._hold_done += new
         self._seq_done = int(completed)
         if self._seq_done >= self._seq_total:
             self._seq_active = False
