@@ -435,6 +435,8 @@ def check_completeness(records: Iterable[PointRecord], expected_indices: Iterabl
     for r in records:
         if r.status in TERMINAL_STATUSES:
             terminal_counts[r.scan_key] = terminal_counts.get(r.scan_key, 0) + 1
+        elif r.scan_key in terminal_counts:  # a re-queue: the measurement is taken again
+            terminal_counts[r.scan_key] = 0
     latest = latest_by_key(records)
     settled = {k for k, r in latest.items() if r.status in TERMINAL_STATUSES}
 
@@ -451,3 +453,141 @@ def check_completeness(records: Iterable[PointRecord], expected_indices: Iterabl
                            if r.status == "unreachable" and k in expected),
         unexpected=labels(set(latest) - expected),
     )
+
+
+#: The ``kind`` member that marks a journal line as a :class:`TieRecord` (a point record's line
+#: has no ``kind``: journals written before tie records existed read as before).
+TIE_KIND = "tie"
+#: Most measurements one tie re-queues (a tie every N points re-queues at most N of them).
+MAX_REQUEUED = 100_000
+
+
+@dataclass(frozen=True)
+class TieRecord:
+    """One reading of the tie point: a reference direction the scan re-measures every N points
+    and at its end, so a DUT whose output drifts or drops out is seen in the journal.
+
+    ``number`` counts the run's ties from 0. ``power_dbm`` is the reading (None when it failed:
+    see ``reason``); ``drift_db`` its difference from the reference tie (the run's first good
+    tie; None for that one). ``good``: the reading is valid and within ``[health]
+    tie_drift_db_max`` of the reference. A bad tie re-queues the measurements settled since the
+    last good tie: ``requeued`` holds their (index, polarization) keys, and a reader turns each
+    into a ``"fault"`` record at this line, so they are measured again, on resume as well.
+    ``records_before`` is the number of point records (those made from re-queues included)
+    before this line: where the tie sits in the scan.
+    """
+
+    number: int
+    phi_deg: float
+    theta_deg: float
+    radius_m: float
+    power_dbm: float | None
+    drift_db: float | None
+    good: bool
+    lab_time_s: float
+    records_before: int
+    wall_time_utc: str = ""
+    reason: str | None = None
+    requeued: tuple[tuple[int, str], ...] = ()
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        for name in ("number", "records_before"):
+            value = _native(getattr(self, name))
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise RecordFieldError(name, f"expected an integer >= 0, got {value!r}")
+            set_(self, name, int(value))
+        for name in ("phi_deg", "theta_deg", "radius_m", "lab_time_s"):
+            set_(self, name, _as_float(name, getattr(self, name)))
+        for name in ("power_dbm", "drift_db"):
+            set_(self, name, _as_float(name, getattr(self, name), allow_none=True))
+        set_(self, "good", _as_bool("good", self.good))
+        if not 0.0 <= self.theta_deg <= 180.0 or self.radius_m <= 0.0:
+            raise RecordFieldError("theta_deg", "a tie point needs theta in [0, 180] and a "
+                                   f"radius > 0, got {self.theta_deg}, {self.radius_m}")
+        if self.good and self.power_dbm is None:
+            raise RecordFieldError("power_dbm", "required for a good tie")
+        if not self.good and not self.reason:
+            raise RecordFieldError("reason", "required for a bad tie")
+        set_(self, "requeued", _as_keys(self.requeued))
+        if self.good and self.requeued:
+            raise RecordFieldError("requeued", "a good tie re-queues nothing")
+        for name in ("reason", "wall_time_utc"):
+            value = getattr(self, name)
+            if value is not None and not isinstance(value, str):
+                raise RecordFieldError(name, f"expected a string, got {value!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"kind": TIE_KIND}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            out[f.name] = [list(k) for k in value] if f.name == "requeued" else value
+        return out
+
+    def checksum(self) -> str:
+        text = json.dumps(self.to_dict(), separators=(",", ":"), allow_nan=False,
+                          ensure_ascii=False)
+        return hashlib.sha256(text.encode("utf-8")).hexdigest()[:CHECKSUM_HEX_DIGITS]
+
+    def to_json(self) -> str:
+        out = self.to_dict() | {CHECKSUM_FIELD: self.checksum()}
+        return json.dumps(out, separators=(",", ":"), allow_nan=False, ensure_ascii=False)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], source: str = "<record>") -> TieRecord:
+        """Build from a journal line's dict (its ``kind`` is :data:`TIE_KIND`); any problem
+        raises ScenarioError(source, field, problem). The checksum is always required: tie
+        records exist only in journals that carry one."""
+        names = [f.name for f in dataclasses.fields(cls)]
+        unknown = sorted(set(data) - set(names) - {CHECKSUM_FIELD, "kind"})
+        if unknown:
+            raise ScenarioError(source, unknown[0], "unknown tie record field; valid fields: "
+                                + ", ".join(["kind", *names, CHECKSUM_FIELD]))
+        missing = [n for n in names[:9] if n not in data]
+        if missing:
+            raise ScenarioError(source, missing[0], "missing required field")
+        try:
+            record = cls(**{k: v for k, v in data.items() if k not in (CHECKSUM_FIELD, "kind")})
+        except RecordFieldError as exc:
+            raise ScenarioError(source, exc.field, exc.problem) from None
+        except TypeError as exc:
+            raise ScenarioError(source, "record", str(exc)) from None
+        stated = data.get(CHECKSUM_FIELD)
+        if stated != record.checksum():
+            raise ScenarioError(source, CHECKSUM_FIELD, f"{stated!r} does not match the tie "
+                                f"record's content ({record.checksum()}): the line was changed "
+                                "after it was written")
+        return record
+
+
+def _as_keys(value: Any) -> tuple[tuple[int, str], ...]:
+    if isinstance(value, (str, bytes, Mapping)):
+        raise RecordFieldError("requeued", f"expected a list of [index, polarization], got {value!r}")
+    try:
+        items = list(value)
+    except TypeError:
+        raise RecordFieldError("requeued", f"expected a list of [index, polarization], got "
+                               f"{value!r}") from None
+    if len(items) > MAX_REQUEUED:
+        raise RecordFieldError("requeued", f"at most {MAX_REQUEUED} keys, got {len(items)}")
+    keys = []
+    for n, item in enumerate(items):
+        ok = (isinstance(item, (list, tuple)) and len(item) == 2 and isinstance(item[0], int)
+              and not isinstance(item[0], bool) and item[0] >= 0 and item[1] in POLARIZATIONS)
+        if not ok:
+            raise RecordFieldError(f"requeued[{n}]", f"expected [index >= 0, one of "
+                                   f"{', '.join(POLARIZATIONS)}], got {item!r}")
+        keys.append((int(item[0]), str(item[1])))
+    if len(set(keys)) != len(keys):
+        raise RecordFieldError("requeued", "lists a measurement twice")
+    return tuple(keys)
+
+
+def requeued_fault(superseded: PointRecord, tie: TieRecord) -> PointRecord:
+    """The ``"fault"`` record a bad tie stands for at its line, for one measurement it
+    re-queues: the superseded measurement's coordinates, the tie's time and reason."""
+    return PointRecord(index=superseded.index, phi_deg=superseded.phi_deg,
+                       theta_deg=superseded.theta_deg, radius_m=superseded.radius_m,
+                       polarization=superseded.polarization, status="fault",
+                       reason=f"re-queued by tie {tie.number}: {tie.reason}",
+                       lab_time_s=tie.lab_time_s, wall_time_utc=tie.wall_time_utc)

@@ -3,7 +3,7 @@
 :class:`FaultInjector` is a scan observer. Before a point is attempted it arms that point's
 faults on the devices that will meet them: a reflex or a lost link on the twin robot (its next
 motion), a stall on the virtual PXA's socket (its next reply), a garbled trace (its next trace
-answer), a silent DUT (its next sweep sequence). The scan controller then meets them as it would
+answer), a silent, dropped or drifting DUT (its next sweep sequence). The scan controller then meets them as it would
 in the lab, and its recovery, the journal and resume do the rest.
 
 Each fault fires once per run, on the first attempt at its point: a point the journal already
@@ -52,7 +52,10 @@ class FaultInjector(ScanObserverBase):
         kinds = [kind for kind, at in (("lost_link", spec.lost_link_at), ("reflex", spec.reflex_at),
                                        ("analyzer_stall", spec.analyzer_stall_at),
                                        ("garbled_trace", spec.garbled_trace_at),
-                                       ("dut_off", spec.dut_off_at))
+                                       ("dut_off", spec.dut_off_at),
+                                       ("dut_drop", spec.dut_drop_at),
+                                       ("dut_drift", spec.dut_drift_points[:1]),
+                                       ("dut_drift_end", spec.dut_drift_points[1:]))
                  if index in at]
         if "reflex" not in kinds and spec.reflex_probability > 0.0:
             draw = np.random.default_rng([self.seed, REFLEX_STREAM, index]).random()
@@ -81,3 +84,9 @@ class FaultInjector(ScanObserverBase):
             self.emulator.inject_trace_fault("garbage", count=1)
         elif kind == "dut_off":
             self.emulator.silence_dut(spec.dut_off_s)
+        elif kind == "dut_drop":
+            self.emulator.faults.drop_dut(spec.dut_drop_db, spec.dut_drop_s)
+        elif kind == "dut_drift":
+            self.emulator.faults.drift_dut(spec.dut_drift_db_per_s)
+        elif kind == "dut_drift_end":
+            self.emulator.faults.drift_dut(None)

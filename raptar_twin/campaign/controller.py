@@ -12,6 +12,14 @@ outside the link-budget bounds is taken again after a wait when ``reacquire_inva
 DUT that dropped out). Anything else, or a failed recovery, stops the scan with the journal
 intact; a resumed run continues it.
 
+With ``[health]`` (``campaign.health``) a valid reading is also judged against the twin's
+prediction at the executed joints: an implausible one is journaled as a fault and retaken
+(``[health] retakes``), then journaled invalid. With a tie point the controller measures it
+first, after every ``tie_every_points`` measurements and at the end; each tie is journaled, and
+a bad one (drifted beyond ``tie_drift_db_max``, or no valid reading) re-queues the measurements
+since the last good tie at the end of the queue; ``tie_requeues_max`` bad ties in a row stop the
+scan as an instrument fault.
+
 It never learns whether it drives the twin or the lab: everything it touches comes in through
 ``raptar_twin.backends.protocols``.
 """
@@ -20,6 +28,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections import deque
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 
@@ -33,11 +42,12 @@ from raptar_twin.backends.protocols import (
     ScanObserver,
     SpectrumAnalyzer,
 )
+from raptar_twin.campaign.health import PlausibilityCheck, TieMonitor, tie_point
 from raptar_twin.campaign.journal import Journal
 from raptar_twin.campaign.stop_request import StopSignal
 from raptar_twin.errors import InstrumentError, RobotFault, ScanStopped
 from raptar_twin.motion.point_motion import MotionPlanner, PointMotion
-from raptar_twin.records import PointRecord, check_completeness, utc_now_iso
+from raptar_twin.records import PointRecord, TieRecord, check_completeness, utc_now_iso
 from raptar_twin.rf.validity import check_power
 from raptar_twin.scenario.grid import ScanPoint
 from raptar_twin.scenario.spec import Scenario
@@ -94,6 +104,15 @@ class ScanController:
         self.observers = tuple(observers)
         self.probe_position = probe_position
         self.stop = stop  # set by another thread or a signal handler: stop before the next point
+        self.plausibility: PlausibilityCheck | None = None  # see watch_health
+        self.ties: TieMonitor | None = None
+
+    def watch_health(self, plausibility: PlausibilityCheck | None, ties: bool) -> None:
+        """Judge every reading with ``plausibility``; with ``ties``, take the scenario's tie
+        point (its state rebuilt from the journal, so a resume continues it)."""
+        self.plausibility = plausibility
+        self.ties = TieMonitor(self.scenario.health, self.journal.records,
+                               self.journal.ties) if ties else None
 
     def run(self, skip: frozenset[tuple[int, str]] = frozenset(),
             configure: bool = True) -> ScanOutcome:
@@ -102,13 +121,27 @@ class ScanController:
         if configure:
             log.info("configuring the analyzer")
             self.analyzer.configure(analyzer_settings(self.scenario))
-        for point in self.points:
-            if point.scan_key in skip:
-                continue
-            if self.stop is not None and self.stop.is_set():
-                raise ScanStopped(f"stopped before point {point.index} on request")
-            record, motion = self._measure_with_recovery(point)
-            self._journal(record, motion)
+        by_key = {p.scan_key: p for p in self.points}
+        queue = deque(p for p in self.points if p.scan_key not in skip)
+        if self.ties is not None and self.ties.needs_reference and queue:
+            self._tie()
+        while True:
+            while queue:
+                point = queue.popleft()
+                if self.stop is not None and self.stop.is_set():
+                    raise ScanStopped(f"stopped before point {point.index} on request")
+                record, motion = self._measure_with_recovery(point)
+                self._journal(record, motion)
+                if self.ties is not None:
+                    self.ties.settled()
+                    if self.ties.due:
+                        queue.extend(by_key[k] for k in self._tie() if k in by_key)
+            # the end: a last tie vouches for what came after the one before
+            if self.ties is None or not self.ties.since_tie:
+                break
+            queue.extend(by_key[k] for k in self._tie() if k in by_key)
+            if not queue:
+                break
         records = self.journal.records
         completeness = check_completeness(records, dict.fromkeys(p.index for p in self.points),
                                           self.scenario.grid.polarizations)
@@ -158,29 +191,94 @@ class ScanController:
                            status="fault", reason=reason,
                            lab_time_s=self.clock.now_s(), wall_time_utc=utc_now_iso(), q_rad=q)
 
-    def _acquire(self, point: ScanPoint):
+    def _acquire(self, point: ScanPoint, retaken: Callable[[str], None] | None = None):
         """(acquisition, valid, reason) at the settled pose. A reading outside the link-budget
-        bounds is journaled as a fault and taken again after a wait, as often as
-        ``reacquire_invalid`` allows; the last reading stands."""
-        acq_cfg, policy = self.scenario.acquisition, self.scenario.recovery
-        for retry in range(policy.reacquire_invalid + 1):
-            try:
-                if acq_cfg.adaptive:
-                    acq = self.analyzer.acquire_converged(converged_dwell(self.scenario), self.clock)
-                else:
-                    acq = self.analyzer.acquire(acq_cfg.dwell_s, self.clock)
-            except InstrumentError as exc:
-                raise InstrumentError(f"point {point.index}: {exc}") from exc
+        bounds is taken again after a wait as often as ``reacquire_invalid`` allows, an
+        implausible one as often as ``[health] retakes`` allows; each retake is journaled as a
+        fault (``retaken``: told instead) and the last reading stands."""
+        acq_cfg, policy, health = (self.scenario.acquisition, self.scenario.recovery,
+                                   self.scenario.health)
+        left = {"bounds": policy.reacquire_invalid, "plausibility": health.retakes}
+        wait_s = {"bounds": policy.reacquire_wait_s, "plausibility": health.retake_wait_s}
+        while True:
+            acq = self._read(point)
             valid, reason = check_power(acq.power_dbm, acq_cfg.power_min_dbm,
                                         acq_cfg.power_max_dbm,
                                         noise_floor_dbm=acq.noise_floor_dbm,
                                         min_snr_db=acq_cfg.min_snr_db)
-            if valid or retry == policy.reacquire_invalid:
+            kind = "bounds"
+            if valid and self.plausibility is not None:
+                dwell_s = acq.dwell_s if acq_cfg.adaptive else acq_cfg.dwell_s
+                problem = self.plausibility.problem(point.polarization,
+                                                    self.robot.joint_positions(), dwell_s,
+                                                    acq.power_dbm)
+                if problem is not None:
+                    valid, reason, kind = False, problem, "plausibility"
+            if valid or left[kind] == 0:
                 return acq, valid, reason
-            self._journal(self._fault_record(
-                point, f"{reason}; acquiring again in {policy.reacquire_wait_s:g} s"), None)
-            self.clock.sleep(policy.reacquire_wait_s)
-        raise AssertionError("unreachable: the last reading returns")
+            left[kind] -= 1
+            note = f"{reason}; acquiring again in {wait_s[kind]:g} s"
+            if retaken is None:
+                self._journal(self._fault_record(point, note), None)
+            else:
+                retaken(note)
+            self.clock.sleep(wait_s[kind])
+
+    def _read(self, point: ScanPoint):
+        try:
+            if self.scenario.acquisition.adaptive:
+                return self.analyzer.acquire_converged(converged_dwell(self.scenario), self.clock)
+            return self.analyzer.acquire(self.scenario.acquisition.dwell_s, self.clock)
+        except InstrumentError as exc:
+            raise InstrumentError(f"point {point.index}: {exc}") from exc
+
+    def _tie(self) -> tuple[tuple[int, str], ...]:
+        """Measure the tie point and journal it; what a bad tie re-queues (``tie_requeues_max``
+        bad ties in a row stop the scan)."""
+        ties = self.ties
+        assert ties is not None
+        point = tie_point(self.scenario.health, self.points[0].radius_m)
+        power, problem = self._tie_reading(point)
+        good, drift, reason = ties.judge(power, problem)
+        requeued = () if good else ties.requeue_keys(self.journal.records)
+        tie = TieRecord(number=len(ties.ties), phi_deg=point.phi_deg,
+                        theta_deg=point.theta_deg, radius_m=point.radius_m, power_dbm=power,
+                        drift_db=drift, good=good, lab_time_s=self.clock.now_s(),
+                        records_before=len(self.journal.records),
+                        wall_time_utc=utc_now_iso(), reason=reason, requeued=requeued)
+        self.journal.append_tie(tie)
+        ties.record(tie)
+        log.info("tie %d: %s, %s dBm, drift %s dB%s", tie.number, "good" if good else "bad",
+                 "-" if power is None else f"{power:.2f}",
+                 "-" if drift is None else f"{drift:+.2f}",
+                 f": {reason}; re-queued {len(requeued)} measurements" if not good else "")
+        if ties.bad_in_row >= self.scenario.health.tie_requeues_max:
+            raise InstrumentError(f"tie point: {ties.bad_in_row} bad ties in a row "
+                                  f"({reason}); check the DUT")
+        return requeued
+
+    def _tie_reading(self, point: ScanPoint) -> tuple[float | None, str | None]:
+        """(power dBm, problem) of the tie point, reached like any point; its retakes are
+        logged (the tie record states the outcome). A recoverable fault is recovered and the
+        tie tried again, up to ``[recovery] point_attempts``."""
+        attempts = self.scenario.recovery.point_attempts
+        for attempt in range(1, attempts + 1):
+            motion = self.planner.plan_point(point, self.robot.joint_positions())
+            if not motion.reachable:
+                raise InstrumentError(f"tie point (phi {point.phi_deg:g}, theta "
+                                      f"{point.theta_deg:g} deg) is unreachable: "
+                                      f"{motion.reason}; choose another in [health]")
+            try:
+                self.robot.execute(motion.trajectory)
+                self.robot.wait_settled()
+                acq, valid, reason = self._acquire(
+                    point, retaken=lambda note: log.info("tie point: %s", note))
+                return acq.power_dbm, None if valid else reason
+            except (RobotFault, InstrumentError) as exc:
+                log.info("tie point: fault, attempt %d of %d: %s", attempt, attempts, exc)
+                if attempt == attempts or not self._recover(exc):
+                    raise
+        raise AssertionError("unreachable: the last attempt returns or raises")
 
     def _measure(self, point: ScanPoint) -> tuple[PointRecord, PointMotion | None]:
         base = {"index": point.index, "phi_deg": point.phi_deg, "theta_deg": point.theta_deg,

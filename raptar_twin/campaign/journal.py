@@ -14,6 +14,13 @@ that only a ``"fault"`` record is followed by another record for its measurement
 measures.
 Blank lines are skipped. The writer refuses the same second record: what it writes, the reader
 accepts.
+
+A line whose ``kind`` is ``"tie"`` is a :class:`~raptar_twin.records.TieRecord` (the DUT's
+health at the tie point), kept apart from the point records (``JournalContents.ties``). A bad
+tie re-queues measurements already settled: at its line the reader adds, for each, a ``"fault"``
+record (``records.requeued_fault``), so the measurement is unsettled again, may be followed by
+another record, and is measured again, by the running scan or a resume. A journal without tie
+lines reads exactly as before.
 """
 
 from __future__ import annotations
@@ -37,12 +44,15 @@ from raptar_twin.records import (
     POS_LEN,
     Q_LEN,
     TERMINAL_STATUSES,
+    TIE_KIND,
     PointRecord,
+    TieRecord,
     done_indices,
     done_keys,
     latest_by_key,
     point_key,
     point_label,
+    requeued_fault,
     verify_checksum,
 )
 from raptar_twin.run_layout import RunLayout
@@ -76,6 +86,7 @@ class JournalContents:
     records: tuple[PointRecord, ...]
     good_bytes: int
     torn_tail: str | None
+    ties: tuple[TieRecord, ...] = ()
 
 
 def read_journal(path: str | os.PathLike[str], points: Sequence[ScanPoint] | None = None, *,
@@ -93,6 +104,7 @@ def read_journal(path: str | os.PathLike[str], points: Sequence[ScanPoint] | Non
     checks = _RecordChecks.of(path, points, grid)
     data = path.read_bytes() if path.exists() else b""
     records: list[PointRecord] = []
+    ties: list[TieRecord] = []
     settled_at: dict[tuple[int, str], int] = {}  # (index, polarization) -> its terminal line
     pos = 0
     line_no = 0
@@ -100,7 +112,8 @@ def read_journal(path: str | os.PathLike[str], points: Sequence[ScanPoint] | Non
         line_no += 1
         newline = data.find(b"\n", pos)
         if newline == -1:  # no trailing newline: the write was cut short
-            return JournalContents(tuple(records), pos, data[pos:].decode("utf-8", "replace"))
+            return JournalContents(tuple(records), pos, data[pos:].decode("utf-8", "replace"),
+                                   tuple(ties))
         raw = data[pos:newline]
         if not raw.strip():  # a blank line carries nothing (a hand edit, a concatenation)
             pos = newline + 1
@@ -109,9 +122,18 @@ def read_journal(path: str | os.PathLike[str], points: Sequence[ScanPoint] | Non
             parsed = json.loads(raw.decode("utf-8"))
         except (UnicodeDecodeError, json.JSONDecodeError) as exc:
             if newline == len(data) - 1:  # newline-terminated garbage at the end: torn tail
-                return JournalContents(tuple(records), pos, raw.decode("utf-8", "replace"))
+                return JournalContents(tuple(records), pos, raw.decode("utf-8", "replace"),
+                                       tuple(ties))
             raise ScenarioError(str(path), f"line {line_no}",
                                 f"corrupt journal line (not the last line): {exc}") from None
+        if isinstance(parsed, dict) and parsed.get("kind") == TIE_KIND:
+            tie = _tie_line(path, parsed, line_no, records, settled_at)
+            records.extend(requeue_faults(tie, records))
+            for key in tie.requeued:
+                del settled_at[key]
+            ties.append(tie)
+            pos = newline + 1
+            continue
         record = checks.record(parsed, line_no)
         if record.scan_key in settled_at:
             raise ScenarioError(str(path), f"line {line_no}.index",
@@ -122,7 +144,32 @@ def read_journal(path: str | os.PathLike[str], points: Sequence[ScanPoint] | Non
             settled_at[record.scan_key] = line_no
         records.append(record)
         pos = newline + 1
-    return JournalContents(tuple(records), pos, None)
+    return JournalContents(tuple(records), pos, None, tuple(ties))
+
+
+def _tie_line(path: Path, parsed: dict, line_no: int, records: Sequence[PointRecord],
+              settled_at: Mapping[tuple[int, str], int]) -> TieRecord:
+    """The tie record of one line: where it says it sits, re-queueing only what is settled."""
+    try:
+        tie = TieRecord.from_dict(parsed, str(path))
+    except ScenarioError as exc:
+        raise ScenarioError(str(path), f"line {line_no}.{exc.field}", exc.problem) from None
+    if tie.records_before != len(records):
+        raise ScenarioError(str(path), f"line {line_no}.records_before",
+                            f"is {tie.records_before}, but {len(records)} point records "
+                            "precede the line")
+    for key in tie.requeued:
+        if key not in settled_at:
+            raise ScenarioError(str(path), f"line {line_no}.requeued",
+                                f"re-queues point {point_label(key)}, which is not settled")
+    return tie
+
+
+def requeue_faults(tie: TieRecord, records: Sequence[PointRecord]) -> list[PointRecord]:
+    """The ``"fault"`` records a tie's re-queues stand for, after ``records`` (the point records
+    before its line; each re-queued key's latest one is the measurement it supersedes)."""
+    latest = latest_by_key(records)
+    return [requeued_fault(latest[key], tie) for key in tie.requeued]
 
 
 @dataclass(frozen=True)
@@ -271,6 +318,7 @@ class ResumeState:
     torn_tail: str | None
     dropped_bytes: int
     done_keys: frozenset[tuple[int, str]] = frozenset()
+    ties: tuple[TieRecord, ...] = ()
 
 
 class Journal:
@@ -280,11 +328,13 @@ class Journal:
     the same run; the kernel releases it if the process dies (e.g. SIGKILL).
     """
 
-    def __init__(self, run_dir: Path, fh: io.BufferedWriter, records: Sequence[PointRecord]):
+    def __init__(self, run_dir: Path, fh: io.BufferedWriter, records: Sequence[PointRecord],
+                 ties: Sequence[TieRecord] = ()):
         self.run_dir = run_dir
         self.path = RunLayout(run_dir).journal
         self._fh = fh
         self._records: list[PointRecord] = list(records)
+        self._ties: list[TieRecord] = list(ties)
         self._settled = set(done_keys(records))
 
     # -- construction --------------------------------------------------------------------
@@ -349,11 +399,11 @@ class Journal:
         except BaseException:
             fh.close()
             raise
-        journal = cls(run_dir, fh, contents.records)
+        journal = cls(run_dir, fh, contents.records, contents.ties)
         return ResumeState(journal=journal, records=contents.records,
                            done_indices=done_indices(contents.records),
                            torn_tail=contents.torn_tail, dropped_bytes=dropped,
-                           done_keys=done_keys(contents.records))
+                           done_keys=done_keys(contents.records), ties=contents.ties)
 
     # -- writing -------------------------------------------------------------------------
 
@@ -362,20 +412,43 @@ class Journal:
         """Every record in the journal, in file order (including those read on resume)."""
         return tuple(self._records)
 
+    @property
+    def ties(self) -> tuple[TieRecord, ...]:
+        """Every tie record in the journal, in file order."""
+        return tuple(self._ties)
+
     def append(self, record: PointRecord) -> None:
         """Append one record as one line; returns only after the line is on disk (fsync)."""
-        if self._fh.closed:
-            raise ValueError(f"{self.path}: journal is closed")
         if record.scan_key in self._settled:  # the reader would refuse the journal from here on
             raise ValueError(f"{self.path}: point {point_label(record.scan_key)} is already "
                              "settled; only a fault record is followed by another record for "
                              "its point")
-        self._fh.write((record.to_json() + "\n").encode("utf-8"))
-        self._fh.flush()
-        os.fsync(self._fh.fileno())
+        self._write_line(record.to_json())
         self._records.append(record)
         if record.status in TERMINAL_STATUSES:
             self._settled.add(record.scan_key)
+
+    def append_tie(self, tie: TieRecord) -> None:
+        """Append one tie record as one line (fsync'd); its re-queues unsettle their
+        measurements here as the reader does (a "fault" record for each at this line)."""
+        if tie.records_before != len(self._records):
+            raise ValueError(f"{self.path}: tie {tie.number} says {tie.records_before} records "
+                             f"precede it, the journal holds {len(self._records)}")
+        unsettled = [k for k in tie.requeued if k not in self._settled]
+        if unsettled:
+            raise ValueError(f"{self.path}: tie {tie.number} re-queues point "
+                             f"{point_label(unsettled[0])}, which is not settled")
+        self._write_line(tie.to_json())
+        self._records.extend(requeue_faults(tie, self._records))
+        self._settled.difference_update(tie.requeued)
+        self._ties.append(tie)
+
+    def _write_line(self, text: str) -> None:
+        if self._fh.closed:
+            raise ValueError(f"{self.path}: journal is closed")
+        self._fh.write((text + "\n").encode("utf-8"))
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
 
     def update_meta(self, updates: Mapping[str, Any]) -> dict[str, Any]:
         """Merge ``updates`` into meta.json (atomically); the scenario hash cannot change."""

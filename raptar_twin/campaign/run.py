@@ -428,6 +428,7 @@ def _measure(job: _ScanJob, points, opened, watching: list[ScanObserver]):
                                 devices, opened.journal, watching,
                                 probe_position=bench.probe_position_m
                                 if bench.pose_source is not None else None, stop=job.stop)
+    controller.watch_health(_plausibility(scenario), scenario.health.ties)
     bench.analyzer.configure(analyzer_settings(scenario))
     job.session.record_analyzer(bench.analyzer)  # its identity and the settings it reports
     outcome = controller.run(skip=opened.done, configure=False)
@@ -447,13 +448,24 @@ def _refine(scenario: Scenario, base: Any, journal: Any, stop: StopSignal | None
     while (point := next_refinement(scenario.grid, journal.records)) is not None:
         if stop is not None and stop.is_set():
             raise ScanStopped(f"stopped before added point {point.index} on request")
-        ScanController(scenario, (point,), base.planner, base.devices, journal, base.observers, probe_position=base.probe_position,
-                       stop=stop).run(configure=False)
+        added = ScanController(scenario, (point,), base.planner, base.devices, journal,
+                               base.observers, probe_position=base.probe_position, stop=stop)
+        added.watch_health(base.plausibility, False)  # the tie point watches the grid
+        added.run(configure=False)
     records = journal.records
     completeness = check_completeness(records, expected_indices(scenario.grid, records),
                                       scenario.grid.polarizations)
     return ScanOutcome(records, completeness.complete, completeness.summary(),
                        base.clock.now_s(), wall_before_s + time.perf_counter() - t_wall)
+
+
+def _plausibility(scenario: Scenario):
+    """The check of each reading against the twin's prediction (None: ``[health]`` is off)."""
+    if not scenario.health.plausibility:
+        return None
+    from raptar_twin.campaign.health import PlausibilityCheck
+
+    return PlausibilityCheck(scenario)
 
 
 def _recorder(bench: Bench, run_dir: Path, options: RunOptions, reference: dict[int, float]):

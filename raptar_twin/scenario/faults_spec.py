@@ -20,6 +20,11 @@ class FaultSpec:
     answer for ``analyzer_stall_s`` (wall time; a stall beyond the acquisition timeout is an
     instrument fault). ``garbled_trace_at``: one malformed trace. ``dut_off_at``: the DUT stops
     transmitting for ``dut_off_s`` of lab time from the start of that point's acquisition.
+    ``dut_drop_at``: the DUT's output drops by ``dut_drop_db`` for ``dut_drop_s`` from the start
+    of that point's acquisition (a radar module that reset into a low-power mode: the reading is
+    well above the noise floor, only wrong). ``dut_drift_points = [first, end]``: from the first
+    attempt at point ``first`` until the first attempt at point ``end`` the DUT's output drifts
+    by ``dut_drift_db_per_s`` of lab time (a thermal excursion over a stretch of the scan).
     """
 
     reflex_at: tuple[int, ...] = ()
@@ -31,6 +36,11 @@ class FaultSpec:
     garbled_trace_at: tuple[int, ...] = ()
     dut_off_at: tuple[int, ...] = ()
     dut_off_s: float = 60.0
+    dut_drop_at: tuple[int, ...] = ()
+    dut_drop_db: float = 20.0
+    dut_drop_s: float = 60.0
+    dut_drift_points: tuple[int, ...] = ()  # (first, end) or none
+    dut_drift_db_per_s: float = -0.01
 
     @property
     def robot_faults(self) -> bool:
@@ -38,7 +48,8 @@ class FaultSpec:
 
     @property
     def analyzer_faults(self) -> bool:
-        return bool(self.analyzer_stall_at or self.garbled_trace_at or self.dut_off_at)
+        return bool(self.analyzer_stall_at or self.garbled_trace_at or self.dut_off_at
+                    or self.dut_drop_at or self.dut_drift_points)
 
     @property
     def any(self) -> bool:
@@ -84,7 +95,31 @@ def read_faults(t: Table, points: int) -> FaultSpec:
         garbled_trace_at=_point_indices(t, "garbled_trace_at", points),
         dut_off_at=_point_indices(t, "dut_off_at", points),
         dut_off_s=t.number("dut_off_s", d.dut_off_s, gt=0.0, le=3600.0),
+        dut_drop_at=_point_indices(t, "dut_drop_at", points),
+        dut_drop_db=t.number("dut_drop_db", d.dut_drop_db, gt=0.0, le=100.0),
+        dut_drop_s=t.number("dut_drop_s", d.dut_drop_s, gt=0.0, le=3600.0),
+        dut_drift_points=_stretch(t, "dut_drift_points", points),
+        dut_drift_db_per_s=t.number("dut_drift_db_per_s", d.dut_drift_db_per_s, ge=-1.0,
+                                    le=1.0),
     ))
+
+
+def _stretch(t: Table, key: str, points: int) -> tuple[int, ...]:
+    """``[first, end]``: point indices, first before end (end may be one past the last point:
+    the stretch lasts to the end of the scan)."""
+    value = t.get(key, [])
+    if not isinstance(value, list):
+        raise t.error(key, f"must be an array [first, end] of point indices, got "
+                      f"{type_name(value)}")
+    if not value:
+        return ()
+    if len(value) != 2:
+        raise t.error(key, f"must have 2 elements [first, end], got {len(value)}")
+    first = t.check_number(f"{key}[0]", value[0], integer=True, ge=0, lt=points)
+    end = t.check_number(f"{key}[1]", value[1], integer=True, ge=0, le=points)
+    if end <= first:
+        raise t.error(key, f"end {end} must come after first {first}")
+    return (first, end)
 
 
 def read_recovery(t: Table) -> RecoverySpec:

@@ -23,6 +23,7 @@ from raptar_twin.scenario.analysis_spec import AnalysisSpec, read_analysis
 from raptar_twin.scenario.expect_spec import ExpectSpec, read_expect
 from raptar_twin.scenario.faults_spec import FaultSpec, RecoverySpec, read_faults, read_recovery
 from raptar_twin.scenario.grid_spec import GridSpec, read_grid
+from raptar_twin.scenario.health_spec import HealthSpec, read_health
 from raptar_twin.scenario.motion_spec import (
     IKSpec,
     PlanningSpec,
@@ -66,6 +67,7 @@ class Scenario:
     expect: ExpectSpec = ExpectSpec()
     faults: FaultSpec = FaultSpec()
     recovery: RecoverySpec = RecoverySpec()
+    health: HealthSpec = HealthSpec()
     sampling: SamplingSpec = SamplingSpec()
     analysis: AnalysisSpec = AnalysisSpec()
     source: str = "<memory>"
@@ -134,6 +136,7 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
         expect=read_expect(root.table("expect")),
         faults=read_faults(root.table("faults"), grid.point_count),
         recovery=read_recovery(root.table("recovery")),
+        health=read_health(root.table("health")),
         sampling=read_sampling(root.table("sampling")),
         analysis=read_analysis(root.table("analysis")),
         source=source,

@@ -2,7 +2,7 @@
 
 A hung instrument (reads every message, never replies), malformed trace answers (a garbage
 token, a truncated trace, a NaN or an absurd value) and a DUT that stops transmitting for a
-while of lab time. The emulator asks these hooks at the points where a real fault would show:
+while of lab time, drops to a lower output or drifts. The emulator asks these hooks at the points where a real fault would show:
 before replying, when encoding a trace, and when a sweep sequence starts.
 """
 
@@ -24,6 +24,10 @@ class InjectedFaults:
         self._trace_faults_left: int | None = None  # None: until switched off
         self._dut_off_pending_s: float | None = None
         self._dut_off_until_s = -math.inf  # lab time the DUT transmits again
+        self._drop_pending: tuple[float, float] | None = None  # (level dB, duration s)
+        self._drop = (0.0, -math.inf)  # (level dB, lab time it ends)
+        self._drift_pending: float | None = None  # dB per s, from the next sequence on
+        self._drift: tuple[float, float] | None = None  # (dB per s, lab time it began)
 
     def inject_trace_fault(self, kind: str | None, count: int | None = None) -> None:
         """Corrupt trace answers: garbage token, truncated, NaN or absurd value; None = off.
@@ -37,12 +41,41 @@ class InjectedFaults:
         sequence on (a radar module that dropped out and came back)."""
         self._dut_off_pending_s = float(duration_s)
 
+    def drop_dut(self, level_db: float, duration_s: float) -> None:
+        """The DUT's output drops by ``level_db`` for ``duration_s`` of lab time from the next
+        sweep sequence on (a radar module that reset into a low-power mode)."""
+        self._drop_pending = (float(level_db), float(duration_s))
+
+    def drift_dut(self, rate_db_per_s: float | None) -> None:
+        """From the next sweep sequence on, the DUT's output drifts by ``rate_db_per_s`` of lab
+        time; None: the drift ends at once (the output is nominal again)."""
+        if rate_db_per_s is None:
+            self._drift_pending, self._drift = None, None
+        else:
+            self._drift_pending = float(rate_db_per_s)
+
     # --- hooks the emulator calls ------------------------------------------------------------
     def sequence_started(self, start_s: float) -> None:
-        """A pending DUT silence begins with the sweep sequence that starts at ``start_s``."""
+        """Pending DUT faults begin with the sweep sequence that starts at ``start_s``."""
         if self._dut_off_pending_s is not None:
             self._dut_off_until_s = start_s + self._dut_off_pending_s
             self._dut_off_pending_s = None
+        if self._drop_pending is not None:
+            level_db, duration_s = self._drop_pending
+            self._drop = (level_db, start_s + duration_s)
+            self._drop_pending = None
+        if self._drift_pending is not None:
+            self._drift = (self._drift_pending, start_s)
+            self._drift_pending = None
+
+    def dut_offset_db(self, sequence_start_s: float) -> float:
+        """The injected change of the DUT's output (dB) in a sequence starting then."""
+        level_db, until_s = self._drop
+        offset = -level_db if sequence_start_s < until_s else 0.0
+        if self._drift is not None:
+            rate, began_s = self._drift
+            offset += rate * max(sequence_start_s - began_s, 0.0)
+        return offset
 
     def dut_silent(self, sequence_start_s: float) -> bool:
         return sequence_start_s < self._dut_off_until_s

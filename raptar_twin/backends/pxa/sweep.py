@@ -155,6 +155,7 @@ class Sweeper:
             self._jitter_db = float(self.rng.normal(0.0, sigma)) if self.noise and sigma > 0 else 0.0
         T_probe, T_dut = self.pose_source.true_poses()
         p_dbm = self.model.received_power_dbm(T_probe, T_dut, None) + self._jitter_db
+        p_dbm += self.faults.dut_offset_db(self._seq_start_s)
         if self.noise:
             p_dbm += self._drift.offset_db(self._seq_start_s)
         shape = np.exp(-4.0 * _LN2 * ((freqs_hz - cfg.freq_hz) / s.rbw_hz) ** 2)  # -3 dB at +-RBW/2
