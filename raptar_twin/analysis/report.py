@@ -25,6 +25,7 @@ from raptar_twin.analysis.figure_spec import figure_spec
 from raptar_twin.analysis.polarization import polarization_section
 from raptar_twin.analysis.report_figures import figure_specs
 from raptar_twin.analysis.report_inputs import ReportInputs
+from raptar_twin.analysis.tie_point import TIE_PLOT, tie_drift_figure, tie_section
 from raptar_twin.files import write_text_atomic
 from raptar_twin.run_layout import RunLayout
 
@@ -39,6 +40,7 @@ def render_report_md(report: ReportInputs, plot_names: Sequence[str]) -> str:
     lines += md.settings_section(report.settings)
     lines += md.completeness_section(report.completeness, m, report.polarization is not None)
     lines += md.faults_section(report.faults)
+    lines += tie_section(report.ties, report.tie_drift_db_max)
     lines += md.refinement_section(report.added, report.base_points)
     lines += md.object_effect_section(report.object_effect)
     lines += md.timing_section(m, report.repeat)
@@ -62,5 +64,8 @@ def write_report(run_dir: str | Path, report: ReportInputs) -> Path:
     if report.convergence is not None:
         specs[Path(CONVERGENCE_PLOT).stem] = figure_spec(convergence_figure, report.convergence,
                                                          dpi=CONVERGENCE_DPI)
+    if report.ties:
+        specs[Path(TIE_PLOT).stem] = figure_spec(tie_drift_figure, tuple(report.ties),
+                                                 report.tie_drift_db_max)
     written = write_figures(layout.plots, specs)
     return write_text_atomic(layout.report, render_report_md(report, [p.name for p in written]))

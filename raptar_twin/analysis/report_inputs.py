@@ -11,7 +11,13 @@ from typing import Any
 from raptar_twin.analysis.convergence import RadiusConvergence
 from raptar_twin.analysis.metrics import Reference, RepeatComparison, ScanMetrics
 from raptar_twin.analysis.polarization import PolarizationSummary
-from raptar_twin.records import Completeness, PointRecord, check_completeness, latest_by_index
+from raptar_twin.records import (
+    Completeness,
+    PointRecord,
+    TieRecord,
+    check_completeness,
+    latest_by_index,
+)
 
 
 @dataclass(frozen=True)
@@ -59,7 +65,8 @@ class ReportInputs:
     the reference's file, type and description; ``convergence``: a multi-radius run's radius
     convergence; ``settings``: the analyzer's settings and the scenario's description;
     ``phi_reference``: the reference of a dual-polarization scan's e_phi readings (by scan
-    index), which the H-plane cut then shows.
+    index), which the H-plane cut then shows; ``ties``: the journal's tie-point readings and
+    ``tie_drift_db_max`` the limit they were judged by (``[health]``).
     """
 
     records: Sequence[PointRecord]
@@ -77,6 +84,8 @@ class ReportInputs:
     convergence: RadiusConvergence | None = None
     settings: MeasurementSettings | None = None
     phi_reference: Mapping[int, float] | None = None
+    ties: Sequence[TieRecord] = ()
+    tie_drift_db_max: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "records", tuple(self.records))

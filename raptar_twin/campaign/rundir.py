@@ -168,7 +168,8 @@ def finish_run(run_dir: Path, scenario: Scenario, *, reference: dict | None = No
         raise ScenarioError("<report>", "reference_at",
                             f"must be one of {', '.join(REFERENCE_AT)}, got {reference_at!r}")
     layout = RunLayout(Path(run_dir))
-    records = read_journal(layout.journal).records
+    contents = read_journal(layout.journal)
+    records = contents.records
     points = journaled_points(scenario.grid, records)  # the grid and any points refine added
     frames = run_frames(layout.run_dir, scenario, records)
     executed = reference is None and reference_at == "executed"
@@ -204,7 +205,8 @@ def finish_run(run_dir: Path, scenario: Scenario, *, reference: dict | None = No
             completeness=completeness, object_effect=object_rf_effect(scenario, frames.dut_pose),
             base_points=scenario.grid.point_count if scenario.grid.refine else None,
             polarization=summary, reference_source=source, convergence=convergence,
-            settings=MeasurementSettings.of(scenario), phi_reference=references.get(PHI_READING)))
+            settings=MeasurementSettings.of(scenario), phi_reference=references.get(PHI_READING),
+            ties=contents.ties, tie_drift_db_max=scenario.health.tie_drift_db_max))
     return result
 
 
