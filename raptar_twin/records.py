@@ -10,6 +10,11 @@ appears twice. Two terminal records for one key are reported as ``duplicated`` a
 then not complete (a journal file holding them is refused on read, see
 :mod:`raptar_twin.campaign.journal`).
 
+:class:`TieRecord` is the journal's other line kind: one reading of the tie point (DUT health,
+``[health]``). A bad tie re-queues measurements already settled; the journal stands for each
+with a ``"fault"`` record (:func:`requeued_fault`) at the tie's line, so the key is unsettled
+again, and completeness counts a key's terminal records from its last fault record on.
+
 Serialization is canonical (fixed field order, shortest float repr, no NaN) so two runs with the
 same seed give identical records except for :data:`WALL_CLOCK_FIELDS`. Each line ends with the
 :data:`CHECKSUM_FIELD` member, a digest of the record's canonical JSON, so a hand edit of a

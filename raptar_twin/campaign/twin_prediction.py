@@ -28,7 +28,7 @@ from raptar_twin.backends.pxa.scpi import auto_sweep_time_s
 from raptar_twin.cell.joint_poses import poses_at_joints
 from raptar_twin.cell.scene import nominal_scene
 from raptar_twin.geometry import invert, make_transform, offset_transform, roll_about_z
-from raptar_twin.records import CO_POLARIZATION, PointRecord
+from raptar_twin.records import CO_POLARIZATION, PointRecord, latest_by_key
 from raptar_twin.rf import build_rf_model
 from raptar_twin.rf.patterns import DutPattern
 from raptar_twin.rf.reading import ReadingModel, noise_mw_in_rbw
@@ -98,9 +98,12 @@ class TwinPredictor:
         """Inputs of the valid records that have executed joints (``points``: the run's
         journaled points, for the commanded poses)."""
         by_index = {p.index: p for p in points}
-        # The co-polar readings: a cross-polar one is a different measurand of the same pose.
+        # The co-polar readings: a cross-polar one is a different measurand of the same pose;
+        # each measurement's effective reading (one a tie re-queued was taken again).
+        latest = latest_by_key(records)
         valid = [r for r in records if r.valid and r.q_rad is not None
-                 and getattr(r, "polarization", CO_POLARIZATION) == CO_POLARIZATION]
+                 and getattr(r, "polarization", CO_POLARIZATION) == CO_POLARIZATION
+                 and latest.get(r.scan_key) is r]
         targets = nominal_probe_poses(self.scenario, [by_index[r.index] for r in valid])
         to_flange = invert(self.T_offset_nominal)
         out = []

@@ -92,3 +92,20 @@ def test_a_silent_dut_is_caught_on_every_shipped_scenario(tmp_path, path):
     assert at_point[-1].status == "invalid" and "implausible" in at_point[-1].reason
     summary = json.loads((run.run_dir / "metrics.json").read_text())
     assert summary["completeness"]["invalid"] == [strongest.index]
+
+
+def test_the_predictor_reads_a_requeued_measurement_once_its_last_reading():
+    from raptar_twin.records import requeued_fault, TieRecord
+    from raptar_twin.scenario.grid import scan_points
+
+    scenario = rt.load_scenario(scenario_path("table4_8cm_20deg"))
+    records = _fixture_records()
+    tie = TieRecord(number=1, phi_deg=0.0, theta_deg=0.0, radius_m=0.08, power_dbm=-33.0,
+                    drift_db=-3.0, good=False, lab_time_s=2000.0, records_before=72,
+                    reason="drifted", requeued=((3, "theta"),))
+    again = replace(records[3], power_dbm=records[3].power_dbm + 0.5, lab_time_s=2100.0)
+    journal = [*records, requeued_fault(records[3], tie), again]
+    check = PlausibilityCheck(scenario)
+    inputs = check.predictor.inputs(journal, scan_points(scenario.grid))
+    assert len(inputs) == 72
+    assert [p.measured_dbm for p in inputs if p.index == 3] == [again.power_dbm]
