@@ -88,10 +88,13 @@ def test_a_silent_dut_is_caught_on_every_shipped_scenario(tmp_path, path):
     scenario = replace(base, faults=FaultSpec(dut_off_at=(strongest.index,), dut_off_s=off_s))
     run = rt.run_campaign(scenario, out=tmp_path / "silent", seed=0, progress=False, rrd=False)
     at_point = [r for r in run.records if r.index == strongest.index]
-    assert not any(r.valid for r in at_point), at_point
-    assert at_point[-1].status == "invalid" and "implausible" in at_point[-1].reason
+    assert not any(r.valid for r in at_point), at_point  # neither polarization's reading
+    co = [r for r in at_point if r.polarization == "theta"]
+    assert co[-1].status == "invalid" and "implausible" in co[-1].reason, co
     summary = json.loads((run.run_dir / "metrics.json").read_text())
-    assert summary["completeness"]["invalid"] == [strongest.index]
+    assert strongest.index in summary["completeness"]["invalid"]
+    assert {str(i).split("/")[0] for i in summary["completeness"]["invalid"]} == \
+        {str(strongest.index)}
 
 
 def test_the_predictor_reads_a_requeued_measurement_once_its_last_reading():
