@@ -3,8 +3,9 @@
 :class:`FaultInjector` is a scan observer. Before a point is attempted it arms that point's
 faults on the devices that will meet them: a reflex or a lost link on the twin robot (its next
 motion), a stall on the virtual PXA's socket (its next reply), a garbled trace (its next trace
-answer), a silent, dropped or drifting DUT (its next sweep sequence). The scan controller then meets them as it would
-in the lab, and its recovery, the journal and resume do the rest.
+answer), a silent, dropped or drifting DUT (its next sweep sequence; a drift ends on the first
+attempt at its stretch's end). The scan controller then meets them as it would in the lab, and
+its recovery, the journal and resume do the rest.
 
 Each fault fires once per run, on the first attempt at its point: a point the journal already
 holds a record for (a retry, or a point retried after resume) is not hit again, so a resumed

@@ -42,7 +42,7 @@ from raptar_twin.backends.protocols import (
     ScanObserver,
     SpectrumAnalyzer,
 )
-from raptar_twin.campaign.health import PlausibilityCheck, TieMonitor, tie_point
+from raptar_twin.campaign.health import TIE_INDEX, PlausibilityCheck, TieMonitor, tie_point
 from raptar_twin.campaign.journal import Journal
 from raptar_twin.campaign.stop_request import StopSignal
 from raptar_twin.errors import InstrumentError, RobotFault, ScanStopped
@@ -230,7 +230,8 @@ class ScanController:
                 return self.analyzer.acquire_converged(converged_dwell(self.scenario), self.clock)
             return self.analyzer.acquire(self.scenario.acquisition.dwell_s, self.clock)
         except InstrumentError as exc:
-            raise InstrumentError(f"point {point.index}: {exc}") from exc
+            what = "tie point" if point.index == TIE_INDEX else f"point {point.index}"
+            raise InstrumentError(f"{what}: {exc}") from exc
 
     def _tie(self) -> tuple[tuple[int, str], ...]:
         """Measure the tie point and journal it; what a bad tie re-queues (``tie_requeues_max``

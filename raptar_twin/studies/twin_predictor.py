@@ -1,16 +1,8 @@
-"""The twin as a predictor of a measured run: the RF model at journaled joints, for an as-built rig.
+"""A measured run opened for the twin as its predictor (``campaign.twin_prediction``).
 
-A run's journal holds the executed joints of every point (``q_rad``). Forward kinematics of them
-in the nominal scene gives the flange pose; the as-built bracket (nominal plus an error) turns it
-into the probe aperture's pose, the as-built DUT pose is the nominal one displaced, and the
-scenario's RF model (multipath, installation scatterers, near field: the twin's physics) gives
-the tone at the analyzer. What the analyzer then *reads* is that tone through a MAX HOLD in
-receiver noise (``rf.reading``): the prediction is the expected reading, and its 1-sigma spread
-(hold statistics, analyzer jitter, DUT drift) is the noise model the residuals are judged by.
-
-The as-built values (``scenario.as_built.AsBuilt``) are parameters of every prediction; the
-predictor itself starts from the nominal rig and a chain level of 0, whatever the scenario
-states, so a calibration never sees the values a run was made with.
+The predictor (the RF model at journaled joints, for an as-built rig, and the noise model of its
+readings) lives with the campaign, which judges each reading with it while a scan runs; this
+module opens a finished run for replay and calibration, and names the predictor for the studies.
 """
 
 from __future__ import annotations
@@ -18,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from raptar_twin.campaign.twin_prediction import (  # noqa: F401 - the studies' names for them
+from raptar_twin.campaign.twin_prediction import (  # noqa: F401 - the studies import them from here
     NO_NOISE_MW,
     PointInputs,
     TwinPredictor,

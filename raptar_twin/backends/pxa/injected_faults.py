@@ -2,8 +2,9 @@
 
 A hung instrument (reads every message, never replies), malformed trace answers (a garbage
 token, a truncated trace, a NaN or an absurd value) and a DUT that stops transmitting for a
-while of lab time, drops to a lower output or drifts. The emulator asks these hooks at the points where a real fault would show:
-before replying, when encoding a trace, and when a sweep sequence starts.
+while of lab time, drops to a lower output or drifts. The emulator asks these hooks at the
+points where a real fault would show: before replying, when encoding a trace, and when a sweep
+sequence starts.
 """
 
 from __future__ import annotations
