@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -27,6 +28,7 @@ from raptar_twin.scenario.as_built import (
     rig_fingerprint,
 )
 from raptar_twin.run_layout import RunLayout
+from raptar_twin.scenario.health_spec import HealthSpec
 from raptar_twin.scenario.impairments import SEMI_ANECHOIC_LAB, apply_profile
 from raptar_twin.studies.calibrate import DEFAULT_GROUPS
 
@@ -145,7 +147,9 @@ class MoveDut(ScanObserverBase):
 @pytest.mark.slow
 def test_replay_flags_exactly_the_points_where_the_dut_was_moved(tmp_path):
     truth = hidden_as_built(7)
-    scenario = cell_scenario(tmp_path, truth)
+    # The scan's own plausibility check retakes, then journals invalid, a reading of a DUT
+    # tipped this far below its prediction: off, so every reading reaches the replay tested here.
+    scenario = replace(cell_scenario(tmp_path, truth), health=HealthSpec(enabled=False))
     disturbed = {26, 27, 28, 29}  # theta 40 deg, phi 60-150 deg
     with rt.build_bench(scenario, seed=7) as bench:
         mover = MoveDut(bench.robot.world, disturbed, (0.0, 0.003, 0.0), 20.0)
