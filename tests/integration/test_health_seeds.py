@@ -90,7 +90,10 @@ def test_a_silent_dut_is_caught_on_every_shipped_scenario(tmp_path, path):
     at_point = [r for r in run.records if r.index == strongest.index]
     assert not any(r.valid for r in at_point), at_point  # neither polarization's reading
     co = [r for r in at_point if r.polarization == "theta"]
-    assert co[-1].status == "invalid" and "implausible" in co[-1].reason, co
+    # judged implausible, or (a scenario whose noise floor lies below power_min_dbm) refused
+    # by the link-budget bound before the prediction is asked
+    assert co[-1].status == "invalid", co
+    assert "implausible" in co[-1].reason or "link-budget lower bound" in co[-1].reason, co
     summary = json.loads((run.run_dir / "metrics.json").read_text())
     assert strongest.index in summary["completeness"]["invalid"]
     assert {str(i).split("/")[0] for i in summary["completeness"]["invalid"]} == \
