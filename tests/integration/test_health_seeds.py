@@ -96,8 +96,15 @@ def test_a_silent_dut_is_caught_on_every_shipped_scenario(tmp_path, path):
     assert "implausible" in co[-1].reason or "link-budget lower bound" in co[-1].reason, co
     summary = json.loads((run.run_dir / "metrics.json").read_text())
     assert strongest.index in summary["completeness"]["invalid"]
-    assert {str(i).split("/")[0] for i in summary["completeness"]["invalid"]} == \
-        {str(strongest.index)}
+    # whatever else is invalid was read while the DUT was off (a point refused at once leaves
+    # the rest of the silence to its neighbour), and nothing read then is valid
+    off_from_s = at_point[0].lab_time_s - at_point[0].dwell_s
+    while_off = [r for r in run.records if r.dwell_s and r.status in ("measured", "invalid")
+                 and r.lab_time_s - r.dwell_s < off_from_s + off_s]
+    late = [r for r in while_off if r.lab_time_s - r.dwell_s >= off_from_s]
+    assert late and not any(r.valid for r in late), late
+    assert all(r.lab_time_s - r.dwell_s < off_from_s + off_s
+               for r in run.records if r.status == "invalid"), run.completeness.summary()
 
 
 def test_the_predictor_reads_a_requeued_measurement_once_its_last_reading():
