@@ -98,7 +98,7 @@ def test_a_silent_dut_is_caught_on_every_shipped_scenario(tmp_path, path):
     assert strongest.index in summary["completeness"]["invalid"]
     # whatever else is invalid was read while the DUT was off (a point refused at once leaves
     # the rest of the silence to its neighbour), and nothing read then is valid
-    off_from_s = at_point[0].lab_time_s - at_point[0].dwell_s
+    off_from_s = at_point[0].lab_time_s - acq.dwell_s  # a fault record journals no dwell
     while_off = [r for r in run.records if r.dwell_s and r.status in ("measured", "invalid")
                  and r.lab_time_s - r.dwell_s < off_from_s + off_s]
     late = [r for r in while_off if r.lab_time_s - r.dwell_s >= off_from_s]
