@@ -24,6 +24,7 @@ from raptar_twin.scenario.emission_spec import apply_emission_power, check_emiss
 from raptar_twin.scenario.expect_spec import ExpectSpec, read_expect
 from raptar_twin.scenario.faults_spec import FaultSpec, RecoverySpec, read_faults, read_recovery
 from raptar_twin.scenario.grid_spec import GridSpec, read_grid
+from raptar_twin.scenario.health_spec import HealthSpec, read_health
 from raptar_twin.scenario.motion_spec import (
     IKSpec,
     PlanningSpec,
@@ -67,6 +68,7 @@ class Scenario:
     expect: ExpectSpec = ExpectSpec()
     faults: FaultSpec = FaultSpec()
     recovery: RecoverySpec = RecoverySpec()
+    health: HealthSpec = HealthSpec()
     sampling: SamplingSpec = SamplingSpec()
     analysis: AnalysisSpec = AnalysisSpec()
     source: str = "<memory>"
@@ -138,6 +140,7 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
         expect=read_expect(root.table("expect")),
         faults=read_faults(root.table("faults"), grid.point_count),
         recovery=read_recovery(root.table("recovery")),
+        health=read_health(root.table("health")),
         sampling=read_sampling(root.table("sampling")),
         analysis=read_analysis(root.table("analysis")),
         source=source,

@@ -199,6 +199,7 @@ class Sweeper:
             self._jitter_db = float(self.rng.normal(0.0, sigma)) if self.noise and sigma > 0 else 0.0
         T_probe, T_dut = self.pose_source.true_poses()
         p_dbm = self.model.received_power_dbm(T_probe, T_dut, None) + self._jitter_db
+        p_dbm += self.faults.dut_offset_db(self._seq_start_s)
         if self.noise:
             p_dbm += self._drift.offset_db(self._seq_start_s)
         return float(dbm_to_mw(p_dbm))
