@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from raptar_twin.backends.addresses import FRANKA_SCHEME, TWIN
 from raptar_twin.backends.clock import SimClock, WallClock
 from raptar_twin.backends.faults import FaultInjector
 from raptar_twin.backends.netcheck import CONNECT_TIMEOUT_S, tcp_connect_problem
@@ -46,8 +47,6 @@ if TYPE_CHECKING:
     from raptar_twin.backends.franka import FrankaRobot
     from raptar_twin.cell.scene import Scene
 
-TWIN = "twin"
-FRANKA_SCHEME = "franka://"
 
 
 @dataclass

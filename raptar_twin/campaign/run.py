@@ -31,7 +31,9 @@ from raptar_twin.campaign.order import order_meta, stored_order, visiting_order
 from raptar_twin.campaign.observers import ScanProgress
 from raptar_twin.campaign.refine import expected_indices, journaled_points
 from raptar_twin.campaign.report_reference import ReportReference
+from raptar_twin.campaign.run_lock import RunLock
 from raptar_twin.campaign.run_options import RunOptions
+from raptar_twin.campaign.station import RUNS_ROOT
 from raptar_twin.campaign.stop_request import StopSignal
 from raptar_twin.errors import (
     InstrumentError,
@@ -55,7 +57,6 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 log = logging.getLogger(__name__)
-RUNS_ROOT = "runs"
 #: The keys of ``run --json`` (and of :attr:`RunResult.summary`), in order.
 SUMMARY_KEYS: tuple[str, ...] = (
     "scenario", "points", "measured", "coverage", "mae_db", "rmse_db", "std_db", "pearson",
@@ -260,7 +261,8 @@ def run_campaign(scenario: Scenario, bench: Bench | None = None,
     ``bench``: the backends to drive; when None they are built from the options' ``robot`` /
     ``analyzer`` with its ``seed`` and ``day`` and closed at the end (a bench passed in stays
     open: its owner closes it). A resumed twin restarts where the last measurement left the
-    arm. ``announce`` gets the viewer addresses of ``serve_viewer`` before the scan starts.
+    arm. ``announce`` gets the viewer addresses of ``serve_viewer`` before the scan starts and,
+    once the scan is done, a line saying what is being written (the report takes a while).
     ``observers`` watch every point. ``stop``: when set (from another thread, a signal
     handler), the scan stops before its next point with :class:`~raptar_twin.errors.ScanStopped`
     and the journal intact; a :class:`~raptar_twin.campaign.stop_request.StopRequest` names the
@@ -289,19 +291,39 @@ def run_campaign(scenario: Scenario, bench: Bench | None = None,
                             lab_start_s=lab_start_s)
     try:
         job = _ScanJob(scenario, bench, run_dir, options, observers, announce, stop, session)
-        wall_s, lab_s, notes = _scan(job)
-        records = read_journal(RunLayout(run_dir).journal).records
-        # Recorded before the report, so that run.nc carries the session's end as well.
-        session.end(provenance.exit_of(None, measured=any(r.valid for r in records)))
-        metrics = rundir.finish_run(run_dir, scenario, write_plots=options.plots)
-    except BaseException as exc:
-        _end_quietly(session, provenance.exit_of(exc, stop))
-        raise
+        records, metrics, wall_s, lab_s, notes = _session(job)
     finally:
         if owned:
             bench.close()
     return RunResult(run_dir, scenario, records, metrics, load_meta(run_dir), lab_s, wall_s,
                      notes)
+
+
+def _session(job: _ScanJob):
+    """The scan, the session's end and the results, all inside the run directory's lock: from
+    before the first write to after the report, so that `status` elsewhere sees the run held
+    while this process works on it, never a "running" session nobody holds."""
+    with RunLock(job.run_dir):
+        try:
+            wall_s, lab_s, notes = _scan(job)
+            records = read_journal(RunLayout(job.run_dir).journal).records
+            # Recorded before the report, so that run.nc carries the session's end as well.
+            job.session.end(provenance.exit_of(None, measured=any(r.valid for r in records)))
+            _tell(job.announce, f"{job.run_dir}: scan done; writing run.nc, metrics.json"
+                  + (" and the report" if job.options.plots else ""))
+            metrics = rundir.finish_run(job.run_dir, job.scenario, write_plots=job.options.plots)
+        except BaseException as exc:
+            _end_quietly(job.session, provenance.exit_of(exc, job.stop))
+            raise
+    return records, metrics, wall_s, lab_s, notes
+
+
+def _tell(announce: Callable[[str], None] | None, line: str) -> None:
+    """A line for the user (the CLI prints it to stderr), else for the log."""
+    if announce is not None:
+        announce(line)
+    else:
+        log.info("%s", line)
 
 
 def _end_quietly(session: provenance.RunSession, exit_record: dict) -> None:

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from raptar_twin.backends.campaign_backends import TWIN
+from raptar_twin.backends.addresses import TWIN
 
 #: Field metadata of an option that does not go into the invocation record.
 _NOT_RECORDED = {"recorded": False}

@@ -19,11 +19,12 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
-from raptar_twin.backends.campaign_backends import FRANKA_SCHEME, TWIN
-from raptar_twin.campaign.run import RUNS_ROOT
+from raptar_twin.backends.addresses import FRANKA_SCHEME, TWIN
 from raptar_twin.errors import ScenarioError
 
 STATION_ENV = "RAPTAR_STATION"
+#: Where run directories go when neither a station nor ``--out`` says.
+RUNS_ROOT = "runs"
 STATION_KEYS = ("robot", "analyzer", "runs_root")
 DEFAULTS = {"robot": TWIN, "analyzer": TWIN, "runs_root": RUNS_ROOT}
 MAX_STATION_BYTES = 64 << 10

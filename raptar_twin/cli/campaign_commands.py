@@ -9,7 +9,14 @@ import sys
 from pathlib import Path
 
 from raptar_twin.cli.inputs import checked_planner, station_of
-from raptar_twin.cli.output import announce, emit_json, fmt_duration, fmt_value, progress_callback
+from raptar_twin.cli.output import (
+    announce,
+    emit_json,
+    fmt_duration,
+    fmt_value,
+    print_table,
+    progress_callback,
+)
 from raptar_twin.cli.stop_signals import StopBetweenPoints, interrupted
 from raptar_twin.errors import InstrumentError, RobotFault, ScanStopped, ScenarioError
 from raptar_twin.exit_codes import EXIT_FAULT, EXIT_OK, EXIT_OTHER
@@ -38,12 +45,11 @@ def cmd_plan(args: argparse.Namespace) -> int:
     with bar:
         summary = plan(scenario, planner=checked_planner(args.planner), progress=progress)
     if args.json:
-        emit_json(summary)
+        emit_json(summary)  # full precision
     else:
-        for key, value in summary.items():
-            if key != "sampling":
-                print(f"{key:>22}: {value}")
-        print(f"{'sampling':>22}: {_sampling_line(summary['sampling'])}")
+        print(f"plan {scenario.name}:")
+        print_table({k: v for k, v in summary.items() if k not in ("scenario", "sampling")})
+        print(f"  {'sampling':>20}  {_sampling_line(summary['sampling'])}")
     return EXIT_OK
 
 
@@ -90,9 +96,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         emit_json(summary)
     else:
         print(f"run {summary['scenario']}: {result.completeness.summary()}")
-        for key, value in summary.items():
-            if key != "scenario":
-                print(f"  {key:>20}  {fmt_value(value)}")
+        print_table({k: v for k, v in summary.items() if k != "scenario"})
+        print(f"report: {RunLayout(result.run_dir).report}")
     return EXIT_OK
 
 
@@ -184,10 +189,7 @@ def cmd_status(args: argparse.Namespace) -> int:
     if args.json:
         emit_json(st.to_json_dict())
         return EXIT_OK
-    state = "running" if st.running else "finished" if st.finished else \
-        "killed or crashed without recording its end (resume it)" \
-        if st.exit_status == "killed" else "stopped (resume it)"
-    print(f"{st.run_dir}: {st.scenario}: {state}")
+    print(f"{st.run_dir}: {st.scenario}: {_status_state(st)}")
     if st.exit_status is not None:
         code = "" if st.exit_code is None else f", exit code {st.exit_code}"
         print(f"  sessions {st.sessions}, the last one {st.exit_status}{code}")
@@ -204,6 +206,19 @@ def cmd_status(args: argparse.Namespace) -> int:
     for r in st.faults[-5:]:
         print(f"    point {point_label(r.scan_key)} at lab {r.lab_time_s:.0f} s: {r.reason}")
     return EXIT_OK
+
+
+def _status_state(st) -> str:
+    """The one-word-and-a-hint state of a run: a process that holds it is still working on it
+    (scanning, or writing the report after its session recorded its end)."""
+    if st.running:
+        return "running" if st.exit_status in (None, "running") else \
+            f"{st.exit_status}; writing run.nc, metrics and the report"
+    if st.finished:
+        return "finished"
+    if st.exit_status == "killed":
+        return "killed or crashed without recording its end (resume it)"
+    return "stopped (resume it)"
 
 
 def cmd_preflight(args: argparse.Namespace) -> int:

@@ -20,6 +20,13 @@ def fmt_value(value) -> str:
     return "-" if value is None else str(value)
 
 
+def print_table(rows: dict) -> None:
+    """``key  value`` lines, keys right-aligned, numbers as :func:`fmt_value` gives them (the
+    same for ``run`` and ``plan``; ``--json`` keeps the full precision)."""
+    for key, value in rows.items():
+        print(f"  {key:>20}  {fmt_value(value)}")
+
+
 def fmt_duration(seconds: float | None) -> str:
     if seconds is None:
         return "-"
