@@ -2,16 +2,42 @@
 
 tqdm draws a terminal bar on stderr (stdout stays for results) and a widget in a Jupyter
 notebook. By default the bar shows only where someone watches: stderr is a terminal, or the code
-runs in a notebook kernel; piped or captured output stays clean.
+runs in a notebook kernel; piped or captured output stays clean. While a bar is drawn, the
+library's console log goes through tqdm (its logging redirect), so a ``-v`` line is printed
+above the bar instead of breaking into it.
 """
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import sys
 from typing import Any
 
 from raptar_twin.backends.protocols import Clock, ScanObserverBase
 from raptar_twin.records import TERMINAL_STATUSES, PointRecord
+
+
+#: The logger whose console output a bar redirects: the package's (the CLI's handlers sit there).
+LIBRARY_LOGGER = "raptar_twin"
+
+
+def _redirected_console_log(tqdm_class: Any) -> contextlib.ExitStack:
+    """The library's console handlers replaced by tqdm's (lines written above the bar), each at
+    its handler's level (tqdm's redirect would leave them at NOTSET: a DEBUG log file would
+    then print DEBUG on the console as well); undone on close."""
+    from tqdm.contrib.logging import logging_redirect_tqdm
+
+    logger = logging.getLogger(LIBRARY_LOGGER)
+    before = list(logger.handlers)
+    console = [h for h in before if isinstance(h, logging.StreamHandler)
+               and h.stream in (sys.stdout, sys.stderr)]
+    stack = contextlib.ExitStack()
+    stack.enter_context(logging_redirect_tqdm(loggers=[logger], tqdm_class=tqdm_class))
+    for handler in logger.handlers:
+        if handler not in before and console:
+            handler.setLevel(console[0].level)
+    return stack
 
 
 def progress_wanted() -> bool:
@@ -26,11 +52,13 @@ class ProgressBar:
                  enabled: bool | None = None, unit: str = "pt") -> None:
         self.enabled = progress_wanted() if enabled is None else enabled
         self._bar: Any = None
+        self._redirect: contextlib.ExitStack | None = None
         if self.enabled:
             from tqdm.auto import tqdm
 
             self._bar = tqdm(total=total, initial=initial, desc=desc, unit=unit,
                              file=sys.stderr, dynamic_ncols=True, leave=True)
+            self._redirect = _redirected_console_log(tqdm)
 
     def update(self, n: int = 1, **postfix: Any) -> None:
         if self._bar is not None:
@@ -49,6 +77,9 @@ class ProgressBar:
         if self._bar is not None:
             self._bar.close()
             self._bar = None
+        if self._redirect is not None:
+            self._redirect.close()
+            self._redirect = None
 
     def __enter__(self) -> ProgressBar:
         return self

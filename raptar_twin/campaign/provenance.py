@@ -155,22 +155,47 @@ def _git_state(root: Path) -> dict[str, Any]:
     return {"source": f"checkout at {root}", "git_commit": commit, "dirty": _dirty(root)}
 
 
+def _linked_git_dirs(git_dir: Path) -> tuple[Path, Path] | None:
+    """(the checkout's own git directory, the repository's common one): the same for a plain
+    checkout; for a linked worktree (``.git`` is a file ``gitdir: PATH``) its own directory,
+    which holds HEAD, and the main repository's, which holds the refs."""
+    if git_dir.is_dir():
+        return git_dir, git_dir
+    try:
+        link = git_dir.read_text(encoding="utf-8").strip()
+    except (OSError, UnicodeDecodeError):
+        return None
+    if not link.startswith("gitdir: "):
+        return None
+    own = (git_dir.parent / link[8:].strip()).resolve()
+    try:
+        common = (own / (own / "commondir").read_text(encoding="utf-8").strip()).resolve()
+    except OSError:
+        common = own
+    return own, common
+
+
 def _head_commit(git_dir: Path) -> str | None:
     """HEAD's commit read from the repository's files (no git process): a detached HEAD, a
-    loose ref or a packed one; None for a worktree link file or an unborn branch."""
+    loose ref or a packed one, in a checkout or a linked worktree; None for an unborn branch."""
+    dirs = _linked_git_dirs(git_dir)
+    if dirs is None:
+        return None
+    own, common = dirs
     try:
-        head = (git_dir / "HEAD").read_text(encoding="utf-8").strip()
+        head = (own / "HEAD").read_text(encoding="utf-8").strip()
     except OSError:
         return None
     if not head.startswith("ref: "):
         return head if re.fullmatch(r"[0-9a-f]{40,64}", head) else None
     ref = head[5:].strip()
+    for directory in dict.fromkeys((own, common)):
+        try:
+            return (directory / ref).read_text(encoding="utf-8").strip()
+        except OSError:
+            pass
     try:
-        return (git_dir / ref).read_text(encoding="utf-8").strip()
-    except OSError:
-        pass
-    try:
-        packed = (git_dir / "packed-refs").read_text(encoding="utf-8")
+        packed = (common / "packed-refs").read_text(encoding="utf-8")
     except OSError:
         return None
     for line in packed.splitlines():

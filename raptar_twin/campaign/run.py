@@ -28,7 +28,7 @@ from raptar_twin.campaign.journal import (
     read_journal,
 )
 from raptar_twin.campaign.order import order_meta, stored_order, visiting_order
-from raptar_twin.campaign.observers import ScanProgress
+from raptar_twin.campaign.observers import ScanProgress, progress_wanted
 from raptar_twin.campaign.refine import expected_indices, journaled_points
 from raptar_twin.campaign.report_reference import ReportReference
 from raptar_twin.campaign.run_lock import RunLock
@@ -309,7 +309,7 @@ def _session(job: _ScanJob):
             records = read_journal(RunLayout(job.run_dir).journal).records
             # Recorded before the report, so that run.nc carries the session's end as well.
             job.session.end(provenance.exit_of(None, measured=any(r.valid for r in records)))
-            _tell(job.announce, f"{job.run_dir}: scan done; writing run.nc, metrics.json"
+            _tell(job, f"{job.run_dir}: scan done; writing run.nc, metrics.json"
                   + (" and the report" if job.options.plots else ""))
             metrics = rundir.finish_run(job.run_dir, job.scenario, write_plots=job.options.plots)
         except BaseException as exc:
@@ -318,10 +318,12 @@ def _session(job: _ScanJob):
     return records, metrics, wall_s, lab_s, notes
 
 
-def _tell(announce: Callable[[str], None] | None, line: str) -> None:
-    """A line for the user (the CLI prints it to stderr), else for the log."""
-    if announce is not None:
-        announce(line)
+def _tell(job: _ScanJob, line: str) -> None:
+    """A progress line for whoever watches the bar (the CLI prints it to stderr after the bar),
+    else for the log: a captured or piped run keeps its stderr for errors."""
+    watched = progress_wanted() if job.options.progress is None else job.options.progress
+    if watched and job.announce is not None:
+        job.announce(line)
     else:
         log.info("%s", line)
 

@@ -34,19 +34,19 @@ def _open_dir(run_dir: Path) -> int:
 
 
 class RunLock:
-    """An exclusive lock on a run directory, created (empty) when it does not exist yet; use as
-    a context manager. A directory this lock created and nothing wrote into is removed again on
-    release, so a refused run leaves no trace."""
+    """An exclusive lock on a run directory, created (empty, with its parents) when it does not
+    exist yet; use as a context manager. The directories this lock created and nothing wrote
+    into are removed again on release, so a refused run leaves no trace."""
 
     def __init__(self, run_dir: str | os.PathLike[str]) -> None:
         self.run_dir = Path(run_dir)
         self._fd: int | None = None
-        self._created = False
+        self._created: list[Path] = []  # the directories this lock made, innermost first
 
     def acquire(self) -> RunLock:
-        if not self.run_dir.exists():
-            self.run_dir.mkdir(parents=True)
-            self._created = True
+        missing = [d for d in (self.run_dir, *self.run_dir.parents) if not d.exists()]
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self._created = missing
         fd = _open_dir(self.run_dir)
         deadline = time.monotonic() + ACQUIRE_WAIT_S
         while True:
@@ -66,11 +66,11 @@ class RunLock:
             return
         os.close(self._fd)  # also releases the flock
         self._fd = None
-        if self._created:
+        for directory in self._created:  # a refused start wrote nothing: leave no trace
             try:
-                self.run_dir.rmdir()  # only when empty: a refused start wrote nothing
+                directory.rmdir()  # only when empty
             except OSError:
-                pass
+                break
 
     def __enter__(self) -> RunLock:
         return self.acquire()

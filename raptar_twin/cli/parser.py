@@ -33,6 +33,27 @@ DESCRIPTION = ("``raptar-twin`` command line: parses arguments, calls the librar
 SELFTEST_SCENARIO = "selftest_corner_reflector"
 
 
+class _VersionAction(argparse.Action):
+    """``--version``: the version and the git commit it runs from, worked out only when asked
+    (reading the checkout costs nothing the other commands should pay)."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS,
+                 help="the version and the git commit (or 'installed package')") -> None:
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        from raptar_twin.campaign.provenance import project_source
+
+        source = project_source()
+        if source.get("git_commit"):
+            where = f"git commit {source['git_commit']}" + (
+                ", with uncommitted changes" if source.get("dirty") else "")
+        else:
+            where = source.get("source", "installed package")
+        print(f"raptar-twin {source['version']} ({where})")  # stdout, as argparse's own
+        parser.exit()
+
+
 def _logging_options(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """-v / --log-level / --log-file, on the main parser and on every command (defaults
     suppressed, so a value given before the command is not reset by the command's parser)."""
@@ -268,6 +289,7 @@ def _check_commands(sub) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="raptar-twin", description=DESCRIPTION)
+    parser.add_argument("--version", action=_VersionAction)
     _logging_options(parser)
     sub = parser.add_subparsers(dest="command", required=True)
     _campaign_commands(sub)

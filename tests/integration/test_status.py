@@ -94,8 +94,6 @@ def test_status_polled_through_the_end_of_a_run_never_calls_it_killed(tmp_path):
     final = polls[-1]
     assert not final["running"] and final["finished"]
     assert (final["exit_status"], final["exit_code"]) == ("finished", 0)
-    # What the user reads while the report is written, and at the end.
-    assert "scan done; writing run.nc, metrics.json and the report" in err
     assert out.strip().splitlines()[-1] == f"report: {RunLayout(run_dir).report}"
     shown = run_cli("status", run_dir)
     assert shown.returncode == 0 and ": finished\n" in shown.stdout
