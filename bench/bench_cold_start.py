@@ -1,5 +1,7 @@
-"""Cold start of the CLI: ``validate`` of a shipped scenario, ``plan --help`` and ``report`` of a
-finished run, each a fresh process (median of N runs, wall time). Target: validate < 1 s.
+"""Cold start of the CLI, each command a fresh process (median, fastest and slowest of N runs,
+wall time): the quick answers ``status`` of a finished run, ``station``, ``validate`` of a
+shipped scenario and ``--help``, target <= 0.5 s each; for scale ``plan --help`` and ``report``
+of the same run (which draws every figure).
 
     python bench/bench_cold_start.py [N]
 """
@@ -16,7 +18,8 @@ from pathlib import Path
 from _common import write_result
 
 SCENARIO = "table4_8cm_20deg"
-VALIDATE_TARGET_S = 1.0
+#: The commands a user types to ask something quick, and their target.
+QUICK_TARGET_S = 0.5
 
 
 def _cold_s(args: list[str], cwd: Path, repeats: int) -> dict:
@@ -37,14 +40,15 @@ def main() -> None:
         run_dir = cwd / "run"
         subprocess.run([sys.executable, "-m", "raptar_twin", "run", SCENARIO, "--out",
                         str(run_dir), "--no-rrd"], cwd=cwd, check=True, capture_output=True)
-        result = {
-            "scenario": SCENARIO,
-            "validate": _cold_s(["validate", SCENARIO], cwd, repeats),
-            "plan_help": _cold_s(["plan", "--help"], cwd, repeats),
-            "report": _cold_s(["report", str(run_dir)], cwd, repeats),
-        }
-    result["validate"]["target_s"] = VALIDATE_TARGET_S
-    result["validate"]["meets_target"] = result["validate"]["median_s"] < VALIDATE_TARGET_S
+        quick = {"status": ["status", str(run_dir)], "station": ["station"],
+                 "validate": ["validate", SCENARIO], "help": ["--help"]}
+        result = {"scenario": SCENARIO, "quick_target_s": QUICK_TARGET_S}
+        for name, args in quick.items():
+            result[name] = _cold_s(args, cwd, repeats)
+            result[name]["meets_target"] = result[name]["median_s"] <= QUICK_TARGET_S
+        result["plan_help"] = _cold_s(["plan", "--help"], cwd, repeats)
+        result["report"] = _cold_s(["report", str(run_dir)], cwd, repeats)
+    result["all_quick_meet_target"] = all(result[name]["meets_target"] for name in quick)
     write_result("cold_start", result)
 
 

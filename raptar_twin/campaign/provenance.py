@@ -25,7 +25,6 @@ import subprocess
 import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, is_dataclass
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -69,6 +68,8 @@ def _requirements(name: str, extras: frozenset[str],
     """(name, extras, conditional) of each requirement of the installed distribution ``name``
     (or of ``lines``) that applies: unconditional ones, and those of the requested ``extras``.
     ``conditional``: behind an environment marker (absent when the marker does not hold here)."""
+    from importlib import metadata  # here: reading a run's status starts without it
+
     out = []
     for line in (metadata.requires(name) or ()) if lines is None else lines:
         requirement, _, marker = line.partition(";")
@@ -85,6 +86,8 @@ def _requirements(name: str, extras: frozenset[str],
 
 @functools.lru_cache(maxsize=1)
 def _dependency_versions() -> tuple[tuple[str, str], ...]:
+    from importlib import metadata
+
     found: dict[str, str] = {}
     seen: set[tuple[str, frozenset[str]]] = set()
     pending: list[tuple[str, frozenset[str], bool]] = [(DISTRIBUTION, frozenset(), False)]

@@ -26,13 +26,14 @@ from __future__ import annotations
 import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
-import numpy as np
-
-from raptar_twin.geometry import make_transform, probe_pose
 from raptar_twin.records import CO_POLARIZATION
 from raptar_twin.scenario.grid_spec import GridSpec
 from raptar_twin.scenario.spec import Scenario
+
+if TYPE_CHECKING:  # numpy only for the poses: counting and listing points (validate, status)
+    import numpy as np  # starts without it
 
 #: Probe roll about its boresight that puts its E-field along each polarization's unit vector.
 POLARIZATION_ROLL_DEG: dict[str, float] = {"theta": 0.0, "phi": 90.0}
@@ -133,12 +134,16 @@ def refinement_lattice(grid: GridSpec) -> tuple[LatticePoint, ...]:
 
 def sphere_centre_transform(scenario: Scenario) -> np.ndarray:
     """T_base_centre: sphere-centre frame (axes parallel to the base frame) in the base frame."""
+    from raptar_twin.geometry import make_transform
+
     return make_transform(None, scenario.rig.sphere_centre_m)
 
 
 def nominal_probe_poses(scenario: Scenario, points=None) -> list[np.ndarray]:
     """Nominal probe aperture targets (base frame) for the scenario's grid, each rolled for its
     point's polarization."""
+    from raptar_twin.geometry import probe_pose
+
     T_centre = sphere_centre_transform(scenario)
     pts = scan_points(scenario.grid) if points is None else points
     return [probe_pose(T_centre, p.phi_deg, p.theta_deg, p.radius_m,
