@@ -21,7 +21,14 @@ class ScenarioError(RaptarError):
         self.file = str(file)
         self.field = field
         self.problem = problem
-        super().__init__(f"{self.file}: {field}: {problem}")
+        # A problem of the whole file (missing, unreadable, not TOML) names no field: the
+        # message says what the file should have been instead of printing a placeholder.
+        where = "" if field in WHOLE_FILE_FIELDS else f"{field}: "
+        super().__init__(f"{self.file}: {where}{problem}")
+
+
+#: The ``field`` of a ScenarioError about a whole file rather than one of its fields.
+WHOLE_FILE_FIELDS = frozenset({"", "-", "<file>", "<toml>"})
 
 
 class PlanningFailure(RaptarError):
@@ -62,10 +69,20 @@ class InvalidSetting(RaptarError, ValueError):
     message names it); a ValueError too, for callers that catch that."""
 
 
+def did_you_mean(value: object, choices: Iterable[str]) -> str:
+    """``" (did you mean 'x'?)"`` for the choice closest to a mistyped ``value`` (a dropped,
+    swapped or extra letter), or ``""`` when none is close."""
+    import difflib  # only on the way to an error message
+
+    close = difflib.get_close_matches(str(value), list(choices), n=1, cutoff=0.75)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
 def unknown_choice(what: str, value: object, choices: Iterable[str]) -> str:
     """Return a one-line message for a value that is not one of the valid choices."""
-    valid = ", ".join(sorted(choices))
-    return f"unknown {what} {value!r}; valid choices: {valid}"
+    choices = sorted(choices)
+    return f"unknown {what} {value!r}{did_you_mean(value, choices)}; valid choices: " \
+        + ", ".join(choices)
 
 
 # Refusals of input that are also ValueErrors: code that catches ValueError around these calls

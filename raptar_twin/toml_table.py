@@ -13,7 +13,7 @@ import math
 from dataclasses import fields
 from typing import Any
 
-from raptar_twin.errors import ScenarioError, unknown_choice
+from raptar_twin.errors import ScenarioError, did_you_mean, unknown_choice
 
 #: The default of a field that has none: reading it from a table that lacks it is an error.
 REQUIRED = object()
@@ -48,9 +48,20 @@ class Table:
         self.seen.add(key)
         if key not in self.data:
             if default is REQUIRED:
-                raise self.error(key, "missing required field")
+                raise self.error(key, "missing required field" + self._misspelt(key))
             return default
         return self.data[key]
+
+    def _misspelt(self, key: str) -> str:
+        """The table's key that looks like a misspelling of the missing ``key`` (one not read
+        as a field of its own), named beside it: a typo then says both what is missing and
+        what was written instead."""
+        import difflib
+
+        unread = [k for k in self.data if k not in self.seen and isinstance(k, str)]
+        close = difflib.get_close_matches(key, unread, n=1, cutoff=0.75)
+        return (f"; the table has {close[0]!r}, unknown here: a misspelling of {key!r}?"
+                if close else "")
 
     def has(self, key: str) -> bool:
         return key in self.data
@@ -152,4 +163,5 @@ class Table:
         unknown = sorted(set(self.data) - self.seen)
         if unknown:
             valid = ", ".join(sorted(self.seen))
-            raise self.error(unknown[0], f"unknown field; valid fields here: {valid}")
+            raise self.error(unknown[0], "unknown field" + did_you_mean(unknown[0], self.seen)
+                             + f"; valid fields here: {valid}")

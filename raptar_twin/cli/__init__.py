@@ -61,8 +61,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return EXIT_OTHER
     except OSError as exc:  # e.g. a read-only or full run directory: input the tool cannot use
-        where = exc.filename or "<file system>"
-        print(f"error: {where}: -: {exc.strerror or exc}", file=sys.stderr)
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"error: {where}{exc.strerror or exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         return interrupted(args, "SIGINT", EXIT_SIGINT)

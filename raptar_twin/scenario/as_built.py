@@ -148,9 +148,10 @@ def load_profile_file(path: str | Path) -> ProfileFile:
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise ScenarioError(src, "-", "profile file not found") from None
+        raise ScenarioError(src, "-", "no such profile file (a calibrated profile, written "
+                            "by raptar-twin calibrate)") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ScenarioError(src, "-", f"not a TOML file: {exc}") from None
+        raise ScenarioError(src, "-", f"not a valid TOML profile file: {exc}") from None
     head = data.get("profile")
     if not isinstance(head, dict) or head.get("kind") != PROFILE_KIND:
         raise ScenarioError(src, "profile.kind", f"must be {PROFILE_KIND!r} (a profile written "

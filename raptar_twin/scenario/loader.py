@@ -6,7 +6,7 @@ from __future__ import annotations
 from importlib import resources
 from pathlib import Path
 
-from raptar_twin.errors import ScenarioError
+from raptar_twin.errors import ScenarioError, did_you_mean
 from raptar_twin.scenario.spec import Scenario, parse_scenario
 
 
@@ -30,8 +30,9 @@ def resolve_scenario_path(name_or_path: str | Path) -> Path:
     shipped = resources.files("raptar_twin.scenarios") / f"{name}.toml"
     if shipped.is_file():
         return Path(str(shipped))
-    raise ScenarioError(str(p), "<file>", "no such file or shipped scenario; shipped scenarios: "
-                        + ", ".join(shipped_scenario_names()))
+    names = shipped_scenario_names()
+    raise ScenarioError(str(p), "<file>", "no such scenario file or shipped scenario name"
+                        + did_you_mean(name, names) + "; shipped scenarios: " + ", ".join(names))
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
@@ -41,7 +42,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         with open(p, "rb") as fh:
             data = fh.read(MAX_SCENARIO_BYTES + 1)
     except FileNotFoundError:
-        raise ScenarioError(str(p), "<file>", "no such file") from None
+        raise ScenarioError(str(p), "<file>", "no such scenario file") from None
     except OSError as exc:
         raise ScenarioError(str(p), "<file>", f"cannot read: {exc.strerror or exc}") from None
     if len(data) > MAX_SCENARIO_BYTES:
@@ -50,6 +51,6 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise ScenarioError(str(p), "<file>", f"not UTF-8 text: {exc.reason} at byte "
-                            f"{exc.start}") from None
+        raise ScenarioError(str(p), "<file>", f"not a scenario file (not UTF-8 text: "
+                            f"{exc.reason} at byte {exc.start})") from None
     return parse_scenario(text, str(p))

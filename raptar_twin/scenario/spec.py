@@ -97,7 +97,7 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(source, "<toml>", f"not valid TOML: {exc}") from None
+        raise ScenarioError(source, "<toml>", f"not a valid TOML scenario file: {exc}") from None
     root = Table(source, "", data)
     name = root.string("name")
     if not SCENARIO_NAME_RE.fullmatch(name):

@@ -86,7 +86,7 @@ def test_a_station_file_supplies_the_runs_root_and_flags_override_it(tmp_path):
 @pytest.mark.parametrize("text,field", [
     ('robot = "ur5://arm"\n', "robot: unknown robot backend"),
     ('robots = "twin"\n', "robots: unknown field"),
-    ('robot = \n', "<toml>"),
+    ('robot = \n', "station.toml: not a valid TOML station file"),
 ])
 def test_a_bad_station_file_is_one_line_and_runs_nothing(tmp_path, text, field):
     station = tmp_path / "station.toml"

@@ -111,7 +111,7 @@ def test_oversized_numbers_and_contradictory_rf_are_one_line_errors(tmp_path, ed
 
 
 def test_validate_refuses_an_endless_file_unread():
-    _refused(run_cli("validate", "/dev/zero"), "/dev/zero: <file>: larger than")
+    _refused(run_cli("validate", "/dev/zero"), "/dev/zero: larger than")
 
 
 def test_a_run_that_measures_nothing_exits_1_and_keeps_its_journal(tmp_path):

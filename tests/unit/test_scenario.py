@@ -54,8 +54,12 @@ BAD_CASES = {
     "unknown_planner": (GOOD.replace('"RRTConnect"', '"RRTFast"'), "planning.planner",
                         "RRTConnect"),
     "wrong_type": (GOOD.replace("riser = true", 'riser = "yes"'), "rig.riser", "true or false"),
-    "unknown_key": (GOOD.replace("riser = true", "risr = true"), "rig.risr", "unknown field"),
-    "bad_toml": ("name = [", "<toml>", "not valid TOML"),
+    "unknown_key": (GOOD.replace("riser = true", "risr = true"), "rig.risr",
+                    "unknown field (did you mean 'riser'?)"),
+    "misspelt_required_key": (GOOD.replace("radius_m = 0.05", "radius_n = 0.05"),
+                              "grid.shells[0].radius_m", "missing required field; the table has "
+                              "'radius_n', unknown here: a misspelling of 'radius_m'?"),
+    "bad_toml": ("name = [", None, "not a valid TOML scenario file"),
     "dphi_not_dividing": (GOOD.replace("dphi_deg = 10", "dphi_deg = 7"),
                           "grid.shells[0].dphi_deg", "divide 360"),
     "unknown_power_from": (GOOD + '[acquisition]\npower_from = "peak"\n', "acquisition.power_from",
@@ -72,8 +76,9 @@ def test_bad_scenario_exits_2_with_one_line_naming_the_field(case, tmp_path):
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1, result.stderr
-    assert lines[0].startswith(f"error: {path}: {field}: ")
-    assert problem in lines[0]
+    # A problem of the whole file names no field (and no placeholder for one).
+    assert lines[0].startswith(f"error: {path}: {problem if field is None else field + ': '}")
+    assert problem in lines[0] and not any(p in lines[0] for p in (": -:", "<toml>", "<file>"))
     assert "Traceback" not in result.stderr and result.stdout == ""
 
 
@@ -87,7 +92,7 @@ def test_power_from_defaults_to_the_trace_and_reaches_the_analyzer_settings():
 
 def test_missing_file_is_bad_input(tmp_path):
     result = run_cli("validate", tmp_path / "nope.toml")
-    assert result.returncode == 2 and "no such file" in result.stderr
+    assert result.returncode == 2 and "nope.toml: no such scenario file" in result.stderr
 
 
 def test_error_object_carries_file_field_problem():
