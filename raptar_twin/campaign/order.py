@@ -37,7 +37,8 @@ def _point_order(scenario: Scenario) -> tuple[ScanPoint, ...]:
         from raptar_twin.motion.point_motion import MotionPlanner
         from raptar_twin.motion.tour import optimized_tour
 
-        cached = optimized_tour(MotionPlanner(scenario, seed=0), points).points
+        cached = optimized_tour(MotionPlanner(scenario, seed=0), points,
+                                scenario.grid.polarizations).points
         _TOURS[scenario.hash] = cached
     return cached
 

@@ -15,6 +15,15 @@ configurations than the ones the tour was built on: the configurations are selec
 the new order and the tour rebuilt on them, while that lowers the cost of the order as the scan
 would drive it (``_Chain.cost_s``, which is then exactly the dry plan's motion time).
 
+Every move the scan makes is priced: with several polarizations each point is measured in all
+of them back to back, the order alternating from one point to the next
+(:func:`~raptar_twin.scenario.grid.measurements`), so the chain walks those measurements, the
+roll at each point and the moves from the last polarization of one point to the first of the
+next included. The tour's own cost matrix averages the polarizations' configurations (a
+heuristic); what decides is the chained cost, and the whole tour is kept only when it is cheaper
+than the base (serpentine) order walked the same way from home; otherwise the base order is
+the tour.
+
 Shells stay in the scenario's order (one radius after the other): the probe's mount changes
 little within a shell and much between shells. Unreachable points keep no configuration and go
 last in their shell (the scan journals them without moving).
@@ -24,7 +33,7 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -32,6 +41,7 @@ from raptar_twin.errors import PlanningFailure
 from raptar_twin.motion.point_motion import MotionPlanner
 from raptar_twin.motion.joint_planner import plan_with_fallback
 from raptar_twin.motion.trajectory import straight_duration_s, time_parameterize
+from raptar_twin.records import CO_POLARIZATION
 from raptar_twin.scenario.grid import ScanPoint
 
 #: Rounds of "price the tour's blocked edges, 2-opt again"; a round that finds none ends it.
@@ -53,73 +63,121 @@ class Tour:
     planned_edges: int  # edges priced by the planner (not a free straight line)
 
 
-def optimized_tour(planner: MotionPlanner, points: Sequence[ScanPoint]) -> Tour:
-    """The optimized visiting order of ``points`` (given in base order), shell by shell."""
+def optimized_tour(planner: MotionPlanner, points: Sequence[ScanPoint],
+                   polarizations: Sequence[str] = (CO_POLARIZATION,)) -> Tour:
+    """The optimized visiting order of ``points`` (given in base order), shell by shell, each
+    point measured in ``polarizations`` as the scan measures it; never costlier than the base
+    order under the model."""
     shells: dict[float, list[ScanPoint]] = {}
     for p in points:
         shells.setdefault(p.radius_m, []).append(p)
-    q = planner.home_q
+    pols = tuple(polarizations)
+    q = q_base = planner.home_q
     ordered: list[ScanPoint] = []
     total = base_total = 0.0
     planned = 0
     for shell in shells.values():
-        base = _chain(planner, shell, q)
-        best = base
+        walk = _Walk(planner, pols, len(ordered))
+        best = walk.chain(shell, q)
         for _ in range(REORDER_ROUNDS):
-            order = _shell_tour(planner, q, best.configs)
-            again = _chain(planner, [best.reachable[i] for i in order], q)
+            order = _shell_tour(planner, q, best.configs, best.other_configs)
+            again = walk.chain([best.reachable[i] for i in order], q)
             if again.cost_s >= best.cost_s - _IMPROVEMENT_TOL_S:
                 break
             best = again
+        base = walk.walk(shell, q_base)  # the base order as the scan walks it, from its
+        # own previous shell
         ordered.extend(best.reachable + best.unreachable)
         total, base_total = total + best.cost_s, base_total + base.cost_s
         planned += best.planned_edges
-        if best.reachable:
-            q = best.configs[-1]
+        q, q_base = best.exit_q if best.reachable else q, base.exit_q if base.reachable else q_base
+    if total >= base_total - _IMPROVEMENT_TOL_S:  # no gain over the whole scan: the base order
+        return Tour(tuple(points), base_total, base_total, 0)
     return Tour(tuple(ordered), total, base_total, planned)
 
 
 @dataclass(frozen=True)
 class _Chain:
-    """Points walked in one order from a start, each at the configuration the scan selects."""
+    """Points walked in one order from a start, each measured at the configurations the scan
+    selects; a point's node in the tour is its configurations (the one it is entered at, and
+    the first polarization's and the last's)."""
 
     reachable: list[ScanPoint]
     unreachable: list[ScanPoint]
-    configs: np.ndarray  # (len(reachable), 7)
+    configs: np.ndarray  # (len(reachable), 7): the first polarization's configuration
+    other_configs: np.ndarray  # the last polarization's (the same with one polarization)
+    exit_q: np.ndarray | None  # where the arm is after the last measurement
     cost_s: float  # straight-line durations, blocked edges at their planned duration
     planned_edges: int
 
 
-def _chain(planner: MotionPlanner, visit: list[ScanPoint], q_start: np.ndarray) -> _Chain:
-    """IK along ``visit`` from q_start with the scan's own selection (least motion from the
-    previous configuration), so the configurations (and the cost) are those the run meets."""
-    q = q_start
-    configs, reachable, unreachable = [], [], []
-    cost_s, planned = 0.0, 0
-    profile, scaling = planner.profile, planner.scenario.robot.scaling
-    for point in visit:
-        best = planner.ik.solve(planner.target(point), q).best
-        if best is None:
-            unreachable.append(point)
-            continue
-        goal = np.array(best.q_rad)
-        if planner.planner.is_edge_valid(q, goal):
-            cost_s += float(straight_duration_s(q, goal, profile, scaling))
-        else:
-            cost_s += _planned_duration_s(planner, q, goal)
-            planned += 1
-        q = goal
-        configs.append(q)
-        reachable.append(point)
-    return _Chain(reachable, unreachable, np.array(configs).reshape(-1, 7), cost_s, planned)
+@dataclass(frozen=True)
+class _Walk:
+    """The scan's walk through one shell: ``first`` points are measured before it (they set
+    which polarization each point starts with, alternating)."""
+
+    planner: MotionPlanner
+    polarizations: tuple[str, ...]
+    first: int
+
+    def chain(self, visit: list[ScanPoint], q_start: np.ndarray) -> _Chain:
+        """The walk of a tour's ``visit``, its unreachable points moved last as the tour puts
+        them (which shifts the polarization order of the points after them)."""
+        chain = self.walk(visit, q_start)
+        arranged = chain.reachable + chain.unreachable
+        return chain if arranged == list(visit) else self.walk(arranged, q_start)
+
+    def walk(self, visit: list[ScanPoint], q_start: np.ndarray) -> _Chain:
+        """IK along the measurements of ``visit`` from q_start with the scan's own selection
+        (least motion from the previous configuration), so the configurations (and the cost,
+        each roll included) are those the run meets."""
+        planner, pols = self.planner, self.polarizations
+        q, cost_s, planned = q_start, 0.0, 0
+        configs, reachable, unreachable = [], [], []
+        for k, point in enumerate(visit):
+            order = pols if (self.first + k) % 2 == 0 else pols[::-1]
+            at: dict[str, np.ndarray] = {}
+            for pol in order:
+                target = point if len(pols) == 1 else replace(point, polarization=pol)
+                best = planner.ik.solve(planner.target(target), q).best
+                if best is None:
+                    continue
+                goal = np.array(best.q_rad)
+                step_s, was_planned = _move_s(planner, q, goal)
+                cost_s, planned, q = cost_s + step_s, planned + was_planned, goal
+                at[pol] = goal
+            if not at:
+                unreachable.append(point)
+                continue
+            first = at.get(pols[0], next(iter(at.values())))
+            configs.append((first, at.get(pols[-1], first)))
+            reachable.append(point)
+        both = np.array(configs).reshape(-1, 2, 7)
+        return _Chain(reachable, unreachable, both[:, 0], both[:, 1],
+                      q if reachable else None, cost_s, planned)
 
 
-def _shell_tour(planner: MotionPlanner, q_start: np.ndarray, configs: np.ndarray) -> list[int]:
-    """Order (indices into ``configs``) of an open tour from q_start through every
-    configuration; node 0 of the cost matrix is the start, node i + 1 is configs[i]."""
+def _move_s(planner: MotionPlanner, q_a: np.ndarray, q_b: np.ndarray) -> tuple[float, int]:
+    """(duration of the move as the scan drives it, 1 when it had to be planned)."""
+    if planner.planner.is_edge_valid(q_a, q_b):
+        return float(straight_duration_s(q_a, q_b, planner.profile,
+                                         planner.scenario.robot.scaling)), 0
+    return _planned_duration_s(planner, q_a, q_b), 1
+
+
+def _shell_tour(planner: MotionPlanner, q_start: np.ndarray, configs: np.ndarray,
+                other_configs: np.ndarray) -> list[int]:
+    """Order (indices into ``configs``) of an open tour from q_start through every point;
+    node 0 of the cost matrix is the start, node i + 1 is point i. With two polarizations a
+    move joins either both points' first or both points' last configurations (the order
+    alternates), so an edge costs the mean of the two."""
     nodes = np.vstack([q_start[None, :], configs])
-    cost = straight_duration_s(nodes[:, None, :], nodes[None, :, :], planner.profile,
-                               planner.scenario.robot.scaling)
+    others = np.vstack([q_start[None, :], other_configs])
+    scaling = planner.scenario.robot.scaling
+    cost = 0.5 * (straight_duration_s(nodes[:, None, :], nodes[None, :, :], planner.profile,
+                                      scaling)
+                  + straight_duration_s(others[:, None, :], others[None, :, :], planner.profile,
+                                        scaling))
     priced: set[tuple[int, int]] = set()
     current = list(range(len(nodes)))  # the order the configurations were chained in
     for _ in range(MAX_PRICING_ROUNDS):
