@@ -11,7 +11,8 @@ status.
 until :meth:`RunSession.begin` (called once the run directory passed every refusal and its
 journal is open), so a refused command leaves ``meta.json`` as it was. Its exit stays
 ``"running"`` until :meth:`RunSession.end`; a process that was killed leaves it so, which
-``status`` reports as ``"killed"`` once no process holds the journal.
+``status`` reports as ``"killed"`` once no process holds the run directory
+(:mod:`~raptar_twin.campaign.run_lock`).
 """
 
 from __future__ import annotations

@@ -81,7 +81,8 @@ def optimized_tour(planner: MotionPlanner, points: Sequence[ScanPoint],
         best = walk.chain(shell, q)
         for _ in range(REORDER_ROUNDS):
             order = _shell_tour(planner, q, best.configs, best.other_configs)
-            again = walk.chain([best.reachable[i] for i in order], q)
+            # The unreachable points stay in the walk (last): a tour drops no grid point.
+            again = walk.chain([best.reachable[i] for i in order] + best.unreachable, q)
             if again.cost_s >= best.cost_s - _IMPROVEMENT_TOL_S:
                 break
             best = again
