@@ -8,6 +8,7 @@ of the same run (which draws every figure).
 
 from __future__ import annotations
 
+import resource
 import statistics
 import subprocess
 import sys
@@ -22,15 +23,24 @@ SCENARIO = "table4_8cm_20deg"
 QUICK_TARGET_S = 0.5
 
 
-def _cold_s(args: list[str], cwd: Path, repeats: int) -> dict:
-    times = []
+def _children_cpu_s() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def _cold_s(args: list[str], cwd: Path, repeats: int, *, module: bool = True) -> dict:
+    """Wall time, and the child's CPU time (user + system), which a loaded machine inflates far
+    less: on a shared 2-core machine the wall time says how long a user waits under that load,
+    the CPU time what the command costs."""
+    times, cpu = [], []
+    command = [sys.executable, "-m", "raptar_twin", *args] if module else [sys.executable, *args]
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "raptar_twin", *args], cwd=cwd, check=True,
-                       capture_output=True)
+        c0, t0 = _children_cpu_s(), time.perf_counter()
+        subprocess.run(command, cwd=cwd, check=True, capture_output=True)
         times.append(time.perf_counter() - t0)
+        cpu.append(_children_cpu_s() - c0)
     return {"median_s": statistics.median(times), "min_s": min(times), "max_s": max(times),
-            "repeats": repeats}
+            "cpu_median_s": statistics.median(cpu), "repeats": repeats}
 
 
 def main() -> None:
@@ -42,7 +52,9 @@ def main() -> None:
                         str(run_dir), "--no-rrd"], cwd=cwd, check=True, capture_output=True)
         quick = {"status": ["status", str(run_dir)], "station": ["station"],
                  "validate": ["validate", SCENARIO], "help": ["--help"]}
-        result = {"scenario": SCENARIO, "quick_target_s": QUICK_TARGET_S}
+        # The interpreter alone, under the same load: what no change to the package can save.
+        result = {"scenario": SCENARIO, "quick_target_s": QUICK_TARGET_S,
+                  "python_alone": _cold_s(["-c", "pass"], cwd, repeats, module=False)}
         for name, args in quick.items():
             result[name] = _cold_s(args, cwd, repeats)
             result[name]["meets_target"] = result[name]["median_s"] <= QUICK_TARGET_S
