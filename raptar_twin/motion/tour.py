@@ -100,8 +100,8 @@ def optimized_tour(planner: MotionPlanner, points: Sequence[ScanPoint],
 @dataclass(frozen=True)
 class _Chain:
     """Points walked in one order from a start, each measured at the configurations the scan
-    selects; a point's node in the tour is its configurations (the one it is entered at, and
-    the first polarization's and the last's)."""
+    selects; a point's node in the tour is its first polarization's configuration and its
+    last's (one and the same with a single polarization)."""
 
     reachable: list[ScanPoint]
     unreachable: list[ScanPoint]
