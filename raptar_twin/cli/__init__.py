@@ -72,9 +72,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except RaptarError as exc:
         print(f"error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return EXIT_OTHER
-    except OSError as exc:  # e.g. a run directory the user may not write: input the tool cannot use
-        where = exc.filename or "<file system>"
-        print(f"error: {where}: -: {exc.strerror or exc}", file=sys.stderr)
+    except OSError as exc:  # e.g. a read-only or full run directory: input the tool cannot use
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"error: {where}{exc.strerror or exc}", file=sys.stderr)
         # A full or failing disk is the machine's failure, not the input's.
         return EXIT_ENVIRONMENT if exc.errno in STORAGE_ERRNOS else EXIT_BAD_INPUT
     except KeyboardInterrupt:
