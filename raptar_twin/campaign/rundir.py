@@ -24,11 +24,11 @@ from raptar_twin.analysis.report_inputs import MeasurementSettings, ObjectEffect
 from raptar_twin.analysis.run_frames import RunFrames, joints_key, read_run_frames, write_run_frames
 from raptar_twin.campaign.journal import (
     Journal,
-    export_scan_csv,
     load_meta,
     read_journal,
 )
 from raptar_twin.campaign.refine import expected_indices, journaled_points
+from raptar_twin.campaign.scan_csv import export_scan_csv
 from raptar_twin.errors import ScenarioError
 from raptar_twin.files import (
     remove_stale_temps,

@@ -20,7 +20,8 @@ from hypothesis import strategies as st
 
 from raptar_twin.analysis.reference_csv import load_reference_csv
 from raptar_twin.campaign import journal as jr
-from raptar_twin.campaign.journal import Journal, export_scan_csv, read_journal
+from raptar_twin.campaign.journal import Journal, read_journal
+from raptar_twin.campaign.scan_csv import SCAN_CSV_COLUMNS, export_scan_csv
 from raptar_twin.errors import ScenarioError
 from raptar_twin.files import write_json_atomic
 from raptar_twin.records import (
@@ -429,7 +430,7 @@ def test_export_scan_csv_last_wins_sorted_and_reloadable(tmp_path):
                full_record(1), measured(0, power=-30.0)]
     path = export_scan_csv(records, tmp_path / "scan.csv")
     lines = path.read_text().splitlines()
-    assert lines[0].split(",") == list(jr.SCAN_CSV_COLUMNS)
+    assert lines[0].split(",") == list(SCAN_CSV_COLUMNS)
     assert [line.split(",")[0] for line in lines[1:]] == ["0", "1", "2"]
     assert lines[1].split(",")[4] == "-30.0"
     assert "0.1,-0.2,0.3,-2.0,0.1,2.2,0.6" in lines[2]

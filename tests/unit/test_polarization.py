@@ -19,9 +19,9 @@ from raptar_twin.analysis.polarization import (
 from raptar_twin.campaign.journal import (
     JOURNAL_NAME,
     Journal,
-    export_scan_csv,
     read_journal,
 )
+from raptar_twin.campaign.scan_csv import export_scan_csv
 from raptar_twin.errors import ScenarioError
 from raptar_twin.geometry import sphere_direction
 from raptar_twin.records import (
