@@ -10,6 +10,7 @@ one-line :class:`~raptar_twin.errors.ScenarioError` naming the file, the dotted 
 from __future__ import annotations
 
 import math
+import tomllib
 from dataclasses import fields
 from typing import Any
 
@@ -19,6 +20,42 @@ from raptar_twin.errors import ScenarioError, unknown_choice
 REQUIRED = object()
 #: Integers beyond this many bits are no physical quantity (and overflow a float).
 MAX_INTEGER_BITS = 64
+#: Deepest nesting of tables and arrays an input file may have: the deepest real document
+#: (a scenario's ``[[grid.shells]]`` with an array) is four levels, and the TOML parser
+#: recurses once per level, so thousands of levels would exhaust Python's stack.
+MAX_NESTING = 32
+
+
+def load_toml(text: str, file: str, what: str = "TOML file") -> dict[str, Any]:
+    """``text`` parsed as TOML, or a one-line ScenarioError naming ``file``: a syntax error, or
+    nesting deeper than :data:`MAX_NESTING` (so no reader after the parser recurses deeper)."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(file, "<toml>", f"not valid TOML ({what}): {exc}") from None
+    except RecursionError:  # the parser recurses once per level of inline arrays and tables
+        raise ScenarioError(file, "<toml>", f"nested too deep; a {what} has at most "
+                            f"{MAX_NESTING} levels") from None
+    if _value_depth(data) > MAX_NESTING:
+        raise ScenarioError(file, "<toml>", f"nested too deep; a {what} has at most "
+                            f"{MAX_NESTING} levels")
+    return data
+
+
+def _value_depth(data: Any) -> int:
+    """Nesting depth of parsed TOML (dotted keys nest without brackets), without recursion;
+    the walk stops at the first value past MAX_NESTING."""
+    deepest, stack = 0, [(data, 1)]
+    while stack:
+        value, depth = stack.pop()
+        deepest = max(deepest, depth)
+        if depth > MAX_NESTING:
+            break
+        children = value.values() if isinstance(value, dict) else value \
+            if isinstance(value, list) else ()
+        stack.extend((child, depth + 1) for child in children
+                     if isinstance(child, (dict, list)))
+    return deepest
 
 
 def type_name(value: Any) -> str:

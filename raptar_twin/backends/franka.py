@@ -44,12 +44,17 @@ import xml.etree.ElementTree as ET
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
-from urllib.parse import urlsplit
 
 import numpy as np
 
 from raptar_twin.arm import N_JOINTS, RobotProfile
 from raptar_twin.backends.clock import WallClock
+from raptar_twin.backends.franka_address import (  # noqa: F401 - re-exported: the arm's address
+    FCI_COMMAND_PORT,
+    URL_SCHEME,
+    FrankaAddress,
+    parse_franka_url,
+)
 from raptar_twin.backends.franka_motion import (
     OFF_PATH_MAX_RAD,
     START_MATCH_TOL_RAD,
@@ -74,8 +79,6 @@ except ImportError as _exc:  # pragma: no cover - exercised only where franky is
 else:
     _FRANKY_IMPORT_ERROR = ""
 
-URL_SCHEME = "franka"
-FCI_COMMAND_PORT = 1337  # libfranka's fixed command port (TCP); state/commands go over UDP
 
 # Joint-space tolerance franky reaches at the end of a motion, as ``wait_settled`` declares the arm
 # settled (every joint < SETTLE_SPEED_RAD_S for SETTLE_HOLD_S). Measured on franky-sim's FR3 over
@@ -100,40 +103,6 @@ COMMAND_REST_WAIT_S = 0.5
 MOTION_TIMEOUT_FACTOR = 3.0
 MOTION_TIMEOUT_MARGIN_S = 10.0
 STOP_WAIT_S = 2.0
-
-
-@dataclass(frozen=True)
-class FrankaAddress:
-    host: str
-    port: int = FCI_COMMAND_PORT
-
-    @property
-    def url(self) -> str:
-        return f"{URL_SCHEME}://{self.host}"
-
-
-def parse_franka_url(url: str) -> FrankaAddress:
-    """``franka://HOST`` or ``franka://HOST:1337`` -> address (ScenarioError naming ``--robot``).
-
-    libfranka cannot use another port, so any other port is rejected rather than ignored.
-    """
-    parts = urlsplit(url)
-    problem = None
-    if parts.scheme != URL_SCHEME or not parts.hostname:
-        problem = f"expected {URL_SCHEME}://HOST[:{FCI_COMMAND_PORT}], got {url!r}"
-    elif parts.path not in ("", "/") or parts.query or parts.fragment:
-        problem = f"expected {URL_SCHEME}://HOST[:{FCI_COMMAND_PORT}] without a path, got {url!r}"
-    else:
-        try:
-            port = parts.port
-        except ValueError:
-            port = -1
-        if port not in (None, FCI_COMMAND_PORT):
-            problem = (f"libfranka always connects to port {FCI_COMMAND_PORT}; got {url!r} "
-                       f"(use {URL_SCHEME}://{parts.hostname})")
-    if problem:
-        raise ScenarioError("<backends>", "robot", problem)
-    return FrankaAddress(parts.hostname)
 
 
 def _one_line(exc: BaseException) -> str:

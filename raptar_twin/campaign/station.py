@@ -14,14 +14,15 @@ the twin and ``runs/``. :func:`resolve_station` says where each effective value 
 from __future__ import annotations
 
 import os
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
 from raptar_twin.backends.campaign_backends import FRANKA_SCHEME, TWIN
+from raptar_twin.backends.franka_address import parse_franka_url
 from raptar_twin.campaign.run import RUNS_ROOT
 from raptar_twin.errors import ScenarioError
+from raptar_twin.toml_table import load_toml
 
 STATION_ENV = "RAPTAR_STATION"
 STATION_KEYS = ("robot", "analyzer", "runs_root")
@@ -51,6 +52,11 @@ def _check(path: str, key: str, value: object) -> str:
     if key == "robot" and value != TWIN and not value.startswith(FRANKA_SCHEME):
         raise ScenarioError(path, key, f"unknown robot backend {value!r}; valid choices: "
                             f"{TWIN}, {FRANKA_SCHEME}HOST")
+    if key == "robot" and value != TWIN:
+        try:  # the whole address, so a station that names no arm is refused where it is read
+            parse_franka_url(value)
+        except ScenarioError as exc:
+            raise ScenarioError(path, key, exc.problem) from None
     return value
 
 
@@ -68,9 +74,10 @@ def load_station_file(path: str | os.PathLike[str]) -> dict[str, str]:
         raise ScenarioError(path, "<file>", f"larger than {MAX_STATION_BYTES} bytes; not a "
                             "station file")
     try:
-        table = tomllib.loads(data.decode("utf-8"))
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise ScenarioError(path, "<toml>", f"not a valid TOML station file: {exc}") from None
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(path, "<file>", f"not UTF-8 text: {exc.reason}") from None
+    table = load_toml(text, path, "station file")
     unknown = sorted(set(table) - set(STATION_KEYS))
     if unknown:
         raise ScenarioError(path, unknown[0], "unknown field; valid fields: "

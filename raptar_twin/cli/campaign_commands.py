@@ -67,7 +67,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
         scenario = apply_profile_file(scenario, args.profile)
     options = _run_options(args, station, scenario.name)
-    args.resume_hint = f"raptar-twin run {args.scenario} --resume {options.out}"
+    args.resume_hint = ResumeHint(args.scenario, Path(options.out))
     stop = StopBetweenPoints()
     try:
         with stop.installed():
@@ -75,7 +75,8 @@ def cmd_run(args: argparse.Namespace) -> int:
                                   stop=stop.request,
                                   invocation=command_line_invocation(args.command_line))
     except (RobotFault, InstrumentError) as exc:
-        raise type(exc)(f"{exc} ({args.resume_hint})") from exc
+        hint = str(args.resume_hint) or f"no run directory was created at {options.out}"
+        raise type(exc)(f"{exc} ({hint})") from exc
     except ScanStopped as exc:
         return interrupted(args, f"{stop.signal_name} ({exc})", stop.exit_code)
     for note in result.notes:
@@ -94,6 +95,20 @@ def cmd_run(args: argparse.Namespace) -> int:
             if key != "scenario":
                 print(f"  {key:>20}  {fmt_value(value)}")
     return EXIT_OK
+
+
+class ResumeHint:
+    """The command that resumes a run, as text once its journal exists; before that (a
+    backend that failed to open, a signal during start-up) there is nothing to resume and the
+    text is empty."""
+
+    def __init__(self, scenario: str, run_dir: Path) -> None:
+        self.scenario, self.run_dir = scenario, run_dir
+
+    def __str__(self) -> str:
+        if not RunLayout(self.run_dir).journal.is_file():
+            return ""
+        return f"raptar-twin run {self.scenario} --resume {self.run_dir}"
 
 
 def _run_options(args: argparse.Namespace, station, scenario_name: str):

@@ -52,7 +52,7 @@ def raise_terminated(signum, frame) -> None:
 
 
 def interrupted(args: argparse.Namespace, what: str, code: int) -> int:
-    hint = getattr(args, "resume_hint", None)
+    hint = str(getattr(args, "resume_hint", None) or "")  # empty before a journal exists
     tail = f"; the journal is intact: resume with {hint}" if hint else ""
     print(f"\nerror: interrupted by {what}{tail}", file=sys.stderr)
     return code

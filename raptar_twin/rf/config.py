@@ -20,6 +20,9 @@ from raptar_twin.errors import ScenarioError
 from raptar_twin.toml_table import Table
 
 SPEED_OF_LIGHT_M_PER_S = 299_792_458.0
+# Largest level error of an as-built chain: a DUT, mixer or cable 40 dB off its datasheet is a
+# broken part, not a level error (and far beyond it the analyzer's trace overflows).
+CHAIN_LEVEL_LIMIT_DB = 40.0
 
 
 @dataclass(frozen=True)
@@ -113,7 +116,7 @@ class RfConfig:
     # Absolute level error of the as-built chain relative to the nominal values the reference is
     # computed with (DUT output power vs its datasheet value, harmonic-mixer conversion-loss
     # table, waveguide/cable losses): one fixed offset of one physical lab.
-    chain_level_error_db: float = 0.0
+    chain_level_error_db: float = 0.0  # within +-CHAIN_LEVEL_LIMIT_DB
 
     # --- noise and drift -------------------------------------------------------------------------
     # Master switch for every random effect below (the virtual PXA also has its own switch).
@@ -148,6 +151,9 @@ def _problems(c: RfConfig):
                "only a far-field pattern")
     if not c.freq_hz > 0:
         yield f"freq_hz must be > 0, got {c.freq_hz!r}"
+    if not abs(c.chain_level_error_db) <= CHAIN_LEVEL_LIMIT_DB:
+        yield (f"chain_level_error_db must be within +-{CHAIN_LEVEL_LIMIT_DB:g} dB, got "
+               f"{c.chain_level_error_db!r}")
     for name in ("dut_hpbw_e_deg", "dut_hpbw_h_deg"):
         if not 0 < getattr(c, name) <= 180:
             yield f"{name} must be in (0, 180] deg, got {getattr(c, name)!r}"

@@ -30,15 +30,15 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 from raptar_twin.errors import ScenarioError
+from raptar_twin.rf.config import CHAIN_LEVEL_LIMIT_DB
 from raptar_twin.scenario.spec import Scenario
+from raptar_twin.toml_table import Table, load_toml
 
 # Parameter groups in vector order: (component names, unit).
 PARAMETER_GROUPS: dict[str, tuple[tuple[str, ...], str]] = {
@@ -55,6 +55,19 @@ PROFILE_KEYS = {"chain_level": "chain_level_db", "bracket_translation": "bracket
                 "bracket_rotation": "bracket_rotation_deg", "dut_offset": "dut_offset_mm",
                 "dut_pattern_scale": "dut_pattern_scale"}
 PROFILE_KIND = "calibrated"
+# What a profile's [as_built] may hold, per key: the scenario's own bounds of the fields it
+# sets ([placement] bracket_error_m / _deg and dut_offset_m, [rf] chain_level_error_db); the
+# beamwidth scale keeps the DUT's beam between a fifth and five times the scenario's (the
+# scaled beamwidths are checked again against the scenario's own range when applied).
+PROFILE_RANGES: dict[str, tuple[float, float]] = {
+    "chain_level_db": (-CHAIN_LEVEL_LIMIT_DB, CHAIN_LEVEL_LIMIT_DB),
+    "bracket_translation_mm": (-20.0, 20.0),
+    "bracket_rotation_deg": (-10.0, 10.0),
+    "dut_offset_mm": (-20.0, 20.0),
+    "dut_pattern_scale": (0.2, 5.0),
+}
+# A standard error beyond any parameter's range says nothing: larger values are no estimate.
+MAX_STANDARD_ERROR = 1e3
 
 
 @dataclass(frozen=True)
@@ -142,47 +155,81 @@ def profile_document(as_built: AsBuilt, groups, fingerprint: str, *,
 
 
 def load_profile_file(path: str | Path) -> ProfileFile:
-    """Read and check a calibrated profile (ScenarioError naming the file and field)."""
+    """Read and check a calibrated profile: every value typed and in :data:`PROFILE_RANGES`, an
+    ``[as_built]`` that sets at least one parameter (ScenarioError naming the profile file and
+    the field otherwise)."""
     path = Path(path)
     src = str(path)
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ScenarioError(src, "-", "profile file not found") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ScenarioError(src, "-", f"not a TOML file: {exc}") from None
-    head = data.get("profile")
-    if not isinstance(head, dict) or head.get("kind") != PROFILE_KIND:
-        raise ScenarioError(src, "profile.kind", f"must be {PROFILE_KIND!r} (a profile written "
-                            "by raptar-twin calibrate)")
-    fingerprint = head.get("rig_fingerprint")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(src, "-", f"not UTF-8 text: {exc.reason}") from None
+    except OSError as exc:
+        raise ScenarioError(src, "-", f"cannot read: {exc.strerror or exc}") from None
+    root = Table(src, "", load_toml(text, src, "calibrated profile"))
+    head = root.table("profile")
+    if head.get("kind", None) != PROFILE_KIND:
+        raise head.error("kind", f"must be {PROFILE_KIND!r} (a profile written by raptar-twin "
+                         "calibrate)")
+    fingerprint = head.get("rig_fingerprint", None)
     if not isinstance(fingerprint, str) or not fingerprint:
-        raise ScenarioError(src, "profile.rig_fingerprint", "missing")
-    table = data.get("as_built", {})
-    if not isinstance(table, dict):
-        raise ScenarioError(src, "as_built", "must be a table")
-    known = {v: k for k, v in PROFILE_KEYS.items()}
-    for key in table:
-        if key not in known:
-            raise ScenarioError(src, f"as_built.{key}", "unknown field; valid: "
-                                + ", ".join(PROFILE_KEYS.values()))
-    values = AsBuilt().to_json_dict()
-    for key, value in table.items():
-        size = 1 if key in ("chain_level_db", "dut_pattern_scale") else 3
-        items = [value] if size == 1 else value
-        if not isinstance(items, list) or len(items) != size or not all(
-                isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
-                for x in items):
-            raise ScenarioError(src, f"as_built.{key}", f"must be {'a number' if size == 1 else '3 numbers'}")
-        values[key] = float(value) if size == 1 else tuple(float(x) for x in value)
-    if not values["dut_pattern_scale"] > 0:
-        raise ScenarioError(src, "as_built.dut_pattern_scale", "must be > 0")
+        raise head.error("rig_fingerprint", "missing")
+    head.string("created_utc", "")
+    calibrated_from = _strings(head, "calibrated_from")
+    _strings(head, "notes")
+    head.finish()
+    if not root.has("as_built"):
+        raise root.error("as_built", "missing: a calibrated profile sets the as-built values "
+                         "its calibration identified")
+    values, groups = _as_built_values(root.table("as_built"))
+    uncertainty = _uncertainty(root.table("uncertainty"))
+    root.finish()
     as_built = AsBuilt(values["chain_level_db"], tuple(values["bracket_translation_mm"]),
                        tuple(values["bracket_rotation_deg"]), tuple(values["dut_offset_mm"]),
                        values["dut_pattern_scale"])
-    groups = tuple(known[k] for k in table)
-    return ProfileFile(src, fingerprint, as_built, groups, data.get("uncertainty", {}),
-                       tuple(head.get("calibrated_from", ())))
+    return ProfileFile(src, fingerprint, as_built, groups, uncertainty, calibrated_from)
+
+
+def _strings(table: Table, key: str) -> tuple[str, ...]:
+    value = table.get(key, [])
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise table.error(key, "must be an array of strings")
+    return tuple(value)
+
+
+def _as_built_values(table: Table) -> tuple[dict[str, Any], tuple[str, ...]]:
+    """The [as_built] table's values over the defaults, each in its range, and the groups it
+    sets (in the table's order)."""
+    known = {v: k for k, v in PROFILE_KEYS.items()}
+    for key in table.data:
+        if key not in known:
+            raise table.error(key, "unknown field; valid: " + ", ".join(PROFILE_KEYS.values()))
+    if not table.data:
+        raise table.error("<table>", "empty: a calibrated profile sets at least one parameter")
+    values = AsBuilt().to_json_dict()
+    for key in table.data:
+        low, high = PROFILE_RANGES[key]
+        if key in ("chain_level_db", "dut_pattern_scale"):
+            value = table.number(key, ge=low, le=high)
+        else:
+            value = table.numbers(key, length=3, ge=low, le=high)
+        if key == "dut_pattern_scale" and not value > 0:
+            raise table.error(key, f"must be > 0, got {value!r}")
+        values[key] = value
+    return values, tuple(known[k] for k in table.data)
+
+
+def _uncertainty(table: Table) -> dict[str, float]:
+    """The [uncertainty] table: a 1-sigma standard error (>= 0) per fitted component."""
+    names = parameter_names()
+    out = {}
+    for key in table.data:
+        if key not in names:
+            raise table.error(key, "unknown parameter; valid: " + ", ".join(names))
+        out[key] = table.number(key, ge=0.0, le=MAX_STANDARD_ERROR)
+    return out
 
 
 def check_same_rig(scenario: Scenario, profile: ProfileFile, what: str) -> None:
@@ -221,6 +268,10 @@ def apply_profile_file(scenario: Scenario, profile: ProfileFile | str | Path) ->
         profile = load_profile_file(profile)
     check_same_rig(scenario, profile, f"scenario {scenario.name!r}")
     name = f"calibrated {Path(profile.path).name}"
-    return apply_profile(scenario, Profile(name, "calibrated as-built values", ()),
-                         extra=profile_overlay(profile, scenario))
+    try:
+        return apply_profile(scenario, Profile(name, "calibrated as-built values", ()),
+                             extra=profile_overlay(profile, scenario))
+    except ScenarioError as exc:  # a value the scenario refuses is the profile's mistake
+        raise ScenarioError(profile.path, "as_built", f"makes scenario {scenario.name!r} "
+                            f"invalid: {exc.field}: {exc.problem}") from None
 

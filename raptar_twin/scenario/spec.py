@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import hashlib
 import re
-import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -36,7 +35,7 @@ from raptar_twin.scenario.probe_spec import ProbeSpec, check_band, read_probe
 from raptar_twin.scenario.rf_spec import read_rf
 from raptar_twin.scenario.rig_spec import MeshRef, RigSpec, check_clear_of_dut, read_rig
 from raptar_twin.scenario.sampling_spec import SamplingSpec, read_sampling
-from raptar_twin.toml_table import Table
+from raptar_twin.toml_table import Table, load_toml
 
 
 def scenario_text_hash(text: str) -> str:
@@ -94,10 +93,7 @@ class Scenario:
 
 def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
     """Parse and validate scenario TOML text; ``source`` names the file in errors."""
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(source, "<toml>", f"not valid TOML: {exc}") from None
+    data = load_toml(text, source, "scenario")
     root = Table(source, "", data)
     name = root.string("name")
     if not SCENARIO_NAME_RE.fullmatch(name):

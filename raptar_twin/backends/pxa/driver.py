@@ -92,6 +92,11 @@ def sim_yaml_path() -> str:
     return str(importlib.resources.files("raptar_twin.backends.pxa") / "sims" / "pxa.yaml")
 
 
+def _one_line(exc: BaseException) -> str:
+    """pyvisa's message on one line (a missing backend's advice spans several)."""
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
 class ScpiSetting:
     """Declarative instrument setting: exact SCPI get/set templates, validator, response parser."""
 
@@ -208,7 +213,7 @@ class PxaAnalyzer:
         try:
             self._rm = pyvisa.ResourceManager(library)
         except Exception as exc:  # pyvisa raises VisaIOError, OSError or ValueError here
-            raise InstrumentError(f"cannot open analyzer {resource!r}: {exc}") from None
+            raise InstrumentError(f"cannot open analyzer {resource!r}: {_one_line(exc)}") from None
         self._res = self._open("open")
 
     def _open(self, verb: str):
@@ -218,7 +223,8 @@ class PxaAnalyzer:
                                           write_termination="\n",
                                           timeout=self._timeout_ms(self.timeout_s))
         except Exception as exc:  # pyvisa raises VisaIOError, OSError or ValueError here
-            raise InstrumentError(f"cannot {verb} analyzer {self.resource!r}: {exc}") from None
+            raise InstrumentError(f"cannot {verb} analyzer {self.resource!r}: "
+                                  f"{_one_line(exc)}") from None
 
     # --- low-level link --------------------------------------------------------------------
     @staticmethod
