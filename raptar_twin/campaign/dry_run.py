@@ -87,9 +87,12 @@ def _unreachable(scenario: Scenario, m: PointMotion) -> dict:
 def plan(scenario: Scenario, *, planner: str | None = None, seed: int | None = 0,
          progress: Callable[[int, int], None] | None = None,
          motion_planner: MotionPlanner | None = None) -> dict:
-    """IK + planning for every point of ``scenario`` (no measurement): the ``plan --json`` keys."""
+    """IK + planning for every point of ``scenario`` (no measurement): the ``plan --json`` keys.
+    The scenario's pattern files are read first, so a plan refuses what a run would."""
     from raptar_twin.cell.collision import check_cell_geometry
+    from raptar_twin.rf.model import check_pattern_files
 
+    check_pattern_files(scenario.rf, scenario.base_dir)
     check_cell_geometry(scenario)
     mp = motion_planner or MotionPlanner(scenario, planner=planner, seed=seed)
     summary = summarize(scenario, plan_motions(scenario, progress=progress, motion_planner=mp))

@@ -17,10 +17,12 @@ from raptar_twin.run_layout import RunLayout
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
+    from raptar_twin.rf.model import check_pattern_files
     from raptar_twin.scenario.grid import scan_points
     from raptar_twin.scenario.loader import load_scenario
 
     scenario = load_scenario(args.scenario)
+    check_pattern_files(scenario.rf, scenario.base_dir)
     points = scan_points(scenario.grid)
     pols = scenario.grid.polarizations
     both = f" x {len(pols)} polarizations ({', '.join(pols)})" if len(pols) > 1 else ""

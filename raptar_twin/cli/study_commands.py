@@ -204,6 +204,9 @@ def cmd_check(args: argparse.Namespace) -> int:
         return EXIT_OK
     if args.accept and not args.baseline:
         raise ScenarioError(CLI, "--accept", "needs --baseline DIR (where to store the runs)")
+    problem = check.baseline_index_problem(args.baseline) if args.accept else None
+    if problem:
+        print(f"note: {problem}; --accept replaces it", file=sys.stderr)
     result = check.run_check(scenarios, out_dir, seed=args.seed, day=args.day,
                              baseline=None if args.accept else args.baseline,
                              workers=args.workers, scheduler=args.scheduler)

@@ -14,6 +14,14 @@ from raptar_twin.rf.near_field import ApertureProbe
 from raptar_twin.rf.patterns import DutPattern, HornPattern
 
 
+def check_pattern_files(config: RfConfig, base_dir: str | Path | None = None) -> None:
+    """Read every pattern file ``config`` names (relative to ``base_dir``) as a run reads them,
+    so ``validate`` and ``plan`` refuse what ``run`` would (a ScenarioError naming the file);
+    a configuration without pattern files reads nothing and imports nothing."""
+    if config.dut_pattern_file or config.probe_pattern_file:
+        build_rf_model(config, base_dir=base_dir)
+
+
 def build_rf_model(config: RfConfig | None = None, table_top_z_m: float = TABLE_TOP_Z_M,
                    base_dir: str | Path | None = None, plates: Sequence = ()) -> RfModel:
     """RfModel of the rig: built-in or file patterns (relative to ``base_dir``) + rig reflectors;

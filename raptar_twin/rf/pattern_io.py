@@ -45,10 +45,16 @@ FFD_SUFFIX = ".ffd"
 
 
 def _table(path, theta, phi, gain, name: str) -> TablePattern:
+    _has_rows(path, theta)
     try:
         return TablePattern.from_samples(theta, phi, gain, name=name)
     except ValueError as exc:
         raise ScenarioError(str(path), "pattern", str(exc)) from None
+
+
+def _has_rows(path, rows) -> None:
+    if len(rows) == 0:
+        raise ScenarioError(str(path), "line 2", "no data rows after the header")
 
 
 def _float(path, line_no: int, text: str, what: str) -> float:
@@ -185,6 +191,7 @@ def read_hfss_csv(path: str | Path, freq_hz: float | None = None) -> TablePatter
         if len(row) != len(header):
             raise ScenarioError(str(path), f"line {line_no}", f"expected {len(header)} columns, got {len(row)}")
         data.append([_float(path, line_no, row[i].strip(), header[i]) for i in range(len(header))])
+    _has_rows(path, data)  # the frequency pick below needs at least one row
     arr = np.asarray(data, dtype=float).reshape(-1, len(header))
     # Numbered as the row checks above number them (blank lines skipped).
     line_nos = np.arange(2, 2 + arr.shape[0])
@@ -317,6 +324,14 @@ def load_pattern(path: str | Path, fmt: str = "auto", freq_hz: float | None = No
     """Read a pattern file; ``fmt`` is one of "auto", "csv", "cst", "hfss", "ffd"."""
     if not Path(path).is_file():
         raise ScenarioError(str(path), "pattern", "file not found")
+    try:
+        return _read_pattern(path, fmt, freq_hz)
+    except UnicodeDecodeError as exc:  # every format is text; a binary file is none of them
+        raise ScenarioError(str(path), "<file>", f"not UTF-8 text: {exc.reason} at byte "
+                            f"{exc.start}") from None
+
+
+def _read_pattern(path: str | Path, fmt: str, freq_hz: float | None) -> TablePattern:
     if fmt == "auto":
         fmt = detect_pattern_format(path)
     if fmt == "csv":

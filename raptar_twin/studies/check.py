@@ -33,6 +33,7 @@ from raptar_twin.studies.bands import suggest_bands
 from raptar_twin.studies.dask_runner import CampaignTask, run_campaign_task, run_tasks
 
 BASELINE_INDEX = "baseline.json"
+MAX_INDEX_BYTES = 1 << 20  # an index of thousands of scenarios is a few hundred kB
 REPEAT_SEED_OFFSET = 1
 
 
@@ -134,23 +135,53 @@ def _records(run_dir: str | Path) -> tuple[PointRecord, ...]:
 def _baseline_run(baseline: Path, scenario: Scenario) -> Path:
     """The accepted run of ``scenario`` in ``baseline``; refuses another scenario's baseline."""
     run_dir = baseline / scenario.name
-    index = baseline / BASELINE_INDEX
-    if not index.is_file():
-        raise ScenarioError(str(index), "-", "missing; not a raptar-twin baseline directory "
-                            "(make one with check --accept)")
-    try:
-        hashes = json.loads(index.read_text(encoding="utf-8")).get("scenarios", {})
-    except (json.JSONDecodeError, UnicodeDecodeError, AttributeError) as exc:
-        raise ScenarioError(str(index), "-", f"unreadable baseline index: {exc}") from None
+    hashes = read_baseline_index(baseline)
     if scenario.name not in hashes or not RunLayout(run_dir).journal.is_file():
         raise ScenarioError(str(baseline), scenario.name, "no accepted run of this scenario; "
                             "baselined: " + (", ".join(sorted(hashes)) or "none"))
     if hashes[scenario.name] != scenario.hash:
         raise ScenarioError(str(run_dir), "scenario_hash",
                             f"the baseline was made from another version of {scenario.name!r} "
-                            f"({str(hashes[scenario.name])[:12]}..., this one is "
+                            f"({hashes[scenario.name][:12]}..., this one is "
                             f"{scenario.hash[:12]}...); accept a new baseline")
     return run_dir
+
+
+def read_baseline_index(baseline: str | Path) -> dict[str, str]:
+    """The scenario hashes of a baseline directory's index (``baseline.json``), by scenario
+    name; ScenarioError naming the index when it is missing or not what ``check --accept``
+    writes."""
+    index = Path(baseline) / BASELINE_INDEX
+    if not index.is_file():
+        raise ScenarioError(str(index), "-", "missing; not a raptar-twin baseline directory "
+                            "(make one with check --accept)")
+    try:
+        with open(index, "rb") as fh:
+            raw = fh.read(MAX_INDEX_BYTES + 1)
+        if len(raw) > MAX_INDEX_BYTES:
+            raise ValueError(f"larger than {MAX_INDEX_BYTES} bytes")
+        data = json.loads(raw.decode("utf-8"))
+    except (OSError, ValueError, RecursionError) as exc:  # JSON and UTF-8 errors are ValueErrors
+        raise ScenarioError(str(index), "-", f"unreadable baseline index: "
+                            f"{getattr(exc, 'strerror', None) or exc or type(exc).__name__}"
+                            ) from None
+    hashes = data.get("scenarios") if isinstance(data, dict) else None
+    if not isinstance(hashes, dict) or not all(isinstance(v, str) for v in hashes.values()):
+        raise ScenarioError(str(index), "scenarios", "must be an object of scenario names and "
+                            f"their scenario hashes, got {type(hashes).__name__}")
+    return hashes
+
+
+def baseline_index_problem(baseline: str | Path) -> str | None:
+    """Why an existing index of ``baseline`` cannot be read (None: none there, or a good one):
+    what ``check --accept`` says before it replaces that index."""
+    if not (Path(baseline) / BASELINE_INDEX).exists():
+        return None
+    try:
+        read_baseline_index(baseline)
+    except ScenarioError as exc:
+        return str(exc)
+    return None
 
 
 def _baseline_rows(scenario: Scenario, base_dir: Path, run_dir: Path) -> list[CheckRow]:
@@ -176,12 +207,15 @@ def _power_differences(base: Sequence[PointRecord], now: Sequence[PointRecord]) 
 def accept_baseline(result: CheckResult, scenarios: Sequence[Scenario],
                     baseline: str | Path) -> Path:
     """Store the checked runs as the baseline directory (replacing earlier runs of the same
-    scenarios), with the project version and scenario hashes so a stale baseline is refused."""
+    scenarios, and an index that cannot be read), with the project version and scenario
+    hashes so a stale baseline is refused."""
     baseline = Path(baseline)
     index_path = baseline / BASELINE_INDEX
-    index: dict[str, Any] = {"scenarios": {}}
-    if index_path.is_file():
-        index = json.loads(index_path.read_text(encoding="utf-8"))
+    # An index that cannot be read is replaced (the runs it named stay, unindexed): accepting
+    # is how a broken baseline is repaired. baseline_index_problem says so beforehand.
+    hashes = {} if baseline_index_problem(baseline) or not index_path.exists() \
+        else read_baseline_index(baseline)
+    index: dict[str, Any] = {"scenarios": hashes}
     baseline.mkdir(parents=True, exist_ok=True)
     for s in scenarios:
         staged = Path(tempfile.mkdtemp(prefix=f".{s.name}.", dir=baseline))
