@@ -211,14 +211,15 @@ def _external_reference(run: RunResult, reference: str | Path, reference_type: s
     from raptar_twin.analysis.reference_files import load_reference_file
 
     loaded = load_reference_file(reference, reference_type, freq_hz=run.scenario.rf.freq_hz)
-    powers = loaded.powers_dbm
+    powers, why = loaded.powers_dbm, ""
     if loaded.pattern is not None:
         points = journaled_points(run.scenario.grid, run.records)
         by_index = rundir.reference_powers(run.scenario, points, dut_pattern=loaded.pattern)
         powers = {point_key(p.phi_deg, p.theta_deg, p.radius_m): by_index[p.index]
-                  for p in points}
+                  for p in points if p.index in by_index}
+        why = f" (the pattern samples {loaded.pattern.sampled_region()} of the DUT's frame)"
     matched, measured = _check_reference_coverage(run.records, powers, str(reference),
-                                                  min_reference_coverage)
+                                                  min_reference_coverage, why)
     notes = (f"{reference}: {loaded.description}; covers {matched} of {measured} measured "
              "points",)
     return ReportReference(powers, loaded.to_json_dict()), notes
@@ -231,16 +232,17 @@ def reference_coverage(records: Iterable[PointRecord],
     return sum(r.key in reference for r in measured), len(measured)
 
 
-def _check_reference_coverage(records, reference, source: str,
-                              minimum: float) -> tuple[int, int]:
-    """(matched, measured) when the reference covers enough of the measured points."""
+def _check_reference_coverage(records, reference, source: str, minimum: float,
+                              why: str = "") -> tuple[int, int]:
+    """(matched, measured) when the reference covers enough of the measured points (``why``:
+    what limits a reference's coverage, for the refusal)."""
     if not 0.0 <= minimum <= 1.0:
         raise ScenarioError("<report>", "min_reference_coverage",
                             f"must be in [0, 1], got {minimum!r}")
     matched, measured = reference_coverage(records, reference)
     if measured == 0 or matched / measured < minimum or matched == 0:
         raise ScenarioError(source, "rows", f"covers {matched} of the run's {measured} measured "
-                            f"points; at least {minimum:.0%} of them needed "
+                            f"points{why}; at least {minimum:.0%} of them needed "
                             "(min_reference_coverage)")
     return matched, measured
 

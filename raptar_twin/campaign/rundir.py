@@ -34,7 +34,8 @@ from raptar_twin.files import write_bytes_atomic, write_json_atomic
 from raptar_twin.records import CO_POLARIZATION, check_completeness, point_key
 from raptar_twin.rf import build_rf_model
 from raptar_twin.rf.link_budget import RfModel
-from raptar_twin.rf.reference import free_space_reference
+from raptar_twin.rf.patterns import TablePattern
+from raptar_twin.rf.reference import dut_directions, free_space_reference
 from raptar_twin.run_layout import RunLayout
 from raptar_twin.scenario.grid import nominal_probe_poses, scan_points
 from raptar_twin.scenario.objects import rf_plates
@@ -77,7 +78,9 @@ def reference_powers(scenario: Scenario, points=None, polarization: str = CO_POL
     or of ``points``, e.g. with a run's added points), with the probe rolled for
     ``polarization``. ``dut_pattern``: a far-field pattern (e.g. a full-wave export) in place
     of the scenario's DUT; the probe's pattern and polarization and the rest of the link stay
-    the scenario's. ``dut_pose``: T_world_dut (default: the nominal cell's, built for it)."""
+    the scenario's, and only points whose direction the pattern samples get a reference
+    (``TablePattern.sampled``: outside its region a table makes values up). ``dut_pose``:
+    T_world_dut (default: the nominal cell's, built for it)."""
     points = scan_points(scenario.grid) if points is None else points
     points = [replace(p, polarization=polarization) for p in points]
     model = build_rf_model(scenario.rf, base_dir=scenario.base_dir)
@@ -85,7 +88,12 @@ def reference_powers(scenario: Scenario, points=None, polarization: str = CO_POL
         model = RfModel(model.config, dut_pattern, model.probe_pattern, model.reflectors,
                         aperture=model.aperture, secondary_sources=model.secondary_sources)
     dut = _nominal_dut_pose(scenario) if dut_pose is None else dut_pose
-    powers = free_space_reference(model, points, dut, nominal_probe_poses(scenario, points))
+    poses = nominal_probe_poses(scenario, points)
+    if isinstance(dut_pattern, TablePattern) and points:
+        keep = dut_pattern.sampled(*dut_directions(dut, poses))
+        points = [p for p, k in zip(points, keep) if k]
+        poses = [T for T, k in zip(poses, keep) if k]
+    powers = free_space_reference(model, points, dut, poses)
     return {p.index: float(v) for p, v in zip(points, powers)}
 
 

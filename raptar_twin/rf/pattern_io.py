@@ -42,6 +42,8 @@ _FREQ_UNITS_HZ = {"hz": 1.0, "khz": 1e3, "mhz": 1e6, "ghz": 1e9, "thz": 1e12}
 #: Free-space wave impedance (ohm), for the .ffd fields' gain.
 ETA0_OHM = 376.730313668
 FFD_SUFFIX = ".ffd"
+# How close (relative) a grid's last angle must be to pi/2, pi or 2 pi to look like radians.
+RADIAN_END_TOLERANCE = 0.01
 
 
 def _table(path, theta, phi, gain, name: str) -> TablePattern:
@@ -142,7 +144,25 @@ def read_cst_farfield(path: str | Path) -> TablePattern:
             col.append(_float(path, line_no, text, what))
         rows.append(line_no)
     _unique_directions(path, cols[0], cols[1], rows)
+    _refuse_radians(path, cols[0], cols[1])
     return _table(path, *cols, name=Path(path).stem)
+
+
+def _refuse_radians(path, theta, phi) -> None:
+    """Refuse angles that look like radians under a [deg.] header (a script's conversion, a
+    unit setting): every angle within +-2 pi and the grid ending where a radian grid ends (the
+    largest theta at pi/2 or pi, or the largest phi at pi, 2 pi or 2 pi less one step). Read
+    as degrees such a table is a pattern squeezed into a few degrees around boresight."""
+    t, p = np.abs(np.asarray(theta, float)), np.abs(np.asarray(phi, float))
+    if t.size == 0 or max(t.max(), p.max()) > 2.0 * np.pi * (1.0 + RADIAN_END_TOLERANCE):
+        return
+    steps = np.diff(np.unique(p))
+    phi_ends = [np.pi, 2.0 * np.pi] + ([2.0 * np.pi - steps.max()] if steps.size else [])
+    ends = [(t.max(), e) for e in (np.pi / 2.0, np.pi)] + [(p.max(), e) for e in phi_ends]
+    if np.unique(t).size >= 3 and any(abs(v - e) <= RADIAN_END_TOLERANCE * e for v, e in ends):
+        raise ScenarioError(str(path), "line 1", f"the angles look like radians (theta up to "
+                            f"{t.max():.4g}, phi up to {p.max():.4g}) under a [deg.] header; "
+                            "export the farfield with angles in degrees")
 
 
 # --- HFSS far-field report CSV -------------------------------------------------------------------

@@ -23,6 +23,9 @@ from raptar_twin.rf.config import SPEED_OF_LIGHT_M_PER_S, RfConfig
 HORN_PATTERN_FLOOR_DB = -45.0
 # Two samples of one (theta, phi) direction in a table may differ by this much (export rounding).
 DUPLICATE_TOLERANCE_DB = 0.01
+# A direction this close outside a table's sampled edge is on it: exports round angles to
+# 1e-3 deg, and point keys match coordinates to the same precision.
+SAMPLED_EDGE_TOLERANCE_DEG = 1e-3
 
 
 @runtime_checkable
@@ -137,6 +140,39 @@ class TablePattern:
             out = self._interp(np.stack([t, p], axis=-1).reshape(-1, 2)).reshape(t.shape)
         outside = (t < self.theta_deg[0]) | (t > self.theta_deg[-1])
         return np.where(outside, self._floor_dbi, out)
+
+    @property
+    def full_phi(self) -> bool:
+        """Whether the phi samples go round the circle: one column (rotationally symmetric),
+        or no gap across 360 deg wider than the widest step between samples."""
+        p = self.phi_deg
+        if p.size == 1:
+            return True
+        return p[0] + 360.0 - p[-1] <= float(np.max(np.diff(p))) + SAMPLED_EDGE_TOLERANCE_DEG
+
+    def sampled(self, theta_rad, phi_rad) -> np.ndarray:
+        """Whether each direction lies in the region the table samples (theta between its first
+        and last theta, phi between its first and last phi unless :attr:`full_phi`; at a
+        sampled pole every phi). Outside it :meth:`gain_dbi` does not interpolate but makes a
+        value up (the floor, or a bridge across the phi gap): no reference there."""
+        tol = SAMPLED_EDGE_TOLERANCE_DEG
+        t = np.degrees(np.asarray(theta_rad, dtype=float))
+        p = np.mod(np.degrees(np.asarray(phi_rad, dtype=float)), 360.0)
+        t, p = np.broadcast_arrays(t, p)
+        t0, t1 = float(self.theta_deg[0]), float(self.theta_deg[-1])
+        inside = (t >= t0 - tol) & (t <= t1 + tol)
+        if self.full_phi:
+            return inside
+        p0, span = float(self.phi_deg[0]), float(self.phi_deg[-1] - self.phi_deg[0])
+        in_phi = np.mod(p - p0 + tol, 360.0) <= span + 2.0 * tol
+        pole = ((t <= tol) & (t0 == 0.0)) | ((t >= 180.0 - tol) & (t1 == 180.0))
+        return inside & (in_phi | pole)
+
+    def sampled_region(self) -> str:
+        """The sampled region in words, for messages: ``theta 0-10 deg, phi 0-355 deg``."""
+        t, p = self.theta_deg, self.phi_deg
+        phi = "every phi" if self.full_phi else f"phi {p[0]:g}-{p[-1]:g} deg"
+        return f"theta {t[0]:g}-{t[-1]:g} deg, {phi}"
 
 
 def sample_pattern(pattern: AntennaPattern, theta_step_deg: float = 1.0, phi_step_deg: float = 1.0,
