@@ -66,6 +66,30 @@ MAX_DWELL_INCREMENTS = 1000
 Q_LEN = 7  # joints of q_rad
 POS_LEN = 3  # coordinates of probe_position_true_m
 
+#: Received powers a file may hold (dBm): far below any analyzer's noise floor to far above
+#: what its input survives. Journal readings and reference files are held to it.
+PLAUSIBLE_POWER_DBM = (-250.0, 60.0)
+#: The closed range of every numeric field (each element of a vector field), as the scenario
+#: bounds its inputs: a journal line beyond them was not written by a scan, and its numbers
+#: would overflow the statistics computed from them. Beyond the scenario's own limits
+#: (radius <= 2 m, dwell <= 1 h, joints within the Panda's +-2.9 rad) by a wide margin.
+RECORD_RANGES: dict[str, tuple[float, float]] = {
+    "phi_deg": (-360.0, 720.0),
+    "radius_m": (0.0, 10.0),
+    "power_dbm": PLAUSIBLE_POWER_DBM,
+    "noise_floor_dbm": PLAUSIBLE_POWER_DBM,
+    "lab_time_s": (0.0, 1e9),  # about 30 years
+    "motion_s": (0.0, 1e6),
+    "settle_s": (0.0, 1e6),
+    "dwell_s": (0.0, 1e6),
+    "acquire_s": (0.0, 1e6),
+    "planning_ms": (0.0, 1e9),
+    "path_length_rad": (0.0, 1e4),
+    "q_rad": (-2.0 * math.pi, 2.0 * math.pi),
+    "probe_position_true_m": (-10.0, 10.0),
+    "dwell_increments_db": (-400.0, 400.0),
+}
+
 
 def utc_now_iso() -> str:
     """Current UTC time as ISO 8601 with milliseconds, for ``PointRecord.wall_time_utc``."""
@@ -148,6 +172,14 @@ def _as_series(name: str, value: Any, max_length: int) -> tuple[float, ...] | No
     return tuple(_as_float(f"{name}[{i}]", v) for i, v in enumerate(items))  # type: ignore[misc]
 
 
+def _check_ranges(record: PointRecord) -> None:
+    for name, (low, high) in RECORD_RANGES.items():
+        value = getattr(record, name)
+        for item in (() if value is None else value if isinstance(value, tuple) else (value,)):
+            if not low <= item <= high:
+                raise RecordFieldError(name, f"{item!r} is outside [{low:g}, {high:g}]")
+
+
 @dataclass(frozen=True)
 class PointRecord:
     """What happened at one grid point; one journal line.
@@ -222,6 +254,7 @@ class PointRecord:
                      "path_length_rad"):
             if getattr(self, name) < 0.0:
                 raise RecordFieldError(name, f"must be >= 0, got {getattr(self, name)}")
+        _check_ranges(self)
         if self.valid != (self.status == "measured"):
             raise RecordFieldError("valid", f"must be {self.status == 'measured'} for status "
                              f"{self.status!r}")

@@ -14,11 +14,7 @@ from pathlib import Path
 
 from raptar_twin.errors import ScenarioError
 from raptar_twin.files import write_text_atomic
-from raptar_twin.records import point_key
-
-#: Received powers a reference may hold (dBm): below any analyzer's floor to above any mmWave
-#: radar's EIRP at a few centimetres.
-PLAUSIBLE_POWER_DBM = (-250.0, 60.0)
+from raptar_twin.records import PLAUSIBLE_POWER_DBM, point_key  # the journal's own bound
 
 REFERENCE_COLUMNS: tuple[str, ...] = ("phi_deg", "theta_deg", "radius_m", "power_dbm")
 

@@ -14,6 +14,7 @@ from raptar_twin.analyzer_limits import (
     SWEEP_POINTS_RANGE,
     VBW_RANGE_HZ,
 )
+from raptar_twin.records import PLAUSIBLE_POWER_DBM
 from raptar_twin.toml_table import Table
 
 
@@ -88,8 +89,11 @@ def read_acquisition(t: Table) -> AcquisitionSpec:
         reference_level_dbm=t.number("reference_level_dbm", d.reference_level_dbm,
                                      ge=REFERENCE_LEVEL_RANGE_DBM[0],
                                      le=REFERENCE_LEVEL_RANGE_DBM[1]),
-        power_min_dbm=t.number("power_min_dbm", d.power_min_dbm),
-        power_max_dbm=t.number("power_max_dbm", d.power_max_dbm),
+        # Within what a journal may hold: a bound outside it could pass readings no file keeps.
+        power_min_dbm=t.number("power_min_dbm", d.power_min_dbm, ge=PLAUSIBLE_POWER_DBM[0],
+                               le=PLAUSIBLE_POWER_DBM[1]),
+        power_max_dbm=t.number("power_max_dbm", d.power_max_dbm, ge=PLAUSIBLE_POWER_DBM[0],
+                               le=PLAUSIBLE_POWER_DBM[1]),
         min_snr_db=t.number("min_snr_db", d.min_snr_db, ge=0.0, le=60.0),
         timeout_s=t.number("timeout_s", d.timeout_s, gt=0.0, le=600.0),
         power_from=t.string("power_from", d.power_from, choices=POWER_SOURCES),
