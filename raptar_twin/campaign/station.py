@@ -49,10 +49,11 @@ class Station:
 def _check(path: str, key: str, value: object) -> str:
     if not isinstance(value, str) or not value.strip():
         raise ScenarioError(path, key, f"must be a non-empty string, got {value!r}")
-    if key == "robot" and value != TWIN and not value.startswith(FRANKA_SCHEME):
+    robot = key.lstrip("-") == "robot"  # the station file's key or the --robot flag
+    if robot and value != TWIN and not value.startswith(FRANKA_SCHEME):
         raise ScenarioError(path, key, f"unknown robot backend {value!r}; valid choices: "
                             f"{TWIN}, {FRANKA_SCHEME}HOST")
-    if key == "robot" and value != TWIN:
+    if robot and value != TWIN:
         try:  # the whole address, so a station that names no arm is refused where it is read
             parse_franka_url(value)
         except ScenarioError as exc:
