@@ -27,7 +27,7 @@ EXPECTED = [(i, phi, theta, 0.05) for i, (theta, phi) in enumerate(
 def _record(i, phi, theta, radius, **kw) -> PointRecord:
     base = dict(index=i, phi_deg=phi, theta_deg=theta, radius_m=radius, status="measured",
                 power_dbm=-30.0 - i, valid=True, lab_time_s=10.0 * i, noise_floor_dbm=-60.0,
-                q_rad=tuple(0.1 * i + j for j in range(7)),
+                q_rad=tuple(0.1 * i + 0.4 * j - 1.2 for j in range(7)),  # within the joint range
                 probe_position_true_m=(0.4, 0.1, 0.2 + i))
     base.update(kw)
     return PointRecord(**base)
@@ -61,7 +61,8 @@ def test_every_point_lands_in_its_cell_with_its_last_record(dataset):
         assert STATUSES[int(cell.status)] == "measured"
         assert float(cell.power_dbm) == -30.0 - i
         assert float(cell.error_db) == pytest.approx(-0.5)
-        assert cell.q_rad.values.tolist() == pytest.approx([0.1 * i + j for j in range(7)])
+        assert cell.q_rad.values.tolist() == pytest.approx([0.1 * i + 0.4 * j - 1.2
+                                                            for j in range(7)])
         assert cell.probe_position_planned_m.values.tolist() == [0.0, 0.0, float(i)]
     unsampled = ds.sel(radius_m=0.08, theta_deg=0.0, polarization="theta")
     assert (unsampled.status.values == NOT_SAMPLED).all()
