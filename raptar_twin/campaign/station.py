@@ -14,14 +14,15 @@ the twin and ``runs/``. :func:`resolve_station` says where each effective value 
 from __future__ import annotations
 
 import os
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
 from raptar_twin.backends.addresses import FRANKA_SCHEME, TWIN
+from raptar_twin.backends.franka_address import parse_franka_url
 from raptar_twin.errors import ScenarioError
 from raptar_twin.input_files import read_input_bytes
+from raptar_twin.toml_table import load_toml
 
 STATION_ENV = "RAPTAR_STATION"
 #: Where run directories go when neither a station nor ``--out`` says.
@@ -50,9 +51,15 @@ class Station:
 def _check(path: str, key: str, value: object) -> str:
     if not isinstance(value, str) or not value.strip():
         raise ScenarioError(path, key, f"must be a non-empty string, got {value!r}")
-    if key == "robot" and value != TWIN and not value.startswith(FRANKA_SCHEME):
+    robot = key.lstrip("-") == "robot"  # the station file's key or the --robot flag
+    if robot and value != TWIN and not value.startswith(FRANKA_SCHEME):
         raise ScenarioError(path, key, f"unknown robot backend {value!r}; valid choices: "
                             f"{TWIN}, {FRANKA_SCHEME}HOST")
+    if robot and value != TWIN:
+        try:  # the whole address, so a station that names no arm is refused where it is read
+            parse_franka_url(value)
+        except ScenarioError as exc:
+            raise ScenarioError(path, key, exc.problem) from None
     return value
 
 
@@ -69,9 +76,10 @@ def load_station_file(path: str | os.PathLike[str]) -> dict[str, str]:
         raise ScenarioError(path, "<file>", f"larger than {MAX_STATION_BYTES} bytes; not a "
                             "station file")
     try:
-        table = tomllib.loads(data.decode("utf-8"))
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise ScenarioError(path, "<toml>", f"not a valid TOML station file: {exc}") from None
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(path, "<file>", f"not UTF-8 text: {exc.reason}") from None
+    table = load_toml(text, path, "station file")
     unknown = sorted(set(table) - set(STATION_KEYS))
     if unknown:
         raise ScenarioError(path, unknown[0], "unknown field; valid fields: "

@@ -31,10 +31,12 @@ from raptar_twin.run_layout import RunLayout
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
+    from raptar_twin.rf.model import check_pattern_files
     from raptar_twin.scenario.grid import scan_points
     from raptar_twin.scenario.loader import load_scenario
 
     scenario = load_scenario(args.scenario)
+    check_pattern_files(scenario.rf, scenario.base_dir)
     points = scan_points(scenario.grid)
     pols = scenario.grid.polarizations
     both = f" x {len(pols)} polarizations ({', '.join(pols)})" if len(pols) > 1 else ""
@@ -80,7 +82,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
         scenario = apply_profile_file(scenario, args.profile)
     options = _run_options(args, station, scenario.name)
-    args.resume_hint = f"raptar-twin run {args.scenario} --resume {options.out}"
+    args.resume_hint = ResumeHint(args.scenario, Path(options.out))
     stop = StopBetweenPoints()
     try:
         with stop.installed():
@@ -88,7 +90,8 @@ def cmd_run(args: argparse.Namespace) -> int:
                                   stop=stop.request,
                                   invocation=command_line_invocation(args.command_line))
     except (RobotFault, InstrumentError) as exc:
-        raise type(exc)(f"{exc} ({args.resume_hint})") from exc
+        hint = str(args.resume_hint) or f"no run directory was created at {options.out}"
+        raise type(exc)(f"{exc} ({hint})") from exc
     except StorageError as exc:
         raise StorageError(exc.path, f"{exc.problem}; the journal is intact: free space, then "
                            f"resume with {args.resume_hint}") from exc
@@ -109,6 +112,20 @@ def cmd_run(args: argparse.Namespace) -> int:
         print_table({k: v for k, v in summary.items() if k != "scenario"})
         print(f"report: {RunLayout(result.run_dir).report}")
     return EXIT_OK
+
+
+class ResumeHint:
+    """The command that resumes a run, as text once its journal exists; before that (a
+    backend that failed to open, a signal during start-up) there is nothing to resume and the
+    text is empty."""
+
+    def __init__(self, scenario: str, run_dir: Path) -> None:
+        self.scenario, self.run_dir = scenario, run_dir
+
+    def __str__(self) -> str:
+        if not RunLayout(self.run_dir).journal.is_file():
+            return ""
+        return f"raptar-twin run {self.scenario} --resume {self.run_dir}"
 
 
 def _run_options(args: argparse.Namespace, station, scenario_name: str):

@@ -44,6 +44,9 @@ _FREQ_UNITS_HZ = {"hz": 1.0, "khz": 1e3, "mhz": 1e6, "ghz": 1e9, "thz": 1e12}
 #: Free-space wave impedance (ohm), for the .ffd fields' gain.
 ETA0_OHM = 376.730313668
 FFD_SUFFIX = ".ffd"
+# How close (relative) a grid's last angle must be to pi/2, pi or 2 pi to look like radians.
+RADIAN_END_TOLERANCE = 0.01
+
 #: The largest pattern file read (a 0.1 deg CST export of the whole sphere is ~500 MB; the
 #: 1 deg one this tool's patterns need, 6 MB); a FIFO or a device is refused before reading.
 MAX_PATTERN_BYTES = 256 << 20
@@ -68,10 +71,16 @@ def _head_text(path) -> str:
 
 
 def _table(path, theta, phi, gain, name: str) -> TablePattern:
+    _has_rows(path, theta)
     try:
         return TablePattern.from_samples(theta, phi, gain, name=name)
     except ValueError as exc:
         raise ScenarioError(str(path), "pattern", str(exc)) from None
+
+
+def _has_rows(path, rows) -> None:
+    if len(rows) == 0:
+        raise ScenarioError(str(path), "line 2", "no data rows after the header")
 
 
 def _float(path, line_no: int, text: str, what: str) -> float:
@@ -161,7 +170,25 @@ def read_cst_farfield(path: str | Path) -> TablePattern:
             col.append(_float(path, line_no, text, what))
         rows.append(line_no)
     _unique_directions(path, cols[0], cols[1], rows)
+    _refuse_radians(path, cols[0], cols[1])
     return _table(path, *cols, name=Path(path).stem)
+
+
+def _refuse_radians(path, theta, phi) -> None:
+    """Refuse angles that look like radians under a [deg.] header (a script's conversion, a
+    unit setting): every angle within +-2 pi and the grid ending where a radian grid ends (the
+    largest theta at pi/2 or pi, or the largest phi at pi, 2 pi or 2 pi less one step). Read
+    as degrees such a table is a pattern squeezed into a few degrees around boresight."""
+    t, p = np.abs(np.asarray(theta, float)), np.abs(np.asarray(phi, float))
+    if t.size == 0 or max(t.max(), p.max()) > 2.0 * np.pi * (1.0 + RADIAN_END_TOLERANCE):
+        return
+    steps = np.diff(np.unique(p))
+    phi_ends = [np.pi, 2.0 * np.pi] + ([2.0 * np.pi - steps.max()] if steps.size else [])
+    ends = [(t.max(), e) for e in (np.pi / 2.0, np.pi)] + [(p.max(), e) for e in phi_ends]
+    if np.unique(t).size >= 3 and any(abs(v - e) <= RADIAN_END_TOLERANCE * e for v, e in ends):
+        raise ScenarioError(str(path), "line 1", f"the angles look like radians (theta up to "
+                            f"{t.max():.4g}, phi up to {p.max():.4g}) under a [deg.] header; "
+                            "export the farfield with angles in degrees")
 
 
 # --- HFSS far-field report CSV -------------------------------------------------------------------
@@ -210,6 +237,7 @@ def read_hfss_csv(path: str | Path, freq_hz: float | None = None) -> TablePatter
         if len(row) != len(header):
             raise ScenarioError(str(path), f"line {line_no}", f"expected {len(header)} columns, got {len(row)}")
         data.append([_float(path, line_no, row[i].strip(), header[i]) for i in range(len(header))])
+    _has_rows(path, data)  # the frequency pick below needs at least one row
     arr = np.asarray(data, dtype=float).reshape(-1, len(header))
     # Numbered as the row checks above number them (blank lines skipped).
     line_nos = np.arange(2, 2 + arr.shape[0])
@@ -340,6 +368,14 @@ def detect_pattern_format(path: str | Path) -> str:
 def load_pattern(path: str | Path, fmt: str = "auto", freq_hz: float | None = None) -> TablePattern:
     """Read a pattern file; ``fmt`` is one of "auto", "csv", "cst", "hfss", "ffd"."""
     check_input_file(path, field="pattern", what="pattern file")  # a FIFO never opens
+    try:
+        return _read_pattern(path, fmt, freq_hz)
+    except UnicodeDecodeError as exc:  # every format is text; a binary file is none of them
+        raise ScenarioError(str(path), "<file>", f"not UTF-8 text: {exc.reason} at byte "
+                            f"{exc.start}") from None
+
+
+def _read_pattern(path: str | Path, fmt: str, freq_hz: float | None) -> TablePattern:
     if fmt == "auto":
         fmt = detect_pattern_format(path)
     if fmt == "csv":
