@@ -72,8 +72,9 @@ def test_an_unknown_health_key_is_refused_in_one_line_through_the_entry_point(tm
     before = path.read_bytes()
     result = run_cli("validate", path)
     assert result.returncode == EXIT_BAD_INPUT, result.stderr
-    assert result.stderr.startswith(f"error: {path}: health.tie_every_point: unknown field; "
-                                    "valid fields here: enabled, plausibility_margin_db")
+    assert result.stderr.startswith(f"error: {path}: health.tie_every_point: unknown field "
+                                    "(did you mean 'tie_every_points'?); valid fields here: "
+                                    "enabled, plausibility_margin_db")
     assert result.stderr.count("\n") == 1 and "Traceback" not in result.stderr
     assert path.read_bytes() == before
 

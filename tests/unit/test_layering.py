@@ -18,7 +18,7 @@ ARCHITECTURE = PKG.parent / "docs" / "architecture.md"
 
 # Bottom to top; a module may import its own layer and the layers below it, never above.
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("base", ("errors", "geometry", "files", "input_files", "records", "arm",
+    ("base", ("errors", "geometry", "files", "input_files", "records", "record_fields", "arm",
               "analyzer_limits", "run_layout", "exit_codes", "toml_table")),
     ("rf", ("rf",)),
     ("scenario", ("scenario",)),
