@@ -31,6 +31,7 @@ from raptar_twin.rf.spherical_waves import (
     SphericalWaveCoefficients,
     mode_count,
     mode_fields,
+    mode_patterns,
     truncation_order,
     wavenumber_rad_per_m,
 )
@@ -145,3 +146,32 @@ def ludwig3(far_field: np.ndarray, phi_rad) -> tuple[np.ndarray, np.ndarray]:
     phi = np.asarray(phi_rad, dtype=float)
     k_theta, k_phi = far_field[..., 0], far_field[..., 1]
     return (k_theta * np.cos(phi) - k_phi * np.sin(phi), k_theta * np.sin(phi) + k_phi * np.cos(phi))
+
+
+def fit_far_field(frequency_hz: float, theta_rad, phi_rad, r_e_theta_v, r_e_phi_v, *, r0_m: float,
+                  n_max: int | None = None, rcond: float = DEFAULT_RCOND) -> NearFieldTransform:
+    """Spherical-wave coefficients of a far field given as ``r E`` (V, peak, exp(-i omega t)) with
+    the outgoing phase ``exp(ikr)`` removed, as far-field exports (nf2ff, .ffd) give it.
+
+    From ``E -> k / sqrt(eta) exp(ikr) / (kr) (1 / sqrt(4 pi)) sum Q K``:
+    ``sum Q K = sqrt(4 pi eta) r E exp(-ikr)``. A far field over the whole sphere fixes every
+    mode up to N (the far-field functions are orthogonal there), so the expansion then gives the
+    field at any radius outside the minimum sphere.
+    """
+    theta, phi = (np.asarray(a, dtype=float).ravel() for a in (theta_rad, phi_rad))
+    far = [np.asarray(a, dtype=complex).ravel() for a in (r_e_theta_v, r_e_phi_v)]
+    if not all(np.all(np.isfinite(a)) for a in (theta, phi, *far)):
+        raise FieldModelError("far-field samples are not all finite")
+    if not (math.isfinite(r0_m) and r0_m > 0):
+        raise FieldModelError(f"minimum-sphere radius r0_m must be > 0, got {r0_m!r}")
+    n_max = truncation_order(r0_m, frequency_hz) if n_max is None else int(n_max)
+    patterns = mode_patterns(n_max, theta, phi)
+    system = np.concatenate([patterns[:, 0, :].T, patterns[:, 1, :].T], axis=0)
+    measured = math.sqrt(4.0 * math.pi * FREE_SPACE_ADMITTANCE_S) * np.concatenate(far)
+    q, _, rank, _ = np.linalg.lstsq(system, measured, rcond=rcond)
+    residual = float(np.linalg.norm(measured - system @ q) / max(np.linalg.norm(measured), 1e-300))
+    theta_max_deg = float(np.degrees(theta.max()))
+    return NearFieldTransform(
+        coefficients=SphericalWaveCoefficients(frequency_hz=frequency_hz, r0_m=r0_m, n_max=n_max, q=q),
+        residual_relative=residual, rank=int(rank), modes=mode_count(n_max),
+        scan_theta_max_deg=theta_max_deg, valid_theta_max_deg=theta_max_deg)

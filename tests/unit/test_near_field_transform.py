@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from raptar_twin.errors import FieldModelError
-from raptar_twin.rf.near_field_transform import NearFieldSamples, fit_near_field, ludwig3
+from raptar_twin.rf.near_field_transform import NearFieldSamples, fit_far_field, fit_near_field, ludwig3
 from raptar_twin.rf.spherical_waves import (
     SphericalWaveCoefficients,
     angular_step_deg,
@@ -164,3 +164,22 @@ def test_refusals_are_one_line():
         NearFieldSamples(FREQUENCY_HZ, 0.04, [0.1], [0.2], [np.nan], [0.0])
     with pytest.raises(FieldModelError, match="r0_m must be > 0"):
         fit_near_field(samples, r0_m=0.0)
+
+
+def test_a_far_field_export_gives_the_near_field_at_any_radius_outside_r0():
+    """A whole-sphere far field (as nf2ff or an .ffd gives it: r E, exp(ikr) removed) fixes the
+    coefficients, and the expansion's near field at 1, 4 and 8 cm equals the array's exact one."""
+    eps0 = 1.0 / (4e-7 * math.pi * 299_792_458.0**2)
+    step = angular_step_deg(N_MAX) / 1.5
+    t, p = (a.ravel() for a in np.meshgrid(np.radians(np.arange(0.0, 180.0 + 1e-9, step)),
+                                           np.radians(np.arange(0.0, 360.0 - 1e-9, step)), indexing="ij"))
+    r_e = K**2 / (4.0 * math.pi * eps0) * array_far_field(t, p)
+    fit = fit_far_field(FREQUENCY_HZ, t, p, r_e[:, 0], r_e[:, 1], r0_m=R0_M)
+    assert fit.residual_relative < 1e-9
+    for radius_m in (0.01, 0.04, 0.08):
+        tt, pp = (a.ravel() for a in np.meshgrid(np.radians(np.arange(0.0, 181.0, 7.0)),
+                                                 np.radians(np.arange(0.0, 360.0, 11.0)), indexing="ij"))
+        points = radius_m * np.stack([np.sin(tt) * np.cos(pp), np.sin(tt) * np.sin(pp), np.cos(tt)], axis=1)
+        exact = to_spherical(array_near_field(points), tt, pp)
+        model = fit.coefficients.e_field(radius_m, tt, pp)
+        assert np.max(np.abs(model - exact)) < 1e-6 * np.max(np.abs(exact)), radius_m
