@@ -75,16 +75,27 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         "raptar_twin/scenario/grid_spec.py",
         ["tests/unit/test_scenario.py", "tests/unit/test_limit_ranges.py", "tests/unit/test_grid.py"],
     ),
-    "expect_spec": ("raptar_twin/scenario/expect_spec.py", ["tests/unit/test_expect_boundaries.py"]),
+    "expect_spec": (
+        "raptar_twin/scenario/expect_spec.py",
+        ["tests/unit/test_expect_boundaries.py", "tests/unit/test_scenario.py"],
+    ),
     "faults_spec": (
         "raptar_twin/scenario/faults_spec.py",
-        ["tests/unit/test_faults.py", "tests/unit/test_limit_ranges.py"],
+        ["tests/unit/test_faults.py", "tests/unit/test_limit_ranges.py", "tests/unit/test_fault_limits.py"],
     ),
     "files": (
         "raptar_twin/files.py",
         ["tests/unit/test_study_file_modes.py", "tests/unit/test_journal.py"],
     ),
-    "status_model": ("raptar_twin/backends/pxa/status_model.py", ["tests/protocol/test_pxa_emulator.py"]),
+    "status_model": (
+        "raptar_twin/backends/pxa/status_model.py",
+        ["tests/protocol/test_pxa_emulator.py", "tests/protocol/test_scpi_conformance.py"],
+    ),
+    "near_field_transform": (
+        "raptar_twin/rf/near_field_transform.py",
+        ["tests/unit/test_near_field_transform.py", "tests/unit/test_openems_patch.py"],
+    ),
+    "swept_response": ("raptar_twin/backends/pxa/swept_response.py", ["tests/protocol/test_swept_fmcw.py"]),
     # field physics
     "spherical_waves": ("raptar_twin/rf/spherical_waves.py", ["tests/unit/test_spherical_waves.py"]),
 }
