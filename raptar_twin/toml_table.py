@@ -32,7 +32,7 @@ def load_toml(text: str, file: str, what: str = "TOML file") -> dict[str, Any]:
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(file, "<toml>", f"not valid TOML ({what}): {exc}") from None
+        raise ScenarioError(file, "<toml>", f"not a valid TOML {what}: {exc}") from None
     except RecursionError:  # the parser recurses once per level of inline arrays and tables
         raise ScenarioError(file, "<toml>", f"nested too deep; a {what} has at most "
                             f"{MAX_NESTING} levels") from None

@@ -176,7 +176,7 @@ def load_profile_file(path: str | Path) -> ProfileFile:
         raise ScenarioError(src, "-", f"not UTF-8 text: {exc.reason}") from None
     except OSError as exc:
         raise ScenarioError(src, "-", f"cannot read: {exc.strerror or exc}") from None
-    root = Table(src, "", load_toml(text, src, "calibrated profile"))
+    root = Table(src, "", load_toml(text, src, "profile file"))
     head = root.table("profile")
     if head.get("kind", None) != PROFILE_KIND:
         raise head.error("kind", f"must be {PROFILE_KIND!r} (a profile written by raptar-twin "

@@ -96,7 +96,7 @@ class Scenario:
 
 def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
     """Parse and validate scenario TOML text; ``source`` names the file in errors."""
-    data = load_toml(text, source, "scenario")
+    data = load_toml(text, source, "scenario file")
     root = Table(source, "", data)
     name = root.string("name")
     if not SCENARIO_NAME_RE.fullmatch(name):

@@ -44,7 +44,7 @@ def test_a_scenario_nested_3000_deep_is_one_line(tmp_path, command):
     path = _scenario_with(tmp_path, f"[analysis]\nx = {_deep_array(DEEP)}")
     out = ("--out", tmp_path / "run") if command == "run" else ()
     before = tree_hashes(tmp_path)
-    assert_one_line(run_cli(command, path, *out), f"{path}: <toml>: nested too deep")
+    assert_one_line(run_cli(command, path, *out), f"{path}: nested too deep")
     assert not (tmp_path / "run").exists()
     assert_untouched(before, tmp_path)
 
@@ -55,7 +55,7 @@ def test_dotted_keys_and_inline_tables_nested_deep_are_one_line(tmp_path):
                             "i.toml")
     before = tree_hashes(tmp_path)
     for path in (dotted, inline):
-        assert_one_line(run_cli("validate", path), f"{path}: <toml>: nested too deep")
+        assert_one_line(run_cli("validate", path), f"{path}: nested too deep")
     assert_untouched(before, tmp_path)
 
 
@@ -78,7 +78,7 @@ def test_a_profile_nested_3000_deep_is_one_line(tmp_path):
     profile.write_text(f"x = {_deep_array(DEEP)}\n")
     before = tree_hashes(tmp_path)
     assert_one_line(run_cli("run", SCENARIO, "--profile", profile, "--out", tmp_path / "run"),
-                    f"{profile}: <toml>: nested too deep")
+                    f"{profile}: nested too deep")
     assert not (tmp_path / "run").exists()
     assert_untouched(before, tmp_path)
 
@@ -90,7 +90,7 @@ def test_a_station_file_nested_3000_deep_is_one_line(tmp_path, command):
     out = ("--out", tmp_path / "run") if command[0] == "run" else ()
     before = tree_hashes(tmp_path)
     assert_one_line(run_cli(*command, "--station", station, *out),
-                    f"{station}: <toml>: nested too deep")
+                    f"{station}: nested too deep")
     assert_untouched(before, tmp_path)
 
 
@@ -127,7 +127,7 @@ def test_a_pattern_file_that_is_not_utf8_is_refused_alike_by_validate_plan_and_r
     out = ("--out", tmp_path / "run") if command == "run" else ()
     before = tree_hashes(tmp_path)
     assert_one_line(run_cli(command, scenario, *out),
-                    f"{pattern}: <file>: not UTF-8 text: invalid start byte at byte 31")
+                    f"{pattern}: pattern: not UTF-8 text: invalid start byte at byte 31")
     assert not (tmp_path / "run").exists()
     assert_untouched(before, tmp_path)
 
@@ -154,8 +154,8 @@ def small(tmp_path):
     ({"scenarios": ["small"]}, "scenarios: must be an object"),
     ({"scenarios": {"small": 3}}, "scenarios: must be an object"),
     (["small"], "scenarios: must be an object"),
-    ("garbage{", "-: unreadable baseline index"),
-    ("[" * DEEP, "-: unreadable baseline index"),
+    ("garbage{", "unreadable baseline index"),
+    ("[" * DEEP, "unreadable baseline index"),
 ])
 def test_a_baseline_index_of_the_wrong_shape_is_one_line(tmp_path, small, index, field):
     baseline = tmp_path / "baseline"
@@ -178,7 +178,7 @@ def test_check_accept_replaces_an_unreadable_baseline_index_and_says_so(tmp_path
     accepted = run_cli("check", small, "--out", tmp_path / "c1", "--baseline", baseline,
                        "--accept")
     assert accepted.returncode == 0, accepted.stderr
-    assert f"note: {index}: -: unreadable baseline index" in accepted.stderr
+    assert f"note: {index}: unreadable baseline index" in accepted.stderr
     assert "--accept replaces it" in accepted.stderr and "Traceback" not in accepted.stderr
     stored = json.loads(index.read_text())
     assert stored["scenarios"] == {"small": load_scenario(small).hash}

@@ -59,7 +59,7 @@ BAD_CASES = {
     "misspelt_required_key": (GOOD.replace("radius_m = 0.05", "radius_n = 0.05"),
                               "grid.shells[0].radius_m", "missing required field; the table has "
                               "'radius_n', unknown here: a misspelling of 'radius_m'?"),
-    "bad_toml": ("name = [", None, "not valid TOML (scenario)"),
+    "bad_toml": ("name = [", None, "not a valid TOML scenario file"),
     "dphi_not_dividing": (GOOD.replace("dphi_deg = 10", "dphi_deg = 7"),
                           "grid.shells[0].dphi_deg", "divide 360"),
     "unknown_power_from": (GOOD + '[acquisition]\npower_from = "peak"\n', "acquisition.power_from",
