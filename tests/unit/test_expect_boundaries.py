@@ -10,11 +10,14 @@ import math
 
 import pytest
 
+from raptar_twin.errors import ScenarioError
 from raptar_twin.scenario.expect_spec import (
     BAND_METRICS,
     BaselineTolerances,
     ExpectSpec,
+    read_expect,
 )
+from raptar_twin.toml_table import Table
 
 HAIR = 1e-9
 
@@ -102,3 +105,57 @@ def test_default_baseline_allows_no_coverage_drop_at_all():
     rows = BaselineTolerances().judge(BASE, {**BASE, "coverage": 1.0 - 2 ** -30}, [])
     assert _row(rows, "baseline.coverage_drop")[3] is False
     assert _row(BaselineTolerances().judge(BASE, BASE, []), "baseline.coverage_drop")[3] is True
+
+
+# --- reading [expect]: every key lands in its own field, every range at its edges --------------
+#: [expect.baseline] key: (low, high), both included.
+BASELINE_RANGES = {
+    "power_diff_db_max": (0.0, 60.0),
+    "mae_drift_db_max": (0.0, 60.0),
+    "pearson_drift_max": (0.0, 2.0),
+    "coverage_drop_max": (0.0, 1.0),
+}
+
+
+def _expect(data: dict):
+    return read_expect(Table("expect.toml", "expect", data))
+
+
+@pytest.mark.parametrize("key", sorted(BASELINE_RANGES))
+def test_each_baseline_tolerance_is_read_into_its_field_and_bounded(key):
+    low, high = BASELINE_RANGES[key]
+    defaults = BaselineTolerances()
+    for value in (low, (low + high) / 2, high):
+        tolerances = _expect({"baseline": {key: value}}).baseline
+        assert getattr(tolerances, key) == value
+        for other in BASELINE_RANGES:
+            if other != key:
+                assert getattr(tolerances, other) == getattr(defaults, other)
+    for value in (low - 1e-9, high + 1e-9):
+        with pytest.raises(ScenarioError, match=rf"expect\.baseline\.{key}"):
+            _expect({"baseline": {key: value}})
+
+
+@pytest.mark.parametrize("metric", BAND_METRICS)
+def test_each_band_is_read_for_its_metric_and_must_be_ordered(metric):
+    spec = _expect({metric: [0.5, 1.5]})
+    assert spec.bands == ((metric, 0.5, 1.5),) and spec.band(metric) == (0.5, 1.5)
+    assert _expect({metric: [1.0, 1.0]}).band(metric) == (1.0, 1.0)  # a point band is a band
+    with pytest.raises(ScenarioError, match=rf"expect\.{metric}.*low above high"):
+        _expect({metric: [1.5, 0.5]})
+    with pytest.raises(ScenarioError, match=rf"expect\.{metric}"):
+        _expect({metric: [0.5]})
+
+
+def test_coverage_floor_and_repeat_limit_are_read_and_bounded():
+    spec = _expect({"coverage_min": 1.0, "repeat_mae_db_max": 0.25})
+    assert spec.coverage_min == 1.0 and spec.repeat_mae_db_max == 0.25
+    assert _expect({"coverage_min": 0.0}).coverage_min == 0.0
+    for data, key in (({"coverage_min": 1.0 + 1e-9}, "coverage_min"),
+                      ({"coverage_min": -1e-9}, "coverage_min"),
+                      ({"repeat_mae_db_max": 0.0}, "repeat_mae_db_max")):
+        with pytest.raises(ScenarioError, match=rf"expect\.{key}"):
+            _expect(data)
+    empty = _expect({})
+    assert empty.coverage_min is None and empty.repeat_mae_db_max is None and empty.bands == ()
+    assert empty.baseline == BaselineTolerances()
