@@ -78,6 +78,9 @@ def test_no_false_alarm_on_any_shipped_scenario_and_seed(tmp_path, path, seed):
 @pytest.mark.extended
 @pytest.mark.parametrize("path", shipped_scenarios(), ids=lambda p: p.stem)
 def test_a_silent_dut_is_caught_on_every_shipped_scenario(tmp_path, path):
+    if not rt.load_scenario(path).health.enabled:
+        pytest.skip(f"{path.stem} turns [health] off (it measures the rig's geometry, so the "
+                    "twin's prediction is not its yardstick)")
     clean = rt.run_campaign(_clean(path), out=tmp_path / "clean", seed=0, progress=False,
                             rrd=False)
     strongest = max((r for r in clean.records if r.valid), key=lambda r: r.power_dbm)
