@@ -72,9 +72,6 @@ def load_station_file(path: str | os.PathLike[str]) -> dict[str, str]:
         raise ScenarioError(path, "<file>", "no such station file") from None
     except OSError as exc:
         raise ScenarioError(path, "<file>", f"cannot read: {exc.strerror or exc}") from None
-    if len(data) > MAX_STATION_BYTES:
-        raise ScenarioError(path, "<file>", f"larger than {MAX_STATION_BYTES} bytes; not a "
-                            "station file")
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:

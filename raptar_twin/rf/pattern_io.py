@@ -368,14 +368,6 @@ def detect_pattern_format(path: str | Path) -> str:
 def load_pattern(path: str | Path, fmt: str = "auto", freq_hz: float | None = None) -> TablePattern:
     """Read a pattern file; ``fmt`` is one of "auto", "csv", "cst", "hfss", "ffd"."""
     check_input_file(path, field="pattern", what="pattern file")  # a FIFO never opens
-    try:
-        return _read_pattern(path, fmt, freq_hz)
-    except UnicodeDecodeError as exc:  # every format is text; a binary file is none of them
-        raise ScenarioError(str(path), "<file>", f"not UTF-8 text: {exc.reason} at byte "
-                            f"{exc.start}") from None
-
-
-def _read_pattern(path: str | Path, fmt: str, freq_hz: float | None) -> TablePattern:
     if fmt == "auto":
         fmt = detect_pattern_format(path)
     if fmt == "csv":
