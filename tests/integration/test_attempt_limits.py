@@ -16,7 +16,7 @@ import pytest
 
 from raptar_twin.exit_codes import EXIT_FAULT, EXIT_OK
 
-from ..cli_helpers import run_cli
+from ..cli_helpers import run_cli, small_scenario
 
 #: The recoverable fault kinds, the first ``count`` of them put at a point that gets ``count``.
 FAULT_KINDS = ("reflex_at", "garbled_trace_at", "analyzer_stall_at")
@@ -30,17 +30,7 @@ def attempts_scenario(attempts: int) -> str:
     at = {kind: [p for p, count in ((0, attempts - 1), (1, attempts)) if i < count]
           for i, kind in enumerate(FAULT_KINDS)}
     faults = "\n".join(f"{kind} = {json.dumps(points)}" for kind, points in at.items())
-    return f"""
-name = "attempts_{attempts}"
-[grid]
-[[grid.shells]]
-radius_m = 0.08
-dphi_deg = 120
-theta_deg = [20]
-[robot]
-scaling = 0.5
-[acquisition]
-dwell_s = 0.05
+    return small_scenario(f"attempts_{attempts}", dphi_deg=120, tail=f"""\
 # a stall beyond the timeout is an instrument fault (wall time: keep both short)
 timeout_s = 1.0
 [faults]
@@ -49,7 +39,7 @@ reflex_recovery_s = 0.5
 analyzer_stall_s = 1.5
 [recovery]
 point_attempts = {attempts}
-"""
+""")
 
 
 def journal(run_dir) -> list[dict]:

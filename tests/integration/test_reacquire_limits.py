@@ -18,24 +18,14 @@ import pytest
 
 from raptar_twin.exit_codes import EXIT_OK
 
-from ..cli_helpers import run_cli
+from ..cli_helpers import run_cli, small_scenario
 
 OFF_READINGS = 3  # readings that start while the DUT is off: at ~0, ~10 and ~20 s of 25 s
 WAIT_S = 10.0
 
 
 def reacquire_scenario(reacquire: int) -> str:
-    return f"""
-name = "reacquire_{reacquire}"
-[grid]
-[[grid.shells]]
-radius_m = 0.08
-dphi_deg = 120
-theta_deg = [20]
-[robot]
-scaling = 0.5
-[acquisition]
-dwell_s = 0.05
+    return small_scenario(f"reacquire_{reacquire}", dphi_deg=120, tail=f"""\
 min_snr_db = 6.0
 [faults]
 dut_off_at = [2]
@@ -43,7 +33,7 @@ dut_off_s = 25.0
 [recovery]
 reacquire_invalid = {reacquire}
 reacquire_wait_s = {WAIT_S}
-"""
+""")
 
 
 @pytest.fixture(scope="module", params=[OFF_READINGS - 1, OFF_READINGS, OFF_READINGS + 1],
