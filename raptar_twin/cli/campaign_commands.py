@@ -90,9 +90,11 @@ def cmd_run(args: argparse.Namespace) -> int:
                                   stop=stop.request,
                                   invocation=command_line_invocation(args.command_line))
     except (RobotFault, InstrumentError) as exc:
-        hint = str(args.resume_hint) or f"no run directory was created at {options.out}"
-        raise type(exc)(f"{exc} ({hint})") from exc
+        raise type(exc)(f"{exc} ({_after_failure(args.resume_hint, options.out)})") from exc
     except StorageError as exc:
+        if not str(args.resume_hint):  # nothing was written yet: there is no journal to resume
+            raise StorageError(exc.path, f"{exc.problem}; "
+                               f"{_after_failure(args.resume_hint, options.out)}") from exc
         raise StorageError(exc.path, f"{exc.problem}; the journal is intact: free space, then "
                            f"resume with {args.resume_hint}") from exc
     except ScanStopped as exc:
@@ -269,3 +271,8 @@ def cmd_preflight(args: argparse.Namespace) -> int:
     if any(c.category in ("robot", "analyzer") for c in failed):
         return EXIT_FAULT
     return EXIT_OTHER if failed else EXIT_OK
+
+
+def _after_failure(resume_hint, out) -> str:
+    """What a stopped run tells its user to do: resume it, or that nothing was created."""
+    return str(resume_hint) or f"no run directory was created at {out}"
